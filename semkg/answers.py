@@ -1,0 +1,180 @@
+"""The values the knowledge base answers with.
+
+Frozen dataclasses whose ``to_dict`` gives the JSON of DESIGN.md, so the
+CLI, the HTTP server and notebooks print the same thing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from semkg.stats import Label
+
+__all__ = [
+    "ActionScore",
+    "ActionsForObjects",
+    "ObjectInvolvement",
+    "ObjectsForAction",
+    "PairSummary",
+    "ThesisActionMatch",
+]
+
+
+@dataclass(frozen=True)
+class PairSummary:
+    """Everything the KB knows about one action x object pair.
+
+    ``mean`` and ``interval`` describe the posterior of the involvement rate;
+    ``masses`` the posterior mass of (required, optional, not required);
+    ``episodes_needed`` is 0 when decided and ``inf`` when no reachable
+    number of episodes would likely decide it.
+    """
+
+    action: str
+    object: str
+    label: Label
+    confidence: float
+    alpha: float
+    beta: float
+    mean: float
+    interval: tuple[float, float]
+    episodes: int
+    involved: int
+    in_hand: int
+    moved: int
+    state_changed: int
+    undecided: bool
+    episodes_needed: float
+    masses: tuple[float, float, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready record of every field."""
+        return {
+            "action": self.action,
+            "object": self.object,
+            "label": self.label.value,
+            "confidence": self.confidence,
+            "alpha": self.alpha,
+            "beta": self.beta,
+            "mean": self.mean,
+            "interval": list(self.interval),
+            "episodes": self.episodes,
+            "involved": self.involved,
+            "in_hand": self.in_hand,
+            "moved": self.moved,
+            "state_changed": self.state_changed,
+            "undecided": self.undecided,
+            "episodes_needed": None if self.episodes_needed == float("inf") else self.episodes_needed,
+            "p_required": self.masses[0],
+            "p_optional": self.masses[1],
+            "p_not_required": self.masses[2],
+        }
+
+
+@dataclass(frozen=True)
+class ObjectInvolvement:
+    """One object's line in the answer to *objects for an action*."""
+
+    object: str
+    label: Label
+    confidence: float
+    mean: float
+    interval: tuple[float, float]
+    episodes: int
+    involved: int
+    undecided: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "object": self.object,
+            "label": self.label.value,
+            "confidence": self.confidence,
+            "mean": self.mean,
+            "interval": list(self.interval),
+            "episodes": self.episodes,
+            "involved": self.involved,
+            "undecided": self.undecided,
+        }
+
+
+@dataclass(frozen=True)
+class ObjectsForAction:
+    """The objects of an action, required first, then optional, then not
+    required; within a label by decreasing mean."""
+
+    action: str
+    rule: str
+    objects: tuple[ObjectInvolvement, ...]
+
+    def with_label(self, label: Label | str) -> tuple[str, ...]:
+        """Names of the objects that carry *label*."""
+        wanted = Label(label)
+        return tuple(o.object for o in self.objects if o.label is wanted)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "action": self.action,
+            "rule": self.rule,
+            "objects": [o.to_dict() for o in self.objects],
+        }
+
+
+@dataclass(frozen=True)
+class ActionScore:
+    """One action's line in the answer to *actions for objects*."""
+
+    action: str
+    probability: float
+    log_score: float
+    required_missing: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "action": self.action,
+            "probability": self.probability,
+            "required_missing": list(self.required_missing),
+        }
+
+
+@dataclass(frozen=True)
+class ActionsForObjects:
+    """The posterior over actions given a set of objects, most probable first."""
+
+    objects: tuple[str, ...]
+    closed_world: bool
+    actions: tuple[ActionScore, ...]
+
+    @property
+    def best(self) -> str:
+        """The most probable action."""
+        return self.actions[0].action
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "objects": list(self.objects),
+            "closed_world": self.closed_world,
+            "actions": [a.to_dict() for a in self.actions],
+        }
+
+
+@dataclass(frozen=True)
+class ThesisActionMatch:
+    """One action proposed by the thesis's deterministic Algorithm 3."""
+
+    action: str
+    required: tuple[str, ...]
+    optional: tuple[str, ...]
+
+    @property
+    def matched(self) -> int:
+        """How many of the given objects the action requires or may use."""
+        return len(self.required) + len(self.optional)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "action": self.action,
+            "matched": self.matched,
+            "required": list(self.required),
+            "optional": list(self.optional),
+        }

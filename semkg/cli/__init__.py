@@ -1,0 +1,61 @@
+"""The ``semkg`` command line: parse, call the library, format.
+
+Each sub-command lives in its own module with a ``register(subparsers)``
+function; :data:`_COMMAND_MODULES` lists them in the order ``--help`` shows.
+Exit codes: 0 success, 1 a refused input or query (one clear line on stderr,
+no traceback), 2 a usage error (argparse's own convention).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from semkg.errors import SemkgError
+
+__all__ = ["build_parser", "main"]
+
+_COMMAND_MODULES = (
+    "semkg.cli.demo",
+    "semkg.cli.build",
+    "semkg.cli.query",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full ``semkg`` argument parser with every sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="semkg",
+        description=(
+            "Learn which objects an action requires from human demonstrations, "
+            "and answer objects-for-action and actions-for-objects with confidence."
+        ),
+        epilog="Run 'semkg COMMAND --help' for the options and examples of a command.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``semkg`` command; return its exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="semkg: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        code: int = args.func(args)
+    except SemkgError as err:
+        sys.stderr.write(f"semkg: error: {err}\n")
+        return 1
+    except BrokenPipeError:
+        return 0
+    return code

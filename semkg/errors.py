@@ -1,0 +1,60 @@
+"""The exception hierarchy of semkg.
+
+Every error semkg raises on purpose derives from :class:`SemkgError`, so a
+caller can catch the whole family at once; most also derive from
+:class:`ValueError` because they report a bad value the caller gave. The
+message always names the file, line, value or name at fault, in one line, so
+the CLI can print it as it is.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "EpisodeFormatError",
+    "IngestError",
+    "NotFittedError",
+    "ParameterError",
+    "QueryError",
+    "RDFFormatError",
+    "SemkgError",
+    "UnknownNameError",
+]
+
+
+class SemkgError(Exception):
+    """Base class of every error semkg raises on purpose."""
+
+
+class EpisodeFormatError(SemkgError, ValueError):
+    """An episodes, counts, prior or manifest table is malformed.
+
+    The message names the file, the line (1-based, header = line 1) and the
+    offending value.
+    """
+
+
+class ParameterError(SemkgError, ValueError):
+    """A parameter (threshold, prior, rule, format, ...) has an invalid value."""
+
+
+class UnknownNameError(SemkgError, ValueError):
+    """An action or object name is not in the knowledge base.
+
+    The message suggests the closest known names.
+    """
+
+
+class NotFittedError(SemkgError, RuntimeError):
+    """A :class:`~semkg.kb.KnowledgeBase` was used before ``fit``."""
+
+
+class QueryError(SemkgError, ValueError):
+    """A SPARQL query file, parameter or endpoint answer is not acceptable."""
+
+
+class RDFFormatError(SemkgError, ValueError):
+    """An RDF file cannot be read back as a semkg knowledge base."""
+
+
+class IngestError(SemkgError, ValueError):
+    """A raw recording, manifest or topic configuration cannot be ingested."""

@@ -1,0 +1,196 @@
+"""Which topics and frames of a recording hold which objects, hands and states.
+
+A recording names its streams by ROS topic (``/knife`` with
+``geometry_msgs/PoseStamped``), by TF child frame (``knife`` on ``/tf``) or by
+the ``frame`` column of a CSV pose table. :class:`IngestConfig` maps those
+names to objects and hands; the defaults follow the thesis's layout so that a
+recording made like the thesis's needs no configuration at all:
+
+* pose of object or hand ``NAME``: topic ``/NAME`` or TF child frame ``NAME``;
+* hands: ``hand_left`` and ``hand_right``;
+* state of object ``NAME``: topic ``/NAME/state`` (``std_msgs/Bool`` or
+  ``std_msgs/String``);
+* objects: every pose or state stream that is not a hand, unless the
+  configuration lists them (then a listed object missing from a recording is
+  reported, and unlisted streams are ignored).
+
+A TOML file overrides any of this (every key optional)::
+
+    objects = ["knife", "apple"]          # default: discover from the recording
+    hands = ["hand_left", "hand_right"]
+    tf_topics = ["/tf"]
+
+    [topics]                              # name -> pose topic
+    knife = "/vicon/knife/pose"
+
+    [frames]                              # name -> TF child frame / CSV frame
+    knife = "knife_marker"
+
+    [states]                              # name -> state topic
+    TV = "/tv_power"
+
+    [detection]                           # fields of DetectionParams
+    grasp_distance = 0.4
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from semkg.errors import IngestError
+from semkg.ingest.detect import DetectionParams
+
+__all__ = ["IngestConfig", "load_config"]
+
+_TOP_KEYS = frozenset({"objects", "hands", "tf_topics", "topics", "frames", "states", "detection"})
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    """Names of the streams to read and the detection parameters.
+
+    Parameters
+    ----------
+    objects
+        Object names to report; empty (the default) means every pose or state
+        stream of the recording that is not a hand.
+    hands
+        Names of the hand (controller, glove) streams.
+    tf_topics
+        Topics carrying ``tf2_msgs/TFMessage``.
+    topics
+        Overrides of the pose topic per name (default ``/NAME``).
+    frames
+        Overrides of the TF child frame or CSV frame per name (default ``NAME``).
+    states
+        Overrides of the state topic per object (default ``/NAME/state``).
+    detection
+        Thresholds of the involvement rules.
+    """
+
+    objects: tuple[str, ...] = ()
+    hands: tuple[str, ...] = ("hand_left", "hand_right")
+    tf_topics: tuple[str, ...] = ("/tf",)
+    # Plain dicts rather than read-only proxies: the configuration travels to
+    # worker processes and dask workers, and mapping proxies do not pickle.
+    topics: Mapping[str, str] = field(default_factory=dict)
+    frames: Mapping[str, str] = field(default_factory=dict)
+    states: Mapping[str, str] = field(default_factory=dict)
+    detection: DetectionParams = field(default_factory=DetectionParams)
+
+    def pose_topic(self, name: str) -> str:
+        """The pose topic of object or hand *name*."""
+        return self.topics.get(name, f"/{name}")
+
+    def frame(self, name: str) -> str:
+        """The TF child frame (or CSV frame) of object or hand *name*."""
+        return self.frames.get(name, name)
+
+    def state_topic(self, name: str) -> str:
+        """The state topic of object *name*."""
+        return self.states.get(name, f"/{name}/state")
+
+    def name_of_topic(self, topic: str) -> str | None:
+        """The object or hand a pose topic belongs to, or ``None``."""
+        for name, mapped in self.topics.items():
+            if mapped == topic:
+                return name
+        if topic.count("/") == 1 and topic.startswith("/"):
+            name = topic[1:]
+            return name if name not in self.topics else None
+        return None
+
+    def name_of_frame(self, frame: str) -> str | None:
+        """The object or hand a TF child frame belongs to, or ``None``.
+
+        A leading ``/`` (ROS1 style ``/knife``) is ignored.
+        """
+        frame = frame.lstrip("/")
+        for name, mapped in self.frames.items():
+            if mapped.lstrip("/") == frame:
+                return name
+        return frame if frame and frame not in self.frames else None
+
+    def name_of_state_topic(self, topic: str) -> str | None:
+        """The object a state topic belongs to, or ``None``."""
+        for name, mapped in self.states.items():
+            if mapped == topic:
+                return name
+        parts = topic.split("/")
+        if len(parts) == 3 and parts[0] == "" and parts[2] == "state" and parts[1]:
+            return parts[1] if parts[1] not in self.states else None
+        return None
+
+    def wants(self, name: str) -> bool:
+        """Whether stream *name* is a configured object or hand."""
+        return name in self.hands or not self.objects or name in self.objects
+
+
+def _strings(path: Path, key: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+        raise IngestError(f"{path}: '{key}' must be a list of non-empty strings, got {value!r}")
+    return tuple(value)
+
+
+def _table(path: Path, key: str, value: Any) -> Mapping[str, str]:
+    if not isinstance(value, dict) or not all(
+        isinstance(v, str) and v for v in value.values()
+    ):
+        raise IngestError(f"{path}: [{key}] must map names to non-empty strings, got {value!r}")
+    return dict(value)
+
+
+def _detection(path: Path, value: Any) -> DetectionParams:
+    if not isinstance(value, dict):
+        raise IngestError(f"{path}: [detection] must be a table, got {value!r}")
+    known = {f.name: f for f in fields(DetectionParams)}
+    for key, item in value.items():
+        if key not in known:
+            raise IngestError(
+                f"{path}: unknown [detection] key {key!r}; known: {', '.join(sorted(known))}"
+            )
+        if isinstance(item, bool) or not isinstance(item, (int, float)):
+            raise IngestError(f"{path}: [detection] {key} must be a number, got {item!r}")
+    try:
+        return replace(DetectionParams(), **{k: float(v) for k, v in value.items()})
+    except ValueError as err:
+        raise IngestError(f"{path}: [detection] {err}") from err
+
+
+def load_config(path: str | Path | None = None) -> IngestConfig:
+    """Read an :class:`IngestConfig` from a TOML file (``None``: the defaults).
+
+    Raises
+    ------
+    IngestError
+        If the file is missing, is not TOML, or has an unknown key or a value
+        of the wrong type (the message names the file and the key).
+    """
+    if path is None:
+        return IngestConfig()
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as err:
+        raise IngestError(f"{path}: configuration file not found") from err
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise IngestError(f"{path}: not valid TOML: {err}") from err
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise IngestError(
+            f"{path}: unknown key {unknown[0]!r}; known: {', '.join(sorted(_TOP_KEYS))}"
+        )
+    kwargs: dict[str, Any] = {}
+    for key in ("objects", "hands", "tf_topics"):
+        if key in data:
+            kwargs[key] = _strings(path, key, data[key])
+    for key in ("topics", "frames", "states"):
+        if key in data:
+            kwargs[key] = _table(path, key, data[key])
+    if "detection" in data:
+        kwargs["detection"] = _detection(path, data["detection"])
+    return IngestConfig(**kwargs)

@@ -1,0 +1,535 @@
+"""The knowledge base: posteriors and labels over actions x objects.
+
+:class:`KnowledgeBase` follows the scikit-learn contract: parameters in the
+constructor, learned state (names ending in ``_``) set only by
+:meth:`~KnowledgeBase.fit` / :meth:`~KnowledgeBase.partial_fit`. It knows
+nothing of RDF; :mod:`semkg.rdf` writes and reads it.
+
+Examples
+--------
+>>> from semkg.data import thesis_episodes
+>>> kb = KnowledgeBase().fit(thesis_episodes())
+>>> kb.objects_for("cut the apple").with_label("required")
+('knife', 'apple')
+>>> kb.actions_for(["pen", "paper"]).best
+'write something down'
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import special
+
+from semkg.answers import (
+    ActionScore,
+    ActionsForObjects,
+    ObjectInvolvement,
+    ObjectsForAction,
+    PairSummary,
+    ThesisActionMatch,
+)
+from semkg.episodes import CRITERIA, CountTable, EpisodeSet
+from semkg.errors import EpisodeFormatError, NotFittedError, ParameterError, UnknownNameError
+from semkg.priors import Prior, PseudoCounts, load_pseudo_counts, parse_prior
+from semkg.stats import (
+    LABELS,
+    BetaPosterior,
+    DecisionRule,
+    Label,
+    Thresholds,
+    bayes_decision,
+    episodes_to_decide,
+    thesis_decision,
+)
+from semkg.tables import load_tables
+
+__all__ = ["ActionPrior", "KnowledgeBase"]
+
+Evidence = EpisodeSet | CountTable | str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
+
+_ACTION_PRIORS = ("uniform", "episodes")
+ActionPrior = str
+
+
+class KnowledgeBase:
+    """Which objects each action requires, learned from demonstrations.
+
+    Parameters
+    ----------
+    rule : {"bayes", "thesis"}
+        Decision rule (see :mod:`semkg.stats`). Default ``"bayes"``.
+    prior : str or Prior
+        ``"uniform"`` (default), ``"jeffreys"`` or ``"A,B"``.
+    pseudo_counts : mapping or path, optional
+        Per-pair prior knowledge ``{(action, object): (alpha, beta)}``, or a
+        CSV ``action,object,alpha,beta``; added to the prior of that pair's
+        involvement rate.
+    required, not_required : float
+        Region bounds of the rate (0.9 and 0.3).
+    decisive : float
+        Confidence below which a pair is marked undecided (0.8).
+    credible : float
+        Level of the reported credible intervals (0.95).
+    action_prior : {"uniform", "episodes"}
+        Prior over actions in :meth:`actions_for`: equal, or proportional
+        to each action's number of episodes.
+
+    Attributes
+    ----------
+    counts_ : CountTable
+        The pooled counts.
+    episodes_ : EpisodeSet or None
+        The per-episode data, when every input had it.
+    posterior_ : BetaPosterior
+        ``(A, O)`` posterior of the involvement rate.
+    criterion_posteriors_ : dict
+        ``{criterion name: BetaPosterior}`` of each criterion's rate.
+    labels_, confidence_, masses_, undecided_, episodes_needed_
+        ``(A, O)`` label codes (:data:`semkg.stats.LABELS`), confidence,
+        ``(A, O, 3)`` region masses, undecided flags, and the further
+        episodes that would likely decide each pair.
+    lower_, upper_ : ndarray
+        ``(A, O)`` credible interval of the involvement rate.
+    """
+
+    def __init__(
+        self,
+        *,
+        rule: str | DecisionRule = "bayes",
+        prior: str | Prior = "uniform",
+        pseudo_counts: Mapping[tuple[str, str], tuple[float, float]]
+        | str
+        | os.PathLike[str]
+        | None = None,
+        required: float = 0.9,
+        not_required: float = 0.3,
+        decisive: float = 0.8,
+        credible: float = 0.95,
+        action_prior: ActionPrior = "uniform",
+    ) -> None:
+        self.rule = rule
+        self.prior = prior
+        self.pseudo_counts = pseudo_counts
+        self.required = required
+        self.not_required = not_required
+        self.decisive = decisive
+        self.credible = credible
+        self.action_prior = action_prior
+
+    # -- parameters ---------------------------------------------------------
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor parameters, as given."""
+        return {
+            "rule": self.rule,
+            "prior": self.prior,
+            "pseudo_counts": self.pseudo_counts,
+            "required": self.required,
+            "not_required": self.not_required,
+            "decisive": self.decisive,
+            "credible": self.credible,
+            "action_prior": self.action_prior,
+        }
+
+    @property
+    def rule_(self) -> DecisionRule:
+        """The validated decision rule."""
+        try:
+            return DecisionRule(self.rule)
+        except ValueError:
+            raise ParameterError(
+                f"rule must be 'bayes' or 'thesis', found {self.rule!r}"
+            ) from None
+
+    @property
+    def prior_(self) -> Prior:
+        """The validated global prior."""
+        return parse_prior(self.prior)
+
+    @property
+    def thresholds_(self) -> Thresholds:
+        """The validated thresholds."""
+        return Thresholds(
+            required=float(self.required),
+            not_required=float(self.not_required),
+            decisive=float(self.decisive),
+            credible=float(self.credible),
+        )
+
+    def _pseudo_counts(self) -> PseudoCounts:
+        if self.pseudo_counts is None:
+            return {}
+        if isinstance(self.pseudo_counts, (str, os.PathLike)):
+            return load_pseudo_counts(self.pseudo_counts)
+        counts: PseudoCounts = {}
+        for key, (a, b) in self.pseudo_counts.items():
+            if not (a >= 0 and b >= 0 and math.isfinite(a) and math.isfinite(b)):
+                raise ParameterError(f"pseudo-counts of {key!r} must be non-negative, found {(a, b)}")
+            counts[(str(key[0]), str(key[1]))] = (float(a), float(b))
+        return counts
+
+    # -- learning -----------------------------------------------------------
+
+    def fit(self, data: Evidence) -> KnowledgeBase:
+        """Learn from episodes or counts; returns ``self``.
+
+        Parameters
+        ----------
+        data
+            An :class:`EpisodeSet`, a :class:`CountTable`, or the path(s) of
+            tables to read (see :func:`semkg.tables.load_tables`).
+        """
+        counts, episodes = _as_evidence(data)
+        self._learn(counts, episodes)
+        return self
+
+    def partial_fit(self, data: Evidence) -> KnowledgeBase:
+        """Add more episodes; gives exactly the KB that fitting all at once gives.
+
+        The Beta posterior is conjugate, so pooling counts is all it takes.
+        """
+        if not hasattr(self, "counts_"):
+            return self.fit(data)
+        counts, episodes = _as_evidence(data)
+        pooled_episodes = None
+        if self.episodes_ is not None and episodes is not None:
+            try:
+                pooled_episodes = self.episodes_.concat(episodes)
+            except ValueError as err:
+                raise EpisodeFormatError(str(err)) from err
+        pooled = self.counts_ + counts
+        if pooled_episodes is not None:
+            pooled = pooled_episodes.counts()
+        self._learn(pooled, pooled_episodes)
+        return self
+
+    def _learn(self, counts: CountTable, episodes: EpisodeSet | None) -> None:
+        rule = self.rule_
+        prior = self.prior_
+        thresholds = self.thresholds_
+        if self.action_prior not in _ACTION_PRIORS:
+            raise ParameterError(
+                f"action_prior must be one of {', '.join(_ACTION_PRIORS)}, found {self.action_prior!r}"
+            )
+        pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
+        n = counts.episodes.astype(np.float64)
+        k = counts.involved.astype(np.float64)
+        posterior = BetaPosterior(prior.alpha + pseudo_alpha + k, prior.beta + pseudo_beta + n - k)
+        criterion_posteriors = {
+            c.value: BetaPosterior(
+                prior.alpha + counts.criterion(c), prior.beta + n - counts.criterion(c)
+            )
+            for c in CRITERIA
+        }
+        bayes_labels, bayes_confidence, masses = bayes_decision(posterior, thresholds)
+        if rule is DecisionRule.BAYES:
+            labels, confidence = bayes_labels, bayes_confidence
+        else:
+            criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
+            labels = thesis_decision(counts.episodes, criteria, counts.involved, thresholds)
+            # The thesis rule has no confidence of its own: report the
+            # posterior mass of the region its label names (for "required",
+            # of the criterion that made it so).
+            best_criterion = np.max(
+                [p.sf(thresholds.required) for p in criterion_posteriors.values()], axis=0
+            )
+            confidence = np.choose(
+                labels.astype(np.intp), [best_criterion, masses[..., 1], masses[..., 2]]
+            )
+        undecided = confidence < thresholds.decisive
+        needed = episodes_to_decide(posterior, thresholds)
+        lower, upper = posterior.interval(thresholds.credible)
+
+        self.counts_ = counts
+        self.episodes_ = episodes
+        self.pseudo_alpha_ = pseudo_alpha
+        self.pseudo_beta_ = pseudo_beta
+        self.posterior_ = posterior
+        self.criterion_posteriors_ = criterion_posteriors
+        self.labels_: NDArray[np.int8] = labels
+        self.confidence_ = confidence
+        self.masses_ = masses
+        self.undecided_ = undecided
+        self.episodes_needed_ = np.where(undecided, np.maximum(needed, 1.0), 0.0)
+        self.mean_ = posterior.mean()
+        self.lower_ = lower
+        self.upper_ = upper
+
+    def _pseudo_arrays(
+        self, counts: CountTable
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        alpha = np.zeros(counts.shape)
+        beta = np.zeros(counts.shape)
+        pseudo = self._pseudo_counts()
+        if pseudo:
+            a_index = {a: i for i, a in enumerate(counts.actions)}
+            o_index = {o: j for j, o in enumerate(counts.objects)}
+            for (action, obj), (a, b) in pseudo.items():
+                i = _lookup(action, a_index, "action", "pseudo-counts name unknown action")
+                j = _lookup(obj, o_index, "object", "pseudo-counts name unknown object")
+                alpha[i, j], beta[i, j] = a, b
+        return alpha, beta
+
+    # -- fitted state -------------------------------------------------------
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "counts_"):
+            raise NotFittedError("this KnowledgeBase is not fitted yet: call fit(episodes) first")
+
+    @property
+    def actions(self) -> tuple[str, ...]:
+        """The known action names."""
+        self._check_fitted()
+        return self.counts_.actions
+
+    @property
+    def objects(self) -> tuple[str, ...]:
+        """The known object names."""
+        self._check_fitted()
+        return self.counts_.objects
+
+    @property
+    def n_episodes_(self) -> int:
+        """Number of episodes learned from (per action, the largest pair count
+        when only counts were given)."""
+        self._check_fitted()
+        if self.episodes_ is not None:
+            return len(self.episodes_)
+        return int(self.counts_.episodes_per_action().sum())
+
+    def action_index(self, name: str) -> int:
+        """Position of action *name*; raises :class:`UnknownNameError` with
+        the nearest known names."""
+        self._check_fitted()
+        return _lookup(name, {a: i for i, a in enumerate(self.actions)}, "action")
+
+    def object_index(self, name: str) -> int:
+        """Position of object *name*; raises :class:`UnknownNameError` with
+        the nearest known names."""
+        self._check_fitted()
+        return _lookup(name, {o: j for j, o in enumerate(self.objects)}, "object")
+
+    def label(self, action: str, obj: str) -> Label:
+        """The label of one pair."""
+        return LABELS[int(self.labels_[self.action_index(action), self.object_index(obj)])]
+
+    def pair(self, action: str, obj: str) -> PairSummary:
+        """Everything known about one pair."""
+        return self._summary(self.action_index(action), self.object_index(obj))
+
+    def _summary(self, i: int, j: int) -> PairSummary:
+        c = self.counts_
+        return PairSummary(
+            action=c.actions[i],
+            object=c.objects[j],
+            label=LABELS[int(self.labels_[i, j])],
+            confidence=float(self.confidence_[i, j]),
+            alpha=float(self.posterior_.alpha[i, j]),
+            beta=float(self.posterior_.beta[i, j]),
+            mean=float(self.mean_[i, j]),
+            interval=(float(self.lower_[i, j]), float(self.upper_[i, j])),
+            episodes=int(c.episodes[i, j]),
+            involved=int(c.involved[i, j]),
+            in_hand=int(c.in_hand[i, j]),
+            moved=int(c.moved[i, j]),
+            state_changed=int(c.state_changed[i, j]),
+            undecided=bool(self.undecided_[i, j]),
+            episodes_needed=float(self.episodes_needed_[i, j]),
+            masses=(
+                float(self.masses_[i, j, 0]),
+                float(self.masses_[i, j, 1]),
+                float(self.masses_[i, j, 2]),
+            ),
+        )
+
+    def to_records(self) -> list[dict[str, Any]]:
+        """One JSON-ready dict per pair, actions outer, objects inner: a
+        table view without pandas."""
+        self._check_fitted()
+        return [
+            self._summary(i, j).to_dict()
+            for i in range(len(self.actions))
+            for j in range(len(self.objects))
+        ]
+
+    # -- the two questions --------------------------------------------------
+
+    def objects_for(self, action: str) -> ObjectsForAction:
+        """The objects of *action*: required first, then optional, then not
+        required; within a label by decreasing posterior mean."""
+        i = self.action_index(action)
+        order = sorted(
+            range(len(self.objects)),
+            key=lambda j: (int(self.labels_[i, j]), -float(self.mean_[i, j]), j),
+        )
+        rows = []
+        for j in order:
+            s = self._summary(i, j)
+            rows.append(
+                ObjectInvolvement(
+                    object=s.object,
+                    label=s.label,
+                    confidence=s.confidence,
+                    mean=s.mean,
+                    interval=s.interval,
+                    episodes=s.episodes,
+                    involved=s.involved,
+                    undecided=s.undecided,
+                )
+            )
+        return ObjectsForAction(action=self.actions[i], rule=self.rule_.value, objects=tuple(rows))
+
+    def actions_for(self, objects: Sequence[str], *, closed_world: bool = False) -> ActionsForObjects:
+        """The posterior over actions given the objects in view.
+
+        Open world: ``P(a | O)`` is proportional to ``P(a)`` times the
+        predictive involvement probability ``p(o | a)`` of every given
+        object. Closed world (the set is all that was involved) also
+        multiplies ``1 - p(o | a)`` for every object not given.
+
+        Raises
+        ------
+        UnknownNameError
+            For an object the KB does not know.
+        ParameterError
+            For an empty object set.
+        """
+        if isinstance(objects, str):
+            objects = [objects]
+        if not objects:
+            raise ParameterError("actions_for needs at least one object")
+        columns = list(dict.fromkeys(self.object_index(o) for o in objects))
+        p = self.mean_
+        log_p = np.log(p[:, columns]).sum(axis=1)
+        if closed_world:
+            others = np.ones(len(self.objects), dtype=bool)
+            others[columns] = False
+            log_p = log_p + np.log1p(-p[:, others]).sum(axis=1)
+        if self.action_prior == "episodes":
+            weights = self.counts_.episodes_per_action().astype(np.float64)
+            log_p = log_p + np.log(weights / weights.sum())
+        probability = np.exp(log_p - special.logsumexp(log_p))
+        given = set(columns)
+        required_code = Label.REQUIRED.code
+        scores = [
+            ActionScore(
+                action=self.actions[i],
+                probability=float(probability[i]),
+                log_score=float(log_p[i]),
+                required_missing=tuple(
+                    self.objects[j]
+                    for j in np.flatnonzero(self.labels_[i] == required_code)
+                    if j not in given
+                ),
+            )
+            for i in range(len(self.actions))
+        ]
+        scores.sort(key=lambda s: (-s.probability, s.action))
+        return ActionsForObjects(
+            objects=tuple(self.objects[j] for j in columns),
+            closed_world=closed_world,
+            actions=tuple(scores),
+        )
+
+    # -- the thesis's deterministic algorithms ------------------------------
+
+    def thesis_objects_for(self, action: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Thesis Algorithm 2: the required and the optional objects of *action*."""
+        answer = self.objects_for(action)
+        return answer.with_label(Label.REQUIRED), answer.with_label(Label.OPTIONAL)
+
+    def thesis_actions_for(self, objects: Sequence[str]) -> tuple[ThesisActionMatch, ...]:
+        """Thesis Algorithm 3: actions for which the given objects are
+        required or optional.
+
+        Actions are ranked by how many given objects they require or may use,
+        then by how many they require; actions matching none are left out.
+        """
+        columns = list(dict.fromkeys(self.object_index(o) for o in objects))
+        matches = []
+        for i, action in enumerate(self.actions):
+            required = tuple(self.objects[j] for j in columns if self.labels_[i, j] == 0)
+            optional = tuple(self.objects[j] for j in columns if self.labels_[i, j] == 1)
+            if required or optional:
+                matches.append(ThesisActionMatch(action, required, optional))
+        matches.sort(key=lambda m: (-m.matched, -len(m.required), m.action))
+        return tuple(matches)
+
+    # -- comparison ---------------------------------------------------------
+
+    def equals(self, other: KnowledgeBase) -> bool:
+        """True when both KBs have the same settings and the same evidence
+        (and therefore the same posteriors and labels)."""
+        self._check_fitted()
+        other._check_fitted()
+        same_settings = (
+            self.rule_ == other.rule_
+            and self.prior_ == other.prior_
+            and self.thresholds_ == other.thresholds_
+            and self.action_prior == other.action_prior
+        )
+        if not same_settings or not self.counts_.equals(other.counts_):
+            return False
+        return self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts()
+
+    def nonzero_pseudo_counts(self) -> PseudoCounts:
+        """The per-pair pseudo-counts in effect (pairs with any)."""
+        self._check_fitted()
+        result: PseudoCounts = {}
+        for i, j in zip(*np.nonzero((self.pseudo_alpha_ != 0) | (self.pseudo_beta_ != 0))):
+            result[(self.actions[i], self.objects[j])] = (
+                float(self.pseudo_alpha_[i, j]),
+                float(self.pseudo_beta_[i, j]),
+            )
+        return result
+
+    def __repr__(self) -> str:
+        fitted = (
+            f", {len(self.actions)} actions x {len(self.objects)} objects"
+            if hasattr(self, "counts_")
+            else ", not fitted"
+        )
+        return f"KnowledgeBase(rule={self.rule!r}, prior={str(self.prior)!r}{fitted})"
+
+
+def _as_evidence(data: Evidence) -> tuple[CountTable, EpisodeSet | None]:
+    if isinstance(data, EpisodeSet):
+        return data.counts(), data
+    if isinstance(data, CountTable):
+        return data, None
+    paths = [data] if isinstance(data, (str, os.PathLike)) else list(data)
+    table = load_tables(paths)
+    if isinstance(table, EpisodeSet):
+        return table.counts(), table
+    return table, None
+
+
+def _normalise(name: str) -> str:
+    """Case, underscores, hyphens and camel humps do not distinguish names."""
+    spaced = re.sub(r"(?<=[a-z0-9])(?=[A-Z])", " ", name)
+    return re.sub(r"[\s_\-]+", " ", spaced).strip().lower()
+
+
+def _lookup(name: str, index: Mapping[str, int], kind: str, context: str | None = None) -> int:
+    """Index of *name*, tolerant to case and separators; a helpful error otherwise."""
+    if name in index:
+        return index[name]
+    wanted = _normalise(name)
+    loose = [known for known in index if _normalise(known) == wanted]
+    if len(loose) == 1:
+        return index[loose[0]]
+    by_normal = {_normalise(known): known for known in index}
+    close = difflib.get_close_matches(name, list(index), n=3, cutoff=0.5) or [
+        by_normal[n] for n in difflib.get_close_matches(wanted, list(by_normal), n=3, cutoff=0.5)
+    ]
+    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+    prefix = f"{context}: " if context else ""
+    raise UnknownNameError(f"{prefix}unknown {kind} {name!r}{hint}")

@@ -1,0 +1,400 @@
+"""Beta posteriors and the two decision rules, vectorised over all pairs.
+
+Every rate (involvement, in hand, moved, state changed) of an action x
+object pair has the conjugate posterior ``Beta(a0 + k, b0 + n - k)``. The
+arrays hold many pairs but few *distinct* ``(alpha, beta)`` parameters (a
+study with 30 episodes per action has at most 31 of them per prior), so
+special functions are evaluated once per distinct pair and gathered back.
+
+Decision rules
+--------------
+``thesis``
+    exact integer test on point estimates: required if some criterion has
+    ``k_c / n >= required``; not required if ``k_any / n <= not_required``
+    (the thesis's "neither criterion in at least 70 % of episodes");
+    otherwise optional.
+``bayes``
+    the posterior mass of the involvement rate in each region
+    (``theta >= required``, between, ``theta <= not_required``); the label
+    is the region with the largest mass and that mass is its confidence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+from fractions import Fraction
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import special
+
+from semkg.errors import ParameterError
+
+__all__ = [
+    "BetaPosterior",
+    "DecisionRule",
+    "Label",
+    "Thresholds",
+    "bayes_decision",
+    "episodes_to_decide",
+    "region_masses",
+    "thesis_decision",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class Label(str, Enum):
+    """How much an action needs an object. The integer codes used in arrays
+    are the positions in :data:`LABELS`."""
+
+    REQUIRED = "required"
+    OPTIONAL = "optional"
+    NOT_REQUIRED = "not_required"
+
+    @property
+    def code(self) -> int:
+        """The integer code of this label in label arrays."""
+        return LABELS.index(self)
+
+
+#: Labels in code order (and in the order of the region-mass axis).
+LABELS: tuple[Label, ...] = (Label.REQUIRED, Label.OPTIONAL, Label.NOT_REQUIRED)
+
+
+class DecisionRule(str, Enum):
+    """Which rule turns evidence into labels."""
+
+    BAYES = "bayes"
+    THESIS = "thesis"
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """The bounds of the three regions of a rate, and the decisiveness level.
+
+    Parameters
+    ----------
+    required
+        A rate at or above this makes an object required (default 0.9).
+    not_required
+        A rate at or below this makes it not required (default 0.3, the
+        thesis's "not involved in at least 70 % of episodes").
+    decisive
+        A bayes label whose confidence is below this is *undecided*
+        (default 0.8).
+    credible
+        Level of the reported equal-tailed credible interval (default 0.95).
+
+    Raises
+    ------
+    ParameterError
+        Unless ``0 < not_required < required <= 1``, and ``decisive`` and
+        ``credible`` lie in (0, 1).
+    """
+
+    required: float = 0.9
+    not_required: float = 0.3
+    decisive: float = 0.8
+    credible: float = 0.95
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.not_required < self.required <= 1.0):
+            raise ParameterError(
+                "thresholds must satisfy 0 < not_required < required <= 1, found "
+                f"not_required={self.not_required!r}, required={self.required!r}"
+            )
+        for name in ("decisive", "credible"):
+            value = getattr(self, name)
+            if not 0.0 < value < 1.0:
+                raise ParameterError(f"{name} must lie strictly between 0 and 1, found {value!r}")
+
+
+class BetaPosterior:
+    """An array of Beta distributions speaking :mod:`scipy.stats` words.
+
+    Parameters
+    ----------
+    alpha, beta
+        Broadcastable arrays of positive parameters.
+
+    Examples
+    --------
+    >>> post = BetaPosterior([31.0], [1.0])
+    >>> round(float(post.mean()[0]), 4)
+    0.9688
+    >>> lo, hi = post.interval(0.95)
+    >>> bool(lo[0] < 0.9 < hi[0])
+    True
+    """
+
+    def __init__(self, alpha: ArrayLike, beta: ArrayLike) -> None:
+        a, b = np.broadcast_arrays(np.asarray(alpha, np.float64), np.asarray(beta, np.float64))
+        self.alpha: FloatArray = a
+        self.beta: FloatArray = b
+        self._unique: tuple[FloatArray, FloatArray, NDArray[np.intp]] | None = None
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Shape of the parameter arrays."""
+        return tuple(self.alpha.shape)
+
+    def unique(self) -> tuple[FloatArray, FloatArray, NDArray[np.intp]]:
+        """Distinct ``(alpha, beta)`` and the inverse index (flat) into them."""
+        if self._unique is None:
+            self._unique = _unique_pairs(self.alpha.ravel(), self.beta.ravel())
+        return self._unique
+
+    def _on_unique(self, func: Callable[[FloatArray, FloatArray], FloatArray]) -> FloatArray:
+        ua, ub, inverse = self.unique()
+        return func(ua, ub)[inverse].reshape(self.shape)
+
+    def mean(self) -> FloatArray:
+        """Posterior mean ``alpha / (alpha + beta)``: also the predictive
+        probability that the next episode involves the object."""
+        return self.alpha / (self.alpha + self.beta)
+
+    def var(self) -> FloatArray:
+        """Posterior variance."""
+        total = self.alpha + self.beta
+        return self.alpha * self.beta / (total * total * (total + 1.0))
+
+    def std(self) -> FloatArray:
+        """Posterior standard deviation."""
+        return np.sqrt(self.var())
+
+    def cdf(self, x: float) -> FloatArray:
+        """``P(theta <= x)``."""
+        return self._on_unique(lambda a, b: special.betainc(a, b, x))
+
+    def sf(self, x: float) -> FloatArray:
+        """``P(theta > x)`` (equal to ``P(theta >= x)``: the law is continuous)."""
+        # betainc(b, a, 1 - x) is the upper tail without cancellation.
+        return self._on_unique(lambda a, b: special.betainc(b, a, 1.0 - x))
+
+    def ppf(self, q: float) -> FloatArray:
+        """The *q*-quantile."""
+        return self._on_unique(lambda a, b: special.betaincinv(a, b, q))
+
+    def pdf(self, x: ArrayLike) -> FloatArray:
+        """Density at *x* (broadcast against the parameters)."""
+        xs = np.asarray(x, np.float64)
+        log_pdf = (
+            special.xlogy(self.alpha - 1.0, xs)
+            + special.xlog1py(self.beta - 1.0, -xs)
+            - special.betaln(self.alpha, self.beta)
+        )
+        return np.asarray(np.exp(log_pdf))
+
+    def interval(self, confidence: float = 0.95) -> tuple[FloatArray, FloatArray]:
+        """Equal-tailed credible interval holding *confidence* of the mass."""
+        tail = (1.0 - confidence) / 2.0
+        return self.ppf(tail), self.ppf(1.0 - tail)
+
+
+def _unique_pairs(
+    alpha: FloatArray, beta: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.intp]]:
+    """Distinct ``(alpha, beta)`` pairs of two flat arrays and the inverse.
+
+    When both parameters are small multiples of 1/2 above a common offset
+    (integer counts plus a uniform or Jeffreys prior: the usual case), the
+    pairs are keyed into a dense table in O(N); otherwise ``np.unique``
+    sorts them.
+    """
+    if alpha.size == 0:
+        return alpha, beta, np.zeros(0, np.intp)
+    a0, b0 = float(alpha.min()), float(beta.min())
+    da, db = (alpha - a0) * 2.0, (beta - b0) * 2.0
+    ia, ib = np.rint(da), np.rint(db)
+    span_a, span_b = float(ia.max()) + 1.0, float(ib.max()) + 1.0
+    if span_a * span_b <= 4 * alpha.size + 1024 and np.array_equal(ia, da) and np.array_equal(ib, db):
+        key = (ia * span_b + ib).astype(np.intp)
+        used = np.zeros(int(span_a * span_b), dtype=bool)
+        used[key] = True
+        distinct = np.flatnonzero(used)
+        slot = np.cumsum(used, dtype=np.intp) - 1
+        inverse = slot[key]
+        ua = a0 + (distinct // int(span_b)) / 2.0
+        ub = b0 + (distinct % int(span_b)) / 2.0
+        return ua.astype(np.float64), ub.astype(np.float64), inverse
+    stacked = np.stack([alpha, beta], axis=1)
+    pairs, inverse = np.unique(stacked, axis=0, return_inverse=True)
+    return pairs[:, 0].copy(), pairs[:, 1].copy(), inverse.ravel().astype(np.intp)
+
+
+def _masses_flat(a: FloatArray, b: FloatArray, thresholds: Thresholds) -> FloatArray:
+    """``(N, 3)`` masses of (required, optional, not required) for flat parameters."""
+    upper = special.betainc(b, a, 1.0 - thresholds.required)
+    lower = special.betainc(a, b, thresholds.not_required)
+    middle = np.clip(1.0 - upper - lower, 0.0, 1.0)
+    return np.stack([upper, middle, lower], axis=-1)
+
+
+def region_masses(posterior: BetaPosterior, thresholds: Thresholds) -> FloatArray:
+    """Posterior mass of each region, shape ``posterior.shape + (3,)``.
+
+    The last axis is in :data:`LABELS` order: required, optional, not
+    required.
+    """
+    ua, ub, inverse = posterior.unique()
+    masses = _masses_flat(ua, ub, thresholds)
+    return masses[inverse].reshape(posterior.shape + (3,))
+
+
+def bayes_decision(
+    posterior: BetaPosterior, thresholds: Thresholds
+) -> tuple[NDArray[np.int8], FloatArray, FloatArray]:
+    """Labels, confidences and region masses under the bayes rule.
+
+    Returns
+    -------
+    labels
+        Label codes (see :data:`LABELS`): the region of largest mass.
+    confidence
+        That largest mass.
+    masses
+        All three masses, last axis in :data:`LABELS` order.
+    """
+    masses = region_masses(posterior, thresholds)
+    labels = np.argmax(masses, axis=-1).astype(np.int8)
+    confidence = np.take_along_axis(masses, labels[..., None].astype(np.intp), axis=-1)[..., 0]
+    return labels, confidence, masses
+
+
+def _exact_fraction(value: float) -> Fraction:
+    """The decimal a user meant by a float threshold (0.9 -> 9/10)."""
+    return Fraction(repr(value))
+
+
+def thesis_decision(
+    episodes: NDArray[np.int64],
+    criteria: NDArray[np.int64],
+    involved: NDArray[np.int64],
+    thresholds: Thresholds,
+) -> NDArray[np.int8]:
+    """Label codes under the thesis's exact rule.
+
+    Parameters
+    ----------
+    episodes
+        ``(...)`` number of episodes ``n`` per pair.
+    criteria
+        ``(..., 3)`` count per criterion ``k_c``.
+    involved
+        ``(...)`` episodes with any criterion ``k_any``.
+    thresholds
+        ``required`` and ``not_required`` are read as exact decimals, so
+        27/30 meets 0.9 and 9/30 meets 0.3.
+
+    Notes
+    -----
+    A pair with no episodes (the object never in the action's scenes) is
+    *not required*, as an empty cell of the thesis's table.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n = np.array([30, 30, 30]); k = np.array([[27, 0, 0], [9, 9, 0], [10, 0, 0]])
+    >>> [int(c) for c in thesis_decision(n, k, k.max(axis=1), Thresholds())]
+    [0, 2, 1]
+    """
+    req = _exact_fraction(thresholds.required)
+    not_req = _exact_fraction(thresholds.not_required)
+    n = np.asarray(episodes, np.int64)
+    # k / n >= p / q  <=>  k * q >= p * n, in integers (no rounding at 27/30).
+    required = (np.asarray(criteria, np.int64) * req.denominator >= req.numerator * n[..., None]).any(
+        axis=-1
+    )
+    not_required = np.asarray(involved, np.int64) * not_req.denominator <= not_req.numerator * n
+    labels = np.full(n.shape, Label.OPTIONAL.code, dtype=np.int8)
+    labels[not_required] = Label.NOT_REQUIRED.code
+    labels[required & (n > 0)] = Label.REQUIRED.code
+    labels[n == 0] = Label.NOT_REQUIRED.code
+    return labels
+
+
+def episodes_to_decide(
+    posterior: BetaPosterior,
+    thresholds: Thresholds,
+    *,
+    likely: float = 0.5,
+    horizon: int = 1024,
+) -> FloatArray:
+    """How many more episodes would likely decide each pair.
+
+    For *m* further episodes the number of involvements follows the
+    beta-binomial posterior predictive ``BetaBin(m, alpha, beta)``; each
+    outcome gives an updated posterior whose largest region mass either
+    reaches ``thresholds.decisive`` or not. The answer is the smallest *m*
+    for which that happens with probability at least *likely*: 0 for a pair
+    already decided, ``inf`` when even *horizon* episodes would not (a rate
+    sitting on a region boundary).
+
+    The search doubles *m* and then bisects, each step vectorised over all
+    undecided distinct parameter pairs.
+    """
+    ua, ub, inverse = posterior.unique()
+    need = np.zeros(ua.shape, np.float64)
+    undecided = _masses_flat(ua, ub, thresholds).max(axis=1) < thresholds.decisive
+    todo = np.flatnonzero(undecided)
+    if todo.size:
+        need[todo] = _search_episodes(ua[todo], ub[todo], thresholds, likely, horizon)
+    return need[inverse].reshape(posterior.shape)
+
+
+def _decided_probability(
+    a: FloatArray, b: FloatArray, m: NDArray[np.int64], thresholds: Thresholds
+) -> FloatArray:
+    """P(decided after m[i] more episodes) for each parameter pair i."""
+    top = int(m.max())
+    k = np.arange(top + 1, dtype=np.float64)[None, :]
+    mm = m.astype(np.float64)[:, None]
+    valid = k <= mm
+    kk = np.where(valid, k, 0.0)
+    log_pmf = (
+        special.gammaln(mm + 1.0)
+        - special.gammaln(kk + 1.0)
+        - special.gammaln(mm - kk + 1.0)
+        + special.betaln(a[:, None] + kk, b[:, None] + mm - kk)
+        - special.betaln(a, b)[:, None]
+    )
+    pmf = np.where(valid, np.exp(log_pmf), 0.0)
+    new_a = a[:, None] + kk
+    new_b = b[:, None] + mm - kk
+    masses = _masses_flat(new_a.ravel(), new_b.ravel(), thresholds).reshape(new_a.shape + (3,))
+    decided = masses.max(axis=-1) >= thresholds.decisive
+    return np.asarray((pmf * decided).sum(axis=1))
+
+
+def _search_episodes(
+    a: FloatArray, b: FloatArray, thresholds: Thresholds, likely: float, horizon: int
+) -> FloatArray:
+    high = np.ones(a.shape, np.int64)
+    found = np.zeros(a.shape, bool)
+    while True:
+        active = ~found & (high <= horizon)
+        if not active.any():
+            break
+        ok = _decided_probability(a[active], b[active], high[active], thresholds) >= likely
+        idx = np.flatnonzero(active)
+        found[idx[ok]] = True
+        high[idx[~ok]] *= 2
+    result = np.full(a.shape, np.inf)
+    hit = np.flatnonzero(found)
+    if hit.size:
+        low = np.maximum(high[hit] // 2, 0)  # known not enough (or 0)
+        hi = high[hit].copy()
+        while True:
+            gap = hi - low > 1
+            if not gap.any():
+                break
+            sel = np.flatnonzero(gap)
+            mid = (low[sel] + hi[sel]) // 2
+            ok = _decided_probability(a[hit[sel]], b[hit[sel]], mid, thresholds) >= likely
+            hi[sel[ok]] = mid[ok]
+            low[sel[~ok]] = mid[~ok]
+        result[hit] = hi
+    return result

@@ -1,0 +1,403 @@
+"""Reading episodes and count tables from CSV or JSON Lines files.
+
+The kind of table is told by its header (the keys of the first JSON line):
+
+* **episodes** (long form, thesis Fig. 3.1):
+  ``episode,action,object,in_hand,moved,state_changed[,participant,scene]``,
+  flags ``0/1/true/false``; a column ``involvement_type`` with the thesis's
+  three digits (``"110"`` = in hand, moved, no state change) may replace the
+  three flag columns.
+* **counts** (thesis Fig. 4.6):
+  ``action,object,episodes,in_hand,moved,state_changed[,involved]``.
+
+Bad input is refused with :class:`~semkg.errors.EpisodeFormatError`, whose
+one-line message names the file, the line (the header is line 1) and the
+value at fault.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from semkg.episodes import CRITERIA, CountTable, EpisodeSet
+from semkg.errors import EpisodeFormatError
+
+__all__ = [
+    "COUNT_COLUMNS",
+    "EPISODE_FLAG_COLUMNS",
+    "load_counts",
+    "load_episodes",
+    "load_table",
+    "load_tables",
+    "read_rows",
+]
+
+PathLike = str | os.PathLike[str]
+
+EPISODE_KEY_COLUMNS = ("episode", "action", "object")
+EPISODE_FLAG_COLUMNS = tuple(c.value for c in CRITERIA)
+EPISODE_OPTIONAL_COLUMNS = ("participant", "scene")
+INVOLVEMENT_TYPE = "involvement_type"
+COUNT_COLUMNS = ("action", "object", "episodes", "in_hand", "moved", "state_changed")
+COUNT_OPTIONAL_COLUMNS = ("involved",)
+
+_TRUE = {"1", "true"}
+_FALSE = {"0", "false"}
+
+
+def read_rows(path: PathLike) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]]]:
+    """The header and the ``(line number, row)`` pairs of a CSV or JSONL file.
+
+    JSON Lines is recognised by a first non-blank character ``{``. Values
+    are returned as stripped strings (JSON ``true``/``false`` become
+    ``"true"``/``"false"``), so both formats share one validation path.
+
+    Raises
+    ------
+    EpisodeFormatError
+        For a missing or empty file, or a line that is not a JSON object.
+    """
+    file = Path(path)
+    try:
+        text = file.read_text(encoding="utf-8-sig")
+    except FileNotFoundError as err:
+        raise EpisodeFormatError(f"{file}: no such file") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise EpisodeFormatError(f"{file}: cannot be read as UTF-8 text ({err})") from err
+    stripped = text.lstrip()
+    if not stripped:
+        raise EpisodeFormatError(f"{file}: the file is empty")
+    if stripped.startswith("{"):
+        return _read_jsonl(file, text)
+    reader = csv.reader(text.splitlines())
+    header = [h.strip() for h in next(reader)]
+
+    def rows() -> Iterator[tuple[int, dict[str, str]]]:
+        for line_no, values in enumerate(reader, start=2):
+            if not any(v.strip() for v in values):
+                continue
+            if len(values) != len(header):
+                raise EpisodeFormatError(
+                    f"{file}:{line_no}: expected {len(header)} values, found {len(values)}"
+                )
+            yield line_no, {h: v.strip() for h, v in zip(header, values)}
+
+    return header, rows()
+
+
+def _read_jsonl(
+    file: Path, text: str
+) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]]]:
+    lines = text.splitlines()
+    parsed: list[tuple[int, dict[str, Any]]] = []
+    for line_no, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as err:
+            raise EpisodeFormatError(f"{file}:{line_no}: not valid JSON ({err.msg})") from err
+        if not isinstance(record, dict):
+            raise EpisodeFormatError(f"{file}:{line_no}: expected a JSON object, found {line!r}")
+        parsed.append((line_no, record))
+    header = list(parsed[0][1])
+
+    def as_text(value: Any) -> str:
+        if isinstance(value, bool):
+            return "true" if value else "false"
+        return "" if value is None else str(value).strip()
+
+    def rows() -> Iterator[tuple[int, dict[str, str]]]:
+        for line_no, record in parsed:
+            if set(record) != set(header):
+                extra = sorted(set(record) - set(header))
+                missing = sorted(set(header) - set(record))
+                what = f"unknown key {extra[0]!r}" if extra else f"missing key {missing[0]!r}"
+                raise EpisodeFormatError(f"{file}:{line_no}: {what}")
+            yield line_no, {k: as_text(v) for k, v in record.items()}
+
+    return header, rows()
+
+
+def _check_columns(
+    file: Path, header: Sequence[str], required: Sequence[str], optional: Sequence[str]
+) -> None:
+    known = set(required) | set(optional)
+    for name in header:
+        if name not in known:
+            raise EpisodeFormatError(
+                f"{file}:1: unknown column {name!r} (expected {', '.join(required)}"
+                + (f"[, {', '.join(optional)}]" if optional else "")
+                + ")"
+            )
+    for name in required:
+        if name not in header:
+            raise EpisodeFormatError(f"{file}:1: missing column {name!r}")
+    duplicates = [h for h in header if list(header).count(h) > 1]
+    if duplicates:
+        raise EpisodeFormatError(f"{file}:1: column {duplicates[0]!r} appears twice")
+
+
+def _flag(file: Path, line_no: int, column: str, value: str) -> bool:
+    lowered = value.lower()
+    if lowered in _TRUE:
+        return True
+    if lowered in _FALSE:
+        return False
+    raise EpisodeFormatError(
+        f"{file}:{line_no}: column {column!r} must be 0, 1, true or false, found {value!r}"
+    )
+
+
+def _count(file: Path, line_no: int, column: str, value: str) -> int:
+    try:
+        number = int(value)
+    except ValueError:
+        raise EpisodeFormatError(
+            f"{file}:{line_no}: column {column!r} must be a whole number, found {value!r}"
+        ) from None
+    if number < 0:
+        raise EpisodeFormatError(
+            f"{file}:{line_no}: column {column!r} must not be negative, found {value!r}"
+        )
+    return number
+
+
+def _name(file: Path, line_no: int, column: str, value: str) -> str:
+    if not value:
+        raise EpisodeFormatError(f"{file}:{line_no}: column {column!r} is empty")
+    return value
+
+
+def _table_kind(file: Path, header: Sequence[str]) -> str:
+    if "episode" in header:
+        return "episodes"
+    if "episodes" in header:
+        return "counts"
+    raise EpisodeFormatError(
+        f"{file}:1: header {','.join(header)!r} is neither an episodes table "
+        "(needs 'episode') nor a counts table (needs 'episodes')"
+    )
+
+
+def load_episodes(path: PathLike) -> EpisodeSet:
+    """Read a long-form episodes table (CSV or JSON Lines).
+
+    Raises
+    ------
+    EpisodeFormatError
+        For unknown or missing columns, a flag other than 0/1/true/false, a
+        malformed ``involvement_type``, an empty name, a duplicate
+        episode x object row, an episode given two actions (or participants,
+        scenes), or a file without rows.
+    """
+    file = Path(path)
+    header, rows = read_rows(file)
+    if _table_kind(file, header) != "episodes":
+        raise EpisodeFormatError(f"{file}:1: this is a counts table, not an episodes table")
+    if INVOLVEMENT_TYPE in header:
+        _check_columns(
+            file, header, (*EPISODE_KEY_COLUMNS, INVOLVEMENT_TYPE), EPISODE_OPTIONAL_COLUMNS
+        )
+    else:
+        _check_columns(
+            file, header, (*EPISODE_KEY_COLUMNS, *EPISODE_FLAG_COLUMNS), EPISODE_OPTIONAL_COLUMNS
+        )
+
+    episodes: dict[str, tuple[str, str, str, int]] = {}
+    objects: dict[str, None] = {}
+    actions: dict[str, None] = {}
+    cells: dict[tuple[str, str], tuple[bool, bool, bool]] = {}
+    for line_no, row in rows:
+        episode = _name(file, line_no, "episode", row["episode"])
+        action = _name(file, line_no, "action", row["action"])
+        obj = _name(file, line_no, "object", row["object"])
+        participant = row.get("participant", "")
+        scene = row.get("scene", "")
+        if INVOLVEMENT_TYPE in row:
+            code = row[INVOLVEMENT_TYPE]
+            if len(code) != 3 or any(ch not in "01" for ch in code):
+                raise EpisodeFormatError(
+                    f"{file}:{line_no}: column 'involvement_type' must be three digits 0/1 "
+                    f"(in hand, moved, state changed), found {code!r}"
+                )
+            flags = (code[0] == "1", code[1] == "1", code[2] == "1")
+        else:
+            flags = (
+                _flag(file, line_no, "in_hand", row["in_hand"]),
+                _flag(file, line_no, "moved", row["moved"]),
+                _flag(file, line_no, "state_changed", row["state_changed"]),
+            )
+        known = episodes.get(episode)
+        if known is None:
+            episodes[episode] = (action, participant, scene, line_no)
+        else:
+            for column, old, new in (
+                ("action", known[0], action),
+                ("participant", known[1], participant),
+                ("scene", known[2], scene),
+            ):
+                if old != new:
+                    raise EpisodeFormatError(
+                        f"{file}:{line_no}: episode {episode!r} has {column} {new!r} here "
+                        f"but {old!r} on line {known[3]}"
+                    )
+        if (episode, obj) in cells:
+            raise EpisodeFormatError(
+                f"{file}:{line_no}: duplicate row for episode {episode!r} and object {obj!r}"
+            )
+        cells[(episode, obj)] = flags
+        actions.setdefault(action)
+        objects.setdefault(obj)
+    if not episodes:
+        raise EpisodeFormatError(f"{file}: the table has a header but no rows")
+
+    episode_ids = tuple(episodes)
+    action_names = tuple(actions)
+    object_names = tuple(objects)
+    e_index = {e: i for i, e in enumerate(episode_ids)}
+    o_index = {o: j for j, o in enumerate(object_names)}
+    a_index = {a: i for i, a in enumerate(action_names)}
+    present = np.zeros((len(episode_ids), len(object_names)), dtype=bool)
+    flag_array = np.zeros((len(episode_ids), len(object_names), 3), dtype=bool)
+    for (episode, obj), flags in cells.items():
+        i, j = e_index[episode], o_index[obj]
+        present[i, j] = True
+        flag_array[i, j] = flags
+    return EpisodeSet(
+        episode_ids=episode_ids,
+        actions=action_names,
+        objects=object_names,
+        action_index=np.array([a_index[episodes[e][0]] for e in episode_ids], dtype=np.intp),
+        participants=tuple(episodes[e][1] for e in episode_ids),
+        scenes=tuple(episodes[e][2] for e in episode_ids),
+        present=present,
+        flags=flag_array,
+        sources=(str(file),),
+    )
+
+
+def load_counts(path: PathLike) -> CountTable:
+    """Read a count table like thesis Fig. 4.6 (CSV or JSON Lines).
+
+    Without an ``involved`` column the number of episodes with any flag is
+    taken as the largest of the three counts (a lower bound), and
+    :attr:`CountTable.involved_estimated` says so.
+
+    Raises
+    ------
+    EpisodeFormatError
+        For unknown or missing columns, a value that is not a whole number,
+        a negative number, a count above its ``episodes``, an ``involved``
+        below the largest criterion count or above their sum, a duplicate
+        action x object row, an action with no episodes, or a file without
+        rows.
+    """
+    file = Path(path)
+    header, rows = read_rows(file)
+    if _table_kind(file, header) != "counts":
+        raise EpisodeFormatError(f"{file}:1: this is an episodes table, not a counts table")
+    _check_columns(file, header, COUNT_COLUMNS, COUNT_OPTIONAL_COLUMNS)
+    has_involved = "involved" in header
+    numbers: dict[tuple[str, str], tuple[int, int, int, int, int]] = {}
+    first_line: dict[str, int] = {}
+    for line_no, row in rows:
+        action = _name(file, line_no, "action", row["action"])
+        obj = _name(file, line_no, "object", row["object"])
+        n = _count(file, line_no, "episodes", row["episodes"])
+        ks = [_count(file, line_no, c, row[c]) for c in EPISODE_FLAG_COLUMNS]
+        for column, k in zip(EPISODE_FLAG_COLUMNS, ks):
+            if k > n:
+                raise EpisodeFormatError(
+                    f"{file}:{line_no}: column {column!r} is {k}, above the {n} episodes"
+                )
+        if has_involved:
+            involved = _count(file, line_no, "involved", row["involved"])
+            if not max(ks) <= involved <= min(n, sum(ks)):
+                raise EpisodeFormatError(
+                    f"{file}:{line_no}: column 'involved' is {involved}, but it must lie between "
+                    f"the largest criterion count {max(ks)} and min(episodes, sum of counts) "
+                    f"{min(n, sum(ks))}"
+                )
+        else:
+            involved = max(ks)
+        if (action, obj) in numbers:
+            raise EpisodeFormatError(
+                f"{file}:{line_no}: duplicate row for action {action!r} and object {obj!r}"
+            )
+        numbers[(action, obj)] = (n, ks[0], ks[1], ks[2], involved)
+        first_line.setdefault(action, line_no)
+    if not numbers:
+        raise EpisodeFormatError(f"{file}: the table has a header but no rows")
+
+    actions = tuple(dict.fromkeys(a for a, _ in numbers))
+    objects = tuple(dict.fromkeys(o for _, o in numbers))
+    a_index = {a: i for i, a in enumerate(actions)}
+    o_index = {o: j for j, o in enumerate(objects)}
+    arrays = np.zeros((5, len(actions), len(objects)), dtype=np.int64)
+    for (action, obj), values in numbers.items():
+        arrays[:, a_index[action], o_index[obj]] = values
+    for action, i in a_index.items():
+        if not arrays[0, i].any():
+            raise EpisodeFormatError(
+                f"{file}:{first_line[action]}: action {action!r} has no episodes "
+                "(every row of it says episodes = 0)"
+            )
+    return CountTable(
+        actions=actions,
+        objects=objects,
+        episodes=arrays[0],
+        in_hand=arrays[1],
+        moved=arrays[2],
+        state_changed=arrays[3],
+        involved=arrays[4],
+        involved_estimated=not has_involved,
+        sources=(str(file),),
+    )
+
+
+def load_table(path: PathLike) -> EpisodeSet | CountTable:
+    """Read an episodes or a counts table, whichever its header says."""
+    file = Path(path)
+    header, _ = read_rows(file)
+    if _table_kind(file, header) == "episodes":
+        return load_episodes(file)
+    return load_counts(file)
+
+
+def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
+    """Read and pool several tables.
+
+    Episode tables are concatenated (an :class:`EpisodeSet` is kept, so
+    per-episode analyses stay possible); as soon as one input is a count
+    table, everything is pooled into a :class:`CountTable`.
+
+    Raises
+    ------
+    EpisodeFormatError
+        For any bad file, or an episode id that occurs in two files.
+    """
+    if not paths:
+        raise EpisodeFormatError("no input table given")
+    tables = [load_table(p) for p in paths]
+    episode_sets = [t for t in tables if isinstance(t, EpisodeSet)]
+    if len(episode_sets) == len(tables):
+        merged = episode_sets[0]
+        for path, table in zip(paths[1:], episode_sets[1:]):
+            try:
+                merged = merged.concat(table)
+            except ValueError as err:
+                raise EpisodeFormatError(f"{path}: {err}") from err
+        return merged
+    counts = [t.counts() if isinstance(t, EpisodeSet) else t for t in tables]
+    pooled = counts[0]
+    for table in counts[1:]:
+        pooled = pooled + table
+    return pooled
