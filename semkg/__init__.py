@@ -1,0 +1,74 @@
+"""semkg: which objects an action needs, learned from human demonstrations.
+
+Episodes (one known action each; per object: grasped, moved, changed state)
+become Beta posteriors per action x object pair; a decision rule labels each
+pair *required*, *optional* or *not required* with a confidence; the
+knowledge base answers objects-for-action and actions-for-objects and is
+published as KnowRob-style RDF.
+
+Examples
+--------
+>>> import semkg
+>>> kb = semkg.KnowledgeBase().fit(semkg.thesis_episodes())
+>>> kb.label("cut the apple", "knife").value
+'required'
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from semkg.answers import ActionsForObjects, ObjectsForAction, PairSummary
+from semkg.data import thesis_episodes
+from semkg.episodes import CountTable, Criterion, EpisodeSet, write_episodes_csv
+from semkg.errors import (
+    EpisodeFormatError,
+    IngestError,
+    NotFittedError,
+    ParameterError,
+    QueryError,
+    RDFFormatError,
+    SemkgError,
+    UnknownNameError,
+)
+from semkg.kb import KnowledgeBase
+from semkg.priors import Prior, load_pseudo_counts, parse_prior
+from semkg.rdf import graph_to_kb, kb_to_graph, read_kb, write_kb
+from semkg.stats import BetaPosterior, DecisionRule, Label, Thresholds
+from semkg.tables import load_counts, load_episodes, load_table, load_tables
+
+__all__ = [
+    "ActionsForObjects",
+    "BetaPosterior",
+    "CountTable",
+    "Criterion",
+    "DecisionRule",
+    "EpisodeFormatError",
+    "EpisodeSet",
+    "IngestError",
+    "KnowledgeBase",
+    "Label",
+    "NotFittedError",
+    "ObjectsForAction",
+    "PairSummary",
+    "ParameterError",
+    "Prior",
+    "QueryError",
+    "RDFFormatError",
+    "SemkgError",
+    "Thresholds",
+    "UnknownNameError",
+    "__version__",
+    "graph_to_kb",
+    "kb_to_graph",
+    "load_counts",
+    "load_episodes",
+    "load_pseudo_counts",
+    "load_table",
+    "load_tables",
+    "parse_prior",
+    "read_kb",
+    "thesis_episodes",
+    "write_episodes_csv",
+    "write_kb",
+]

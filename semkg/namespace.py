@@ -1,0 +1,72 @@
+"""The ``semkg:`` vocabulary as an rdflib :class:`DefinedNamespace`.
+
+A typo in a term is an error, not a new IRI (``_fail = True``). The terms
+mirror ``ontology/semkg.ttl``; ``tests/test_namespace.py`` keeps the two in
+sync.
+"""
+
+from __future__ import annotations
+
+from rdflib import Namespace, URIRef
+from rdflib.namespace import DefinedNamespace
+
+__all__ = ["DEFAULT_KB_BASE", "SEMKG", "SEMKG_IRI"]
+
+SEMKG_IRI = "https://w3id.org/semkg/ontology#"
+DEFAULT_KB_BASE = "https://w3id.org/semkg/kb/"
+
+
+class SEMKG(DefinedNamespace):
+    """Terms of the semkg ontology."""
+
+    _NS = Namespace(SEMKG_IRI)
+    _fail = True
+
+    # classes
+    Action: URIRef
+    Object: URIRef
+    Involvement: URIRef
+    InvolvementLevel: URIRef
+    KnowledgeBaseBuild: URIRef
+    # level individuals
+    Required: URIRef
+    Optional: URIRef
+    NotRequired: URIRef
+    # structure of an involvement node (annotation properties: class IRIs as values)
+    action: URIRef
+    object: URIRef
+    level: URIRef
+    position: URIRef
+    # object properties for DL reasoners
+    involvesObject: URIRef
+    requiresObject: URIRef
+    # numbers of an involvement node
+    confidence: URIRef
+    alpha: URIRef
+    beta: URIRef
+    pseudoAlpha: URIRef
+    pseudoBeta: URIRef
+    posteriorMean: URIRef
+    credibleLower: URIRef
+    credibleUpper: URIRef
+    probabilityRequired: URIRef
+    probabilityOptional: URIRef
+    probabilityNotRequired: URIRef
+    episodes: URIRef
+    involvedEpisodes: URIRef
+    graspedEpisodes: URIRef
+    movedEpisodes: URIRef
+    stateChangedEpisodes: URIRef
+    undecided: URIRef
+    episodesToDecide: URIRef
+    # provenance of a build
+    decisionRule: URIRef
+    requiredThreshold: URIRef
+    notRequiredThreshold: URIRef
+    decisiveness: URIRef
+    credibleLevel: URIRef
+    priorAlpha: URIRef
+    priorBeta: URIRef
+    actionPrior: URIRef
+    episodeCount: URIRef
+    involvedEstimated: URIRef

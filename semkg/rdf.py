@@ -1,0 +1,492 @@
+"""The knowledge base as RDF, in the KnowRob style of DESIGN.md, and back.
+
+Shape (ABox over the TBox ``ontology/semkg.ttl``)::
+
+    kb:CutTheApple rdfs:subClassOf semkg:Action ; rdfs:label "cut the apple"@en .
+    kb:Knife rdfs:subClassOf semkg:Object ; rdfs:label "knife"@en .
+    kb:Involvement_CutTheApple_Knife a semkg:Involvement ;
+        semkg:action kb:CutTheApple ; semkg:object kb:Knife ;
+        semkg:level semkg:Required ; semkg:confidence 0.96 ; semkg:alpha 31.0 ; ...
+    kb:CutTheApple rdfs:subClassOf [ a owl:Restriction ;
+        owl:onProperty semkg:requiresObject ; owl:someValuesFrom kb:Knife ] .
+    kb:knowledgeBase a prov:Entity ; prov:wasGeneratedBy kb:build .
+    kb:build a prov:Activity, semkg:KnowledgeBaseBuild ; semkg:decisionRule "bayes" ; ...
+
+Reading a graph back re-fits a :class:`~semkg.kb.KnowledgeBase` from the
+stored counts, settings and pseudo-counts, so the result equals the KB that
+was written (:meth:`KnowledgeBase.equals`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from urllib.parse import unquote, urlparse
+
+import numpy as np
+import pyoxigraph
+from rdflib import Graph, Literal, URIRef
+from rdflib.namespace import OWL, PROV, RDF, RDFS, XSD
+from rdflib.term import Node
+
+from semkg import __version__
+from semkg._atomic import atomic_write
+from semkg.episodes import CountTable
+from semkg.errors import ParameterError, RDFFormatError
+from semkg.kb import KnowledgeBase
+from semkg.namespace import DEFAULT_KB_BASE, SEMKG
+from semkg.stats import Label
+
+__all__ = [
+    "RDF_FORMATS",
+    "IriMinter",
+    "graph_to_kb",
+    "guess_format",
+    "kb_ntriples",
+    "kb_to_graph",
+    "new_graph",
+    "read_kb",
+    "write_kb",
+]
+
+#: rdflib format names by file suffix.
+RDF_FORMATS: dict[str, str] = {
+    ".ttl": "turtle",
+    ".nt": "nt",
+    ".jsonld": "json-ld",
+    ".json": "json-ld",
+    ".rdf": "xml",
+    ".owl": "xml",
+    ".xml": "xml",
+}
+
+
+def guess_format(path: str | os.PathLike[str]) -> str:
+    """The rdflib format name for a file suffix (Turtle when unknown)."""
+    return RDF_FORMATS.get(Path(path).suffix.lower(), "turtle")
+
+
+def _upper_camel(label: str) -> str:
+    words = re.findall(r"[A-Za-z0-9]+", label)
+    name = "".join(w[:1].upper() + w[1:] for w in words) or "Unnamed"
+    return f"_{name}" if name[0].isdigit() else name
+
+
+@dataclass
+class IriMinter:
+    """Class IRIs for labels, UpperCamel under the KB base, without clashes.
+
+    A second label with the same UpperCamel form (``"Cut the apple"`` beside
+    ``"cut the apple"``) gets a numeric suffix, so no two names share an IRI.
+
+    Examples
+    --------
+    >>> m = IriMinter("https://w3id.org/semkg/kb/")
+    >>> str(m.mint("cut the apple")), str(m.mint("Cut the apple"))
+    ('https://w3id.org/semkg/kb/CutTheApple', 'https://w3id.org/semkg/kb/CutTheApple2')
+    """
+
+    base: str
+
+    def __post_init__(self) -> None:
+        self._taken: dict[str, str] = {}
+        self._by_label: dict[str, URIRef] = {}
+
+    def mint(self, label: str) -> URIRef:
+        if label in self._by_label:
+            return self._by_label[label]
+        stem = _upper_camel(label)
+        local, suffix = stem, 1
+        while local in self._taken:
+            suffix += 1
+            local = f"{stem}{suffix}"
+        self._taken[local] = label
+        iri = URIRef(self.base + local)
+        self._by_label[label] = iri
+        return iri
+
+
+def _check_base(base: str) -> str:
+    if not re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*:[^\s<>\"{}|\\^`]*[/#]$", base):
+        raise ParameterError(f"KB base must be an absolute IRI ending in '/' or '#', found {base!r}")
+    return base
+
+
+_XSD = str(XSD)
+_DOUBLE = f"^^<{_XSD}double>"
+_NNI = f"^^<{_XSD}nonNegativeInteger>"
+_TRUE = f'"true"^^<{_XSD}boolean>'
+_FALSE = f'"false"^^<{_XSD}boolean>'
+
+
+def _double(value: float) -> str:
+    # repr() is the shortest text that reads back as the same double, so
+    # numbers survive every serialisation exactly (rdflib's own Turtle writer
+    # would round them to 7 digits).
+    number = float(value)
+    if np.isfinite(number):
+        return f'"{number!r}"{_DOUBLE}'
+    return f'"{"INF" if number > 0 else "-INF"}"{_DOUBLE}'
+
+
+def _count(value: int) -> str:
+    return f'"{int(value)}"{_NNI}'
+
+
+def _boolean(value: bool) -> str:
+    return _TRUE if value else _FALSE
+
+
+def _string(text: str, lang: str | None = None) -> str:
+    escaped = (
+        text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\r", "\\r")
+    )
+    return f'"{escaped}"' + (f"@{lang}" if lang else "")
+
+
+def _iri(value: str) -> str:
+    return f"<{value}>"
+
+
+def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[str]:
+    """Every triple of the KB's RDF form as an N-Triples line (no newline).
+
+    Strings are formatted directly rather than through rdflib terms: this is
+    the one hot loop of writing large KBs (see ``benchmarks/``).
+
+    Parameters
+    ----------
+    kb
+        A fitted knowledge base.
+    base
+        Namespace of the KB's own IRIs (classes, involvement nodes).
+    """
+    kb._check_fitted()
+    _check_base(base)
+    minter = IriMinter(base)
+    counts = kb.counts_
+    t = {name: _iri(str(iri)) for name, iri in _TERMS.items()}
+    action_iris = [minter.mint(a) for a in counts.actions]
+    object_iris = [minter.mint(o) for o in counts.objects]
+    for kind, names, iris in (
+        (t["Action"], counts.actions, action_iris),
+        (t["Object"], counts.objects, object_iris),
+    ):
+        for position, (name, iri) in enumerate(zip(names, iris)):
+            s = _iri(iri)
+            yield f"{s} {t['type']} {t['Class']} ."
+            yield f"{s} {t['subClassOf']} {kind} ."
+            yield f"{s} {t['label']} {_string(name, 'en')} ."
+            yield f"{s} {t['position']} {_count(position)} ."
+
+    thresholds = kb.thresholds_
+    prior = kb.prior_
+    record = _iri(base + "knowledgeBase")
+    build = _iri(base + "build")
+    ended = datetime.now(timezone.utc).replace(microsecond=0).isoformat()
+    yield f"{record} {t['type']} {t['Entity']} ."
+    yield f"{record} {t['label']} {_string('semkg knowledge base', 'en')} ."
+    yield f"{record} {t['wasGeneratedBy']} {build} ."
+    yield f"{build} {t['type']} {t['Activity']} ."
+    yield f"{build} {t['type']} {t['KnowledgeBaseBuild']} ."
+    yield f'{build} {t["endedAtTime"]} "{ended}"^^<{_XSD}dateTime> .'
+    yield f"{build} {t['wasAssociatedWith']} <https://w3id.org/semkg/software/{__version__}> ."
+    yield f"{build} {t['decisionRule']} {_string(kb.rule_.value)} ."
+    yield f"{build} {t['requiredThreshold']} {_double(thresholds.required)} ."
+    yield f"{build} {t['notRequiredThreshold']} {_double(thresholds.not_required)} ."
+    yield f"{build} {t['decisiveness']} {_double(thresholds.decisive)} ."
+    yield f"{build} {t['credibleLevel']} {_double(thresholds.credible)} ."
+    yield f"{build} {t['priorAlpha']} {_double(prior.alpha)} ."
+    yield f"{build} {t['priorBeta']} {_double(prior.beta)} ."
+    yield f"{build} {t['actionPrior']} {_string(str(kb.action_prior))} ."
+    yield f"{build} {t['episodeCount']} {_count(kb.n_episodes_)} ."
+    yield f"{build} {t['involvedEstimated']} {_boolean(counts.involved_estimated)} ."
+    for source in counts.sources:
+        yield f"{build} {t['used']} {_iri(Path(source).resolve().as_uri())} ."
+
+    # Columns as Python lists: indexing them is much cheaper than numpy scalars.
+    level_iris = [t["Required"], t["Optional"], t["NotRequired"]]
+    numbers = {
+        "confidence": kb.confidence_,
+        "alpha": kb.posterior_.alpha,
+        "beta": kb.posterior_.beta,
+        "posteriorMean": kb.mean_,
+        "credibleLower": kb.lower_,
+        "credibleUpper": kb.upper_,
+        "probabilityRequired": kb.masses_[..., 0],
+        "probabilityOptional": kb.masses_[..., 1],
+        "probabilityNotRequired": kb.masses_[..., 2],
+        "episodesToDecide": kb.episodes_needed_,
+    }
+    integers = {
+        "episodes": counts.episodes,
+        "involvedEpisodes": counts.involved,
+        "graspedEpisodes": counts.in_hand,
+        "movedEpisodes": counts.moved,
+        "stateChangedEpisodes": counts.state_changed,
+    }
+    double_text = {k: [[_double(x) for x in row] for row in v.tolist()] for k, v in numbers.items()}
+    count_text = {k: [[_count(x) for x in row] for row in v.tolist()] for k, v in integers.items()}
+    labels = kb.labels_.tolist()
+    undecided = kb.undecided_.tolist()
+    pseudo = (kb.pseudo_alpha_ != 0) | (kb.pseudo_beta_ != 0)
+    required = Label.REQUIRED.code
+    restriction_count = 0
+    for i, action_iri in enumerate(action_iris):
+        a = _iri(action_iri)
+        a_local = action_iri[len(base):]
+        for j, object_iri in enumerate(object_iris):
+            o = _iri(object_iri)
+            node = _iri(f"{base}Involvement_{a_local}_{object_iri[len(base):]}")
+            yield f"{node} {t['type']} {t['Involvement']} ."
+            yield f"{node} {t['action']} {a} ."
+            yield f"{node} {t['object']} {o} ."
+            yield f"{node} {t['level']} {level_iris[labels[i][j]]} ."
+            for name, column in double_text.items():
+                yield f"{node} {t[name]} {column[i][j]} ."
+            for name, column in count_text.items():
+                yield f"{node} {t[name]} {column[i][j]} ."
+            yield f"{node} {t['undecided']} {_boolean(undecided[i][j])} ."
+            if pseudo[i, j]:
+                yield f"{node} {t['pseudoAlpha']} {_double(kb.pseudo_alpha_[i, j])} ."
+                yield f"{node} {t['pseudoBeta']} {_double(kb.pseudo_beta_[i, j])} ."
+            if labels[i][j] == required:
+                restriction_count += 1
+                r = f"_:r{restriction_count}"
+                yield f"{a} {t['subClassOf']} {r} ."
+                yield f"{r} {t['type']} {t['Restriction']} ."
+                yield f"{r} {t['onProperty']} {t['requiresObject']} ."
+                yield f"{r} {t['someValuesFrom']} {o} ."
+
+
+_TERMS: dict[str, URIRef] = {
+    "type": RDF.type,
+    "label": RDFS.label,
+    "subClassOf": RDFS.subClassOf,
+    "Class": OWL.Class,
+    "Restriction": OWL.Restriction,
+    "onProperty": OWL.onProperty,
+    "someValuesFrom": OWL.someValuesFrom,
+    "Entity": PROV.Entity,
+    "Activity": PROV.Activity,
+    "wasGeneratedBy": PROV.wasGeneratedBy,
+    "wasAssociatedWith": PROV.wasAssociatedWith,
+    "endedAtTime": PROV.endedAtTime,
+    "used": PROV.used,
+    **{
+        name: SEMKG[name]
+        for name in (
+            "Action Object Involvement KnowledgeBaseBuild Required Optional NotRequired action "
+            "object level position requiresObject confidence alpha beta pseudoAlpha pseudoBeta "
+            "posteriorMean credibleLower credibleUpper probabilityRequired probabilityOptional "
+            "probabilityNotRequired episodes involvedEpisodes graspedEpisodes movedEpisodes "
+            "stateChangedEpisodes undecided episodesToDecide decisionRule requiredThreshold "
+            "notRequiredThreshold decisiveness credibleLevel priorAlpha priorBeta actionPrior "
+            "episodeCount involvedEstimated"
+        ).split()
+    },
+}
+
+#: Prefixes bound in every serialisation semkg writes.
+PREFIXES: dict[str, str] = {
+    "semkg": str(SEMKG),
+    "rdf": str(RDF),
+    "rdfs": str(RDFS),
+    "owl": str(OWL),
+    "xsd": str(XSD),
+    "prov": str(PROV),
+}
+
+
+def new_graph(base: str = DEFAULT_KB_BASE) -> Graph:
+    """An empty rdflib graph with only semkg's own prefixes bound."""
+    graph = Graph(bind_namespaces="none")
+    for prefix, namespace in {**PREFIXES, "kb": base}.items():
+        graph.bind(prefix, namespace)
+    return graph
+
+
+def kb_to_graph(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Graph:
+    """The KB as an rdflib graph (see the module docstring for the shape)."""
+    graph = new_graph(base)
+    graph.parse(data="\n".join(kb_ntriples(kb, base=base)), format="nt")
+    return graph
+
+
+_OXIGRAPH_FORMATS = {
+    "turtle": pyoxigraph.RdfFormat.TURTLE,
+    "nt": pyoxigraph.RdfFormat.N_TRIPLES,
+    "json-ld": pyoxigraph.RdfFormat.JSON_LD,
+    "xml": pyoxigraph.RdfFormat.RDF_XML,
+}
+
+
+def write_kb(
+    kb: KnowledgeBase,
+    path: str | os.PathLike[str],
+    *,
+    format: str | None = None,
+    base: str = DEFAULT_KB_BASE,
+) -> Path:
+    """Write the KB as RDF, atomically (temporary file, then rename).
+
+    N-Triples are streamed as they are formatted; the other serialisations
+    go through Oxigraph, which keeps every number's exact text.
+
+    Parameters
+    ----------
+    format
+        ``turtle`` (default for unknown suffixes), ``nt``, ``json-ld`` or
+        ``xml``; by default guessed from the file suffix.
+    """
+    target = Path(path)
+    fmt = format or guess_format(target)
+    if fmt not in _OXIGRAPH_FORMATS:
+        raise ParameterError(
+            f"unknown RDF format {fmt!r}; expected one of {', '.join(_OXIGRAPH_FORMATS)}"
+        )
+    lines = kb_ntriples(kb, base=base)
+    if fmt == "nt":
+        with atomic_write(target) as handle:
+            for line in lines:
+                handle.write(line + "\n")
+        return target
+    triples = pyoxigraph.parse("\n".join(lines), format=pyoxigraph.RdfFormat.N_TRIPLES)
+    with atomic_write(target, binary=True) as handle:
+        pyoxigraph.serialize(
+            triples, handle, format=_OXIGRAPH_FORMATS[fmt], prefixes={**PREFIXES, "kb": base}
+        )
+    return target
+
+
+def _one(graph: Graph, subject: Node, predicate: URIRef, where: str) -> Node:
+    values = list(graph.objects(subject, predicate))
+    if len(values) != 1:
+        raise RDFFormatError(
+            f"{where}: {subject} has {len(values)} values of {predicate}, expected exactly one"
+        )
+    return values[0]
+
+
+def _number(graph: Graph, subject: Node, predicate: URIRef, where: str) -> float:
+    value = _one(graph, subject, predicate, where)
+    if not isinstance(value, Literal):
+        raise RDFFormatError(f"{where}: {predicate} of {subject} is not a literal")
+    try:
+        return float(value.toPython())
+    except (TypeError, ValueError) as err:
+        raise RDFFormatError(f"{where}: {predicate} of {subject} is not a number: {value}") from err
+
+
+def _label(graph: Graph, cls: Node, where: str) -> str:
+    label = _one(graph, cls, RDFS.label, where)
+    return str(label)
+
+
+def graph_to_kb(graph: Graph, *, where: str = "graph") -> KnowledgeBase:
+    """Rebuild the KnowledgeBase a graph of :func:`kb_to_graph` describes.
+
+    Raises
+    ------
+    RDFFormatError
+        When the graph lacks the build record or an involvement node is
+        incomplete; the message names the node.
+    """
+    builds = list(graph.subjects(RDF.type, SEMKG.KnowledgeBaseBuild))
+    if len(builds) != 1:
+        raise RDFFormatError(f"{where}: expected one semkg:KnowledgeBaseBuild, found {len(builds)}")
+    build = builds[0]
+    kb = KnowledgeBase(
+        rule=str(_one(graph, build, SEMKG.decisionRule, where)),
+        prior=f"{_number(graph, build, SEMKG.priorAlpha, where)!r},"
+        f"{_number(graph, build, SEMKG.priorBeta, where)!r}",
+        required=_number(graph, build, SEMKG.requiredThreshold, where),
+        not_required=_number(graph, build, SEMKG.notRequiredThreshold, where),
+        decisive=_number(graph, build, SEMKG.decisiveness, where),
+        credible=_number(graph, build, SEMKG.credibleLevel, where),
+        action_prior=str(_one(graph, build, SEMKG.actionPrior, where)),
+    )
+    estimated = bool(_one(graph, build, SEMKG.involvedEstimated, where).toPython())  # type: ignore[attr-defined]
+
+    def ordered(kind: URIRef) -> list[tuple[Node, str]]:
+        classes = [c for c in graph.subjects(RDFS.subClassOf, kind) if isinstance(c, URIRef)]
+        classes.sort(key=lambda c: _number(graph, c, SEMKG.position, where))
+        return [(c, _label(graph, c, where)) for c in classes]
+
+    actions = ordered(SEMKG.Action)
+    objects = ordered(SEMKG.Object)
+    a_index = {iri: i for i, (iri, _) in enumerate(actions)}
+    o_index = {iri: j for j, (iri, _) in enumerate(objects)}
+    shape = (len(actions), len(objects))
+    arrays = {name: np.zeros(shape, np.int64) for name in ("n", "grasp", "move", "state", "inv")}
+    seen = np.zeros(shape, bool)
+    pseudo = {}
+    for node in graph.subjects(RDF.type, SEMKG.Involvement):
+        action = _one(graph, node, SEMKG.action, where)
+        obj = _one(graph, node, SEMKG.object, where)
+        if action not in a_index or obj not in o_index:
+            raise RDFFormatError(f"{where}: involvement {node} names an undeclared action or object")
+        i, j = a_index[action], o_index[obj]
+        seen[i, j] = True
+        for name, predicate in (
+            ("n", SEMKG.episodes),
+            ("grasp", SEMKG.graspedEpisodes),
+            ("move", SEMKG.movedEpisodes),
+            ("state", SEMKG.stateChangedEpisodes),
+            ("inv", SEMKG.involvedEpisodes),
+        ):
+            arrays[name][i, j] = int(_number(graph, node, predicate, where))
+        if (node, SEMKG.pseudoAlpha, None) in graph:
+            pseudo[(actions[i][1], objects[j][1])] = (
+                _number(graph, node, SEMKG.pseudoAlpha, where),
+                _number(graph, node, SEMKG.pseudoBeta, where),
+            )
+    if not seen.all():
+        i, j = map(int, np.argwhere(~seen)[0])
+        raise RDFFormatError(
+            f"{where}: no involvement node for action {actions[i][1]!r} and object {objects[j][1]!r}"
+        )
+    sources = tuple(_uri_to_path(str(u)) for u in graph.objects(build, PROV.used))
+    counts = CountTable(
+        actions=tuple(name for _, name in actions),
+        objects=tuple(name for _, name in objects),
+        episodes=arrays["n"],
+        in_hand=arrays["grasp"],
+        moved=arrays["move"],
+        state_changed=arrays["state"],
+        involved=arrays["inv"],
+        involved_estimated=estimated,
+        sources=sources,
+    )
+    if pseudo:
+        kb.pseudo_counts = pseudo
+    return kb.fit(counts)
+
+
+def _uri_to_path(uri: str) -> str:
+    parsed = urlparse(uri)
+    return unquote(parsed.path) if parsed.scheme == "file" else uri
+
+
+def read_kb(path: str | os.PathLike[str], *, format: str | None = None) -> KnowledgeBase:
+    """Read a KB written by :func:`write_kb` in any RDF serialisation.
+
+    Raises
+    ------
+    RDFFormatError
+        For a missing file, a parse error, or a graph that is not a semkg KB.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise RDFFormatError(f"{file}: no such file")
+    graph = Graph(bind_namespaces="none")
+    try:
+        graph.parse(file, format=format or guess_format(file))
+    except Exception as err:  # rdflib raises many unrelated types on bad input
+        first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line})") from err
+    return graph_to_kb(graph, where=str(file))
