@@ -45,8 +45,7 @@ from semkg.stats import (
     DecisionRule,
     Label,
     Thresholds,
-    bayes_decision,
-    episodes_to_decide,
+    summarise,
     thesis_decision,
 )
 from semkg.tables import load_tables
@@ -90,8 +89,6 @@ class KnowledgeBase:
         The per-episode data, when every input had it.
     posterior_ : BetaPosterior
         ``(A, O)`` posterior of the involvement rate.
-    criterion_posteriors_ : dict
-        ``{criterion name: BetaPosterior}`` of each criterion's rate.
     labels_, confidence_, masses_, undecided_, episodes_needed_
         ``(A, O)`` label codes (:data:`semkg.stats.LABELS`), confidence,
         ``(A, O, 3)`` region masses, undecided flags, and the further
@@ -220,48 +217,69 @@ class KnowledgeBase:
                 f"action_prior must be one of {', '.join(_ACTION_PRIORS)}, found {self.action_prior!r}"
             )
         pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
-        n = counts.episodes.astype(np.float64)
-        k = counts.involved.astype(np.float64)
-        posterior = BetaPosterior(prior.alpha + pseudo_alpha + k, prior.beta + pseudo_beta + n - k)
-        criterion_posteriors = {
-            c.value: BetaPosterior(
-                prior.alpha + counts.criterion(c), prior.beta + n - counts.criterion(c)
+        if pseudo_alpha.any() or pseudo_beta.any():
+            n = counts.episodes.astype(np.float64)
+            k = counts.involved.astype(np.float64)
+            posterior = BetaPosterior(
+                prior.alpha + pseudo_alpha + k, prior.beta + pseudo_beta + n - k
             )
-            for c in CRITERIA
-        }
-        bayes_labels, bayes_confidence, masses = bayes_decision(posterior, thresholds)
-        if rule is DecisionRule.BAYES:
-            labels, confidence = bayes_labels, bayes_confidence
         else:
+            posterior = BetaPosterior.from_counts(
+                prior.alpha, prior.beta, counts.involved, counts.episodes
+            )
+        summary = summarise(posterior, thresholds)
+        labels, confidence = summary.labels, summary.confidence
+        if rule is DecisionRule.THESIS:
             criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
             labels = thesis_decision(counts.episodes, criteria, counts.involved, thresholds)
             # The thesis rule has no confidence of its own: report the
             # posterior mass of the region its label names (for "required",
             # of the criterion that made it so).
             best_criterion = np.max(
-                [p.sf(thresholds.required) for p in criterion_posteriors.values()], axis=0
+                [
+                    BetaPosterior.from_counts(
+                        prior.alpha, prior.beta, counts.criterion(c), counts.episodes
+                    ).sf(thresholds.required)
+                    for c in CRITERIA
+                ],
+                axis=0,
             )
             confidence = np.choose(
-                labels.astype(np.intp), [best_criterion, masses[..., 1], masses[..., 2]]
+                labels.astype(np.intp),
+                [best_criterion, summary.masses[..., 1], summary.masses[..., 2]],
             )
         undecided = confidence < thresholds.decisive
-        needed = episodes_to_decide(posterior, thresholds)
-        lower, upper = posterior.interval(thresholds.credible)
 
         self.counts_ = counts
         self.episodes_ = episodes
         self.pseudo_alpha_ = pseudo_alpha
         self.pseudo_beta_ = pseudo_beta
         self.posterior_ = posterior
-        self.criterion_posteriors_ = criterion_posteriors
         self.labels_: NDArray[np.int8] = labels
         self.confidence_ = confidence
-        self.masses_ = masses
+        self.masses_ = summary.masses
         self.undecided_ = undecided
-        self.episodes_needed_ = np.where(undecided, np.maximum(needed, 1.0), 0.0)
+        # Under the thesis rule a pair can be undecided where the bayes
+        # posterior already is decided: one more episode is then the least.
+        self.episodes_needed_ = np.where(
+            undecided, np.maximum(summary.episodes_needed, 1.0), 0.0
+        )
         self.mean_ = posterior.mean()
-        self.lower_ = lower
-        self.upper_ = upper
+        self.lower_ = summary.lower
+        self.upper_ = summary.upper
+
+    @property
+    def criterion_posteriors_(self) -> dict[str, BetaPosterior]:
+        """``{criterion name: BetaPosterior}`` of each criterion's rate
+        (global prior only; pseudo-counts concern the involvement rate)."""
+        self._check_fitted()
+        prior = self.prior_
+        return {
+            c.value: BetaPosterior.from_counts(
+                prior.alpha, prior.beta, self.counts_.criterion(c), self.counts_.episodes
+            )
+            for c in CRITERIA
+        }
 
     def _pseudo_arrays(
         self, counts: CountTable
@@ -530,6 +548,8 @@ def _lookup(name: str, index: Mapping[str, int], kind: str, context: str | None 
     close = difflib.get_close_matches(name, list(index), n=3, cutoff=0.5) or [
         by_normal[n] for n in difflib.get_close_matches(wanted, list(by_normal), n=3, cutoff=0.5)
     ]
+    if not close and wanted:
+        close = [known for normal, known in by_normal.items() if wanted in normal][:3]
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
     prefix = f"{context}: " if context else ""
     raise UnknownNameError(f"{prefix}unknown {kind} {name!r}{hint}")

@@ -80,8 +80,9 @@ def _upper_camel(label: str) -> str:
 class IriMinter:
     """Class IRIs for labels, UpperCamel under the KB base, without clashes.
 
-    A second label with the same UpperCamel form (``"Cut the apple"`` beside
-    ``"cut the apple"``) gets a numeric suffix, so no two names share an IRI.
+    A second name with the same UpperCamel form (``"Cut the apple"`` beside
+    ``"cut the apple"``, or an object named like an action) gets a numeric
+    suffix, so no two classes share an IRI.
 
     Examples
     --------
@@ -93,21 +94,17 @@ class IriMinter:
     base: str
 
     def __post_init__(self) -> None:
-        self._taken: dict[str, str] = {}
-        self._by_label: dict[str, URIRef] = {}
+        self._taken: set[str] = set()
 
     def mint(self, label: str) -> URIRef:
-        if label in self._by_label:
-            return self._by_label[label]
+        """A new IRI for *label*, unused so far by this minter."""
         stem = _upper_camel(label)
         local, suffix = stem, 1
         while local in self._taken:
             suffix += 1
             local = f"{stem}{suffix}"
-        self._taken[local] = label
-        iri = URIRef(self.base + local)
-        self._by_label[label] = iri
-        return iri
+        self._taken.add(local)
+        return URIRef(self.base + local)
 
 
 def _check_base(base: str) -> str:
@@ -172,9 +169,21 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     t = {name: _iri(str(iri)) for name, iri in _TERMS.items()}
     action_iris = [minter.mint(a) for a in counts.actions]
     object_iris = [minter.mint(o) for o in counts.objects]
-    for kind, names, iris in (
-        (t["Action"], counts.actions, action_iris),
-        (t["Object"], counts.objects, object_iris),
+    # Logs of the predictive probabilities, so that SPARQL (which has no log)
+    # can score actions for objects as a log-sum, exactly as the core does.
+    log_mean = np.log(kb.mean_)
+    log_one_minus_mean = np.log1p(-kb.mean_)
+    action_scores: list[list[str]] = [
+        [f"{t['totalLogOneMinusMean']} {_double(total)}"]
+        for total in log_one_minus_mean.sum(axis=1).tolist()
+    ]
+    if kb.action_prior == "episodes":
+        weights = counts.episodes_per_action().astype(np.float64)
+        for scores, log_prior in zip(action_scores, np.log(weights / weights.sum()).tolist()):
+            scores.append(f"{t['logActionPrior']} {_double(log_prior)}")
+    for kind, names, iris, extra in (
+        (t["Action"], counts.actions, action_iris, action_scores),
+        (t["Object"], counts.objects, object_iris, [[] for _ in counts.objects]),
     ):
         for position, (name, iri) in enumerate(zip(names, iris)):
             s = _iri(iri)
@@ -182,6 +191,8 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
             yield f"{s} {t['subClassOf']} {kind} ."
             yield f"{s} {t['label']} {_string(name, 'en')} ."
             yield f"{s} {t['position']} {_count(position)} ."
+            for predicate_object in extra[position]:
+                yield f"{s} {predicate_object} ."
 
     thresholds = kb.thresholds_
     prior = kb.prior_
@@ -215,6 +226,8 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
         "alpha": kb.posterior_.alpha,
         "beta": kb.posterior_.beta,
         "posteriorMean": kb.mean_,
+        "logMean": log_mean,
+        "logOneMinusMean": log_one_minus_mean,
         "credibleLower": kb.lower_,
         "credibleUpper": kb.upper_,
         "probabilityRequired": kb.masses_[..., 0],
@@ -281,8 +294,8 @@ _TERMS: dict[str, URIRef] = {
         name: SEMKG[name]
         for name in (
             "Action Object Involvement KnowledgeBaseBuild Required Optional NotRequired action "
-            "object level position requiresObject confidence alpha beta pseudoAlpha pseudoBeta "
-            "posteriorMean credibleLower credibleUpper probabilityRequired probabilityOptional "
+            "object level position totalLogOneMinusMean logActionPrior requiresObject confidence "
+            "alpha beta pseudoAlpha pseudoBeta posteriorMean logMean logOneMinusMean credibleLower credibleUpper probabilityRequired probabilityOptional "
             "probabilityNotRequired episodes involvedEpisodes graspedEpisodes movedEpisodes "
             "stateChangedEpisodes undecided episodesToDecide decisionRule requiredThreshold "
             "notRequiredThreshold decisiveness credibleLevel priorAlpha priorBeta actionPrior "

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 from enum import Enum
 from fractions import Fraction
 
@@ -36,10 +37,12 @@ __all__ = [
     "BetaPosterior",
     "DecisionRule",
     "Label",
+    "PosteriorSummary",
     "Thresholds",
     "bayes_decision",
     "episodes_to_decide",
     "region_masses",
+    "summarise",
     "thesis_decision",
 ]
 
@@ -135,6 +138,35 @@ class BetaPosterior:
         self.alpha: FloatArray = a
         self.beta: FloatArray = b
         self._unique: tuple[FloatArray, FloatArray, NDArray[np.intp]] | None = None
+
+    @classmethod
+    def from_counts(
+        cls, prior_alpha: float, prior_beta: float, successes: NDArray[np.int64], trials: NDArray[np.int64]
+    ) -> BetaPosterior:
+        """``Beta(prior_alpha + k, prior_beta + n - k)`` for integer counts.
+
+        The distinct parameter pairs are keyed from the integers directly,
+        which is the fast path of building large KBs.
+        """
+        k = np.asarray(successes, np.int64)
+        failures = np.asarray(trials, np.int64) - k
+        post = cls(prior_alpha + k, prior_beta + failures)
+        flat_k, flat_f = k.ravel(), failures.ravel()
+        if flat_k.size:
+            span = int(flat_f.max()) + 1
+            cells = (int(flat_k.max()) + 1) * span
+            if cells <= 4 * flat_k.size + 1024:
+                key = flat_k * span + flat_f
+                used = np.zeros(cells, dtype=bool)
+                used[key] = True
+                distinct = np.flatnonzero(used)
+                inverse = (np.cumsum(used, dtype=np.intp) - 1)[key]
+                post._unique = (
+                    prior_alpha + (distinct // span).astype(np.float64),
+                    prior_beta + (distinct % span).astype(np.float64),
+                    inverse,
+                )
+        return post
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -314,6 +346,51 @@ def thesis_decision(
     labels[required & (n > 0)] = Label.REQUIRED.code
     labels[n == 0] = Label.NOT_REQUIRED.code
     return labels
+
+
+@dataclass(frozen=True, eq=False)
+class PosteriorSummary:
+    """Per-pair decision quantities of a :class:`BetaPosterior` under the bayes rule.
+
+    Every array has the posterior's shape (``masses`` one more axis of 3, in
+    :data:`LABELS` order). ``episodes_needed`` is 0 where the label is
+    decided; see :func:`episodes_to_decide`.
+    """
+
+    labels: NDArray[np.int8]
+    confidence: FloatArray
+    masses: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    episodes_needed: FloatArray
+
+
+def summarise(posterior: BetaPosterior, thresholds: Thresholds) -> PosteriorSummary:
+    """Labels, confidence, region masses, credible interval and episodes to
+    decide, each computed once per distinct ``(alpha, beta)`` and gathered
+    back to every pair in one indexing pass."""
+    ua, ub, inverse = posterior.unique()
+    masses = _masses_flat(ua, ub, thresholds)
+    labels = np.argmax(masses, axis=1).astype(np.int8)
+    confidence = masses[np.arange(len(ua)), labels]
+    tail = (1.0 - thresholds.credible) / 2.0
+    needed = np.zeros(ua.shape, np.float64)
+    todo = np.flatnonzero(confidence < thresholds.decisive)
+    if todo.size:
+        needed[todo] = _search_episodes(ua[todo], ub[todo], thresholds, 0.5, 1024)
+    shape = posterior.shape
+
+    def spread(values: NDArray[Any]) -> NDArray[Any]:
+        return values[inverse].reshape(shape + values.shape[1:])
+
+    return PosteriorSummary(
+        labels=spread(labels),
+        confidence=spread(confidence),
+        masses=spread(masses),
+        lower=spread(special.betaincinv(ua, ub, tail)),
+        upper=spread(special.betaincinv(ua, ub, 1.0 - tail)),
+        episodes_needed=spread(needed),
+    )
 
 
 def episodes_to_decide(

@@ -30,6 +30,7 @@ __all__ = [
     "add_format_option",
     "emit_json",
     "emit_rows",
+    "note",
     "stderr_console",
 ]
 
@@ -57,6 +58,11 @@ def stderr_console() -> Console:
     return Console(stderr=True)
 
 
+def note(message: str) -> None:
+    """Print a one-line message for the user on stderr."""
+    sys.stderr.write(f"semkg: {message}\n")
+
+
 def emit_json(payload: Any) -> None:
     """Print *payload* as indented JSON on stdout."""
     sys.stdout.write(json.dumps(payload, indent=2, ensure_ascii=False) + "\n")
@@ -66,7 +72,9 @@ def _cell(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.3f}"
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_cell(v) for v in value) + "]"
+        if len(value) == 2 and all(isinstance(v, float) for v in value):
+            return f"{value[0]:.3f}-{value[1]:.3f}"
+        return ", ".join(_cell(v) for v in value)
     if isinstance(value, bool):
         return "yes" if value else "no"
     return "" if value is None else str(value)
@@ -110,9 +118,9 @@ def emit_rows(
             )
         sys.stdout.write(buffer.getvalue())
         return
-    table = Table(title=title)
+    table = Table(title=title, title_justify="left")
     for col in cols:
-        table.add_column(col)
+        table.add_column(col, no_wrap=True)
     for row in rows:
         cells = []
         for col in cols:
@@ -120,4 +128,8 @@ def emit_rows(
             style = (styles or {}).get(col, {}).get(text)
             cells.append(f"[{style}]{text}[/]" if style else text)
         table.add_row(*cells)
-    Console(file=sys.stdout, soft_wrap=True).print(table)
+    # Piped output is not cut at 80 columns: a table is data there too.
+    console = Console(file=sys.stdout)
+    if not console.is_terminal:
+        console = Console(file=sys.stdout, width=200)
+    console.print(table)

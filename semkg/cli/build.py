@@ -1,0 +1,92 @@
+"""``semkg build``: episodes or count tables -> a knowledge base file (RDF)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from semkg.cli._common import note
+from semkg.kb import KnowledgeBase
+from semkg.namespace import DEFAULT_KB_BASE
+from semkg.rdf import write_kb
+from semkg.tables import load_tables
+
+__all__ = ["add_kb_parameters", "kb_from_args", "register", "run"]
+
+_EXAMPLES = """\
+examples:
+  semkg build episodes.csv -o kb.ttl
+  semkg build fig4_6_counts.csv -o kb.ttl --rule thesis
+  semkg build day1.csv day2.jsonl -o kb.nt --prior jeffreys --pseudo-counts prior.csv
+  semkg build episodes.csv -o kb.ttl --base https://example.org/lab/kb/
+"""
+
+
+def add_kb_parameters(parser: argparse.ArgumentParser) -> None:
+    """The KnowledgeBase constructor parameters as options."""
+    parser.add_argument("--rule", choices=["bayes", "thesis"], default="bayes",
+                        help="decision rule (default: bayes)")
+    parser.add_argument("--prior", default="uniform",
+                        help="Beta prior: uniform, jeffreys or A,B (default: uniform)")
+    parser.add_argument("--pseudo-counts", metavar="CSV",
+                        help="per-pair prior knowledge: a table action,object,alpha,beta")
+    parser.add_argument("--required", type=float, default=0.9, metavar="P",
+                        help="rate at or above which an object is required (default: 0.9)")
+    parser.add_argument("--not-required", type=float, default=0.3, metavar="P",
+                        help="rate at or below which it is not required (default: 0.3)")
+    parser.add_argument("--decisive", type=float, default=0.8, metavar="P",
+                        help="confidence below which a pair is undecided (default: 0.8)")
+
+
+def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
+    """An unfitted KnowledgeBase with the options of :func:`add_kb_parameters`."""
+    params: dict[str, Any] = {
+        "rule": args.rule,
+        "prior": args.prior,
+        "pseudo_counts": args.pseudo_counts,
+        "required": args.required,
+        "not_required": args.not_required,
+        "decisive": args.decisive,
+    }
+    return KnowledgeBase(**params)
+
+
+def register(subparsers: Any) -> None:
+    """Add ``semkg build``."""
+    parser = subparsers.add_parser(
+        "build",
+        help="build a knowledge base from episodes or count tables",
+        description=(
+            "Read episodes tables (episode,action,object,in_hand,moved,state_changed"
+            "[,participant,scene] or involvement_type) and/or count tables "
+            "(action,object,episodes,in_hand,moved,state_changed[,involved]), as CSV or "
+            "JSON Lines, and write the knowledge base as RDF. Nothing is written if any "
+            "input is refused."
+        ),
+        epilog=_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("inputs", nargs="+", metavar="INPUT", help="episodes or counts tables")
+    parser.add_argument("-o", "--output", required=True, metavar="KB",
+                        help="output file; the suffix picks the format (.ttl, .nt, .jsonld, .rdf)")
+    parser.add_argument("--base", default=DEFAULT_KB_BASE, metavar="IRI",
+                        help=f"namespace of the KB's IRIs (default: {DEFAULT_KB_BASE})")
+    add_kb_parameters(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build and write the KB; report a summary on stderr."""
+    evidence = load_tables(args.inputs)
+    kb = kb_from_args(args).fit(evidence)
+    if kb.counts_.involved_estimated:
+        note(
+            "warning: a count table has no 'involved' column; it is taken as the largest "
+            "criterion count (a lower bound of the episodes with any flag)"
+        )
+    path = write_kb(kb, args.output, base=args.base)
+    note(
+        f"built {len(kb.actions)} actions x {len(kb.objects)} objects from {kb.n_episodes_} "
+        f"episodes (rule {kb.rule_.value}, {int(kb.undecided_.sum())} undecided pairs) -> {path}"
+    )
+    return 0

@@ -1,0 +1,162 @@
+"""KnowledgeBase: fitting, the thesis's table, partial_fit, the two questions."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from semkg.data import thesis_episodes
+from semkg.episodes import CountTable
+from semkg.errors import NotFittedError, ParameterError, UnknownNameError
+from semkg.kb import KnowledgeBase
+from semkg.stats import Label
+
+from .conftest import write
+
+
+def _fig4_7(path: Path) -> dict[tuple[str, str], str]:
+    with path.open(encoding="utf-8") as handle:
+        return {(r["action"], r["object"]): r["label"] for r in csv.DictReader(handle)}
+
+
+def test_thesis_rule_reproduces_every_cell_of_fig4_7(fig4_6: Path, fig4_7: Path) -> None:
+    expected = _fig4_7(fig4_7)
+    assert len(expected) == 55
+    for source in (fig4_6, thesis_episodes()):
+        kb = KnowledgeBase(rule="thesis").fit(source)
+        got = {(a, o): kb.label(a, o).value for a, o in expected}
+        assert got == expected
+
+
+def test_bayes_rule_on_the_thesis_study(thesis_kb: KnowledgeBase) -> None:
+    assert thesis_kb.objects_for("cut the apple").with_label("required") == ("knife", "apple")
+    assert thesis_kb.objects_for("cut the apple").with_label("optional") == ("board",)
+    # 9 of 30: the thesis says not required (exactly on 70 %); the posterior is undecided.
+    jar = thesis_kb.pair("light the candle", "jar")
+    assert jar.label is Label.OPTIONAL and jar.undecided and jar.episodes_needed > 0
+    # 28 of 30: required by the thesis, required but undecided under bayes.
+    paper = thesis_kb.pair("write something down", "paper")
+    assert paper.label is Label.REQUIRED and paper.undecided
+
+
+def test_numbers_of_a_pair_match_scipy(thesis_kb: KnowledgeBase) -> None:
+    board = thesis_kb.pair("cut the apple", "board")
+    ref = stats.beta(1 + 12, 1 + 18)
+    assert board.alpha == 13 and board.beta == 19
+    assert math.isclose(board.mean, ref.mean(), rel_tol=1e-12)
+    assert np.allclose(board.interval, ref.interval(0.95), rtol=1e-12)
+    assert math.isclose(board.masses[0], ref.sf(0.9), rel_tol=1e-9, abs_tol=1e-15)
+    assert math.isclose(board.masses[2], ref.cdf(0.3), rel_tol=1e-12)
+    assert board.confidence == max(board.masses)
+
+
+def test_partial_fit_equals_fit_on_everything() -> None:
+    episodes = thesis_episodes()
+    by_scene = [episodes.select([s == scene for s in episodes.scenes]) for scene in ("setup1", "setup2", "setup3")]
+    whole = KnowledgeBase().fit(episodes)
+    piecewise = KnowledgeBase()
+    for part in by_scene:
+        piecewise.partial_fit(part)
+    assert piecewise.equals(whole)
+    for name in ("labels_", "confidence_", "masses_", "mean_", "lower_", "upper_", "episodes_needed_"):
+        np.testing.assert_array_equal(getattr(piecewise, name), getattr(whole, name))
+    assert len(piecewise.episodes_) == 150
+    counts_only = KnowledgeBase().fit(by_scene[0].counts()).partial_fit(by_scene[1]).partial_fit(by_scene[2].counts())
+    assert counts_only.equals(whole) and counts_only.episodes_ is None
+
+
+def test_partial_fit_adds_new_actions_and_objects() -> None:
+    first = CountTable(("cut",), ("knife",), np.array([[10]]), np.array([[9]]), np.array([[9]]),
+                       np.array([[0]]), np.array([[9]]))
+    second = CountTable(("write",), ("pen",), np.array([[5]]), np.array([[5]]), np.array([[5]]),
+                        np.array([[0]]), np.array([[5]]))
+    kb = KnowledgeBase().fit(first).partial_fit(second)
+    assert kb.actions == ("cut", "write") and kb.objects == ("knife", "pen")
+    assert kb.pair("cut", "pen").episodes == 0
+    assert kb.pair("write", "pen").involved == 5
+
+
+def test_actions_for_is_the_normalised_product_of_predictives(thesis_kb: KnowledgeBase) -> None:
+    answer = thesis_kb.actions_for(["pen", "paper"])
+    assert answer.best == "write something down"
+    assert math.isclose(sum(a.probability for a in answer.actions), 1.0)
+    p = thesis_kb.mean_
+    pen, paper = thesis_kb.object_index("pen"), thesis_kb.object_index("paper")
+    raw = p[:, pen] * p[:, paper]
+    expected = dict(zip(thesis_kb.actions, raw / raw.sum()))
+    for score in answer.actions:
+        assert math.isclose(score.probability, expected[score.action], rel_tol=1e-12)
+    assert thesis_kb.actions_for(["glass", "jar"]).best == "refill the glass"
+    cut = next(a for a in answer.actions if a.action == "cut the apple")
+    assert cut.required_missing == ("knife", "apple")
+
+
+def test_closed_world_multiplies_the_absence_of_every_other_object(thesis_kb: KnowledgeBase) -> None:
+    closed = thesis_kb.actions_for(["jar"], closed_world=True)
+    p = thesis_kb.mean_
+    jar = thesis_kb.object_index("jar")
+    others = [j for j in range(len(thesis_kb.objects)) if j != jar]
+    raw = p[:, jar] * np.prod(1 - p[:, others], axis=1)
+    expected = dict(zip(thesis_kb.actions, raw / raw.sum()))
+    for score in closed.actions:
+        assert math.isclose(score.probability, expected[score.action], rel_tol=1e-9)
+    # The jar alone is all that refilling usually involves besides the glass,
+    # while every other action misses a required object: closed world is surer.
+    open_best = thesis_kb.actions_for(["jar"]).actions[0]
+    assert closed.best == open_best.action == "refill the glass"
+    assert closed.actions[0].probability > open_best.probability
+
+
+def test_thesis_algorithms_two_and_three(thesis_kb: KnowledgeBase) -> None:
+    required, optional = thesis_kb.thesis_objects_for("cut the apple")
+    assert required == ("knife", "apple") and optional == ("board",)
+    matches = thesis_kb.thesis_actions_for(["glass", "jar"])
+    assert matches[0].action == "refill the glass" and matches[0].matched == 2
+    assert [m.action for m in thesis_kb.thesis_actions_for(["candle"])] == []
+
+
+def test_unknown_names_suggest_the_nearest(thesis_kb: KnowledgeBase) -> None:
+    with pytest.raises(UnknownNameError, match=r"unknown object 'kinfe'; did you mean 'knife'"):
+        thesis_kb.objects_for("cut the apple") and thesis_kb.actions_for(["kinfe"])
+    with pytest.raises(UnknownNameError, match="did you mean 'cut the apple'"):
+        thesis_kb.objects_for("cut")
+    assert thesis_kb.objects_for("Cut_The_Apple").action == "cut the apple"
+    assert thesis_kb.objects_for("CutTheApple").action == "cut the apple"
+
+
+def test_not_fitted_and_bad_parameters() -> None:
+    with pytest.raises(NotFittedError):
+        KnowledgeBase().objects_for("x")
+    with pytest.raises(ParameterError, match="rule"):
+        KnowledgeBase(rule="vote").fit(thesis_episodes())
+    with pytest.raises(ParameterError, match="prior"):
+        KnowledgeBase(prior="flat").fit(thesis_episodes())
+    with pytest.raises(ParameterError, match="not_required"):
+        KnowledgeBase(not_required=0.95).fit(thesis_episodes())
+    with pytest.raises(ParameterError, match="at least one object"):
+        KnowledgeBase().fit(thesis_episodes()).actions_for([])
+
+
+def test_pseudo_counts_move_the_posterior_and_are_overridden(tmp_path: Path) -> None:
+    path = write(tmp_path / "prior.csv", "action,object,alpha,beta\nrefill the glass,glass,20,0\n")
+    plain = KnowledgeBase().fit(thesis_episodes())
+    informed = KnowledgeBase(pseudo_counts=path).fit(thesis_episodes())
+    assert plain.label("refill the glass", "glass") is Label.OPTIONAL
+    glass = informed.pair("refill the glass", "glass")
+    assert glass.alpha == 1 + 20 + 21 and glass.beta == 1 + 9
+    assert informed.nonzero_pseudo_counts() == {("refill the glass", "glass"): (20.0, 0.0)}
+    with pytest.raises(UnknownNameError, match="pseudo-counts"):
+        KnowledgeBase(pseudo_counts={("refill the glas", "glass"): (1.0, 1.0)}).fit(thesis_episodes())
+
+
+def test_jeffreys_prior_and_records(thesis_kb: KnowledgeBase) -> None:
+    kb = KnowledgeBase(prior="jeffreys").fit(thesis_episodes())
+    assert kb.pair("cut the apple", "knife").alpha == 30.5
+    records = thesis_kb.to_records()
+    assert len(records) == 55
+    assert {"action", "object", "label", "confidence", "alpha", "beta", "interval"} <= set(records[0])

@@ -1,0 +1,162 @@
+"""The KB as KnowRob-style RDF, and back."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rdflib import Graph, Literal
+from rdflib.namespace import OWL, PROV, RDF, RDFS
+
+from semkg.episodes import CountTable
+from semkg.errors import ParameterError, RDFFormatError
+from semkg.kb import KnowledgeBase
+from semkg.namespace import DEFAULT_KB_BASE, SEMKG
+from semkg.rdf import kb_to_graph, read_kb, write_kb
+
+KB = DEFAULT_KB_BASE
+
+
+def test_shape_follows_the_design(thesis_kb: KnowledgeBase) -> None:
+    graph = kb_to_graph(thesis_kb)
+    cut = graph.resource
+    from rdflib import URIRef
+
+    cut_iri, knife_iri = URIRef(KB + "CutTheApple"), URIRef(KB + "Knife")
+    assert (cut_iri, RDFS.subClassOf, SEMKG.Action) in graph
+    assert (knife_iri, RDFS.subClassOf, SEMKG.Object) in graph
+    assert (cut_iri, RDFS.label, Literal("cut the apple", lang="en")) in graph
+    node = URIRef(KB + "Involvement_CutTheApple_Knife")
+    assert (node, RDF.type, SEMKG.Involvement) in graph
+    assert (node, SEMKG.level, SEMKG.Required) in graph
+    assert graph.value(node, SEMKG.alpha).toPython() == 31.0
+    assert graph.value(node, SEMKG.episodes).toPython() == 30
+    # Required pairs become class axioms for DL reasoners; the others do not.
+    restrictions = {
+        graph.value(r, OWL.someValuesFrom)
+        for r in graph.objects(cut_iri, RDFS.subClassOf)
+        if (r, RDF.type, OWL.Restriction) in graph
+    }
+    assert restrictions == {knife_iri, URIRef(KB + "Apple")}
+    assert len(list(graph.subjects(RDF.type, SEMKG.Involvement))) == 55
+    assert not list(graph.subjects(OWL.complementOf, None))
+    del cut
+
+
+def test_provenance_records_the_build(thesis_kb: KnowledgeBase) -> None:
+    graph = kb_to_graph(thesis_kb)
+    (build,) = graph.subjects(RDF.type, PROV.Activity)
+    assert graph.value(build, SEMKG.decisionRule) == Literal("bayes")
+    assert graph.value(build, SEMKG.requiredThreshold).toPython() == 0.9
+    assert graph.value(build, SEMKG.episodeCount).toPython() == 150
+    assert str(graph.value(build, PROV.used)).endswith("thesis_study.csv")
+    (record,) = graph.subjects(PROV.wasGeneratedBy, build)
+    assert (record, RDF.type, PROV.Entity) in graph
+
+
+@pytest.mark.parametrize("suffix", [".ttl", ".nt", ".jsonld", ".rdf"])
+def test_every_serialisation_reads_back_equal(thesis_kb: KnowledgeBase, tmp_path: Path, suffix: str) -> None:
+    again = read_kb(write_kb(thesis_kb, tmp_path / f"kb{suffix}"))
+    assert again.equals(thesis_kb)
+    for name in ("labels_", "confidence_", "masses_", "lower_", "upper_", "episodes_needed_"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(thesis_kb, name))
+    assert again.actions == thesis_kb.actions and again.objects == thesis_kb.objects
+
+
+def test_stored_numbers_are_exact(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
+    graph = Graph().parse(write_kb(thesis_kb, tmp_path / "kb.ttl"))
+    from rdflib import URIRef
+
+    node = URIRef(KB + "Involvement_LightTheCandle_Jar")
+    i, j = thesis_kb.action_index("light the candle"), thesis_kb.object_index("jar")
+    assert graph.value(node, SEMKG.confidence).toPython() == thesis_kb.confidence_[i, j]
+    assert graph.value(node, SEMKG.credibleUpper).toPython() == thesis_kb.upper_[i, j]
+
+
+def test_custom_base_and_bad_base(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
+    path = write_kb(thesis_kb, tmp_path / "kb.ttl", base="https://example.org/lab#")
+    assert "@prefix kb: <https://example.org/lab#>" in path.read_text()
+    assert "kb:CutTheApple" in path.read_text()
+    assert read_kb(path).equals(thesis_kb)
+    with pytest.raises(ParameterError, match="base"):
+        write_kb(thesis_kb, tmp_path / "x.ttl", base="not an iri")
+    assert not (tmp_path / "x.ttl").exists()
+
+
+def test_writing_is_atomic(thesis_kb: KnowledgeBase, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    target = tmp_path / "kb.nt"
+    target.write_text("previous content")
+    import semkg.rdf
+
+    def broken(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+        yield "<a:b> <a:c> <a:d> ."
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(semkg.rdf, "kb_ntriples", broken)
+    with pytest.raises(RuntimeError):
+        write_kb(thesis_kb, target)
+    assert target.read_text() == "previous content"
+    assert [p.name for p in tmp_path.iterdir()] == ["kb.nt"]
+
+
+def test_unreadable_rdf_is_refused(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.ttl"
+    bad.write_text("this is not turtle")
+    with pytest.raises(RDFFormatError, match="bad.ttl: cannot parse"):
+        read_kb(bad)
+    empty = tmp_path / "empty.ttl"
+    empty.write_text("")
+    with pytest.raises(RDFFormatError, match="KnowledgeBaseBuild"):
+        read_kb(empty)
+    with pytest.raises(RDFFormatError, match="no such file"):
+        read_kb(tmp_path / "absent.ttl")
+
+
+def test_incomplete_involvement_node_is_named(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
+    graph = kb_to_graph(thesis_kb)
+    from rdflib import URIRef
+
+    node = URIRef(KB + "Involvement_CutTheApple_Board")
+    graph.remove((node, SEMKG.episodes, None))
+    path = tmp_path / "broken.ttl"
+    path.write_text(graph.serialize(format="turtle"))
+    with pytest.raises(RDFFormatError, match="Involvement_CutTheApple_Board"):
+        read_kb(path)
+
+
+NAMES = st.text(alphabet="abcdefghij XYZ_-é\"'", min_size=1, max_size=12).filter(lambda s: s.strip() != "")
+
+
+@st.composite
+def count_tables(draw: st.DrawFn) -> CountTable:
+    actions = draw(st.lists(NAMES, min_size=1, max_size=4, unique=True))
+    objects = draw(st.lists(NAMES, min_size=1, max_size=5, unique=True))
+    shape = (len(actions), len(objects))
+    cells = draw(st.lists(st.tuples(st.integers(0, 40), st.integers(0, 40), st.integers(0, 40),
+                                    st.integers(0, 40), st.integers(0, 40)),
+                          min_size=shape[0] * shape[1], max_size=shape[0] * shape[1]))
+    n = np.array([c[0] for c in cells]).reshape(shape)
+    k = np.array([[min(c[i], c[0]) for i in (1, 2, 3)] for c in cells]).reshape(shape + (3,))
+    involved = np.minimum(np.maximum(k.max(axis=-1), np.array([c[4] for c in cells]).reshape(shape)),
+                          np.minimum(n, k.sum(axis=-1)))
+    return CountTable(tuple(actions), tuple(objects), n, k[..., 0], k[..., 1], k[..., 2], involved)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(table=count_tables(), rule=st.sampled_from(["bayes", "thesis"]),
+       prior=st.sampled_from(["uniform", "jeffreys", "2.5,0.7"]),
+       suffix=st.sampled_from([".ttl", ".nt", ".jsonld", ".rdf"]),
+       pseudo=st.floats(0.0, 5.0))
+def test_round_trips_are_exact_on_random_kbs(
+    tmp_path: Path, table: CountTable, rule: str, prior: str, suffix: str, pseudo: float
+) -> None:
+    kb = KnowledgeBase(rule=rule, prior=prior, decisive=0.7,
+                       pseudo_counts={(table.actions[0], table.objects[0]): (pseudo, 1.0)}).fit(table)
+    again = read_kb(write_kb(kb, tmp_path / f"kb{suffix}"))
+    assert again.equals(kb)
+    assert again.actions == kb.actions and again.objects == kb.objects
+    for name in ("labels_", "confidence_", "mean_", "undecided_"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(kb, name))
