@@ -34,7 +34,7 @@ def common_grid(*streams: PoseStream) -> NDArray[np.float64]:
     step = float(np.clip(np.median(np.diff(streams[0].t)), _MIN_STEP, _MAX_STEP))
     if stop <= start:
         return np.empty(0)
-    return start + step * np.arange(int((stop - start) / step) + 1)
+    return start + step * np.arange(int((stop - start) / step) + 1, dtype=np.float64)
 
 
 def resample(

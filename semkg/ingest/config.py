@@ -16,6 +16,7 @@ recording made like the thesis's needs no configuration at all:
 
 A TOML file overrides any of this (every key optional)::
 
+    actions = ["cut the apple"]           # actions file names may name (default: thesis's 5)
     objects = ["knife", "apple"]          # default: discover from the recording
     hands = ["hand_left", "hand_right"]
     tf_topics = ["/tf"]
@@ -35,18 +36,33 @@ A TOML file overrides any of this (every key optional)::
 
 from __future__ import annotations
 
-import tomllib
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from semkg.errors import IngestError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, released as tomli
+    import tomli as tomllib  # type: ignore[import-not-found,unused-ignore]
 from semkg.ingest.detect import DetectionParams
 
-__all__ = ["IngestConfig", "load_config"]
+__all__ = ["THESIS_ACTIONS", "IngestConfig", "load_config"]
 
-_TOP_KEYS = frozenset({"objects", "hands", "tf_topics", "topics", "frames", "states", "detection"})
+THESIS_ACTIONS = (
+    "cut the apple",
+    "light the candle",
+    "refill the glass",
+    "turn on the TV",
+    "write something down",
+)
+
+_TOP_KEYS = frozenset(
+    {"actions", "objects", "hands", "tf_topics", "topics", "frames", "states", "detection"}
+)
 
 
 @dataclass(frozen=True)
@@ -55,6 +71,9 @@ class IngestConfig:
 
     Parameters
     ----------
+    actions
+        Actions a file name may name when a folder is ingested without a
+        manifest (default: the thesis's five).
     objects
         Object names to report; empty (the default) means every pose or state
         stream of the recording that is not a hand.
@@ -72,6 +91,7 @@ class IngestConfig:
         Thresholds of the involvement rules.
     """
 
+    actions: tuple[str, ...] = THESIS_ACTIONS
     objects: tuple[str, ...] = ()
     hands: tuple[str, ...] = ("hand_left", "hand_right")
     tf_topics: tuple[str, ...] = ("/tf",)
@@ -137,9 +157,7 @@ def _strings(path: Path, key: str, value: Any) -> tuple[str, ...]:
 
 
 def _table(path: Path, key: str, value: Any) -> Mapping[str, str]:
-    if not isinstance(value, dict) or not all(
-        isinstance(v, str) and v for v in value.values()
-    ):
+    if not isinstance(value, dict) or not all(isinstance(v, str) and v for v in value.values()):
         raise IngestError(f"{path}: [{key}] must map names to non-empty strings, got {value!r}")
     return dict(value)
 
@@ -185,7 +203,7 @@ def load_config(path: str | Path | None = None) -> IngestConfig:
             f"{path}: unknown key {unknown[0]!r}; known: {', '.join(sorted(_TOP_KEYS))}"
         )
     kwargs: dict[str, Any] = {}
-    for key in ("objects", "hands", "tf_topics"):
+    for key in ("actions", "objects", "hands", "tf_topics"):
         if key in data:
             kwargs[key] = _strings(path, key, data[key])
     for key in ("topics", "frames", "states"):

@@ -24,7 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["decode_pose_stamped", "decode_states", "decode_tf"]
+__all__ = [
+    "concat_payloads",
+    "decode_pose_stamped",
+    "decode_pose_stamped_at",
+    "decode_states",
+    "decode_tf",
+]
 
 _POSE_BYTES = 56  # Pose = Point (3 float64) + Quaternion (4 float64)
 _CDR_HEADER = 4  # encapsulation header before every CDR payload
@@ -34,7 +40,9 @@ _MAX_TEMPLATES = 64
 Stamped = tuple[NDArray[np.float64], NDArray[np.float64]]
 
 
-def _concat(raws: Sequence[bytes | memoryview]) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
+def concat_payloads(
+    raws: Sequence[bytes | memoryview],
+) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
     """All messages in one byte array, and the start offset of each."""
     lengths = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
     starts = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
@@ -42,14 +50,18 @@ def _concat(raws: Sequence[bytes | memoryview]) -> tuple[NDArray[np.uint8], NDAr
 
 
 def _gather(buf: NDArray[np.uint8], offsets: NDArray[np.int64], width: int) -> NDArray[np.uint8]:
-    return buf[offsets[:, None] + np.arange(width)]
+    gathered: NDArray[np.uint8] = buf[offsets[:, None] + np.arange(width)]
+    return gathered
 
 
-def _little_endian(buf: NDArray[np.uint8], starts: NDArray[np.int64], cdr: bool) -> NDArray[np.bool_]:
+def _little_endian(
+    buf: NDArray[np.uint8], starts: NDArray[np.int64], cdr: bool
+) -> NDArray[np.bool_]:
     # CDR encapsulation byte 1 is 1 for little-endian payloads; ROS1 always is.
     if not cdr:
         return np.ones(starts.shape[0], dtype=bool)
-    return buf[starts + 1] == 1
+    little: NDArray[np.bool_] = buf[starts + 1] == 1
+    return little
 
 
 def _floats(raw: NDArray[np.uint8], little: NDArray[np.bool_], count: int) -> NDArray[np.float64]:
@@ -78,8 +90,17 @@ def decode_pose_stamped(raws: Sequence[bytes | memoryview], *, cdr: bool) -> Sta
     """
     if not raws:
         return np.empty(0), np.empty((0, 3))
-    buf, starts = _concat(raws)
+    buf, starts = concat_payloads(raws)
     ends = np.concatenate((starts[1:], [buf.shape[0]]))
+    return decode_pose_stamped_at(buf, starts, ends, cdr=cdr)
+
+
+def decode_pose_stamped_at(
+    buf: NDArray[np.uint8], starts: NDArray[np.int64], ends: NDArray[np.int64], *, cdr: bool
+) -> Stamped:
+    """Like :func:`decode_pose_stamped`, for messages at ``buf[starts[i]:ends[i]]``."""
+    if starts.size == 0:
+        return np.empty(0), np.empty((0, 3))
     if np.any(ends - starts < 16 + _POSE_BYTES):
         raise ValueError("message too short for geometry_msgs/PoseStamped")
     little = _little_endian(buf, starts, cdr)
@@ -179,7 +200,9 @@ def decode_tf(raws: Sequence[bytes | memoryview], *, cdr: bool) -> dict[str, Sta
     return out
 
 
-def decode_states(raws: Sequence[bytes | memoryview], msgtype: str, *, cdr: bool) -> NDArray[np.generic]:
+def decode_states(
+    raws: Sequence[bytes | memoryview], msgtype: str, *, cdr: bool
+) -> NDArray[np.generic]:
     """Values of serialised ``std_msgs/Bool`` or ``std_msgs/String`` messages.
 
     Raises

@@ -76,8 +76,11 @@ class DetectionParams:
         Seconds the displacement must stay above threshold, so a one-frame
         tracking glitch is not motion (0.15).
     max_gap
-        Longest gap in seconds that is interpolated across; longer gaps are
-        missing data (0.25).
+        Longest gap in seconds that *in_hand* interpolates across (0.8);
+        longer gaps are missing data. Markers are occluded most often while
+        a hand carries the object, so a carry half hidden by a gap must still
+        count: across a gap the object's displacement is then compared with
+        the hand's. *moved* never interpolates.
     grasp_distance
         Distance gate between hand and object origins in metres (0.40);
         generous on purpose, co-motion does the real work.
@@ -99,7 +102,7 @@ class DetectionParams:
     noise_sigmas: float = 8.0
     moved_floor: float = 0.02
     min_moved_duration: float = 0.15
-    max_gap: float = 0.25
+    max_gap: float = 0.8
     grasp_distance: float = 0.40
     velocity_window: float = 0.1
     min_speed: float = 0.1
@@ -200,13 +203,9 @@ def _co_motion_time(obj: PoseStream, hand: PoseStream, params: DetectionParams) 
     return float(np.count_nonzero(together)) * step
 
 
-def detect_in_hand(
-    obj: PoseStream, hands: Sequence[PoseStream], params: DetectionParams
-) -> bool:
+def detect_in_hand(obj: PoseStream, hands: Sequence[PoseStream], params: DetectionParams) -> bool:
     """Whether some hand carried the object (co-motion, see module doc)."""
-    return any(
-        _co_motion_time(obj, hand, params) >= params.min_grasp_duration for hand in hands
-    )
+    return any(_co_motion_time(obj, hand, params) >= params.min_grasp_duration for hand in hands)
 
 
 def detect_state_changed(state: StateStream) -> bool:

@@ -8,8 +8,9 @@
 * ``*.csv`` — a pose table ``time,frame,x,y,z[,qx,qy,qz,qw]`` for rigs without
   ROS (``frame`` names an object or hand as TF frames do).
 
-Bags are read with rosbags; payloads are decoded in bulk by
-:mod:`semkg.ingest.decode`. Every problem is an :class:`IngestError` that
+Bags are read with rosbags' storage readers (ROS1 payloads located in bulk
+through the bag index, :mod:`semkg.ingest.rosbag1`); payloads are decoded in
+bulk by :mod:`semkg.ingest.decode`. Every problem is an :class:`IngestError` that
 names the file.
 """
 
@@ -20,16 +21,18 @@ import sqlite3
 import struct
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1 import ReaderError as Reader1Error
+from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2 import ReaderError as Reader2Error
-from rosbags.typesys import Stores, get_typestore
 
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
-from semkg.ingest.decode import decode_pose_stamped, decode_states, decode_tf
+from semkg.ingest.decode import concat_payloads, decode_pose_stamped_at, decode_states, decode_tf
+from semkg.ingest.rosbag1 import PayloadTable, payload_tables
 from semkg.ingest.streams import PoseStream, Recording, StateStream
 
 __all__ = ["is_recording", "read_recording"]
@@ -40,7 +43,6 @@ _STATES = ("std_msgs/msg/Bool", "std_msgs/msg/String")
 _CSV_COLUMNS = ("time", "frame", "x", "y", "z")
 _CSV_OPTIONAL = ("qx", "qy", "qz", "qw")
 _BAG_ERRORS = (
-    AnyReaderError,
     Reader1Error,
     Reader2Error,
     OSError,
@@ -50,6 +52,7 @@ _BAG_ERRORS = (
     struct.error,
     sqlite3.Error,
     EOFError,
+    RuntimeError,  # lz4 reports a corrupt frame so
 )
 
 
@@ -85,14 +88,35 @@ def _add(
         rec_objects.setdefault(name, stream)
 
 
+def _iterate(
+    reader: Reader1 | Reader2, wanted: dict[int, tuple[str, str, Any]]
+) -> dict[int, PayloadTable]:
+    """Payload tables built by iterating messages (any storage, any layout)."""
+    raws: dict[int, list[bytes]] = {key: [] for key in wanted}
+    times: dict[int, list[int]] = {key: [] for key in wanted}
+    for conn, timestamp, raw in reader.messages(connections=[w[2] for w in wanted.values()]):
+        raws[conn.id].append(raw)
+        times[conn.id].append(timestamp)
+    tables: dict[int, PayloadTable] = {}
+    for key, payloads in raws.items():
+        if payloads:
+            buf, starts = concat_payloads(payloads)
+            ends = np.concatenate((starts[1:], [buf.shape[0]])).astype(np.int64)
+            tables[key] = (buf, starts, ends, np.asarray(times[key], dtype=np.int64))
+    return tables
+
+
 def _read_bag(path: Path, config: IngestConfig) -> Recording:
     objects: dict[str, PoseStream] = {}
     hands: dict[str, PoseStream] = {}
     states: dict[str, StateStream] = {}
-    typestore = get_typestore(Stores.ROS2_HUMBLE)
-    with AnyReader([path], default_typestore=typestore) as reader:
-        cdr = reader.is2
-        wanted = {}
+    # The storage readers, not AnyReader: payloads are decoded here, so the
+    # typestore AnyReader builds from the bag's message definitions (a
+    # parse per bag) and its multi-bag merge would only cost time.
+    cdr = path.suffix != ".bag"
+    reader: Reader1 | Reader2 = Reader2(path) if cdr else Reader1(path)
+    with reader:
+        wanted: dict[int, tuple[str, str, Any]] = {}
         for conn in reader.connections:
             if conn.msgtype == _POSE:
                 name = config.name_of_topic(conn.topic)
@@ -107,33 +131,36 @@ def _read_bag(path: Path, config: IngestConfig) -> Recording:
         if not wanted:
             topics = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
             raise IngestError(f"{path}: no configured pose, TF or state topic (topics: {topics})")
-        raws: dict[int, list[bytes]] = {key: [] for key in wanted}
-        times: dict[int, list[int]] = {key: [] for key in wanted}
-        count = 0
-        for conn, timestamp, raw in reader.messages(connections=[w[2] for w in wanted.values()]):
-            raws[conn.id].append(raw)
-            times[conn.id].append(timestamp)
-            count += 1
+        tables = payload_tables(reader, list(wanted)) if isinstance(reader, Reader1) else None
+        if tables is None:
+            tables = _iterate(reader, wanted)
+    count = 0
     for key, (kind, name, conn) in sorted(wanted.items(), key=lambda item: item[1][1]):
         where = f"topic {conn.topic}"
-        if not raws[key]:
+        if key not in tables:
             continue
+        buf, starts, ends, log_times = tables[key]
+        count += int(starts.size)
         try:
             if kind == "pose":
-                t, xyz = decode_pose_stamped(raws[key], cdr=cdr)
+                t, xyz = decode_pose_stamped_at(buf, starts, ends, cdr=cdr)
                 _add(objects, hands, config, name, _checked(path, where, t, xyz))
-            elif kind == "tf":
-                for frame, (t, xyz) in sorted(decode_tf(raws[key], cdr=cdr).items()):
+                continue
+            raws = [buf[s:e].tobytes() for s, e in zip(starts.tolist(), ends.tolist())]
+            if kind == "tf":
+                for frame, (t, xyz) in sorted(decode_tf(raws, cdr=cdr).items()):
                     frame_name = config.name_of_frame(frame)
                     if frame_name is not None:
                         stream = _checked(path, f"{where} frame {frame}", t, xyz)
                         _add(objects, hands, config, frame_name, stream)
             else:
-                values = decode_states(raws[key], conn.msgtype, cdr=cdr)
-                t = 1e-9 * np.asarray(times[key], dtype=np.float64)
+                values = decode_states(raws, conn.msgtype, cdr=cdr)
+                t = 1e-9 * log_times.astype(np.float64)
                 states.setdefault(name, StateStream(t, values))
         except (ValueError, UnicodeDecodeError) as err:
             raise IngestError(f"{path}: {where}: cannot decode message: {err}") from err
+    if not (objects or hands or states):
+        raise IngestError(f"{path}: no message on any configured topic")
     return Recording(path, objects, hands, states, count)
 
 
@@ -151,9 +178,7 @@ def _read_csv(path: Path, config: IngestConfig) -> Recording:
     except StopIteration:
         raise IngestError(f"{path}: empty pose table") from None
     header = [h.strip() for h in header]
-    if tuple(header[:5]) != _CSV_COLUMNS or any(
-        h not in _CSV_OPTIONAL for h in header[5:]
-    ):
+    if tuple(header[:5]) != _CSV_COLUMNS or any(h not in _CSV_OPTIONAL for h in header[5:]):
         raise IngestError(
             f"{path}: line 1: header {','.join(header)!r} is not "
             f"'{','.join(_CSV_COLUMNS)}[,{','.join(_CSV_OPTIONAL)}]'"
@@ -163,7 +188,9 @@ def _read_csv(path: Path, config: IngestConfig) -> Recording:
     lines: list[int] = []
     for number, row in rows:
         if len(row) != len(header):
-            raise IngestError(f"{path}: line {number}: expected {len(header)} fields, got {len(row)}")
+            raise IngestError(
+                f"{path}: line {number}: expected {len(header)} fields, got {len(row)}"
+            )
         try:
             values = (float(row[0]), float(row[2]), float(row[3]), float(row[4]))
         except ValueError:

@@ -3,24 +3,26 @@
 The writer is the mirror of :mod:`semkg.ingest.readers`: the same topic and
 frame conventions, in ROS1 ``.bag``, ROS2 sqlite3 and ROS2 mcap bags.
 PoseStamped payloads are serialised in bulk with numpy (one structured array
-per topic), which keeps writing a 150-bag study within seconds; TF and state
-messages go through rosbags' typestore.
+per topic), and ROS1 bags are laid out whole
+(:mod:`semkg.ingest.rosbag1_writer`), which keeps writing a 150-bag study
+within seconds; TF and state messages go through rosbags' typestore, ROS2
+bags through rosbags' writer.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from enum import Enum
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from semkg.ingest.rosbag1_writer import Ros1Topic, write_ros1
 from semkg.ingest.streams import PoseStream, StateStream
 
 __all__ = ["BagFormat", "PoseLayout", "bag_path", "write_recording"]
@@ -75,14 +77,27 @@ def _pose_payloads(stream: PoseStream, cdr: bool) -> tuple[bytes, int]:
         text = len(frame) + 1
         pad = (-(12 + text)) % 8
         dtype = np.dtype(
-            [("enc", "u1", 4), ("sec", "<i4"), ("nsec", "<u4"), ("len", "<u4"),
-             ("frame", f"S{text}"), ("pad", "u1", pad), ("pose", "<f8", 7)]
+            [
+                ("enc", "u1", 4),
+                ("sec", "<i4"),
+                ("nsec", "<u4"),
+                ("len", "<u4"),
+                ("frame", f"S{text}"),
+                ("pad", "u1", pad),
+                ("pose", "<f8", 7),
+            ]
         )
     else:
         text = len(frame)
         dtype = np.dtype(
-            [("seq", "<u4"), ("sec", "<u4"), ("nsec", "<u4"), ("len", "<u4"),
-             ("frame", f"S{text}"), ("pose", "<f8", 7)]
+            [
+                ("seq", "<u4"),
+                ("sec", "<u4"),
+                ("nsec", "<u4"),
+                ("len", "<u4"),
+                ("frame", f"S{text}"),
+                ("pose", "<f8", 7),
+            ]
         )
     records = np.zeros(n, dtype=dtype)
     if cdr:
@@ -148,7 +163,11 @@ def _state_messages(
     payloads = []
     for value in state.values.tolist():
         msg = cls(data=bool(value)) if is_bool else cls(data=str(value))
-        data = typestore.serialize_ros1(msg, msgtype) if ros1 else typestore.serialize_cdr(msg, msgtype)
+        data = (
+            typestore.serialize_ros1(msg, msgtype)
+            if ros1
+            else typestore.serialize_cdr(msg, msgtype)
+        )
         payloads.append(bytes(data))
     return msgtype, np.round(state.t * 1e9).astype(np.int64), payloads
 
@@ -181,34 +200,40 @@ def write_recording(
     path = Path(path)
     ros1 = fmt is BagFormat.ROS1
     typestore = _typestore(ros1)
-    # (topic, msgtype, log times, payload getter) per connection.
-    topics: list[tuple[str, str, NDArray[np.int64], list[bytes | memoryview]]] = []
+    # (topic, msgtype, log times, payloads, payload size if one buffer) per connection.
+    topics: list[tuple[str, str, NDArray[np.int64], bytes | list[bytes], int]] = []
     if layout is PoseLayout.TOPICS:
         for name in sorted(poses):
             buffer, size = _pose_payloads(poses[name], cdr=not ros1)
-            view = memoryview(buffer)
-            chunks = [view[i : i + size] for i in range(0, len(buffer), size)]
             stamps = np.round(poses[name].t * 1e9).astype(np.int64)
-            topics.append((f"/{name}", _POSE, stamps, list(chunks)))
+            topics.append((f"/{name}", _POSE, stamps, buffer, size))
     else:
         stamps, tf_payloads = _tf_messages(poses, typestore, ros1)
-        topics.append(("/tf", _TF, stamps, list(tf_payloads)))
+        topics.append(("/tf", _TF, stamps, tf_payloads, 0))
     for name in sorted(states or {}):
         msgtype, stamps, payloads = _state_messages((states or {})[name], typestore, ros1)
-        topics.append((f"/{name}/state", msgtype, stamps, list(payloads)))
+        topics.append((f"/{name}/state", msgtype, stamps, payloads, 0))
+    total = sum(t[2].size for t in topics)
+    if ros1:
+        write_ros1(path, [Ros1Topic(*t) for t in topics], typestore)
+        return total
     log_times = np.concatenate([t[2] for t in topics]) if topics else np.empty(0, np.int64)
     which = np.concatenate([np.full(t[2].size, i) for i, t in enumerate(topics)])
     index = np.concatenate([np.arange(t[2].size) for t in topics])
     order = np.argsort(log_times, kind="stable")
-    writer: Writer1 | Writer2
-    if ros1:
-        writer = Writer1(path)
-    else:
-        plugin = StoragePlugin.MCAP if fmt is BagFormat.MCAP else StoragePlugin.SQLITE3
-        writer = Writer2(path, version=9, storage_plugin=plugin)
-    with writer:
+    payload_lists: list[Sequence[bytes | memoryview]] = []
+    for topic in topics:
+        chunk, size = topic[3], topic[4]
+        if isinstance(chunk, bytes):
+            view = memoryview(chunk)
+            payload_lists.append([view[i : i + size] for i in range(0, len(chunk), size)])
+        else:
+            payload_lists.append(chunk)
+    plugin = StoragePlugin.MCAP if fmt is BagFormat.MCAP else StoragePlugin.SQLITE3
+    with Writer2(path, version=9, storage_plugin=plugin) as writer:
         conns = [writer.add_connection(t[0], t[1], typestore=typestore) for t in topics]
-        payload_lists = [t[3] for t in topics]
-        for k, i, stamp in zip(which[order].tolist(), index[order].tolist(), log_times[order].tolist()):
+        for k, i, stamp in zip(
+            which[order].tolist(), index[order].tolist(), log_times[order].tolist()
+        ):
             writer.write(conns[k], stamp, payload_lists[k][i])
-    return int(order.size)
+    return total

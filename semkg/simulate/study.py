@@ -8,15 +8,20 @@ reach-grasp-carry-place sequences with minimum-jerk profiles, and the
 behaviours of thesis Fig. 4.6 are reproduced with similar rates: the board
 is used in about 12/30 *cut the apple*, the glass handled in about 21/30
 *refill the glass*, the jar put aside in *light the candle* mostly in setup
-1 (where it hides the lighter), the pen grabbed by mistake in *cut the
+3 (where it hides the lighter), the pen grabbed by mistake in *cut the
 apple* in setup 2 (pen next to the knife), objects knocked while reaching;
-switching the TV on or lighting the candle fails now and then (an empty
-remote battery, a lighter that does not catch).
+switching the TV on fails in 2/30 episodes (an empty remote battery),
+lighting the candle in 2/30 (a lighter that does not catch).
 
 The sensor model is that of a motion-capture rig: the hand's rigid body sits
 10-25 cm from a grasped object's origin, streams have their own phase and
 Gaussian noise (a resting object of a game engine is exactly constant),
 occlusion drops frames, and a marker glitch occasionally throws one frame.
+
+In a study the behaviours are dealt out as quotas (rate x eligible episodes,
+rounded: exactly 12 of 30 *cut* episodes use the board, 3 of the 10 in setup 2
+grab the pen, ...), so every seed shows the rates of Fig. 4.6; which
+participant and setup gets them is random.
 
 Everything random comes from one ``np.random.default_rng(seed)``.
 """
@@ -25,19 +30,19 @@ from __future__ import annotations
 
 import csv
 import logging
-import os
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
-from semkg.errors import ParameterError
+from semkg._atomic import atomic_write
+from semkg.errors import IngestError, ParameterError
+from semkg.ingest.config import THESIS_ACTIONS
 from semkg.ingest.streams import PoseStream, StateStream
 from semkg.ingest.writers import BagFormat, bag_path, write_recording
-from semkg.simulate_motion import EpisodeBuilder
+from semkg.simulate.motion import BEHAVIOURS, Behaviour, EpisodeBuilder
 
 __all__ = [
     "ACTIONS",
@@ -46,8 +51,8 @@ __all__ = [
     "MANIFEST_COLUMNS",
     "OBJECTS",
     "SCENES",
-    "SimulationParams",
     "SimulatedEpisode",
+    "SimulationParams",
     "episode_name",
     "simulate_episode",
     "simulate_study",
@@ -59,13 +64,7 @@ OBJECTS = (
     "knife", "apple", "board", "lighter", "candle", "glass",
     "jar", "remote", "TV", "pen", "paper",
 )  # fmt: skip
-ACTIONS = (
-    "cut the apple",
-    "light the candle",
-    "refill the glass",
-    "turn on the TV",
-    "write something down",
-)
+ACTIONS = THESIS_ACTIONS
 HANDS = ("hand_left", "hand_right")
 SCENES = (1, 2, 3)
 MANIFEST_COLUMNS = ("path", "action", "participant", "scene")
@@ -97,8 +96,8 @@ class SimulationParams:
         of 0.1-0.6 s.
     glitch_probability
         Chance that a stream has a one-frame marker glitch of 3-6 cm (0.1).
-    tv_success, candle_success
-        Chance that switching the TV on / lighting the candle works (0.9, 0.93).
+
+    The behaviour rates are :data:`semkg.simulate.motion.BEHAVIOURS`.
     """
 
     rate: float = 90.0
@@ -107,8 +106,6 @@ class SimulationParams:
     exact_fraction: float = 0.3
     gap_probability: float = 0.35
     glitch_probability: float = 0.1
-    tv_success: float = 0.9
-    candle_success: float = 0.93
 
 
 @dataclass(frozen=True)
@@ -158,9 +155,13 @@ def simulate_episode(
     rng: np.random.Generator,
     params: SimulationParams | None = None,
     *,
+    behaviours: Collection[Behaviour] | None = None,
     start_time: float = 0.0,
 ) -> SimulatedEpisode:
     """Simulate one recording of *action* in setup *scene*.
+
+    *behaviours* (default: each drawn at its rate in
+    :data:`~semkg.simulate.motion.BEHAVIOURS`) says what this participant does.
 
     Raises
     ------
@@ -172,9 +173,14 @@ def simulate_episode(
         raise ParameterError(f"unknown action {action!r}; known: {', '.join(ACTIONS)}")
     if scene not in SCENES:
         raise ParameterError(f"unknown scene {scene!r}; known: 1, 2, 3")
+    if behaviours is None:
+        behaviours = {
+            b
+            for b, rate, only in BEHAVIOURS[action]
+            if only in (None, scene) and rng.random() < rate
+        }
     builder = EpisodeBuilder(scene, rng, rate=params.rate)
-    success = rng.random() < (params.tv_success if action == "turn on the TV" else params.candle_success)
-    switch_time = builder.perform(action, succeed=success)
+    switch_time = builder.perform(action, behaviours)
     t, hands, objects = builder.trajectories()
     t = t + start_time
     poses: dict[str, PoseStream] = {}
@@ -183,7 +189,11 @@ def simulate_episode(
     for name, xyz in objects.items():
         poses[name] = _observe(t, xyz, rng, params, exact=rng.random() < params.exact_fraction)
     state_t = np.arange(t[0], t[-1], 1.0 / params.state_rate)
-    on = (state_t >= start_time + switch_time) if switch_time is not None else np.zeros(state_t.size, bool)
+    on = (
+        (state_t >= start_time + switch_time)
+        if switch_time is not None
+        else np.zeros(state_t.size, bool)
+    )
     states = {
         "TV": StateStream(state_t, on if action == "turn on the TV" else np.zeros_like(on)),
         "candle": StateStream(
@@ -199,19 +209,30 @@ def simulate_episode(
     return SimulatedEpisode(poses, states, truth)
 
 
-def _write_csv_atomic(path: Path, header: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
-    handle = tempfile.NamedTemporaryFile(
-        "w", newline="", encoding="utf-8", dir=path.parent, prefix=f".{path.name}.", delete=False
-    )
-    try:
-        with handle:
-            writer = csv.writer(handle, lineterminator="\n")
-            writer.writerow(header)
-            writer.writerows(rows)
-        os.replace(handle.name, path)
-    except BaseException:
-        Path(handle.name).unlink(missing_ok=True)
-        raise
+def _deal(
+    jobs: Sequence[tuple[int, int, str]], rng: np.random.Generator
+) -> dict[tuple[int, int, str], set[Behaviour]]:
+    """Deal the behaviours out as quotas: rate x eligible episodes, rounded."""
+    plan: dict[tuple[int, int, str], set[Behaviour]] = {job: set() for job in jobs}
+    for action, table in BEHAVIOURS.items():
+        for behaviour, rate, only in table:
+            eligible = [
+                job for job in jobs
+                if job[2] == action and only in (None, job[1])
+                # Knocking a jar that was put aside first is not the same mishap.
+                and not (behaviour is Behaviour.JAR_BUMP and Behaviour.JAR_ASIDE in plan[job])
+            ]  # fmt: skip
+            quota = round(rate * len(eligible))
+            for index in rng.choice(len(eligible), size=quota, replace=False):
+                plan[eligible[index]].add(behaviour)
+    return plan
+
+
+def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
+    with atomic_write(path) as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(header)
+        writer.writerows(rows)
 
 
 def simulate_study(
@@ -249,37 +270,61 @@ def simulate_study(
     Path
         The manifest (``path,action,participant,scene``, paths relative to it).
 
+    Raises
+    ------
+    IngestError
+        If a recording of the study exists in *out_dir* already.
+
     Examples
     --------
     >>> import tempfile
-    >>> folder = tempfile.mkdtemp()
-    >>> manifest = simulate_study(folder, participants=[1], actions=["turn on the TV"], scenes=[1])
-    >>> manifest.name
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     simulate_study(folder, participants=[1], actions=["turn on the TV"], scenes=[1]).name
     'manifest.csv'
     """
     fmt = BagFormat(fmt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    people = list(range(1, participants + 1)) if isinstance(participants, int) else list(participants)
+    people = (
+        list(range(1, participants + 1)) if isinstance(participants, int) else list(participants)
+    )
     rng = np.random.default_rng(seed)
     jobs = [(p, s, a) for p in people for s in scenes for a in actions]
+    plan = _deal(jobs, rng)
+    for participant, scene, action in jobs:
+        # Checked before anything is written, so a refusal leaves no half study.
+        taken = bag_path(out / episode_name(participant, scene, action), fmt)
+        if taken.exists():
+            raise IngestError(f"{taken}: exists already; simulate into a new or empty folder")
     manifest_rows: list[tuple[object, ...]] = []
     truth_rows: list[tuple[object, ...]] = []
     for done, (participant, scene, action) in enumerate(jobs, start=1):
         name = episode_name(participant, scene, action)
-        episode = simulate_episode(action, scene, rng, params, start_time=1.7e9 + 60.0 * done)
+        episode = simulate_episode(
+            action, scene, rng, params, behaviours=plan[(participant, scene, action)],
+            start_time=1.7e9 + 60.0 * done,
+        )  # fmt: skip
         path = bag_path(out / name, fmt)
         write_recording(path, episode.poses, episode.states, fmt=fmt)
         manifest_rows.append((path.name, action, f"p{participant:02d}", f"s{scene}"))
         for obj in OBJECTS:
             in_hand, moved, changed = episode.truth[obj]
             truth_rows.append(
-                (name, action, obj, int(in_hand), int(moved), int(changed), f"p{participant:02d}", f"s{scene}")
+                (
+                    name,
+                    action,
+                    obj,
+                    int(in_hand),
+                    int(moved),
+                    int(changed),
+                    f"p{participant:02d}",
+                    f"s{scene}",
+                )
             )
         if progress is not None:
             progress(done, len(jobs))
-    _write_csv_atomic(out / "ground_truth.csv", EPISODE_COLUMNS, truth_rows)
+    _write_csv(out / "ground_truth.csv", EPISODE_COLUMNS, truth_rows)
     manifest = out / "manifest.csv"
-    _write_csv_atomic(manifest, MANIFEST_COLUMNS, manifest_rows)
+    _write_csv(manifest, MANIFEST_COLUMNS, manifest_rows)
     logger.info("simulated %d recordings in %s", len(jobs), out)
     return manifest

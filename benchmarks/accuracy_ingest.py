@@ -1,0 +1,73 @@
+"""Accuracy of ingest's flags against the simulator's ground truth, per seed.
+
+The detection thresholds (``DetectionParams`` defaults) were tuned on seed 0;
+seeds 1.. are unseen. For each seed: simulate the 150-bag study, ingest it,
+and print precision / recall of each flag, and how many of the 55
+(action, object) labels of the thesis rule differ from thesis Fig. 4.7.
+
+``--stress`` simulates a worse rig (noise 2-5 mm, occlusion gaps in 80 % of
+streams, marker glitches in 50 %) with the same thresholds.
+
+Run: ``python benchmarks/accuracy_ingest.py [--seeds 0 1 2 3 4] [--stress]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import tempfile
+from pathlib import Path
+
+from semkg.ingest import ingest, write_episodes
+from semkg.ingest.accuracy import FLAGS, read_episodes, score_flags
+from semkg.kb import KnowledgeBase
+from semkg.simulate import SimulationParams, simulate_study
+from semkg.tables import load_episodes
+
+FIG_4_7 = Path(__file__).resolve().parents[1] / "tests" / "data" / "fig4_7_labels.csv"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--stress", action="store_true", help="a noisier, more occluded rig")
+    args = parser.parse_args()
+    params = (
+        SimulationParams(noise_range=(0.002, 0.005), gap_probability=0.8, glitch_probability=0.5)
+        if args.stress
+        else SimulationParams()
+    )
+    with FIG_4_7.open() as handle:
+        thesis = {(r["action"], r["object"]): r["label"] for r in csv.DictReader(handle)}
+    print("| seed | " + " | ".join(f"{f} P / R" for f in FLAGS) + " | labels unlike Fig. 4.7 |")
+    print("|---|" + "---|" * (len(FLAGS) + 1))
+    for seed in args.seeds:
+        with tempfile.TemporaryDirectory(prefix="semkg-acc-") as folder:
+            manifest = simulate_study(folder, seed=seed, params=params)
+            rows = ingest(manifest, workers=2).rows
+            scores = score_flags(rows, read_episodes(Path(folder) / "ground_truth.csv"))
+            episodes = write_episodes(Path(folder) / "episodes.csv", rows)
+            kb = KnowledgeBase(rule="thesis").fit(load_episodes(episodes))
+            differ = sorted(
+                f"{o} in {a}: {kb.label(a, o).value}"
+                for (a, o), label in thesis.items()
+                if kb.label(a, o).value != label
+            )
+        cells = [
+            f"{scores[f].precision:.3f} / {scores[f].recall:.3f} "
+            f"({scores[f].true_positive}+{scores[f].false_negative})"
+            for f in FLAGS
+        ]
+        tuned = " (tuned)" if seed == 0 else ""
+        print(
+            f"| {seed}{tuned} | " + " | ".join(cells) + f" | {len(differ)}: {'; '.join(differ)} |"
+        )
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,389 @@
+"""Ingest many recordings: manifest or folder -> map (recording -> flags) -> reduce.
+
+The map step reads one recording and detects the flags of every object
+present; it is a plain module-level function, so it runs the same in this
+process, in local worker processes (``workers > 1``) or on a
+``dask.distributed`` cluster (``scheduler``). The reduce step concatenates
+the rows in manifest order, so every way of running gives the same table.
+
+Recordings are listed by a manifest (``path,action[,participant,scene]``,
+paths relative to the manifest) or, for a folder without ``manifest.csv``,
+by file names of the form ``<participant>_<scene>_<action with
+underscores>`` plus the recording's suffix, e.g.
+``p01_s2_cut_the_apple.bag`` or the ROS2 bag folder ``p01_s2_cut_the_apple``.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import multiprocessing
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from semkg._atomic import atomic_write
+from semkg.errors import IngestError
+from semkg.ingest.config import IngestConfig
+from semkg.ingest.detect import detect_flags
+from semkg.ingest.readers import is_recording, read_recording
+
+__all__ = [
+    "EPISODE_COLUMNS",
+    "EpisodeRow",
+    "IngestResult",
+    "Job",
+    "MapResult",
+    "discover_recordings",
+    "ingest",
+    "load_manifest",
+    "process_recording",
+    "write_episodes",
+]
+
+logger = logging.getLogger(__name__)
+
+EPISODE_COLUMNS = (
+    "episode", "action", "object", "in_hand", "moved", "state_changed", "participant", "scene",
+)  # fmt: skip
+_SUFFIXES = frozenset({".bag", ".mcap", ".db3", ".csv"})
+_MANIFEST_REQUIRED = ("path", "action")
+_MANIFEST_OPTIONAL = ("participant", "scene")
+
+Progress = Callable[[int, int], None]
+# How long to wait for a dask scheduler before giving up on it.
+_CONNECT_TIMEOUT = "10s"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One recording to ingest, with its labels and where it was listed."""
+
+    path: Path
+    action: str
+    participant: str = ""
+    scene: str = ""
+    source: str = ""
+
+    @property
+    def episode(self) -> str:
+        """Episode id: the recording's name without suffix (a ROS2 bag folder's name)."""
+        return self.path.stem if self.path.suffix in _SUFFIXES else self.path.name
+
+
+@dataclass(frozen=True)
+class EpisodeRow:
+    """One row of the episodes table: one object in one episode."""
+
+    episode: str
+    action: str
+    object: str
+    in_hand: bool
+    moved: bool
+    state_changed: bool
+    participant: str
+    scene: str
+
+    def as_csv(self) -> tuple[str, ...]:
+        """The row as written: flags as ``0``/``1``."""
+        return (
+            self.episode, self.action, self.object, str(int(self.in_hand)), str(int(self.moved)),
+            str(int(self.state_changed)), self.participant, self.scene,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MapResult:
+    """What the map step sends back: the rows or the error, warnings, messages read."""
+
+    rows: tuple[EpisodeRow, ...]
+    error: str | None
+    warnings: tuple[str, ...]
+    messages: int
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """Outcome of :func:`ingest`.
+
+    Attributes
+    ----------
+    rows
+        The episodes table, in manifest order, objects sorted by name.
+    failures
+        ``(path, message)`` of every recording skipped (``keep_going``).
+    recordings
+        Number of recordings ingested.
+    messages
+        Number of messages (or CSV rows) read.
+    """
+
+    rows: tuple[EpisodeRow, ...]
+    failures: tuple[tuple[str, str], ...]
+    recordings: int
+    messages: int
+
+
+def load_manifest(path: str | Path) -> list[Job]:
+    """Read a manifest ``path,action[,participant,scene]``.
+
+    Raises
+    ------
+    IngestError
+        For a missing file, a missing or unknown column, or an empty path or
+        action (naming file and line).
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            table = list(csv.reader(handle))
+    except FileNotFoundError as err:
+        raise IngestError(f"{path}: manifest not found") from err
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise IngestError(f"{path}: cannot read manifest: {err}") from err
+    if not table:
+        raise IngestError(f"{path}: empty manifest")
+    header = [h.strip() for h in table[0]]
+    for column in header:
+        if column not in _MANIFEST_REQUIRED + _MANIFEST_OPTIONAL:
+            raise IngestError(
+                f"{path}: line 1: unknown column {column!r}; expected path,action[,participant,scene]"
+            )
+    for column in _MANIFEST_REQUIRED:
+        if column not in header:
+            raise IngestError(f"{path}: line 1: missing column {column!r}")
+    jobs = []
+    for number, row in enumerate(table[1:], start=2):
+        if not row:
+            continue
+        if len(row) != len(header):
+            raise IngestError(
+                f"{path}: line {number}: expected {len(header)} fields, got {len(row)}"
+            )
+        cells = dict(zip(header, (c.strip() for c in row)))
+        for column in _MANIFEST_REQUIRED:
+            if not cells[column]:
+                raise IngestError(f"{path}: line {number}: empty {column}")
+        jobs.append(
+            Job(
+                path=path.parent / cells["path"],
+                action=cells["action"],
+                participant=cells.get("participant", ""),
+                scene=cells.get("scene", ""),
+                source=f"{path}: line {number}",
+            )
+        )
+    return jobs
+
+
+def discover_recordings(folder: str | Path, config: IngestConfig | None = None) -> list[Job]:
+    """List the recordings of *folder* by the file-name pattern (see module doc).
+
+    CSV files whose name does not follow the pattern (such as a
+    ``ground_truth.csv``) are not recordings and are skipped.
+
+    Raises
+    ------
+    IngestError
+        If a bag's name does not follow the pattern or names an action that
+        is not in ``config.actions``, or the folder holds no recording.
+    """
+    folder = Path(folder)
+    config = config or IngestConfig()
+    by_name = {a.replace(" ", "_"): a for a in config.actions}
+    jobs = []
+    for child in sorted(folder.iterdir()):
+        if not is_recording(child):
+            continue
+        stem = child.name if child.is_dir() else child.stem
+        parts = stem.split("_", 2)
+        if len(parts) < 3 or not all(parts):
+            if child.suffix == ".csv":
+                continue
+            raise IngestError(
+                f"{child}: file name does not follow <participant>_<scene>_<action_with_underscores>"
+            )
+        action = by_name.get(parts[2])
+        if action is None:
+            if child.suffix == ".csv":
+                continue
+            raise IngestError(
+                f"{child}: unknown action {parts[2]!r} in file name; known: {', '.join(by_name)}"
+            )
+        jobs.append(Job(child, action, parts[0], parts[1], source=str(child)))
+    if not jobs:
+        raise IngestError(f"{folder}: no recording found")
+    return jobs
+
+
+def _jobs(source: Path, config: IngestConfig) -> list[Job]:
+    if source.is_dir() and not (source / "metadata.yaml").exists():
+        manifest = source / "manifest.csv"
+        return load_manifest(manifest) if manifest.exists() else discover_recordings(source, config)
+    if source.suffix == ".csv" and source.exists():
+        return load_manifest(source)
+    raise IngestError(f"{source}: not a manifest (.csv) or a folder of recordings")
+
+
+def process_recording(job: Job, config: IngestConfig) -> MapResult:
+    """The map step: read one recording and detect its flags (never raises IngestError)."""
+    try:
+        recording = read_recording(job.path, config)
+    except IngestError as err:
+        return MapResult((), str(err), (), 0)
+    flags = detect_flags(recording, config.detection)
+    missing = [name for name in config.objects if name not in flags]
+    warnings: list[str] = []
+    if missing:
+        warnings.append(f"{job.path}: configured objects missing: {', '.join(missing)}")
+    if not recording.hands:
+        warnings.append(f"{job.path}: no hand stream ({', '.join(config.hands)}): in_hand is 0")
+    rows = tuple(
+        EpisodeRow(
+            job.episode,
+            job.action,
+            name,
+            f.in_hand,
+            f.moved,
+            f.state_changed,
+            job.participant,
+            job.scene,
+        )
+        for name, f in sorted(flags.items())
+        if not config.objects or name in config.objects
+    )
+    return MapResult(rows, None, tuple(warnings), recording.messages)
+
+
+def _run_local(
+    jobs: Sequence[Job], config: IngestConfig, workers: int, progress: Progress | None
+) -> list[MapResult]:
+    results: list[MapResult | None] = [None] * len(jobs)
+    if workers <= 1:
+        for done, job in enumerate(jobs, start=1):
+            results[done - 1] = process_recording(job, config)
+            if progress is not None:
+                progress(done, len(jobs))
+    else:
+        # spawn, not fork: forking a process that runs threads (rich's
+        # progress refresh, dask) can deadlock the children.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = {pool.submit(process_recording, job, config): i for i, job in enumerate(jobs)}
+            for done, future in enumerate(as_completed(futures), start=1):
+                results[futures[future]] = future.result()
+                if progress is not None:
+                    progress(done, len(jobs))
+    return [r for r in results if r is not None]
+
+
+def _run_dask(
+    jobs: Sequence[Job], config: IngestConfig, scheduler: str, progress: Progress | None
+) -> list[MapResult]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError as err:
+        raise IngestError("--scheduler needs dask.distributed: pip install 'semkg[dask]'") from err
+    try:
+        client = Client(scheduler, timeout=_CONNECT_TIMEOUT)  # type: ignore[no-untyped-call]
+    except (OSError, TimeoutError, ValueError) as err:
+        raise IngestError(f"{scheduler}: cannot connect to the dask scheduler: {err}") from err
+    with client:
+        futures = client.map(process_recording, list(jobs), config=config, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[MapResult | None] = [None] * len(jobs)
+        finished = dask_completed(futures)  # type: ignore[no-untyped-call]
+        for done, future in enumerate(finished, start=1):
+            results[index[future.key]] = future.result()
+            if progress is not None:
+                progress(done, len(jobs))
+    return [r for r in results if r is not None]
+
+
+def ingest(
+    source: str | Path | Iterable[Job],
+    *,
+    config: IngestConfig | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    keep_going: bool = False,
+    progress: Progress | None = None,
+) -> IngestResult:
+    """Detect the involvement flags of every recording of a study.
+
+    Parameters
+    ----------
+    source
+        A manifest CSV, a folder (with a ``manifest.csv``, or named by the
+        file-name pattern), or :class:`Job` objects.
+    config
+        Topics, frames and detection thresholds (default: the defaults).
+    workers
+        Local worker processes (1: in this process).
+    scheduler
+        Address of a ``dask.distributed`` scheduler (``tcp://HOST:PORT``);
+        overrides *workers*.
+    keep_going
+        Skip a recording that cannot be read, with a warning naming it,
+        instead of failing.
+    progress
+        Called as ``progress(done, total)`` as recordings finish.
+
+    Raises
+    ------
+    IngestError
+        For a bad manifest or folder, a missing recording, or (without
+        *keep_going*) the first recording that cannot be ingested.
+    """
+    config = config or IngestConfig()
+    if workers < 1:
+        raise IngestError(f"workers must be at least 1, got {workers}")
+    jobs = _jobs(Path(source), config) if isinstance(source, (str, Path)) else list(source)
+    names: dict[str, str] = {}
+    usable: list[Job] = []
+    failures: list[tuple[str, str]] = []
+    for job in jobs:
+        if job.episode in names:
+            raise IngestError(
+                f"{job.source}: episode {job.episode!r} listed twice ({names[job.episode]})"
+            )
+        names[job.episode] = job.source
+        if not job.path.exists():
+            message = f"{job.source}: recording {job.path} not found"
+            if not keep_going:
+                raise IngestError(message)
+            logger.warning("skipped: %s", message)
+            failures.append((str(job.path), message))
+            continue
+        usable.append(job)
+    if scheduler is not None:
+        mapped = _run_dask(usable, config, scheduler, progress)
+    else:
+        mapped = _run_local(usable, config, workers, progress)
+    rows: list[EpisodeRow] = []
+    messages = ingested = 0
+    for job, result in zip(usable, mapped):
+        for warning in result.warnings:
+            logger.warning("%s", warning)
+        if result.error is not None:
+            if not keep_going:
+                raise IngestError(result.error)
+            logger.warning("skipped: %s", result.error)
+            failures.append((str(job.path), result.error))
+            continue
+        rows.extend(result.rows)
+        messages += result.messages
+        ingested += 1
+    return IngestResult(tuple(rows), tuple(failures), ingested, messages)
+
+
+def write_episodes(path: str | Path, rows: Iterable[EpisodeRow]) -> Path:
+    """Write the episodes table atomically (a temporary file, then ``os.replace``)."""
+    path = Path(path)
+    with atomic_write(path) as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(EPISODE_COLUMNS)
+        writer.writerows(row.as_csv() for row in rows)
+    return path
