@@ -1,0 +1,145 @@
+"""``semkg evaluate``: cross-validated accuracy and calibration of the KB."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.datasets import DatasetKind, load_dataset
+from semkg.episodes import EpisodeSet
+from semkg.errors import ParameterError
+from semkg.evaluation import cross_validate
+
+__all__ = ["register", "run"]
+
+_EXAMPLES = """\
+examples:
+  semkg evaluate episodes.csv                       # leave one participant out
+  semkg evaluate segments.csv --groups participant  # EPIC-KITCHENS, leave one kitchen out
+  semkg evaluate subgoals.csv --groups scene --folds 5 --format json   # ALFRED
+  semkg evaluate episodes.csv --prior jeffreys --action-prior uniform
+
+Action recognition (from the objects an episode involved): top-1 / top-3 of the
+open- and closed-world posterior, the thesis's Algorithm 3 and the majority class.
+Object prediction: precision / recall of the required objects, Brier score and
+expected calibration error (ECE) of the predictive probabilities, reliability table.
+"""
+
+
+def register(subparsers: Any) -> None:
+    """Add ``semkg evaluate``."""
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="cross-validated action recognition and object prediction",
+        description=(
+            "Fit the KB on all groups but one (participants, scenes, or K folds of them) and "
+            "score its answers on the held-out episodes."
+        ),
+        epilog=_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="episodes tables, EPIC segments, ALFRED subgoals or traj_data.json",
+    )
+    parser.add_argument(
+        "--dataset",
+        choices=[k.value for k in DatasetKind],
+        default="auto",
+        help="input kind (default: detected from each file)",
+    )
+    parser.add_argument(
+        "--groups",
+        choices=["participant", "scene", "episode"],
+        default="participant",
+        help="what is held out together (default: participant)",
+    )
+    parser.add_argument(
+        "--folds",
+        type=int,
+        default=None,
+        help="deal the groups into K folds (default: one fold per group)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
+    parser.add_argument("--prior", default="uniform", help="uniform, jeffreys or A,B")
+    parser.add_argument(
+        "--action-prior",
+        choices=["episodes", "uniform"],
+        default="episodes",
+        help="prior over actions (default: training share of episodes)",
+    )
+    parser.add_argument("--bins", type=int, default=10, help="reliability bins (default: 10)")
+    add_format_option(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``semkg evaluate``."""
+    data = load_dataset(args.inputs, kind=args.dataset)
+    if not isinstance(data, EpisodeSet):
+        raise ParameterError(
+            "evaluate needs per-episode data; a count table has no episodes to hold out"
+        )
+    result = cross_validate(
+        data,
+        groups=args.groups,
+        folds=args.folds,
+        seed=args.seed,
+        prior=args.prior,
+        action_prior=args.action_prior,
+        bins=args.bins,
+    )
+    fmt = OutputFormat(args.format)
+    payload = result.to_dict()
+    if fmt is OutputFormat.JSON:
+        emit_json(payload)
+        return 0
+    summary = [
+        {
+            key: payload[key]
+            for key in (
+                "episodes",
+                "actions",
+                "objects",
+                "folds",
+                "groups",
+                "unseen_action_episodes",
+                "object_predictions",
+                "brier",
+                "ece",
+            )
+        }
+    ]
+    tables = (
+        (
+            summary,
+            (
+                "episodes",
+                "actions",
+                "objects",
+                "folds",
+                "groups",
+                "unseen_action_episodes",
+                "object_predictions",
+                "brier",
+                "ece",
+            ),
+            "evaluation",
+        ),
+        (payload["action_recognition"], ("method", "top1", "top3"), "action recognition"),
+        (payload["required_objects"], ("rule", "precision", "recall"), "required objects"),
+        (
+            payload["reliability"],
+            ("lower", "upper", "count", "mean_predicted", "observed"),
+            "reliability",
+        ),
+    )
+    for index, (rows, columns, title) in enumerate(tables):
+        if fmt is OutputFormat.CSV and index:
+            sys.stdout.write("\n")
+        emit_rows(rows, columns, fmt, title=title)
+    return 0

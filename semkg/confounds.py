@@ -1,0 +1,510 @@
+"""Confounds: pairs whose involvement comes from one setup or one person.
+
+For every action x object pair and each grouping factor (``scene`` or
+``participant``), the episodes of the action with the object present form a
+2 x G table (involved / not involved per group). Under "the group does not
+matter" the involved count of each group, given the table's margins, is
+multivariate hypergeometric; the p-value is the Freeman-Halton exact
+conditional test (Fisher's exact test generalised to 2 x G): the
+probability of all tables at most as likely as the one observed. Small
+tables are enumerated exactly; larger ones are sampled from the null
+(seeded), in batches, until 50 sampled tables are at most as likely as the
+observed one (then ``p = hits / drawn``, Besag & Clifford's sequential
+p-value) or ``n_resamples`` were drawn (then ``(1 + hits) / (1 + n_resamples)``,
+at least ``1 / (1 + n_resamples)``).
+
+Every test run (all pairs with ``0 < k < n``, both factors) is one family,
+corrected by Holm (family-wise error) or Benjamini-Hochberg (false
+discovery rate). A flagged pair is reported with the group that carries
+the most involvement and the label the pair gets with that group left out.
+
+What such a test can detect is bounded by the design:
+:func:`min_detectable` is the smallest number of involvements all in one
+group that could reach significance, and :func:`power` the probability of
+flagging an artifact that involves the object at a given rate in one group
+only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import special, stats
+
+from semkg.episodes import EpisodeSet
+from semkg.errors import ParameterError
+from semkg.kb import KnowledgeBase
+from semkg.stats import (
+    LABELS,
+    BetaPosterior,
+    DecisionRule,
+    Label,
+    bayes_decision,
+    thesis_decision,
+)
+
+__all__ = [
+    "Confound",
+    "Correction",
+    "DetectionLimit",
+    "Factor",
+    "adjust_p_values",
+    "detection_limit",
+    "find_confounds",
+    "heterogeneity_p_value",
+    "min_detectable",
+    "power",
+]
+
+#: Tables with at most this many configurations are enumerated exactly.
+EXACT_LIMIT = 2_000_000
+#: Null tables are sampled in batches of this size ...
+_BATCH = 1_000
+#: ... until this many are at most as likely as the observed one.
+_ENOUGH_HITS = 50
+
+
+class Factor(str, Enum):
+    """What an episode's group is."""
+
+    SCENE = "scene"
+    PARTICIPANT = "participant"
+
+
+class Correction(str, Enum):
+    """Multiple-testing correction over all tests run."""
+
+    HOLM = "holm"
+    BH = "bh"
+    NONE = "none"
+
+
+def _log_table_probability(k: NDArray[np.int64], n: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Log hypergeometric probability (up to the constant) of each row of *k*."""
+    return np.asarray(
+        (special.gammaln(n + 1) - special.gammaln(k + 1) - special.gammaln(n - k + 1)).sum(axis=-1)
+    )
+
+
+def _configurations(n: NDArray[np.int64], total: int) -> float:
+    return float(np.prod(np.minimum(n, total) + 1.0))
+
+
+def heterogeneity_p_value(
+    involved: ArrayLike,
+    episodes: ArrayLike,
+    *,
+    n_resamples: int = 20_000,
+    rng: np.random.Generator | int | None = 0,
+) -> float:
+    """Freeman-Halton exact test that the involvement rate is equal in all groups.
+
+    Parameters
+    ----------
+    involved, episodes
+        Per group, the involved episodes ``k_g`` and all episodes ``n_g``.
+    n_resamples
+        Null tables sampled when the table is too large to enumerate.
+    rng
+        Generator or seed for that sampling.
+
+    Returns
+    -------
+    float
+        The p-value; 1.0 when fewer than two groups have episodes or nothing
+        (or everything) was involved.
+
+    Examples
+    --------
+    >>> round(heterogeneity_p_value([0, 0, 9], [10, 10, 10]), 8)
+    2.1e-06
+    >>> round(heterogeneity_p_value([0, 3, 0], [10, 10, 10]), 4)
+    0.0887
+    """
+    k = np.asarray(involved, np.int64)
+    n = np.asarray(episodes, np.int64)
+    keep = n > 0
+    k, n = k[keep], n[keep]
+    total = int(k.sum())
+    if len(n) < 2 or total == 0 or total == int(n.sum()):
+        return 1.0
+    observed = float(_log_table_probability(k, n))
+    tolerance = 1e-7 * max(1.0, abs(observed))
+    if _configurations(n, total) <= EXACT_LIMIT:
+        tables = _enumerate(n, total)
+        log_p = _log_table_probability(tables, n)
+        log_norm = float(
+            special.gammaln(n.sum() + 1)
+            - special.gammaln(total + 1)
+            - special.gammaln(n.sum() - total + 1)
+        )
+        probability = np.exp(log_p - log_norm)
+        return float(min(1.0, probability[log_p <= observed + tolerance].sum()))
+    generator = np.random.default_rng(rng)
+    hits = drawn = 0
+    while drawn < n_resamples:
+        batch = min(_BATCH, n_resamples - drawn)
+        sampled = generator.multivariate_hypergeometric(n, total, size=batch)
+        hits += int((_log_table_probability(sampled, n) <= observed + tolerance).sum())
+        drawn += batch
+        if hits >= _ENOUGH_HITS:
+            # Besag & Clifford's sequential p-value: a table this ordinary is
+            # stopped early, as more samples would not make it significant.
+            return hits / drawn
+    return (1.0 + hits) / (1.0 + n_resamples)
+
+
+def _enumerate(n: NDArray[np.int64], total: int) -> NDArray[np.int64]:
+    """Every vector ``0 <= k_g <= n_g`` with ``sum k = total``."""
+    partial = np.zeros((1, 0), np.int64)
+    sums = np.zeros(1, np.int64)
+    remaining = np.concatenate([np.cumsum(n[::-1])[::-1][1:], [0]])
+    for g, size in enumerate(n):
+        choices = np.arange(min(size, total) + 1)
+        new_sums = (sums[:, None] + choices[None, :]).ravel()
+        rows = np.repeat(partial, len(choices), axis=0)
+        cols = np.tile(choices, len(partial))
+        ok = (new_sums <= total) & (new_sums + remaining[g] >= total)
+        partial = np.column_stack([rows[ok], cols[ok]])
+        sums = new_sums[ok]
+    return partial
+
+
+def adjust_p_values(
+    p_values: ArrayLike, correction: Correction | str = Correction.HOLM
+) -> NDArray[np.float64]:
+    """Holm or Benjamini-Hochberg adjusted p-values (monotone, capped at 1).
+
+    Examples
+    --------
+    >>> adjust_p_values([0.01, 0.04, 0.03], "holm").tolist()
+    [0.03, 0.06, 0.06]
+    >>> [round(float(x), 3) for x in adjust_p_values([0.01, 0.04, 0.03], "bh")]
+    [0.03, 0.04, 0.04]
+    """
+    p = np.asarray(p_values, np.float64)
+    method = Correction(correction)
+    m = p.size
+    if m == 0 or method is Correction.NONE:
+        return np.array(p, dtype=np.float64)
+    order = np.argsort(p, kind="stable")
+    ranked = p[order]
+    if method is Correction.HOLM:
+        adjusted = np.maximum.accumulate((m - np.arange(m)) * ranked)
+    else:
+        adjusted = np.minimum.accumulate(m / np.arange(m, 0, -1) * ranked[::-1])[::-1]
+    out = np.empty(m)
+    out[order] = np.minimum(adjusted, 1.0)
+    return out
+
+
+@dataclass(frozen=True)
+class Confound:
+    """One heterogeneity test of a pair across the groups of a factor.
+
+    ``p_value`` is corrected for all tests run together, ``p_raw`` is not.
+    ``group`` is the group with the highest involvement rate (several joined
+    by ``+`` when tied), with its counts; ``label_without`` (and its
+    confidence) is the label the pair gets from the other groups' episodes
+    alone.
+    """
+
+    action: str
+    object: str
+    by: Factor
+    p_value: float
+    p_raw: float
+    flagged: bool
+    group: str
+    group_involved: int
+    group_episodes: int
+    rest_involved: int
+    rest_episodes: int
+    groups: int
+    label: Label
+    label_without: Label
+    confidence_without: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "action": self.action,
+            "object": self.object,
+            "by": self.by.value,
+            "p_value": self.p_value,
+            "p_raw": self.p_raw,
+            "flagged": self.flagged,
+            "group": self.group,
+            "group_involved": self.group_involved,
+            "group_episodes": self.group_episodes,
+            "rest_involved": self.rest_involved,
+            "rest_episodes": self.rest_episodes,
+            "label": self.label.value,
+            "label_without": self.label_without.value,
+            "confidence_without": self.confidence_without,
+        }
+
+
+def _group_codes(episodes: EpisodeSet, factor: Factor) -> tuple[tuple[str, ...], NDArray[np.intp]]:
+    values = episodes.scenes if factor is Factor.SCENE else episodes.participants
+    names, codes = np.unique(np.asarray(values, dtype=object), return_inverse=True)
+    return tuple(str(v) for v in names), codes.astype(np.intp).ravel()
+
+
+def find_confounds(
+    kb: KnowledgeBase,
+    *,
+    by: Sequence[Factor | str] = (Factor.SCENE, Factor.PARTICIPANT),
+    alpha: float = 0.05,
+    correction: Correction | str = Correction.HOLM,
+    n_resamples: int = 20_000,
+    seed: int = 0,
+) -> tuple[Confound, ...]:
+    """Test every pair for heterogeneity across scenes and participants.
+
+    Parameters
+    ----------
+    kb
+        A KB fitted on per-episode data (``kb.episodes_`` is set).
+    by
+        The factors to test; a factor whose value is the same (or unknown)
+        in all episodes is skipped.
+    alpha
+        Level of the corrected test; ``flagged`` is ``p_value < alpha``.
+    correction
+        ``"holm"`` (default), ``"bh"`` or ``"none"``.
+    n_resamples, seed
+        Null sampling for tables too large to enumerate.
+
+    Returns
+    -------
+    tuple of Confound
+        Every test run, smallest p-value first.
+
+    Raises
+    ------
+    ParameterError
+        When the KB has no per-episode data (counts cannot show where the
+        involvement came from), or for a bad *alpha*.
+    """
+    kb._check_fitted()
+    episodes = kb.episodes_
+    if episodes is None:
+        raise ParameterError(
+            "confound tests need per-episode data with scenes or participants; "
+            "this KB was fitted on counts only"
+        )
+    if not 0.0 < alpha < 1.0:
+        raise ParameterError(f"alpha must lie strictly between 0 and 1, found {alpha!r}")
+    factors = [Factor(f) for f in by]
+    method = Correction(correction)
+    rng = np.random.default_rng(seed)
+    involved = episodes.involved
+    rows: list[dict[str, Any]] = []
+    for factor in factors:
+        names, codes = _group_codes(episodes, factor)
+        if len(names) < 2 or (len(names) == 1 and names[0] == ""):
+            continue
+        n_groups = len(names)
+        for i, action in enumerate(episodes.actions):
+            in_action = episodes.action_index == i
+            g = codes[in_action]
+            present = episodes.present[in_action]
+            inv = involved[in_action]
+            n_g = np.zeros((len(episodes.objects), n_groups), np.int64)
+            k_g = np.zeros((len(episodes.objects), n_groups), np.int64)
+            np.add.at(n_g.T, g, present.astype(np.int64))
+            np.add.at(k_g.T, g, inv.astype(np.int64))
+            for j in np.flatnonzero((k_g.sum(axis=1) > 0) & (k_g.sum(axis=1) < n_g.sum(axis=1))):
+                if (n_g[j] > 0).sum() < 2:
+                    continue
+                p_raw = heterogeneity_p_value(k_g[j], n_g[j], n_resamples=n_resamples, rng=rng)
+                rate = np.divide(k_g[j], n_g[j], out=np.full(n_groups, -1.0), where=n_g[j] > 0)
+                top = np.flatnonzero(rate == rate.max())
+                k_top, n_top = int(k_g[j, top].sum()), int(n_g[j, top].sum())
+                rows.append(
+                    {
+                        "i": i,
+                        "j": j,
+                        "factor": factor,
+                        "p_raw": p_raw,
+                        "group": "+".join(names[t] for t in top),
+                        "mask_group": np.isin(codes, top),
+                        "k_top": k_top,
+                        "n_top": n_top,
+                        "k_rest": int(k_g[j].sum()) - k_top,
+                        "n_rest": int(n_g[j].sum()) - n_top,
+                        "groups": int((n_g[j] > 0).sum()),
+                    }
+                )
+    adjusted = adjust_p_values([r["p_raw"] for r in rows], method)
+    results = []
+    for row, p_adj in zip(rows, adjusted):
+        i, j = row["i"], row["j"]
+        label_without, confidence_without = _label_without(kb, i, j, ~row["mask_group"])
+        results.append(
+            Confound(
+                action=episodes.actions[i],
+                object=episodes.objects[j],
+                by=row["factor"],
+                p_value=float(p_adj),
+                p_raw=float(row["p_raw"]),
+                flagged=bool(p_adj < alpha),
+                group=row["group"],
+                group_involved=row["k_top"],
+                group_episodes=row["n_top"],
+                rest_involved=row["k_rest"],
+                rest_episodes=row["n_rest"],
+                groups=row["groups"],
+                label=LABELS[int(kb.labels_[i, j])],
+                label_without=label_without,
+                confidence_without=confidence_without,
+            )
+        )
+    results.sort(key=lambda c: (c.p_value, c.p_raw, c.action, c.object, c.by.value))
+    return tuple(results)
+
+
+def _label_without(
+    kb: KnowledgeBase, i: int, j: int, keep: NDArray[np.bool_]
+) -> tuple[Label, float]:
+    """The pair's label and confidence from the episodes in *keep* only."""
+    episodes = kb.episodes_
+    if episodes is None:
+        raise ParameterError("confound tests need per-episode data")
+    rows = keep & (episodes.action_index == i) & episodes.present[:, j]
+    n = int(rows.sum())
+    flags = episodes.flags[rows, j]
+    k_any = int(flags.any(axis=1).sum())
+    prior = kb.prior_
+    posterior = BetaPosterior(
+        np.array([prior.alpha + kb.pseudo_alpha_[i, j] + k_any]),
+        np.array([prior.beta + kb.pseudo_beta_[i, j] + n - k_any]),
+    )
+    thresholds = kb.thresholds_
+    codes, confidence, masses = bayes_decision(posterior, thresholds)
+    if kb.rule_ is DecisionRule.THESIS:
+        criteria = flags.sum(axis=0).astype(np.int64)[None, :]
+        codes = thesis_decision(np.array([n]), criteria, np.array([k_any]), thresholds)
+        confidence = masses[np.arange(1), codes.astype(np.intp)]
+    return LABELS[int(codes[0])], float(confidence[0])
+
+
+def _one_group_p_values(group_size: int, other_sizes: Sequence[int]) -> NDArray[np.float64]:
+    """p-value of the table (k, 0, ..., 0) for k = 0..group_size."""
+    n = np.array([group_size, *other_sizes], np.int64)
+    p = [1.0]
+    for k in range(1, group_size + 1):
+        table = np.zeros(len(n), np.int64)
+        table[0] = k
+        p.append(heterogeneity_p_value(table, n))
+    return np.array(p)
+
+
+def min_detectable(
+    group_sizes: Sequence[int], *, alpha: float = 0.05, tests: int = 1
+) -> int | None:
+    """Fewest involvements, all in the first group, that a Bonferroni/Holm-level
+    test (``alpha / tests``) flags; ``None`` when no count can.
+
+    Examples
+    --------
+    >>> min_detectable([10, 10, 10], alpha=0.05, tests=1)
+    4
+    """
+    p = _one_group_p_values(int(group_sizes[0]), [int(s) for s in group_sizes[1:]])
+    hits = np.flatnonzero(p < alpha / max(tests, 1))
+    return int(hits[0]) if hits.size else None
+
+
+def power(rate: float, group_sizes: Sequence[int], *, alpha: float = 0.05, tests: int = 1) -> float:
+    """Probability of flagging an artifact that involves the object at *rate*
+    in the first group and never in the others.
+
+    The involved count of the first group is ``Binomial(n_1, rate)``; the
+    test rejects at the level ``alpha / tests`` (the strictest step of Holm).
+
+    Examples
+    --------
+    >>> round(power(0.9, [10, 10, 10], alpha=0.05, tests=20), 3)
+    0.998
+    """
+    if not 0.0 <= rate <= 1.0:
+        raise ParameterError(f"rate must lie in [0, 1], found {rate!r}")
+    size = int(group_sizes[0])
+    p = _one_group_p_values(size, [int(s) for s in group_sizes[1:]])
+    pmf = stats.binom.pmf(np.arange(size + 1), size, rate)
+    return float(pmf[p < alpha / max(tests, 1)].sum())
+
+
+@dataclass(frozen=True)
+class DetectionLimit:
+    """What a corrected test can detect in a design with ``groups`` groups of
+    ``group_size`` episodes each (per action): the fewest involvements, all
+    in one group, that reach significance, and the power against an
+    artifact involving the object at each rate in one group only."""
+
+    by: Factor
+    groups: int
+    group_size: int
+    tests: int
+    alpha: float
+    min_detectable: int | None
+    power: tuple[tuple[float, float], ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "by": self.by.value,
+            "groups": self.groups,
+            "group_size": self.group_size,
+            "tests": self.tests,
+            "alpha": self.alpha,
+            "min_detectable": self.min_detectable,
+            "power": [{"rate": r, "power": p} for r, p in self.power],
+        }
+
+
+def detection_limit(
+    episodes: EpisodeSet,
+    *,
+    by: Factor | str = Factor.SCENE,
+    tests: int = 1,
+    alpha: float = 0.05,
+    rates: Sequence[float] = (0.3, 0.5, 0.7, 0.9),
+) -> DetectionLimit | None:
+    """The detection limit of the design of *episodes* for one factor.
+
+    The design is summarised by the median number of groups per action and
+    the median episodes per group and action; ``None`` when the factor has
+    fewer than two groups.
+    """
+    factor = Factor(by)
+    names, codes = _group_codes(episodes, factor)
+    if len(names) < 2:
+        return None
+    sizes = []
+    group_counts = []
+    for i in range(len(episodes.actions)):
+        per_group = np.bincount(codes[episodes.action_index == i], minlength=len(names))
+        used = per_group[per_group > 0]
+        if used.size:
+            sizes.extend(used.tolist())
+            group_counts.append(used.size)
+    n_groups = int(np.median(group_counts))
+    size = int(np.median(sizes))
+    if n_groups < 2:
+        return None
+    design = [size] * n_groups
+    return DetectionLimit(
+        by=factor,
+        groups=n_groups,
+        group_size=size,
+        tests=tests,
+        alpha=alpha,
+        min_detectable=min_detectable(design, alpha=alpha, tests=tests),
+        power=tuple((float(r), power(r, design, alpha=alpha, tests=tests)) for r in rates),
+    )

@@ -1,0 +1,159 @@
+"""Role hints from the involvement flags: instrument, patient, incidental, device.
+
+How an object takes part in an action shows in *which* criteria it meets
+when it is involved at all:
+
+============================================  =================
+when involved, the object was mostly ...      role hint
+============================================  =================
+grasped, its state unchanged                  ``instrument``
+grasped (or moved) and its state changed      ``patient``
+moved but not grasped, state unchanged        ``incidental``
+neither grasped nor moved, state changed      ``device``
+============================================  =================
+
+"Mostly" compares the posterior mean of each criterion's rate *among the
+involved episodes*, ``Beta(1 + k_c, 1 + k_any - k_c)``, with 1/2; the hint's
+confidence is the posterior probability that the deciding rates lie on the
+side of 1/2 that the hint assumes (product over the deciding criteria).
+Pairs labelled *not required*, or never involved, get ``none``.
+
+These are hints, not facts: a jar grasped only to be put out of the way
+looks like an instrument in the flags (see :mod:`semkg.confounds`).
+
+Examples
+--------
+>>> from semkg import KnowledgeBase, thesis_episodes
+>>> hints = role_hints(KnowledgeBase().fit(thesis_episodes()))
+>>> hints.role("cut the apple", "knife").value
+'instrument'
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from semkg.episodes import CRITERIA
+from semkg.kb import KnowledgeBase
+from semkg.stats import BetaPosterior, Label
+
+__all__ = ["ROLES", "Role", "RoleHints", "role_hints"]
+
+
+class Role(str, Enum):
+    """How an object takes part in an action (a hint from the flags)."""
+
+    INSTRUMENT = "instrument"
+    PATIENT = "patient"
+    INCIDENTAL = "incidental"
+    DEVICE = "device"
+    NONE = "none"
+
+    @property
+    def code(self) -> int:
+        """Position in :data:`ROLES` (the code in role arrays)."""
+        return ROLES.index(self)
+
+
+#: Roles in code order.
+ROLES: tuple[Role, ...] = (Role.INSTRUMENT, Role.PATIENT, Role.INCIDENTAL, Role.DEVICE, Role.NONE)
+
+
+@dataclass(frozen=True, eq=False)
+class RoleHints:
+    """A role hint and its confidence for every action x object pair.
+
+    Attributes
+    ----------
+    actions, objects
+        The KB's names.
+    codes
+        ``(A, O)`` role codes (positions in :data:`ROLES`).
+    confidence
+        ``(A, O)`` posterior probability of the hint (1.0 for ``none``).
+    grasped, moved, state_changed
+        ``(A, O)`` posterior mean of each criterion's rate among the
+        episodes that involved the object.
+    """
+
+    actions: tuple[str, ...]
+    objects: tuple[str, ...]
+    codes: NDArray[np.int8]
+    confidence: NDArray[np.float64]
+    grasped: NDArray[np.float64]
+    moved: NDArray[np.float64]
+    state_changed: NDArray[np.float64]
+
+    def role(self, action: str, obj: str) -> Role:
+        """The hint of one pair (names as the KB spells them)."""
+        return ROLES[int(self.codes[self.actions.index(action), self.objects.index(obj)])]
+
+    def records(self, *, include_none: bool = False) -> list[dict[str, Any]]:
+        """One JSON-ready dict per pair with a hint (all pairs with *include_none*)."""
+        rows = []
+        for i, a in enumerate(self.actions):
+            for j, o in enumerate(self.objects):
+                role = ROLES[int(self.codes[i, j])]
+                if role is Role.NONE and not include_none:
+                    continue
+                rows.append(
+                    {
+                        "action": a,
+                        "object": o,
+                        "role": role.value,
+                        "confidence": float(self.confidence[i, j]),
+                        "grasped": float(self.grasped[i, j]),
+                        "moved": float(self.moved[i, j]),
+                        "state_changed": float(self.state_changed[i, j]),
+                    }
+                )
+        return rows
+
+
+def role_hints(kb: KnowledgeBase) -> RoleHints:
+    """Role hints of every pair of a fitted KB (see the module docstring)."""
+    kb._check_fitted()
+    counts = kb.counts_
+    k_any = counts.involved.astype(np.float64)
+    conditional = [
+        BetaPosterior(1.0 + counts.criterion(c), 1.0 + k_any - counts.criterion(c))
+        for c in CRITERIA
+    ]
+    grasp, move, state = (np.asarray(p.mean(), np.float64) for p in conditional)
+    p_grasp, p_move, p_state = (p.sf(0.5) for p in conditional)
+    touched = (grasp > 0.5) | (move > 0.5)
+    p_touched = np.maximum(p_grasp, p_move)
+    changed = state > 0.5
+
+    codes = np.full(counts.shape, Role.NONE.code, dtype=np.int8)
+    confidence = np.ones(counts.shape)
+    rules = (
+        (touched & changed, Role.PATIENT, p_touched * p_state),
+        (~touched & changed, Role.DEVICE, (1.0 - p_grasp) * (1.0 - p_move) * p_state),
+        ((grasp > 0.5) & ~changed, Role.INSTRUMENT, p_grasp * (1.0 - p_state)),
+        (
+            (grasp <= 0.5) & (move > 0.5) & ~changed,
+            Role.INCIDENTAL,
+            (1.0 - p_grasp) * p_move * (1.0 - p_state),
+        ),
+    )
+    for mask, role, conf in rules:
+        codes[mask] = role.code
+        confidence[mask] = conf[mask]
+    none = (counts.involved == 0) | (kb.labels_ == Label.NOT_REQUIRED.code)
+    codes[none] = Role.NONE.code
+    confidence[none] = 1.0
+    return RoleHints(
+        actions=counts.actions,
+        objects=counts.objects,
+        codes=codes,
+        confidence=confidence,
+        grasped=grasp,
+        moved=move,
+        state_changed=state,
+    )
