@@ -1,0 +1,400 @@
+"""The Starlette application: SPARQL 1.1 Protocol and the JSON questions."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import logging
+import os
+import threading
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs
+
+import anyio.to_thread
+from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
+from starlette.middleware import Middleware
+from starlette.middleware.cors import CORSMiddleware
+from starlette.requests import Request
+from starlette.responses import JSONResponse, Response
+from starlette.routing import Route
+
+from semkg.errors import ParameterError, SemkgError, UnknownNameError
+from semkg.graph import relation
+from semkg.kb import KnowledgeBase
+from semkg.namespace import DEFAULT_KB_BASE
+from semkg.rdf import PREFIXES
+from semkg.serve._load import Snapshot, file_stamp, load_snapshot
+from semkg.serve._openapi import openapi_document
+from semkg.serve._protocol import QueryForm, Refusal, inspect_query, negotiate
+from semkg.serve._workers import (
+    PoolBusy,
+    QueryFailed,
+    QueryPool,
+    QueryTimeout,
+    ResultTooLarge,
+    WorkerLost,
+)
+
+__all__ = ["create_app"]
+
+logger = logging.getLogger(__name__)
+
+GENERATION_HEADER = "X-Semkg-Generation"
+_TRUE = {"true", "1", "yes"}
+_FALSE = {"false", "0", "no", ""}
+
+
+@dataclass(eq=False)
+class _Generation:
+    """One loaded KB with its SPARQL workers; retired after a reload once idle."""
+
+    number: int
+    snapshot: Snapshot
+    pool: QueryPool
+    loaded_at: str
+    users: int = 0
+    retired: bool = False
+
+    def dispose(self) -> None:
+        self.pool.close()
+        self.snapshot.discard()
+
+
+@dataclass(eq=False)
+class _State:
+    """The served KB: one reference, swapped whole on reload."""
+
+    path: Path
+    workers: int
+    max_result_bytes: int
+    current: _Generation | None = None
+    failed_stamp: tuple[int, int] | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _count: int = 0
+
+    def open(self, snapshot: Snapshot) -> _Generation:
+        """Start workers on *snapshot* (blocking)."""
+        pool = QueryPool(snapshot.store_dir, workers=self.workers,
+                         max_result_bytes=self.max_result_bytes,
+                         prefixes={**PREFIXES, "kb": DEFAULT_KB_BASE})
+        try:
+            pool.start()
+        except BaseException:
+            pool.close()
+            raise
+        self._count += 1
+        stamp = datetime.now(timezone.utc).replace(microsecond=0).isoformat()
+        return _Generation(self._count, snapshot, pool, stamp)
+
+    def swap(self, new: _Generation | None) -> None:
+        """Make *new* current in one assignment; retire the old generation."""
+        with self._lock:
+            old, self.current = self.current, new
+            if old is None:
+                return
+            old.retired = True
+            idle = old.users == 0
+        if idle:
+            old.dispose()
+
+    @contextlib.contextmanager
+    def using(self) -> Any:
+        """The current generation, kept alive until the block ends."""
+        with self._lock:
+            generation = self.current
+            if generation is None:
+                raise Refusal(503, "the knowledge base is not loaded yet")
+            generation.users += 1
+        try:
+            yield generation
+        finally:
+            with self._lock:
+                generation.users -= 1
+                done = generation.retired and generation.users == 0
+            if done:
+                generation.dispose()
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse({"error": message, "status": status}, status_code=status)
+
+
+def _names(request: Request, key: str) -> list[str]:
+    raw = request.query_params.get(key)
+    if raw is None:
+        raise Refusal(400, f"missing query parameter {key!r}")
+    names = [name.strip() for name in raw.split(",") if name.strip()]
+    if not names:
+        raise Refusal(400, f"query parameter {key!r} names no object")
+    return names
+
+
+def _flag(request: Request, key: str) -> bool:
+    value = request.query_params.get(key, "").strip().lower()
+    if value in _TRUE:
+        return True
+    if value in _FALSE:
+        return False
+    raise Refusal(400, f"query parameter {key!r} must be true or false, found {value!r}")
+
+
+def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, Any]]) -> Any:
+    """A JSON endpoint running *ask* on the current KB (in the thread pool)."""
+
+    def endpoint(request: Request) -> Response:
+        try:
+            with state.using() as generation:
+                payload = ask(request, generation.snapshot.kb)
+        except Refusal as refusal:
+            return _error(refusal.status, refusal.message)
+        except UnknownNameError as err:
+            return _error(404, str(err))
+        except SemkgError as err:
+            return _error(400, str(err))
+        return JSONResponse(payload, headers={GENERATION_HEADER: str(generation.number)})
+
+    return endpoint
+
+
+def _objects(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
+    action = request.query_params.get("action", "").strip()
+    if not action:
+        raise Refusal(400, "missing query parameter 'action'")
+    return kb.objects_for(action).to_dict()
+
+
+def _actions(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
+    return kb.actions_for(_names(request, "objects"),
+                          closed_world=_flag(request, "closed_world")).to_dict()
+
+
+def _relation(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
+    names = _names(request, "objects")
+    if len(names) != 2:
+        raise ParameterError(f"'objects' must name exactly two objects, found {len(names)}")
+    return relation(kb, names[0], names[1]).to_dict()
+
+
+@functools.lru_cache(maxsize=512)
+def _inspect(text: str) -> QueryForm:
+    return inspect_query(text)
+
+
+async def _body(request: Request, limit: int) -> bytes:
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise Refusal(413, f"the request body is larger than the limit of {limit} bytes")
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise Refusal(413, f"the request body is larger than the limit of {limit} bytes")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+async def _query_text(request: Request, max_body: int) -> str:
+    """The query of a SPARQL 1.1 Protocol request; Refusal for updates."""
+    if request.method == "GET":
+        params = request.query_params
+        if "update" in params:
+            raise Refusal(403, "SPARQL Update is refused: this endpoint is read-only")
+        text = params.get("query")
+    else:
+        media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if media == "application/sparql-update":
+            raise Refusal(403, "SPARQL Update is refused: this endpoint is read-only")
+        body = await _body(request, max_body)
+        try:
+            decoded = body.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise Refusal(400, "the request body is not UTF-8") from err
+        if media == "application/x-www-form-urlencoded":
+            form = parse_qs(decoded, keep_blank_values=True)
+            if "update" in form:
+                raise Refusal(403, "SPARQL Update is refused: this endpoint is read-only")
+            values = form.get("query")
+            text = values[0] if values else None
+        elif media == "application/sparql-query":
+            text = decoded
+        else:
+            raise Refusal(
+                415,
+                "POST a query as application/x-www-form-urlencoded (query=...) or "
+                f"application/sparql-query, not {media or 'no content type'!r}",
+            )
+    if text is None:
+        raise Refusal(400, "missing the 'query' parameter")
+    for key in ("default-graph-uri", "named-graph-uri"):
+        if key in request.query_params:
+            raise Refusal(400, f"{key} is not supported: the KB is the default graph")
+    return text
+
+
+def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
+    async def endpoint(request: Request) -> Response:
+        try:
+            text = await _query_text(request, max_body)
+            form = await anyio.to_thread.run_sync(_inspect, text)
+            fmt = negotiate(form, request.headers.get("accept"))
+            with state.using() as generation:
+                content = await anyio.to_thread.run_sync(
+                    functools.partial(
+                        generation.pool.run, text, fmt.oxigraph, graph=fmt.graph, timeout=timeout
+                    )
+                )
+        except Refusal as refusal:
+            return _error(refusal.status, refusal.message)
+        except (QueryTimeout, PoolBusy) as err:
+            return _error(503, str(err))
+        except ResultTooLarge as err:
+            return _error(422, str(err))
+        except WorkerLost as err:
+            return _error(500, str(err))
+        except QueryFailed as err:
+            return _error(400, f"the query failed: {err}")
+        return Response(content, media_type=fmt.media_type,
+                        headers={GENERATION_HEADER: str(generation.number)})
+
+    return endpoint
+
+
+async def _watch(state: _State, interval: float) -> None:
+    """Reload the KB file whenever its (mtime, size) changes."""
+    while True:
+        await asyncio.sleep(interval)
+        try:
+            stamp = file_stamp(state.path)
+        except OSError:
+            continue
+        current = state.current
+        if current is None or stamp in (current.snapshot.stamp, state.failed_stamp):
+            continue
+        try:
+            snapshot = await anyio.to_thread.run_sync(load_snapshot, state.path)
+            generation = await anyio.to_thread.run_sync(state.open, snapshot)
+        except (SemkgError, QueryFailed, OSError) as err:
+            logger.warning("keeping the loaded KB; cannot reload %s: %s", state.path, err)
+            state.failed_stamp = stamp
+            continue
+        state.swap(generation)
+        logger.info("reloaded %s (generation %d)", state.path, generation.number)
+
+
+def create_app(
+    kb_path: str | os.PathLike[str],
+    *,
+    query_timeout: float = 10.0,
+    max_result_bytes: int = 32 * 1024 * 1024,
+    max_body: int = 1024 * 1024,
+    cors_origins: Sequence[str] = (),
+    reload_kb: bool = False,
+    reload_interval: float = 1.0,
+    workers: int = 2,
+) -> Starlette:
+    """The semkg HTTP application (ASGI) serving the KB file at *kb_path*.
+
+    The file is read (and refused with :class:`~semkg.errors.RDFFormatError`
+    if it is not a semkg KB) when the app is created; the SPARQL worker
+    processes start with the app's lifespan and stop with it.
+
+    Parameters
+    ----------
+    kb_path
+        A KB in any RDF serialisation :func:`semkg.write_kb` writes.
+    query_timeout
+        Seconds a SPARQL query may run (or wait for a worker) before the
+        answer is 503; the worker running it is killed.
+    max_result_bytes
+        Largest serialised SPARQL result; larger ones are answered 422.
+    max_body
+        Largest request body in bytes; larger ones are answered 413.
+    cors_origins
+        Origins allowed by CORS (``"*"`` for any); none by default.
+    reload_kb
+        Watch the file and swap in the new KB when it changes; a request
+        sees the old KB or the new one, never a mix.
+    reload_interval
+        Seconds between two looks at the file.
+    workers
+        SPARQL worker processes (queries answered in parallel).
+    """
+    for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
+        if not value > 0:
+            raise ParameterError(f"{name} must be positive, found {value!r}")
+    for name, number in (("max_result_bytes", max_result_bytes), ("max_body", max_body),
+                         ("workers", workers)):
+        if number < 1:
+            raise ParameterError(f"{name} must be at least 1, found {number!r}")
+    state = _State(Path(kb_path), workers=workers, max_result_bytes=max_result_bytes)
+    first = load_snapshot(state.path)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: Starlette) -> AsyncIterator[None]:
+        state.swap(await anyio.to_thread.run_sync(state.open, first))
+        watcher = asyncio.create_task(_watch(state, reload_interval)) if reload_kb else None
+        try:
+            yield
+        finally:
+            if watcher is not None:
+                watcher.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await watcher
+            state.swap(None)
+
+    def health(request: Request) -> Response:
+        try:
+            with state.using() as generation:
+                kb = generation.snapshot.kb
+                payload = {
+                    "status": "ok",
+                    "kb": str(state.path),
+                    "actions": len(kb.actions),
+                    "objects": len(kb.objects),
+                    "triples": generation.snapshot.triples,
+                    "sparql_workers": generation.pool.ready,
+                    "generation": generation.number,
+                    "loaded_at": generation.loaded_at,
+                }
+        except Refusal as refusal:
+            return _error(refusal.status, refusal.message)
+        return JSONResponse(payload, headers={GENERATION_HEADER: str(generation.number)})
+
+    document = openapi_document()
+
+    def openapi(request: Request) -> Response:
+        return JSONResponse(document)
+
+    async def http_error(request: Request, exc: Exception) -> Response:
+        status = exc.status_code if isinstance(exc, HTTPException) else 500
+        detail = exc.detail if isinstance(exc, HTTPException) else "internal error"
+        return _error(status, str(detail))
+
+    sparql = _sparql(state, timeout=query_timeout, max_body=max_body)
+    routes = [
+        Route("/sparql", sparql, methods=["GET", "POST"]),
+        Route("/objects", _answers(state, _objects), methods=["GET"]),
+        Route("/actions", _answers(state, _actions), methods=["GET"]),
+        Route("/relation", _answers(state, _relation), methods=["GET"]),
+        Route("/health", health, methods=["GET"]),
+        Route("/openapi.json", openapi, methods=["GET"]),
+    ]
+    middleware = []
+    if cors_origins:
+        middleware.append(
+            Middleware(
+                CORSMiddleware,
+                allow_origins=list(cors_origins),
+                allow_methods=["GET", "POST"],
+                allow_headers=["Accept", "Content-Type"],
+                expose_headers=[GENERATION_HEADER],
+            )
+        )
+    return Starlette(routes=routes, middleware=middleware, lifespan=lifespan,
+                     exception_handlers={HTTPException: http_error})

@@ -1,0 +1,239 @@
+"""The hand-written OpenAPI 3 description of the semkg HTTP API."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from semkg import __version__
+
+__all__ = ["openapi_document"]
+
+_ERROR = {
+    "description": "refused; the message says why (unknown names suggest the nearest)",
+    "content": {
+        "application/json": {
+            "schema": {
+                "type": "object",
+                "required": ["error", "status"],
+                "properties": {"error": {"type": "string"}, "status": {"type": "integer"}},
+            }
+        }
+    },
+}
+_INTERVAL = {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+_LABEL = {"type": "string", "enum": ["required", "optional", "not_required"]}
+_NAMES = {
+    "type": "string",
+    "minLength": 1,
+    "description": "comma-separated object names",
+}
+
+
+def _json(schema: dict[str, Any], description: str) -> dict[str, Any]:
+    return {"description": description, "content": {"application/json": {"schema": schema}}}
+
+
+_SCHEMAS: dict[str, Any] = {
+    "ObjectsForAction": {
+        "type": "object",
+        "required": ["action", "rule", "objects"],
+        "properties": {
+            "action": {"type": "string"},
+            "rule": {"type": "string", "enum": ["bayes", "thesis"]},
+            "objects": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "required": ["object", "label", "confidence", "mean", "interval",
+                                 "episodes", "involved", "undecided"],
+                    "properties": {
+                        "object": {"type": "string"},
+                        "label": _LABEL,
+                        "confidence": {"type": "number"},
+                        "mean": {"type": "number"},
+                        "interval": _INTERVAL,
+                        "episodes": {"type": "integer"},
+                        "involved": {"type": "integer"},
+                        "undecided": {"type": "boolean"},
+                    },
+                },
+            },
+        },
+    },
+    "ActionsForObjects": {
+        "type": "object",
+        "required": ["objects", "closed_world", "actions"],
+        "properties": {
+            "objects": {"type": "array", "items": {"type": "string"}},
+            "closed_world": {"type": "boolean"},
+            "actions": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "required": ["action", "probability", "required_missing"],
+                    "properties": {
+                        "action": {"type": "string"},
+                        "probability": {"type": "number"},
+                        "required_missing": {"type": "array", "items": {"type": "string"}},
+                    },
+                },
+            },
+        },
+    },
+    "Relation": {
+        "type": "object",
+        "required": ["objects", "method", "actions", "path"],
+        "properties": {
+            "objects": {"type": "array", "items": {"type": "string"}},
+            "method": {"type": "string", "enum": ["co_involvement", "product_of_means"]},
+            "actions": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "required": ["action", "probability", "interval", "episodes", "co_involved"],
+                    "properties": {
+                        "action": {"type": "string"},
+                        "probability": {"type": "number"},
+                        "interval": _INTERVAL,
+                        "episodes": {"type": "integer"},
+                        "co_involved": {"type": ["integer", "null"]},
+                    },
+                },
+            },
+            "path": {"type": "array", "items": {"type": "string"}},
+        },
+    },
+    "Health": {
+        "type": "object",
+        "required": ["status", "kb", "actions", "objects", "triples", "sparql_workers",
+                     "generation", "loaded_at"],
+        "properties": {
+            "status": {"type": "string", "enum": ["ok"]},
+            "kb": {"type": "string"},
+            "actions": {"type": "integer"},
+            "objects": {"type": "integer"},
+            "triples": {"type": "integer"},
+            "sparql_workers": {"type": "integer", "description": "SPARQL workers ready"},
+            "generation": {"type": "integer"},
+            "loaded_at": {"type": "string", "format": "date-time"},
+        },
+    },
+}
+
+_SPARQL_RESPONSES = {
+    "200": {
+        "description": "query results (SELECT/ASK by Accept: JSON, XML, CSV, TSV; "
+        "CONSTRUCT/DESCRIBE: Turtle, N-Triples, JSON-LD, RDF/XML)",
+        "content": {
+            media: {"schema": {"type": "string"}}
+            for media in (
+                "application/sparql-results+json",
+                "application/sparql-results+xml",
+                "text/csv",
+                "text/tab-separated-values",
+                "text/turtle",
+                "application/n-triples",
+                "application/ld+json",
+                "application/rdf+xml",
+            )
+        },
+    },
+    "400": _ERROR,
+    "403": {**_ERROR, "description": "SPARQL Update, LOAD or SERVICE (read-only endpoint)"},
+    "406": {**_ERROR, "description": "no acceptable result format"},
+    "413": {**_ERROR, "description": "request body over the size limit"},
+    "415": {**_ERROR, "description": "unsupported request content type"},
+    "422": {**_ERROR, "description": "result over the size limit"},
+    "503": {**_ERROR, "description": "query time limit exceeded or all workers busy"},
+}
+
+
+def openapi_document() -> dict[str, Any]:
+    """The OpenAPI 3.1 document of :func:`semkg.serve.create_app`."""
+    ref = "#/components/schemas/"
+    paths: dict[str, Any] = {
+        "/objects": {
+            "get": {
+                "summary": "Objects for an action (required first)",
+                "operationId": "objectsFor",
+                "parameters": [{"name": "action", "in": "query", "required": True,
+                                "schema": {"type": "string", "minLength": 1}}],
+                "responses": {
+                    "200": _json({"$ref": ref + "ObjectsForAction"}, "the objects of the action"),
+                    "400": _ERROR,
+                    "404": _ERROR,
+                },
+            }
+        },
+        "/actions": {
+            "get": {
+                "summary": "Posterior over actions given objects",
+                "operationId": "actionsFor",
+                "parameters": [
+                    {"name": "objects", "in": "query", "required": True, "schema": _NAMES},
+                    {"name": "closed_world", "in": "query", "required": False,
+                     "schema": {"type": "boolean", "default": False}},
+                ],
+                "responses": {
+                    "200": _json({"$ref": ref + "ActionsForObjects"}, "actions, most probable first"),
+                    "400": _ERROR,
+                    "404": _ERROR,
+                },
+            }
+        },
+        "/health": {
+            "get": {
+                "summary": "Liveness and the KB being served",
+                "operationId": "health",
+                "responses": {"200": _json({"$ref": ref + "Health"}, "the server is up")},
+            }
+        },
+        "/sparql": {
+            "get": {
+                "summary": "SPARQL 1.1 Protocol query (read-only)",
+                "operationId": "sparqlGet",
+                "parameters": [{"name": "query", "in": "query", "required": True,
+                                "schema": {"type": "string"}}],
+                "responses": _SPARQL_RESPONSES,
+            },
+            "post": {
+                "summary": "SPARQL 1.1 Protocol query by POST (form or direct)",
+                "operationId": "sparqlPost",
+                "requestBody": {
+                    "required": True,
+                    "content": {
+                        "application/x-www-form-urlencoded": {
+                            "schema": {"type": "object", "required": ["query"],
+                                       "properties": {"query": {"type": "string"}}}
+                        },
+                        "application/sparql-query": {"schema": {"type": "string"}},
+                    },
+                },
+                "responses": _SPARQL_RESPONSES,
+            },
+        },
+    }
+    paths["/relation"] = {
+        "get": {
+            "summary": "How two objects are related (linking actions, explanation path)",
+            "operationId": "relation",
+            "parameters": [{"name": "objects", "in": "query", "required": True,
+                            "schema": _NAMES, "description": "exactly two object names"}],
+            "responses": {
+                "200": _json({"$ref": ref + "Relation"}, "the relation"),
+                "400": _ERROR,
+                "404": _ERROR,
+            },
+        }
+    }
+    return {
+        "openapi": "3.1.0",
+        "info": {
+            "title": "semkg",
+            "version": __version__,
+            "description": "Which objects an action needs, learned from human demonstrations: "
+            "the three questions as JSON, and a read-only SPARQL 1.1 endpoint.",
+        },
+        "paths": dict(sorted(paths.items())),
+        "components": {"schemas": _SCHEMAS},
+    }

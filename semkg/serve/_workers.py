@@ -1,0 +1,293 @@
+"""SPARQL queries in worker processes that can be stopped.
+
+Oxigraph evaluates a query in native code with no cancellation hook, so a
+runaway query in a thread could neither be interrupted nor be prevented from
+holding a core forever. Each query therefore runs in a separate *process*
+that holds the store open read-only; when a query overruns its time limit
+the process is killed (SIGKILL) and a fresh one is started in the
+background. Killing costs nothing but the worker start-up (the store is on
+disk, so opening it is instant): no query can hang the server.
+
+Workers know semkg's SPARQL extension functions (``semkg:betaSF`` and
+friends, :mod:`semkg.sparql.functions`), so the shipped queries run here.
+
+Results are serialised inside the worker through a writer that stops at a
+byte limit, so an oversized answer is cut off while it is being produced
+rather than after it filled the memory.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import queue
+import threading
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
+from pathlib import Path
+from typing import IO, Any, cast
+
+__all__ = [
+    "PoolBusy",
+    "QueryFailed",
+    "QueryPool",
+    "QueryTimeout",
+    "ResultTooLarge",
+    "WorkerLost",
+]
+
+logger = logging.getLogger(__name__)
+
+_CONTEXT = multiprocessing.get_context("spawn")
+_STARTUP_TIMEOUT = 120.0
+
+
+class QueryTimeout(Exception):
+    """The query ran longer than its limit (its worker was killed)."""
+
+
+class PoolBusy(Exception):
+    """No worker became free within the time limit."""
+
+
+class ResultTooLarge(Exception):
+    """The serialised result exceeded the byte limit."""
+
+
+class QueryFailed(Exception):
+    """Oxigraph refused or failed the query; the message says why."""
+
+
+class WorkerLost(QueryFailed):
+    """The worker process died while answering (not the query's fault)."""
+
+
+class _LimitReached(Exception):
+    pass
+
+
+class _BoundedWriter:
+    """A binary sink that refuses to grow past *limit* bytes."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.parts: list[bytes] = []
+        self.size = 0
+        self.overflow = False
+
+    def write(self, data: bytes) -> int:
+        self.size += len(data)
+        if self.size > self.limit:
+            self.overflow = True
+            raise _LimitReached
+        self.parts.append(bytes(data))
+        return len(data)
+
+    def flush(self) -> None:
+        """Nothing to flush: the parts are joined by the caller."""
+
+
+def _answer(
+    store: Any,
+    query: str,
+    oxigraph_format: str,
+    graph: bool,
+    limit: int,
+    prefixes: dict[str, str],
+    functions: dict[Any, Any],
+) -> tuple[str, Any]:
+    import pyoxigraph
+
+    try:
+        result = store.query(query, custom_functions=functions)
+        writer = _BoundedWriter(limit)
+        try:
+            if graph:
+                fmt = getattr(pyoxigraph.RdfFormat, oxigraph_format)
+                pyoxigraph.serialize(result, cast("IO[bytes]", writer), fmt, prefixes=prefixes)
+            else:
+                sink = cast("IO[bytes]", writer)
+                result.serialize(sink, getattr(pyoxigraph.QueryResultsFormat, oxigraph_format))
+        except Exception:
+            if writer.overflow:
+                return ("too_large", limit)
+            raise
+        return ("ok", b"".join(writer.parts))
+    except Exception as err:  # noqa: BLE001 - any evaluation error is the client's answer
+        return ("error", str(err).strip().splitlines()[0] if str(err).strip() else repr(err))
+
+
+def _serve(conn: Connection, store_dir: str, prefixes: dict[str, str]) -> None:
+    """Worker process body: open the store, answer queries until EOF."""
+    import pyoxigraph
+
+    from semkg.sparql.functions import oxigraph_functions
+
+    functions = oxigraph_functions()
+    try:
+        store = pyoxigraph.Store.read_only(store_dir)
+    except OSError as err:
+        conn.send(("failed", str(err)))
+        return
+    conn.send(("ready", None))
+    while True:
+        try:
+            query, oxigraph_format, graph, limit = conn.recv()
+        except (EOFError, OSError):
+            return
+        conn.send(_answer(store, query, oxigraph_format, graph, limit, prefixes, functions))
+
+
+@dataclass(eq=False)
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+
+    def kill(self) -> None:
+        self.process.kill()
+        self.process.join(timeout=5)
+        self.conn.close()
+
+
+@dataclass(eq=False)
+class QueryPool:
+    """A fixed number of query worker processes on one store directory.
+
+    Parameters
+    ----------
+    store_dir
+        An Oxigraph store directory (opened read-only by every worker).
+    workers
+        Number of worker processes (queries answered in parallel).
+    max_result_bytes
+        Largest serialised result a query may return.
+    prefixes
+        Prefixes of Turtle (and other) serialisations of CONSTRUCT results.
+    """
+
+    store_dir: Path
+    workers: int = 2
+    max_result_bytes: int = 32 * 1024 * 1024
+    prefixes: dict[str, str] = field(default_factory=dict)
+    _idle: queue.Queue[_Worker] = field(default_factory=queue.Queue, init=False)
+    _all: set[_Worker] = field(default_factory=set, init=False)
+    _ready: set[_Worker] = field(default_factory=set, init=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, init=False)
+    _closed: bool = field(default=False, init=False)
+
+    def start(self) -> QueryPool:
+        """Start every worker and wait until each has opened the store."""
+        started = [self._spawn() for _ in range(self.workers)]
+        for worker in started:
+            self._await_ready(worker)
+            self._idle.put(worker)
+        return self
+
+    def _spawn(self) -> _Worker:
+        parent, child = _CONTEXT.Pipe()
+        process = _CONTEXT.Process(
+            target=_serve,
+            args=(child, str(self.store_dir), dict(self.prefixes)),
+            daemon=True,
+            name="semkg-sparql",
+        )
+        process.start()
+        child.close()
+        worker = _Worker(process, parent)
+        with self._lock:
+            self._all.add(worker)
+        return worker
+
+    def _await_ready(self, worker: _Worker) -> None:
+        if not worker.conn.poll(_STARTUP_TIMEOUT):
+            self._discard(worker)
+            raise QueryFailed("a SPARQL worker did not start in time")
+        status, detail = worker.conn.recv()
+        if status != "ready":
+            self._discard(worker)
+            raise QueryFailed(f"a SPARQL worker cannot open the store: {detail}")
+        with self._lock:
+            self._ready.add(worker)
+
+    @property
+    def ready(self) -> int:
+        """Workers started and able to answer (fewer while one is replaced)."""
+        with self._lock:
+            return len(self._ready)
+
+    def _discard(self, worker: _Worker) -> None:
+        with self._lock:
+            self._all.discard(worker)
+            self._ready.discard(worker)
+        worker.kill()
+
+    def _replace(self) -> None:
+        """Start a worker in place of a killed one (in a background thread)."""
+
+        def run() -> None:
+            if self._closed:
+                return
+            try:
+                worker = self._spawn()
+                self._await_ready(worker)
+            except (QueryFailed, OSError) as err:
+                logger.error("cannot replace a SPARQL worker: %s", err)
+                return
+            if self._closed:
+                self._discard(worker)
+            else:
+                self._idle.put(worker)
+
+        threading.Thread(target=run, name="semkg-sparql-respawn", daemon=True).start()
+
+    def run(self, query: str, oxigraph_format: str, *, graph: bool, timeout: float) -> bytes:
+        """Answer *query* in the named format within *timeout* seconds.
+
+        Raises
+        ------
+        PoolBusy
+            No worker was free within *timeout*.
+        QueryTimeout
+            The query did not finish within *timeout* (its worker is killed
+            and replaced).
+        ResultTooLarge
+            The result exceeded ``max_result_bytes``.
+        QueryFailed
+            Oxigraph refused the query or failed evaluating it.
+        """
+        try:
+            worker = self._idle.get(timeout=timeout)
+        except queue.Empty:
+            raise PoolBusy(f"no SPARQL worker became free within {timeout:g} s") from None
+        try:
+            worker.conn.send((query, oxigraph_format, graph, self.max_result_bytes))
+            finished = worker.conn.poll(timeout)
+            reply = worker.conn.recv() if finished else None
+        except (EOFError, OSError) as err:
+            self._discard(worker)
+            self._replace()
+            raise WorkerLost("the SPARQL worker died while answering") from err
+        if reply is None:
+            self._discard(worker)
+            self._replace()
+            raise QueryTimeout(f"the query ran longer than the time limit of {timeout:g} s")
+        self._idle.put(worker)
+        status, payload = reply
+        if status == "ok":
+            return bytes(payload)
+        if status == "too_large":
+            raise ResultTooLarge(
+                f"the result is larger than the limit of {payload} bytes; add a LIMIT"
+            )
+        raise QueryFailed(str(payload))
+
+    def close(self) -> None:
+        """Stop every worker (queries still running are cut off)."""
+        self._closed = True
+        with self._lock:
+            workers = list(self._all)
+            self._all.clear()
+            self._ready.clear()
+        for worker in workers:
+            worker.kill()

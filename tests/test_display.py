@@ -1,0 +1,85 @@
+"""HTML display and DataFrames of the KB and the query results."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from semkg.answers import ActionsForObjects, ObjectsForAction
+from semkg.display import LABEL_COLOURS, kb_html
+from semkg.episodes import CountTable
+from semkg.kb import KnowledgeBase
+
+
+def test_kb_html_colours_every_pair(thesis_kb: KnowledgeBase) -> None:
+    page = thesis_kb._repr_html_()
+    cells = page.count("<td ")
+    assert cells == len(thesis_kb.actions) * len(thesis_kb.objects)
+    assert page.count('<td class="semkg-required') == int((thesis_kb.labels_ == 0).sum())
+    for bg, _ in LABEL_COLOURS.values():
+        assert bg in page
+    assert "write something down" in page and "TV" in page
+
+
+def test_kb_html_escapes_names_and_truncates() -> None:
+    shape = (3, 50)
+    zeros = np.zeros(shape, np.int64)
+    counts = CountTable(
+        actions=("<b>bold</b>", "a & b", "c"),
+        objects=tuple(f"o{j}" for j in range(50)),
+        episodes=np.full(shape, 10), in_hand=zeros, moved=zeros, state_changed=zeros,
+        involved=zeros,
+    )
+    page = kb_html(KnowledgeBase().fit(counts), max_objects=10)
+    assert "<b>bold</b>" not in page and "&lt;b&gt;bold&lt;/b&gt;" in page
+    assert "a &amp; b" in page
+    assert "40 more objects" in page
+    assert page.count("<td ") == 30
+
+
+def test_unfitted_kb_html() -> None:
+    assert "not fitted" in KnowledgeBase()._repr_html_()
+
+
+def test_result_html(thesis_kb: KnowledgeBase) -> None:
+    objects = thesis_kb.objects_for("cut the apple")
+    page = objects._repr_html_()
+    assert page.count("<tr class=") == len(thesis_kb.objects)
+    assert page.index("knife") < page.index("remote")
+    actions = thesis_kb.actions_for(["pen", "paper"])
+    assert "write something down" in actions._repr_html_()
+
+
+def test_to_frame(thesis_kb: KnowledgeBase) -> None:
+    pytest.importorskip("pandas")
+    frame = thesis_kb.objects_for("cut the apple").to_frame()
+    assert list(frame.index[:2]) == ["knife", "apple"]
+    assert frame.loc["knife", "label"] == "required"
+    assert (frame["lower"] <= frame["mean"]).all() and (frame["mean"] <= frame["upper"]).all()
+    actions = thesis_kb.actions_for(["pen", "paper"]).to_frame()
+    assert actions.index[0] == "write something down"
+    assert actions["probability"].sum() == pytest.approx(1.0)
+
+
+def test_kb_frame(thesis_kb: KnowledgeBase) -> None:
+    pytest.importorskip("pandas")
+    from semkg.display import kb_frame
+
+    frame = kb_frame(thesis_kb)
+    assert len(frame) == 55
+    assert frame.loc[("cut the apple", "knife"), "label"] == "required"
+
+
+@pytest.mark.parametrize("answer", ["objects", "actions"])
+def test_to_frame_without_pandas(
+    thesis_kb: KnowledgeBase, monkeypatch: pytest.MonkeyPatch, answer: str
+) -> None:
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    result: ObjectsForAction | ActionsForObjects = (
+        thesis_kb.objects_for("cut the apple") if answer == "objects"
+        else thesis_kb.actions_for(["pen"])
+    )
+    with pytest.raises(ImportError, match="pip install pandas"):
+        result.to_frame()
