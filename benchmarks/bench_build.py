@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -45,7 +47,7 @@ def numpy_lower_bound(counts: CountTable) -> np.ndarray:
     return mean >= 0.9
 
 
-def best_of(func, repeat: int) -> float:  # type: ignore[no-untyped-def]
+def best_of(func: Callable[[], object], repeat: int) -> float:
     times = []
     for _ in range(repeat):
         start = time.perf_counter()
@@ -63,8 +65,8 @@ def main() -> None:
     for n_actions, n_objects in sizes:
         counts = synthetic_counts(n_actions, n_objects)
         repeat = 3
-        build = best_of(lambda: KnowledgeBase().fit(counts), repeat)
-        lower = best_of(lambda: numpy_lower_bound(counts), repeat)
+        build = best_of(partial(KnowledgeBase().fit, counts), repeat)
+        lower = best_of(partial(numpy_lower_bound, counts), repeat)
         pairs = n_actions * n_objects
         print(f"{n_actions:>8} x {n_objects:<9} {pairs:>11,} {build:9.3f} {lower:9.3f} "
               f"{build / lower:7.1f} {build / pairs * 1e9:8.1f}")

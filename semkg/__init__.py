@@ -36,6 +36,7 @@ from semkg.priors import Prior, load_pseudo_counts, parse_prior
 from semkg.rdf import graph_to_kb, kb_to_graph, read_kb, write_kb
 from semkg.stats import BetaPosterior, DecisionRule, Label, Thresholds
 from semkg.tables import load_counts, load_episodes, load_table, load_tables
+from semkg.taxonomy import Taxonomy, load_taxonomy
 
 __all__ = [
     "ActionsForObjects",
@@ -56,6 +57,7 @@ __all__ = [
     "QueryError",
     "RDFFormatError",
     "SemkgError",
+    "Taxonomy",
     "Thresholds",
     "UnknownNameError",
     "__version__",
@@ -66,6 +68,7 @@ __all__ = [
     "load_pseudo_counts",
     "load_table",
     "load_tables",
+    "load_taxonomy",
     "parse_prior",
     "read_kb",
     "thesis_episodes",

@@ -5,17 +5,28 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
-from typing import IO
+from typing import IO, Literal, overload
 
 __all__ = ["atomic_write"]
 
 
-@contextmanager
+@overload
+def atomic_write(
+    path: str | os.PathLike[str], *, binary: Literal[False] = ..., encoding: str = ...
+) -> AbstractContextManager[IO[str]]: ...
+
+
+@overload
+def atomic_write(
+    path: str | os.PathLike[str], *, binary: Literal[True], encoding: str = ...
+) -> AbstractContextManager[IO[bytes]]: ...
+
+
 def atomic_write(
     path: str | os.PathLike[str], *, binary: bool = False, encoding: str = "utf-8"
-) -> Iterator[IO[str] | IO[bytes]]:
+) -> AbstractContextManager[IO[str]] | AbstractContextManager[IO[bytes]]:
     """Open a temporary file beside *path*; rename it onto *path* on success.
 
     If the ``with`` block raises, the temporary file is removed and *path*
@@ -30,16 +41,18 @@ def atomic_write(
     >>> target.read_text()
     'done'
     """
-    target = Path(path)
+    if binary:
+        return _atomic(Path(path), "wb", None)
+    return _atomic(Path(path), "w", encoding)
+
+
+@contextmanager
+def _atomic(target: Path, mode: str, encoding: str | None) -> Iterator[IO[str]]:
     directory = target.parent if str(target.parent) else Path(".")
     fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{target.name}.", suffix=".tmp")
     try:
-        if binary:
-            with os.fdopen(fd, "wb") as handle:
-                yield handle
-        else:
-            with os.fdopen(fd, "w", encoding=encoding, newline="") as handle:
-                yield handle
+        with os.fdopen(fd, mode, encoding=encoding, newline="" if encoding else None) as handle:
+            yield handle
         os.replace(tmp_name, target)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)

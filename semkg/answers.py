@@ -7,9 +7,13 @@ CLI, the HTTP server and notebooks print the same thing.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from semkg.display import actions_html, objects_html, records_frame
 from semkg.stats import Label
+
+if TYPE_CHECKING:
+    import pandas
 
 __all__ = [
     "ActionScore",
@@ -119,6 +123,24 @@ class ObjectsForAction:
             "objects": [o.to_dict() for o in self.objects],
         }
 
+    def to_frame(self) -> pandas.DataFrame:
+        """The objects as a :class:`pandas.DataFrame` indexed by object name.
+
+        Raises
+        ------
+        ImportError
+            When pandas is not installed.
+        """
+        return records_frame(
+            [o.to_dict() for o in self.objects],
+            ("object", "label", "confidence", "mean", "lower", "upper", "episodes", "involved",
+             "undecided"),
+            index="object",
+        )
+
+    def _repr_html_(self) -> str:
+        return objects_html(self)
+
 
 @dataclass(frozen=True)
 class ActionScore:
@@ -156,6 +178,23 @@ class ActionsForObjects:
             "closed_world": self.closed_world,
             "actions": [a.to_dict() for a in self.actions],
         }
+
+    def to_frame(self) -> pandas.DataFrame:
+        """The actions as a :class:`pandas.DataFrame` indexed by action, most probable first.
+
+        Raises
+        ------
+        ImportError
+            When pandas is not installed.
+        """
+        return records_frame(
+            [a.to_dict() for a in self.actions],
+            ("action", "probability", "required_missing"),
+            index="action",
+        )
+
+    def _repr_html_(self) -> str:
+        return actions_html(self)
 
 
 @dataclass(frozen=True)

@@ -216,20 +216,28 @@ class EpisodeSet:
         >>> int(table.episodes[0, 0]), int(table.in_hand[0, 0]), int(table.involved[0, 0])
         (2, 1, 1)
         """
-        n_actions = len(self.actions)
-        # One-hot episode -> action matrix; a matrix product sums the episodes
-        # of every action at once.
-        onehot = np.zeros((n_actions, len(self)), dtype=np.int64)
-        onehot[self.action_index, np.arange(len(self))] = 1
-        flags = self.flags.astype(np.int64)
+        # Episodes sorted by action, then one reduceat per array: O(E x O),
+        # where a one-hot matrix product would cost O(A x E x O) in integers.
+        order = np.argsort(self.action_index, kind="stable")
+        sorted_actions = self.action_index[order]
+        starts = np.searchsorted(sorted_actions, np.arange(len(self.actions)))
+        has_episodes = np.bincount(self.action_index, minlength=len(self.actions)) > 0
+
+        def per_action(values: BoolArray) -> IntArray:
+            out = np.zeros((len(self.actions), len(self.objects)), dtype=np.int64)
+            if len(self):
+                sums = np.add.reduceat(values[order].astype(np.int64), starts[has_episodes], axis=0)
+                out[has_episodes] = sums
+            return out
+
         return CountTable(
             actions=self.actions,
             objects=self.objects,
-            episodes=onehot @ self.present.astype(np.int64),
-            in_hand=onehot @ flags[:, :, 0],
-            moved=onehot @ flags[:, :, 1],
-            state_changed=onehot @ flags[:, :, 2],
-            involved=onehot @ self.involved.astype(np.int64),
+            episodes=per_action(self.present),
+            in_hand=per_action(self.flags[:, :, 0]),
+            moved=per_action(self.flags[:, :, 1]),
+            state_changed=per_action(self.flags[:, :, 2]),
+            involved=per_action(self.involved),
             involved_estimated=False,
             sources=self.sources,
         )
@@ -280,7 +288,7 @@ class EpisodeSet:
         """
         clash = set(self.episode_ids) & set(other.episode_ids)
         if clash:
-            first = sorted(clash)[0]
+            first = min(clash)
             raise ValueError(f"episode {first!r} occurs in more than one input")
         actions = _union(self.actions, other.actions)
         objects = _union(self.objects, other.objects)

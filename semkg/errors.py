@@ -18,6 +18,7 @@ __all__ = [
     "RDFFormatError",
     "SemkgError",
     "UnknownNameError",
+    "ValidationError",
 ]
 
 
@@ -58,3 +59,10 @@ class RDFFormatError(SemkgError, ValueError):
 
 class IngestError(SemkgError, ValueError):
     """A raw recording, manifest or topic configuration cannot be ingested."""
+
+
+class ValidationError(SemkgError, ValueError):
+    """A knowledge base violates the SHACL shapes of ``ontology/shapes.ttl``.
+
+    The message names the first offending node and the number of violations.
+    """

@@ -49,6 +49,7 @@ from semkg.stats import (
     thesis_decision,
 )
 from semkg.tables import load_tables
+from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
 
 __all__ = ["ActionPrior", "KnowledgeBase"]
 
@@ -80,6 +81,10 @@ class KnowledgeBase:
     action_prior : {"uniform", "episodes"}
         Prior over actions in :meth:`actions_for`: equal, or proportional
         to each action's number of episodes.
+    taxonomy : Taxonomy or path, optional
+        Object taxonomy (see :mod:`semkg.taxonomy`): ``fit`` adds every
+        parent class as an object, counted per episode (present when a
+        child is present, involved when a child is). Needs per-episode data.
 
     Attributes
     ----------
@@ -111,6 +116,7 @@ class KnowledgeBase:
         decisive: float = 0.8,
         credible: float = 0.95,
         action_prior: ActionPrior = "uniform",
+        taxonomy: Taxonomy | str | os.PathLike[str] | None = None,
     ) -> None:
         self.rule = rule
         self.prior = prior
@@ -120,6 +126,7 @@ class KnowledgeBase:
         self.decisive = decisive
         self.credible = credible
         self.action_prior = action_prior
+        self.taxonomy = taxonomy
 
     # -- parameters ---------------------------------------------------------
 
@@ -134,6 +141,7 @@ class KnowledgeBase:
             "decisive": self.decisive,
             "credible": self.credible,
             "action_prior": self.action_prior,
+            "taxonomy": self.taxonomy,
         }
 
     @property
@@ -184,7 +192,7 @@ class KnowledgeBase:
             An :class:`EpisodeSet`, a :class:`CountTable`, or the path(s) of
             tables to read (see :func:`semkg.tables.load_tables`).
         """
-        counts, episodes = _as_evidence(data)
+        counts, episodes = self._evidence(data)
         self._learn(counts, episodes)
         return self
 
@@ -195,7 +203,7 @@ class KnowledgeBase:
         """
         if not hasattr(self, "counts_"):
             return self.fit(data)
-        counts, episodes = _as_evidence(data)
+        counts, episodes = self._evidence(data)
         pooled_episodes = None
         if self.episodes_ is not None and episodes is not None:
             try:
@@ -207,6 +215,24 @@ class KnowledgeBase:
             pooled = pooled_episodes.counts()
         self._learn(pooled, pooled_episodes)
         return self
+
+    def _evidence(self, data: Evidence) -> tuple[CountTable, EpisodeSet | None]:
+        """The evidence of *data*, with the taxonomy's parent classes added."""
+        counts, episodes = _as_evidence(data)
+        if self.taxonomy is None:
+            self.taxonomy_: Taxonomy | None = None
+            return counts, episodes
+        taxonomy = (
+            self.taxonomy if isinstance(self.taxonomy, Taxonomy) else load_taxonomy(self.taxonomy)
+        )
+        if episodes is None:
+            raise ParameterError(
+                "a taxonomy needs per-episode data: from counts alone it is unknown whether "
+                "two children were involved in the same episodes (see semkg.taxonomy.count_bounds)"
+            )
+        self.taxonomy_ = taxonomy
+        expanded = expand_episodes(episodes, taxonomy)
+        return expanded.counts(), expanded
 
     def _learn(self, counts: CountTable, episodes: EpisodeSet | None) -> None:
         rule = self.rule_
@@ -496,7 +522,10 @@ class KnowledgeBase:
         )
         if not same_settings or not self.counts_.equals(other.counts_):
             return False
-        return self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts()
+        return (
+            self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts()
+            and _taxonomy_links(self) == _taxonomy_links(other)
+        )
 
     def nonzero_pseudo_counts(self) -> PseudoCounts:
         """The per-pair pseudo-counts in effect (pairs with any)."""
@@ -516,6 +545,17 @@ class KnowledgeBase:
             else ", not fitted"
         )
         return f"KnowledgeBase(rule={self.rule!r}, prior={str(self.prior)!r}{fitted})"
+
+    def _repr_html_(self) -> str:
+        """Jupyter display: a compact table coloured by label (see :mod:`semkg.display`)."""
+        from semkg.display import kb_html
+
+        return kb_html(self)
+
+
+def _taxonomy_links(kb: KnowledgeBase) -> list[tuple[str, str]]:
+    taxonomy = getattr(kb, "taxonomy_", None)
+    return sorted(taxonomy.links()) if taxonomy is not None else []
 
 
 def _as_evidence(data: Evidence) -> tuple[CountTable, EpisodeSet | None]:

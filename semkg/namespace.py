@@ -32,11 +32,22 @@ class SEMKG(DefinedNamespace):
     Required: URIRef
     Optional: URIRef
     NotRequired: URIRef
-    # structure of an involvement node (annotation properties: class IRIs as values)
+    # structure of an involvement node, and scores on action classes (annotation
+    # properties: class IRIs as values, or values on classes)
     action: URIRef
     object: URIRef
     level: URIRef
     position: URIRef
+    totalLogOneMinusMean: URIRef
+    logActionPrior: URIRef
+    # role hints of an involvement node (semkg.roles)
+    RoleHint: URIRef
+    Instrument: URIRef
+    Patient: URIRef
+    Incidental: URIRef
+    Device: URIRef
+    roleHint: URIRef
+    roleConfidence: URIRef
     # object properties for DL reasoners
     involvesObject: URIRef
     requiresObject: URIRef
@@ -47,6 +58,8 @@ class SEMKG(DefinedNamespace):
     pseudoAlpha: URIRef
     pseudoBeta: URIRef
     posteriorMean: URIRef
+    logMean: URIRef
+    logOneMinusMean: URIRef
     credibleLower: URIRef
     credibleUpper: URIRef
     probabilityRequired: URIRef

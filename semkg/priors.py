@@ -16,7 +16,7 @@ from pathlib import Path
 from semkg.errors import EpisodeFormatError, ParameterError
 from semkg.tables import read_rows
 
-__all__ = ["PseudoCounts", "Prior", "load_pseudo_counts", "parse_prior"]
+__all__ = ["Prior", "PseudoCounts", "load_pseudo_counts", "parse_prior"]
 
 #: ``{(action, object): (alpha, beta)}`` pseudo-counts added to the prior.
 PseudoCounts = dict[tuple[str, str], tuple[float, float]]

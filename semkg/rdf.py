@@ -6,7 +6,9 @@ Shape (ABox over the TBox ``ontology/semkg.ttl``)::
     kb:Knife rdfs:subClassOf semkg:Object ; rdfs:label "knife"@en .
     kb:Involvement_CutTheApple_Knife a semkg:Involvement ;
         semkg:action kb:CutTheApple ; semkg:object kb:Knife ;
-        semkg:level semkg:Required ; semkg:confidence 0.96 ; semkg:alpha 31.0 ; ...
+        semkg:level semkg:Required ; semkg:confidence 0.96 ; semkg:alpha 31.0 ;
+        semkg:logMean -0.03 ; semkg:logOneMinusMean -3.47 ; ...
+    kb:CutTheApple semkg:totalLogOneMinusMean -7.8 .   # SPARQL has no log (queries/)
     kb:CutTheApple rdfs:subClassOf [ a owl:Restriction ;
         owl:onProperty semkg:requiresObject ; owl:someValuesFrom kb:Knife ] .
     kb:knowledgeBase a prov:Entity ; prov:wasGeneratedBy kb:build .
@@ -31,7 +33,6 @@ import numpy as np
 import pyoxigraph
 from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS, XSD
-from rdflib.term import Node
 
 from semkg import __version__
 from semkg._atomic import atomic_write
@@ -39,7 +40,9 @@ from semkg.episodes import CountTable
 from semkg.errors import ParameterError, RDFFormatError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
+from semkg.roles import ROLES, Role, role_hints
 from semkg.stats import Label
+from semkg.taxonomy import Taxonomy
 
 __all__ = [
     "RDF_FORMATS",
@@ -49,6 +52,7 @@ __all__ = [
     "kb_ntriples",
     "kb_to_graph",
     "new_graph",
+    "oxigraph_format",
     "read_kb",
     "write_kb",
 ]
@@ -194,6 +198,14 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
             for predicate_object in extra[position]:
                 yield f"{s} {predicate_object} ."
 
+    # Taxonomy parents are object classes of their own; the links make the
+    # children their subclasses (queries can ask at either level).
+    if kb.taxonomy_ is not None:
+        by_name = dict(zip(counts.objects, object_iris))
+        for child, parent in kb.taxonomy_.links():
+            if child in by_name and parent in by_name:
+                yield f"{_iri(by_name[child])} {t['subClassOf']} {_iri(by_name[parent])} ."
+
     thresholds = kb.thresholds_
     prior = kb.prior_
     record = _iri(base + "knowledgeBase")
@@ -246,6 +258,12 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     count_text = {k: [[_count(x) for x in row] for row in v.tolist()] for k, v in integers.items()}
     labels = kb.labels_.tolist()
     undecided = kb.undecided_.tolist()
+    hints = role_hints(kb)
+    role_codes = hints.codes.tolist()
+    role_confidence = [[_double(x) for x in row] for row in hints.confidence.tolist()]
+    role_iris = [_iri(str(SEMKG[role.value.capitalize()])) for role in ROLES if role is not Role.NONE]
+    no_role = Role.NONE.code
+    role_hint, role_hint_confidence = _iri(str(SEMKG.roleHint)), _iri(str(SEMKG.roleConfidence))
     pseudo = (kb.pseudo_alpha_ != 0) | (kb.pseudo_beta_ != 0)
     required = Label.REQUIRED.code
     restriction_count = 0
@@ -264,6 +282,9 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
             for name, column in count_text.items():
                 yield f"{node} {t[name]} {column[i][j]} ."
             yield f"{node} {t['undecided']} {_boolean(undecided[i][j])} ."
+            if role_codes[i][j] != no_role:
+                yield f"{node} {role_hint} {role_iris[role_codes[i][j]]} ."
+                yield f"{node} {role_hint_confidence} {role_confidence[i][j]} ."
             if pseudo[i, j]:
                 yield f"{node} {t['pseudoAlpha']} {_double(kb.pseudo_alpha_[i, j])} ."
                 yield f"{node} {t['pseudoBeta']} {_double(kb.pseudo_beta_[i, j])} ."
@@ -292,15 +313,7 @@ _TERMS: dict[str, URIRef] = {
     "used": PROV.used,
     **{
         name: SEMKG[name]
-        for name in (
-            "Action Object Involvement KnowledgeBaseBuild Required Optional NotRequired action "
-            "object level position totalLogOneMinusMean logActionPrior requiresObject confidence "
-            "alpha beta pseudoAlpha pseudoBeta posteriorMean logMean logOneMinusMean credibleLower credibleUpper probabilityRequired probabilityOptional "
-            "probabilityNotRequired episodes involvedEpisodes graspedEpisodes movedEpisodes "
-            "stateChangedEpisodes undecided episodesToDecide decisionRule requiredThreshold "
-            "notRequiredThreshold decisiveness credibleLevel priorAlpha priorBeta actionPrior "
-            "episodeCount involvedEstimated"
-        ).split()
+        for name in ["Action", "Object", "Involvement", "KnowledgeBaseBuild", "Required", "Optional", "NotRequired", "action", "object", "level", "position", "totalLogOneMinusMean", "logActionPrior", "requiresObject", "confidence", "alpha", "beta", "pseudoAlpha", "pseudoBeta", "posteriorMean", "logMean", "logOneMinusMean", "credibleLower", "credibleUpper", "probabilityRequired", "probabilityOptional", "probabilityNotRequired", "episodes", "involvedEpisodes", "graspedEpisodes", "movedEpisodes", "stateChangedEpisodes", "undecided", "episodesToDecide", "decisionRule", "requiredThreshold", "notRequiredThreshold", "decisiveness", "credibleLevel", "priorAlpha", "priorBeta", "actionPrior", "episodeCount", "involvedEstimated"]
     },
 }
 
@@ -336,6 +349,11 @@ _OXIGRAPH_FORMATS = {
     "json-ld": pyoxigraph.RdfFormat.JSON_LD,
     "xml": pyoxigraph.RdfFormat.RDF_XML,
 }
+
+
+def oxigraph_format(path: str | os.PathLike[str]) -> pyoxigraph.RdfFormat:
+    """Oxigraph's format for a KB file, by suffix (Turtle when unknown)."""
+    return _OXIGRAPH_FORMATS[guess_format(path)]
 
 
 def write_kb(
@@ -376,32 +394,134 @@ def write_kb(
     return target
 
 
-def _one(graph: Graph, subject: Node, predicate: URIRef, where: str) -> Node:
-    values = list(graph.objects(subject, predicate))
-    if len(values) != 1:
-        raise RDFFormatError(
-            f"{where}: {subject} has {len(values)} values of {predicate}, expected exactly one"
-        )
-    return values[0]
+class _Iri(str):
+    """An IRI (or ``_:`` blank node) among the values of a :class:`_TripleIndex`;
+    plain ``str`` values are string literals."""
 
 
-def _number(graph: Graph, subject: Node, predicate: URIRef, where: str) -> float:
-    value = _one(graph, subject, predicate, where)
-    if not isinstance(value, Literal):
-        raise RDFFormatError(f"{where}: {predicate} of {subject} is not a literal")
-    try:
-        return float(value.toPython())
-    except (TypeError, ValueError) as err:
-        raise RDFFormatError(f"{where}: {predicate} of {subject} is not a number: {value}") from err
+class _TripleIndex:
+    """Subject -> predicate -> values, literals as Python values.
+
+    Reading a KB needs a handful of lookups per node; a dictionary built in
+    one pass over the triples serves them from rdflib graphs and from
+    Oxigraph's parser alike (the latter reads millions of triples in
+    seconds, where an rdflib graph takes minutes).
+    """
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.values: dict[str, dict[str, list[object]]] = {}
+        self.typed: dict[tuple[str, str], list[str]] = {}
+
+    def add(self, subject: str, predicate: str, value: object) -> None:
+        """Record one triple (callers skip predicates outside :data:`_READ`)."""
+        self.values.setdefault(subject, {}).setdefault(predicate, []).append(value)
+        if predicate in _INDEXED and isinstance(value, _Iri):
+            self.typed.setdefault((predicate, value), []).append(subject)
+
+    def subjects(self, predicate: URIRef, value: URIRef) -> list[str]:
+        return self.typed.get((str(predicate), str(value)), [])
+
+    def has(self, subject: str, predicate: URIRef) -> bool:
+        return str(predicate) in self.values.get(subject, {})
+
+    def all(self, subject: str, predicate: URIRef) -> list[object]:
+        return self.values.get(subject, {}).get(str(predicate), [])
+
+    def one(self, subject: str, predicate: URIRef) -> object:
+        values = self.all(subject, predicate)
+        if len(values) != 1:
+            raise RDFFormatError(
+                f"{self.where}: {subject} has {len(values)} values of {predicate}, "
+                "expected exactly one"
+            )
+        return values[0]
+
+    def number(self, subject: str, predicate: URIRef) -> float:
+        value = self.one(subject, predicate)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise RDFFormatError(
+                f"{self.where}: {predicate} of {subject} is not a number: {value!r}"
+            )
+        return float(value)
+
+    def text(self, subject: str, predicate: URIRef) -> str:
+        return str(self.one(subject, predicate))
 
 
-def _label(graph: Graph, cls: Node, where: str) -> str:
-    label = _one(graph, cls, RDFS.label, where)
-    return str(label)
+_INDEXED = {str(RDF.type), str(RDFS.subClassOf)}
+#: The predicates a KB is rebuilt from; the derived numbers (means, masses,
+#: intervals, ...) are recomputed, so their triples are not even converted.
+_READ = _INDEXED | {
+    str(term)
+    for term in (
+        RDFS.label, PROV.used, SEMKG.position, SEMKG.action, SEMKG.object, SEMKG.episodes,
+        SEMKG.graspedEpisodes, SEMKG.movedEpisodes, SEMKG.stateChangedEpisodes,
+        SEMKG.involvedEpisodes, SEMKG.pseudoAlpha, SEMKG.pseudoBeta, SEMKG.decisionRule,
+        SEMKG.priorAlpha, SEMKG.priorBeta, SEMKG.requiredThreshold, SEMKG.notRequiredThreshold,
+        SEMKG.decisiveness, SEMKG.credibleLevel, SEMKG.actionPrior, SEMKG.involvedEstimated,
+    )
+}
+_NUMERIC = {
+    str(XSD.double): float,
+    str(XSD.float): float,
+    str(XSD.decimal): float,
+    str(XSD.integer): int,
+    str(XSD.nonNegativeInteger): int,
+    str(XSD.int): int,
+    str(XSD.long): int,
+}
+
+
+def _literal_value(lexical: str, datatype: str) -> object:
+    if datatype in _NUMERIC:
+        try:
+            if datatype.endswith(("double", "float")):
+                text = lexical.strip()
+                return float({"INF": "inf", "-INF": "-inf", "NaN": "nan"}.get(text, text))
+            return _NUMERIC[datatype](lexical)
+        except ValueError:
+            return lexical
+    if datatype == str(XSD.boolean):
+        return lexical.strip() in ("true", "1")
+    return lexical
+
+
+def _index_graph(graph: Graph, where: str) -> _TripleIndex:
+    index = _TripleIndex(where)
+    for s, p, o in graph:
+        if str(p) not in _READ:
+            continue
+        value: object
+        if isinstance(o, Literal):
+            value = _literal_value(str(o), str(o.datatype) if o.datatype else "")
+        else:
+            value = _Iri(o.n3() if not isinstance(o, URIRef) else str(o))
+        index.add(str(s) if isinstance(s, URIRef) else s.n3(), str(p), value)
+    return index
+
+
+def _index_file(file: Path, fmt: str) -> _TripleIndex:
+    index = _TripleIndex(str(file))
+    for quad in pyoxigraph.parse(path=str(file), format=_OXIGRAPH_FORMATS[fmt]):
+        predicate = quad.predicate.value
+        if predicate not in _READ:
+            continue
+        subject, obj = quad.subject, quad.object
+        value: object
+        if isinstance(obj, pyoxigraph.Literal):
+            value = _literal_value(obj.value, obj.datatype.value)
+        elif isinstance(obj, pyoxigraph.NamedNode):
+            value = _Iri(obj.value)
+        else:
+            value = _Iri(str(obj))
+        key = subject.value if isinstance(subject, pyoxigraph.NamedNode) else str(subject)
+        index.add(key, predicate, value)
+    return index
 
 
 def graph_to_kb(graph: Graph, *, where: str = "graph") -> KnowledgeBase:
-    """Rebuild the KnowledgeBase a graph of :func:`kb_to_graph` describes.
+    """Rebuild the KnowledgeBase an rdflib graph of :func:`kb_to_graph` describes.
 
     Raises
     ------
@@ -409,75 +529,89 @@ def graph_to_kb(graph: Graph, *, where: str = "graph") -> KnowledgeBase:
         When the graph lacks the build record or an involvement node is
         incomplete; the message names the node.
     """
-    builds = list(graph.subjects(RDF.type, SEMKG.KnowledgeBaseBuild))
+    return _index_to_kb(_index_graph(graph, where))
+
+
+def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
+    where = index.where
+    builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
     if len(builds) != 1:
         raise RDFFormatError(f"{where}: expected one semkg:KnowledgeBaseBuild, found {len(builds)}")
     build = builds[0]
     kb = KnowledgeBase(
-        rule=str(_one(graph, build, SEMKG.decisionRule, where)),
-        prior=f"{_number(graph, build, SEMKG.priorAlpha, where)!r},"
-        f"{_number(graph, build, SEMKG.priorBeta, where)!r}",
-        required=_number(graph, build, SEMKG.requiredThreshold, where),
-        not_required=_number(graph, build, SEMKG.notRequiredThreshold, where),
-        decisive=_number(graph, build, SEMKG.decisiveness, where),
-        credible=_number(graph, build, SEMKG.credibleLevel, where),
-        action_prior=str(_one(graph, build, SEMKG.actionPrior, where)),
+        rule=index.text(build, SEMKG.decisionRule),
+        prior=f"{index.number(build, SEMKG.priorAlpha)!r},{index.number(build, SEMKG.priorBeta)!r}",
+        required=index.number(build, SEMKG.requiredThreshold),
+        not_required=index.number(build, SEMKG.notRequiredThreshold),
+        decisive=index.number(build, SEMKG.decisiveness),
+        credible=index.number(build, SEMKG.credibleLevel),
+        action_prior=index.text(build, SEMKG.actionPrior),
     )
-    estimated = bool(_one(graph, build, SEMKG.involvedEstimated, where).toPython())  # type: ignore[attr-defined]
+    estimated = index.one(build, SEMKG.involvedEstimated) is True
 
-    def ordered(kind: URIRef) -> list[tuple[Node, str]]:
-        classes = [c for c in graph.subjects(RDFS.subClassOf, kind) if isinstance(c, URIRef)]
-        classes.sort(key=lambda c: _number(graph, c, SEMKG.position, where))
-        return [(c, _label(graph, c, where)) for c in classes]
+    def ordered(kind: URIRef) -> list[tuple[str, str]]:
+        classes = [c for c in index.subjects(RDFS.subClassOf, kind) if not c.startswith("_:")]
+        classes.sort(key=lambda c: index.number(c, SEMKG.position))
+        return [(c, index.text(c, RDFS.label)) for c in classes]
 
     actions = ordered(SEMKG.Action)
     objects = ordered(SEMKG.Object)
     a_index = {iri: i for i, (iri, _) in enumerate(actions)}
     o_index = {iri: j for j, (iri, _) in enumerate(objects)}
     shape = (len(actions), len(objects))
-    arrays = {name: np.zeros(shape, np.int64) for name in ("n", "grasp", "move", "state", "inv")}
+    predicates = (
+        SEMKG.episodes,
+        SEMKG.graspedEpisodes,
+        SEMKG.movedEpisodes,
+        SEMKG.stateChangedEpisodes,
+        SEMKG.involvedEpisodes,
+    )
+    arrays = np.zeros((len(predicates),) + shape, np.int64)
     seen = np.zeros(shape, bool)
     pseudo = {}
-    for node in graph.subjects(RDF.type, SEMKG.Involvement):
-        action = _one(graph, node, SEMKG.action, where)
-        obj = _one(graph, node, SEMKG.object, where)
+    for node in index.subjects(RDF.type, SEMKG.Involvement):
+        action = index.one(node, SEMKG.action)
+        obj = index.one(node, SEMKG.object)
         if action not in a_index or obj not in o_index:
             raise RDFFormatError(f"{where}: involvement {node} names an undeclared action or object")
-        i, j = a_index[action], o_index[obj]
+        i, j = a_index[str(action)], o_index[str(obj)]
         seen[i, j] = True
-        for name, predicate in (
-            ("n", SEMKG.episodes),
-            ("grasp", SEMKG.graspedEpisodes),
-            ("move", SEMKG.movedEpisodes),
-            ("state", SEMKG.stateChangedEpisodes),
-            ("inv", SEMKG.involvedEpisodes),
-        ):
-            arrays[name][i, j] = int(_number(graph, node, predicate, where))
-        if (node, SEMKG.pseudoAlpha, None) in graph:
+        for row, predicate in enumerate(predicates):
+            arrays[row, i, j] = int(index.number(node, predicate))
+        if index.has(node, SEMKG.pseudoAlpha):
             pseudo[(actions[i][1], objects[j][1])] = (
-                _number(graph, node, SEMKG.pseudoAlpha, where),
-                _number(graph, node, SEMKG.pseudoBeta, where),
+                index.number(node, SEMKG.pseudoAlpha),
+                index.number(node, SEMKG.pseudoBeta),
             )
     if not seen.all():
         i, j = map(int, np.argwhere(~seen)[0])
         raise RDFFormatError(
             f"{where}: no involvement node for action {actions[i][1]!r} and object {objects[j][1]!r}"
         )
-    sources = tuple(_uri_to_path(str(u)) for u in graph.objects(build, PROV.used))
+    sources = tuple(_uri_to_path(str(u)) for u in index.all(build, PROV.used))
     counts = CountTable(
         actions=tuple(name for _, name in actions),
         objects=tuple(name for _, name in objects),
-        episodes=arrays["n"],
-        in_hand=arrays["grasp"],
-        moved=arrays["move"],
-        state_changed=arrays["state"],
-        involved=arrays["inv"],
+        episodes=arrays[0],
+        in_hand=arrays[1],
+        moved=arrays[2],
+        state_changed=arrays[3],
+        involved=arrays[4],
         involved_estimated=estimated,
         sources=sources,
     )
     if pseudo:
         kb.pseudo_counts = pseudo
-    return kb.fit(counts)
+    kb.fit(counts)
+    names = dict(objects)
+    links: dict[str, list[str]] = {}
+    for child in o_index:
+        for parent in index.all(child, RDFS.subClassOf):
+            if parent in o_index:
+                links.setdefault(names[child], []).append(names[str(parent)])
+    if links:
+        kb.taxonomy_ = Taxonomy({c: tuple(sorted(ps)) for c, ps in links.items()}, source=where)
+    return kb
 
 
 def _uri_to_path(uri: str) -> str:
@@ -488,6 +622,8 @@ def _uri_to_path(uri: str) -> str:
 def read_kb(path: str | os.PathLike[str], *, format: str | None = None) -> KnowledgeBase:
     """Read a KB written by :func:`write_kb` in any RDF serialisation.
 
+    The file is parsed by Oxigraph (Turtle, N-Triples, JSON-LD, RDF/XML).
+
     Raises
     ------
     RDFFormatError
@@ -496,10 +632,12 @@ def read_kb(path: str | os.PathLike[str], *, format: str | None = None) -> Knowl
     file = Path(path)
     if not file.is_file():
         raise RDFFormatError(f"{file}: no such file")
-    graph = Graph(bind_namespaces="none")
+    fmt = format or guess_format(file)
+    if fmt not in _OXIGRAPH_FORMATS:
+        raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
     try:
-        graph.parse(file, format=format or guess_format(file))
-    except Exception as err:  # rdflib raises many unrelated types on bad input
+        index = _index_file(file, fmt)
+    except (SyntaxError, ValueError, OSError) as err:
         first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line})") from err
-    return graph_to_kb(graph, where=str(file))
+    return _index_to_kb(index)

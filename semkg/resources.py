@@ -16,7 +16,7 @@ _CHECKOUT = Path(__file__).resolve().parent.parent
 
 
 def _data_dir(name: str) -> Path:
-    packaged = Path(str(resources.files("semkg").joinpath("_data", name)))
+    packaged = Path(str(resources.files("semkg") / "_data" / name))
     if packaged.is_dir():
         return packaged
     return _CHECKOUT / name

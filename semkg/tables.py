@@ -390,13 +390,13 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
     episode_sets = [t for t in tables if isinstance(t, EpisodeSet)]
     if len(episode_sets) == len(tables):
         merged = episode_sets[0]
-        for path, table in zip(paths[1:], episode_sets[1:]):
+        for path, more in zip(paths[1:], episode_sets[1:]):
             try:
-                merged = merged.concat(table)
+                merged = merged.concat(more)
             except ValueError as err:
                 raise EpisodeFormatError(f"{path}: {err}") from err
         return merged
-    counts = [t.counts() if isinstance(t, EpisodeSet) else t for t in tables]
+    counts: list[CountTable] = [t.counts() if isinstance(t, EpisodeSet) else t for t in tables]
     pooled = counts[0]
     for table in counts[1:]:
         pooled = pooled + table

@@ -104,9 +104,13 @@ def test_bad_parameter_value_exits_1(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not (tmp_path / "k.ttl").exists()
 
 
-def test_demo_prints_every_action_and_both_questions(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(capsys, "demo")
+@pytest.mark.parametrize("argv", [["demo"], ["demo", "--annotations"]])
+def test_demo_prints_every_action_and_both_questions(
+    capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    code, out, err = _run(capsys, *argv)
     assert code == 0
+    assert ("annotated" if "--annotations" in argv else "simulated") in err
     for text in ("cut the apple", "knife", "write something down", "actions for pen, paper",
                  "actions for glass, jar", "refill the glass"):
         assert text in out
@@ -115,3 +119,15 @@ def test_demo_prints_every_action_and_both_questions(capsys: pytest.CaptureFixtu
 def test_python_dash_m_semkg_runs() -> None:
     done = subprocess.run([sys.executable, "-m", "semkg", "--help"], capture_output=True, text=True, check=False)
     assert done.returncode == 0 and "build" in done.stdout and "query" in done.stdout
+
+
+def test_build_with_a_taxonomy(tmp_path: Path, capsys: pytest.CaptureFixture[str], fig4_6: Path) -> None:
+    taxonomy = write(tmp_path / "tax.csv", "object,parent\nknife,cutting tool\npen,writing tool\n")
+    kb = tmp_path / "kb.ttl"
+    code, _, _ = _run(capsys, "build", str(thesis_study_path()), "-o", str(kb), "--taxonomy", str(taxonomy))
+    assert code == 0
+    code, out, _ = _run(capsys, "query", "objects-for", "cut the apple", "--kb", str(kb), "--format", "json")
+    labels = {o["object"]: o["label"] for o in json.loads(out)["objects"]}
+    assert labels["cutting tool"] == "required" and labels["writing tool"] == "not_required"
+    code, _, err = _run(capsys, "build", str(fig4_6), "-o", str(tmp_path / "c.ttl"), "--taxonomy", str(taxonomy))
+    assert code == 1 and "per-episode data" in err and not (tmp_path / "c.ttl").exists()

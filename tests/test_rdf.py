@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from rdflib import Graph, Literal
+from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS
 
 from semkg.episodes import CountTable
@@ -22,9 +22,6 @@ KB = DEFAULT_KB_BASE
 
 def test_shape_follows_the_design(thesis_kb: KnowledgeBase) -> None:
     graph = kb_to_graph(thesis_kb)
-    cut = graph.resource
-    from rdflib import URIRef
-
     cut_iri, knife_iri = URIRef(KB + "CutTheApple"), URIRef(KB + "Knife")
     assert (cut_iri, RDFS.subClassOf, SEMKG.Action) in graph
     assert (knife_iri, RDFS.subClassOf, SEMKG.Object) in graph
@@ -43,7 +40,6 @@ def test_shape_follows_the_design(thesis_kb: KnowledgeBase) -> None:
     assert restrictions == {knife_iri, URIRef(KB + "Apple")}
     assert len(list(graph.subjects(RDF.type, SEMKG.Involvement))) == 55
     assert not list(graph.subjects(OWL.complementOf, None))
-    del cut
 
 
 def test_provenance_records_the_build(thesis_kb: KnowledgeBase) -> None:
@@ -68,8 +64,6 @@ def test_every_serialisation_reads_back_equal(thesis_kb: KnowledgeBase, tmp_path
 
 def test_stored_numbers_are_exact(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
     graph = Graph().parse(write_kb(thesis_kb, tmp_path / "kb.ttl"))
-    from rdflib import URIRef
-
     node = URIRef(KB + "Involvement_LightTheCandle_Jar")
     i, j = thesis_kb.action_index("light the candle"), thesis_kb.object_index("jar")
     assert graph.value(node, SEMKG.confidence).toPython() == thesis_kb.confidence_[i, j]
@@ -117,8 +111,6 @@ def test_unreadable_rdf_is_refused(tmp_path: Path) -> None:
 
 def test_incomplete_involvement_node_is_named(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
     graph = kb_to_graph(thesis_kb)
-    from rdflib import URIRef
-
     node = URIRef(KB + "Involvement_CutTheApple_Board")
     graph.remove((node, SEMKG.episodes, None))
     path = tmp_path / "broken.ttl"

@@ -103,10 +103,10 @@ BAD_EPISODES = [
     ("episode,action,object,in_hand,moved,state_changed\n", "", "no rows"),
     ("", "", "empty"),
     ("   \n\n", "", "empty"),
-    ('{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
-     '{"episode": "e2", "action": "a", "object": "o", "in_hand": 1}\n', ":2:", "'moved'"),
-    ('{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
-     "{not json\n", ":2:", "JSON"),
+    (('{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
+     '{"episode": "e2", "action": "a", "object": "o", "in_hand": 1}\n'), ":2:", "'moved'"),
+    (('{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
+     "{not json\n"), ":2:", "JSON"),
     ("foo,bar\n1,2\n", ":1:", "neither"),
 ]
 

@@ -22,6 +22,16 @@ _COMMAND_MODULES = (
     "semkg.cli.demo",
     "semkg.cli.build",
     "semkg.cli.query",
+    "semkg.cli.sparql",
+    "semkg.cli.ingest",
+    "semkg.cli.simulate",
+    "semkg.cli.serve",
+    "semkg.cli.plot",
+    "semkg.cli.push",
+    "semkg.cli.export",
+    "semkg.cli.validate",
+    "semkg.cli.analyze",
+    "semkg.cli.evaluate",
 )
 
 
@@ -33,7 +43,16 @@ def build_parser() -> argparse.ArgumentParser:
             "Learn which objects an action requires from human demonstrations, "
             "and answer objects-for-action and actions-for-objects with confidence."
         ),
-        epilog="Run 'semkg COMMAND --help' for the options and examples of a command.",
+        epilog=(
+            "examples:\n"
+            "  semkg demo\n"
+            "  semkg build episodes.csv -o kb.ttl\n"
+            "  semkg query objects-for \"cut the apple\" --kb kb.ttl\n"
+            "  semkg serve kb.ttl --port 8000\n"
+            "  semkg plot kb.ttl --kind heatmap -o heatmap.png\n\n"
+            "Run 'semkg COMMAND --help' for the options and examples of a command."
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)

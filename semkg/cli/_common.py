@@ -23,9 +23,11 @@ from enum import Enum
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 __all__ = [
+    "DEFAULT_STYLES",
     "OutputFormat",
     "add_format_option",
     "emit_json",
@@ -68,6 +70,18 @@ def emit_json(payload: Any) -> None:
     sys.stdout.write(json.dumps(payload, indent=2, ensure_ascii=False) + "\n")
 
 
+_LABEL_COLOURS = {"required": "bold green", "optional": "yellow", "not_required": "dim"}
+
+#: Colours every table gets (a caller's ``styles`` override them per column):
+#: labels by level, and the flags a reader must not miss.
+DEFAULT_STYLES: Mapping[str, Mapping[str, str]] = {
+    "label": _LABEL_COLOURS,
+    "label_without": _LABEL_COLOURS,
+    "undecided": {"yes": "bold red"},
+    "flagged": {"yes": "bold red"},
+}
+
+
 def _cell(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.3f}"
@@ -102,7 +116,8 @@ def emit_rows(
     title
         Table title (table format only).
     styles
-        Optional ``{column: {cell text: rich style}}`` to colour cells.
+        Optional ``{column: {cell text: rich style}}`` to colour cells, on
+        top of :data:`DEFAULT_STYLES`.
     """
     cols = list(columns)
     if fmt is OutputFormat.CSV:
@@ -118,15 +133,17 @@ def emit_rows(
             )
         sys.stdout.write(buffer.getvalue())
         return
-    table = Table(title=title, title_justify="left")
+    table = Table(title=title, title_justify="left", header_style="bold cyan")
     for col in cols:
         table.add_column(col, no_wrap=True)
+    merged = {**DEFAULT_STYLES, **(styles or {})}
     for row in rows:
         cells = []
         for col in cols:
             text = _cell(row[col])
-            style = (styles or {}).get(col, {}).get(text)
-            cells.append(f"[{style}]{text}[/]" if style else text)
+            style = merged.get(col, {}).get(text)
+            # Names may hold brackets: escape them so rich prints them as text.
+            cells.append(f"[{style}]{escape(text)}[/]" if style else escape(text))
         table.add_row(*cells)
     # Piped output is not cut at 80 columns: a table is data there too.
     console = Console(file=sys.stdout)

@@ -19,6 +19,7 @@ examples:
   semkg build fig4_6_counts.csv -o kb.ttl --rule thesis
   semkg build day1.csv day2.jsonl -o kb.nt --prior jeffreys --pseudo-counts prior.csv
   semkg build episodes.csv -o kb.ttl --base https://example.org/lab/kb/
+  semkg build episodes.csv -o kb.ttl --taxonomy tools.csv   # e.g. knife -> cutting tool
 """
 
 
@@ -36,6 +37,9 @@ def add_kb_parameters(parser: argparse.ArgumentParser) -> None:
                         help="rate at or below which it is not required (default: 0.3)")
     parser.add_argument("--decisive", type=float, default=0.8, metavar="P",
                         help="confidence below which a pair is undecided (default: 0.8)")
+    parser.add_argument("--taxonomy", metavar="FILE",
+                        help="object taxonomy (Turtle rdfs:subClassOf or CSV object,parent): "
+                        "parent classes get posteriors of their own; needs episodes tables")
 
 
 def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
@@ -47,6 +51,7 @@ def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
         "required": args.required,
         "not_required": args.not_required,
         "decisive": args.decisive,
+        "taxonomy": args.taxonomy,
     }
     return KnowledgeBase(**params)
 

@@ -7,6 +7,7 @@ from typing import Any
 
 from semkg.answers import ActionsForObjects, ObjectsForAction, ThesisActionMatch
 from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.cli._relation import register_relation
 from semkg.kb import KnowledgeBase
 from semkg.rdf import read_kb
 
@@ -15,6 +16,12 @@ __all__ = ["LABEL_STYLES", "print_actions", "print_objects", "register"]
 #: Rich styles of the label cells in tables.
 LABEL_STYLES = {"label": {"required": "bold green", "optional": "yellow", "not_required": "dim"}}
 
+_QUERY_EXAMPLES = """\
+examples:
+  semkg query objects-for "cut the apple" --kb kb.ttl
+  semkg query actions-for pen paper --kb kb.ttl --format json
+Run 'semkg query QUESTION --help' for the options of each question.
+"""
 _OBJECTS_EXAMPLES = """\
 examples:
   semkg query objects-for "cut the apple" --kb kb.ttl
@@ -39,6 +46,8 @@ def register(subparsers: Any) -> None:
         "query",
         help="ask the knowledge base: objects for an action, actions for objects",
         description="Ask the knowledge base one of its questions.",
+        epilog=_QUERY_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     questions = parser.add_subparsers(dest="question", metavar="QUESTION", required=True)
 
@@ -75,6 +84,8 @@ def register(subparsers: Any) -> None:
                              help="rank with the thesis's deterministic Algorithm 3 instead")
     add_format_option(actions_for)
     actions_for.set_defaults(func=_run_actions_for)
+
+    register_relation(questions)
 
 
 def print_objects(answer: ObjectsForAction, fmt: OutputFormat) -> None:

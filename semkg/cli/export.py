@@ -1,0 +1,64 @@
+"""``semkg export``: the KB for other reasoners (OWL, ProbLog) and RDF formats."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from semkg.export import ExportFormat, export_kb
+from semkg.graph import write_graphml
+from semkg.namespace import DEFAULT_KB_BASE
+from semkg.rdf import read_kb
+
+__all__ = ["register", "run"]
+
+logger = logging.getLogger(__name__)
+
+_EPILOG = """\
+examples:
+  semkg export kb.ttl --to owl -o kb.owl            # Protégé, owlready2 + HermiT
+  semkg export kb.ttl --to owl --align -o kb.owl    # with DUL alignment (local DUL excerpt)
+  semkg export kb.ttl --to problog -o kb.pl         # problog kb.pl (after adding queries)
+  semkg export kb.ttl --to jsonld -o kb.jsonld
+  semkg export kb.jsonld --to nt -o kb.nt
+  semkg export kb.ttl --to graphml -o kb.graphml     # required and optional pairs as edges
+"""
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``export`` sub-command."""
+    parser = subparsers.add_parser(
+        "export",
+        help="export a KB to OWL (RDF/XML), ProbLog, or another RDF serialisation",
+        description="Export a KB: 'owl' is RDF/XML of the semkg TBox and the KB with the class "
+        "axioms of required pairs; 'problog' a program of probabilistic facts and rules for "
+        "the two queries; ttl, nt, jsonld and xml the KB's RDF; graphml the object-action graph.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("kb", metavar="KB", help="KB file in any RDF serialisation")
+    parser.add_argument(
+        "--to",
+        required=True,
+        choices=[*(f.value for f in ExportFormat), "graphml"],
+        help="export target (graphml: the object-action graph of semkg.graph)",
+    )
+    parser.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
+    parser.add_argument(
+        "--align", action="store_true", help="owl: add the DUL/SOMA alignment and local DUL"
+    )
+    parser.add_argument(
+        "--base", default=DEFAULT_KB_BASE, metavar="IRI", help="namespace of the KB's IRIs"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the ``export`` command."""
+    kb = read_kb(args.kb)
+    if args.to == "graphml":
+        path = write_graphml(kb, args.output)
+    else:
+        path = export_kb(kb, args.output, to=args.to, base=args.base, align=args.align)
+    logger.info("wrote %s", path)
+    return 0

@@ -1,0 +1,154 @@
+"""``semkg sparql``: run a named query or a ``.rq`` file on a KB or an endpoint."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+
+from rich.markup import escape
+
+from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.errors import QueryError
+from semkg.rdf import PREFIXES
+from semkg.sparql import EndpointBackend, QueryFile, find_query, list_queries, open_kb
+from semkg.sparql.backends import Backend, Value
+
+__all__ = ["parse_params", "register", "run"]
+
+_EPILOG = """\
+examples:
+  semkg sparql --list
+  semkg sparql objects_for_action --kb kb.ttl --param actionLabel="cut the apple"
+  semkg sparql actions_for_objects --kb kb.ttl --param objectLabel=pen,paper --format json
+  semkg sparql actions_for_objects --kb kb.ttl --param objectLabel=pen \\
+      --param objectLabel=paper --param closedWorld=true
+  semkg sparql confident_pairs --kb kb.ttl --param rate=0.8 --param credibility=0.95
+  semkg sparql my_query.rq --kb kb.jsonld
+  semkg sparql kb_summary --endpoint http://127.0.0.1:7878/query --graph https://example.org/kb
+
+A parameter of type TYPE+ takes several values: repeat --param, or separate
+them by commas (write \\, for a comma inside a value). Values are bound as
+escaped RDF terms, never pasted into the query text.
+"""
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``sparql`` sub-command."""
+    parser = subparsers.add_parser(
+        "sparql",
+        help="run a named SPARQL query (queries/*.rq) or a .rq file",
+        description=(
+            "Run a SPARQL query on a KB file (rdflib, or Oxigraph for large files), "
+            "or on a SPARQL 1.1 endpoint. The query's '# param' header lines declare "
+            "its parameters."
+        ),
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("query", nargs="?", metavar="NAME_OR_FILE.rq", help="query name or file")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--kb", metavar="FILE", help="KB file in any RDF serialisation")
+    source.add_argument("--endpoint", metavar="URL", help="SPARQL 1.1 query endpoint")
+    parser.add_argument(
+        "--graph", metavar="IRI", help="with --endpoint: query this named graph as default graph"
+    )
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter value (repeatable)",
+    )
+    parser.add_argument(
+        "--engine",
+        choices=["auto", "rdflib", "oxigraph"],
+        default="auto",
+        help="local engine for --kb (default: auto, Oxigraph for large files)",
+    )
+    parser.add_argument("--list", action="store_true", help="list the shipped queries and exit")
+    add_format_option(parser)
+    parser.set_defaults(func=run)
+
+
+def parse_params(query: QueryFile, items: list[str]) -> dict[str, str | list[str]]:
+    """``NAME=VALUE`` items as keyword arguments of :meth:`QueryFile.bind`.
+
+    Raises
+    ------
+    QueryError
+        For an item without ``=`` or an unknown name.
+    """
+    values: dict[str, list[str]] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip().lstrip("?")
+        if not sep or not name:
+            raise QueryError(f"--param {item!r}: expected NAME=VALUE")
+        parameter = query.parameter(name)
+        if parameter.many:
+            parts = [p.replace("\\,", ",") for p in re.split(r"(?<!\\),", value)]
+            values.setdefault(name, []).extend(p.strip() for p in parts)
+        else:
+            values.setdefault(name, []).append(value)
+    return {k: v if query.parameter(k).many or len(v) > 1 else v[0] for k, v in values.items()}
+
+
+def _short(value: Value) -> Value:
+    if isinstance(value, str):
+        for prefix, namespace in {**PREFIXES, "kb": "https://w3id.org/semkg/kb/"}.items():
+            if value.startswith(namespace) and len(value) > len(namespace):
+                return f"{prefix}:{value[len(namespace) :]}"
+    return value
+
+
+def _first_sentence(text: str) -> str:
+    sentence = text.split(": ", 1)[0].split("; ", 1)[0].split(". ", 1)[0]
+    return sentence if len(sentence) <= 90 else sentence[:89] + "…"
+
+
+def _list() -> int:
+    rows = []
+    for name in list_queries():
+        query = find_query(name)
+        rows.append(
+            {
+                "query": name,
+                "parameters": ", ".join(p.header().split(" -- ")[0] for p in query.parameters),
+                "summary": escape(_first_sentence(query.summary)),
+            }
+        )
+    emit_rows(rows, ["query", "parameters", "summary"], OutputFormat.TABLE, title="queries")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the ``sparql`` command."""
+    if args.list:
+        return _list()
+    if not args.query:
+        sys.stderr.write("semkg sparql: error: give a query name or file (or --list)\n")
+        return 2
+    query = find_query(args.query)
+    params = parse_params(query, args.param)
+    text = query.bind(**params)
+    backend: Backend
+    if args.endpoint:
+        backend = EndpointBackend(args.endpoint, default_graph=args.graph)
+    elif args.kb:
+        backend = open_kb(args.kb, engine=args.engine)
+    else:
+        sys.stderr.write("semkg sparql: error: give --kb FILE or --endpoint URL\n")
+        return 2
+    result = backend.select(text)
+    fmt = OutputFormat(args.format)
+    if fmt is OutputFormat.JSON:
+        emit_json({"query": query.name, "backend": result.backend, **result.to_dict()})
+    elif result.boolean is not None:
+        sys.stdout.write(("true" if result.boolean else "false") + "\n")
+    else:
+        rows = result.rows
+        if fmt is OutputFormat.TABLE:
+            rows = tuple({k: _short(v) for k, v in row.items()} for row in rows)
+        emit_rows(rows, result.variables, fmt, title=query.name)
+    return 0

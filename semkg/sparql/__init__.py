@@ -1,0 +1,128 @@
+"""The named SPARQL queries of ``queries/`` on rdflib, Oxigraph or an endpoint.
+
+Examples
+--------
+>>> import semkg
+>>> from semkg import sparql
+>>> kb = semkg.KnowledgeBase().fit(semkg.thesis_episodes())
+>>> store = sparql.open_kb(kb)
+>>> rows = sparql.run(store, "objects_for_action", actionLabel="cut the apple")
+>>> [r["objectLabel"] for r in rows if r["level"].endswith("#Required")]
+['knife', 'apple']
+>>> sparql.run(store, "actions_for_objects", objectLabel=["pen", "paper"]).rows[0]["actionLabel"]
+'write something down'
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import pyoxigraph
+from rdflib import Graph
+
+from semkg.kb import KnowledgeBase
+from semkg.sparql.backends import (
+    OXIGRAPH_MIN_BYTES,
+    Backend,
+    OxigraphBackend,
+    QueryResult,
+    RdflibBackend,
+    Value,
+    kb_store,
+    load_store,
+    open_kb,
+    rows_equal,
+)
+from semkg.sparql.functions import (
+    beta_cdf,
+    beta_ppf,
+    beta_sf,
+    oxigraph_functions,
+    register_rdflib_functions,
+)
+from semkg.sparql.queryfile import (
+    Parameter,
+    ParamValue,
+    QueryFile,
+    find_query,
+    format_term,
+    list_queries,
+)
+from semkg.sparql.remote import EndpointBackend, PushResult, push_file
+
+__all__ = [
+    "OXIGRAPH_MIN_BYTES",
+    "Backend",
+    "EndpointBackend",
+    "OxigraphBackend",
+    "Parameter",
+    "PushResult",
+    "QueryFile",
+    "QueryResult",
+    "RdflibBackend",
+    "Value",
+    "as_backend",
+    "beta_cdf",
+    "beta_ppf",
+    "beta_sf",
+    "find_query",
+    "format_term",
+    "kb_store",
+    "list_queries",
+    "load_store",
+    "open_kb",
+    "oxigraph_functions",
+    "push_file",
+    "register_rdflib_functions",
+    "rows_equal",
+    "run",
+]
+
+Store = Backend | Graph | pyoxigraph.Store | KnowledgeBase | str | os.PathLike[str]
+
+
+def as_backend(store: Store) -> Backend:
+    """A backend for anything :func:`run` accepts.
+
+    An ``http(s)://`` string is a remote query endpoint; any other string or
+    path is a KB file (see :func:`open_kb`).
+    """
+    if isinstance(store, (RdflibBackend, OxigraphBackend, EndpointBackend)):
+        return store
+    if isinstance(store, str) and store.startswith(("http://", "https://")):
+        return EndpointBackend(store)
+    if isinstance(store, Backend):
+        return store
+    return open_kb(store)
+
+
+def run(
+    store: Store,
+    query: str | os.PathLike[str] | QueryFile,
+    /,
+    **params: ParamValue | Sequence[ParamValue],
+) -> QueryResult:
+    """Run a named query (``"objects_for_action"``) or a ``.rq`` file.
+
+    Parameters
+    ----------
+    store
+        A backend, an rdflib graph, an Oxigraph store, a fitted KB, a KB
+        file, or the URL of a SPARQL endpoint.
+    query
+        A shipped query name, the path of a ``.rq`` file, or a parsed
+        :class:`QueryFile`.
+    **params
+        Values of the query's ``# param`` lines; a list for a parameter of
+        type ``TYPE+``.
+
+    Raises
+    ------
+    QueryError
+        For an unknown query or parameter, a missing or ill-typed value, or a
+        query the backend refuses.
+    """
+    parsed = query if isinstance(query, QueryFile) else find_query(query)
+    text = parsed.bind(**params)
+    return as_backend(store).select(text)
