@@ -27,14 +27,19 @@ def synthetic_counts(n_actions: int, n_objects: int, *, seed: int = 0) -> CountT
     rng = np.random.default_rng(seed)
     shape = (n_actions, n_objects)
     episodes = np.full(shape, 30, dtype=np.int64)
-    rate = np.where(rng.random(shape) < 0.02, rng.uniform(0.3, 1.0, shape), rng.uniform(0, 0.05, shape))
+    rate = np.where(
+        rng.random(shape) < 0.02, rng.uniform(0.3, 1.0, shape), rng.uniform(0, 0.05, shape)
+    )
     in_hand = rng.binomial(30, rate).astype(np.int64)
     moved = np.minimum(30, in_hand + rng.binomial(2, 0.1, shape)).astype(np.int64)
     state = np.zeros(shape, dtype=np.int64)
     return CountTable(
         actions=tuple(f"action {i}" for i in range(n_actions)),
         objects=tuple(f"object {j}" for j in range(n_objects)),
-        episodes=episodes, in_hand=in_hand, moved=moved, state_changed=state,
+        episodes=episodes,
+        in_hand=in_hand,
+        moved=moved,
+        state_changed=state,
         involved=np.maximum(in_hand, moved),
     )
 
@@ -60,16 +65,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-pairs", type=int, default=10_000_000)
     args = parser.parse_args()
-    sizes = [(a, o) for a, o in ((100, 1_000), (300, 3_000), (1_000, 10_000)) if a * o <= args.max_pairs]
-    print(f"{'actions x objects':>20} {'pairs':>11} {'build s':>9} {'numpy s':>9} {'ratio':>7} {'ns/pair':>8}")
+    sizes = [
+        (a, o) for a, o in ((100, 1_000), (300, 3_000), (1_000, 10_000)) if a * o <= args.max_pairs
+    ]
+    print(
+        f"{'actions x objects':>20} {'pairs':>11} {'build s':>9} {'numpy s':>9} {'ratio':>7} {'ns/pair':>8}"
+    )
     for n_actions, n_objects in sizes:
         counts = synthetic_counts(n_actions, n_objects)
         repeat = 3
         build = best_of(partial(KnowledgeBase().fit, counts), repeat)
         lower = best_of(partial(numpy_lower_bound, counts), repeat)
         pairs = n_actions * n_objects
-        print(f"{n_actions:>8} x {n_objects:<9} {pairs:>11,} {build:9.3f} {lower:9.3f} "
-              f"{build / lower:7.1f} {build / pairs * 1e9:8.1f}")
+        print(
+            f"{n_actions:>8} x {n_objects:<9} {pairs:>11,} {build:9.3f} {lower:9.3f} "
+            f"{build / lower:7.1f} {build / pairs * 1e9:8.1f}"
+        )
 
 
 if __name__ == "__main__":

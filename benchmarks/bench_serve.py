@@ -48,7 +48,8 @@ def _server(kb: Path) -> Iterator[str]:
     port = _free_port()
     process = subprocess.Popen(
         [sys.executable, "-m", "semkg", "serve", str(kb), "--port", str(port)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     url = f"http://127.0.0.1:{port}"
     try:
@@ -79,14 +80,23 @@ def _large_kb(path: Path, actions: int = 200, objects: int = 1000) -> Path:
     counts = semkg.CountTable(
         actions=tuple(f"action {i}" for i in range(actions)),
         objects=tuple(f"object {j}" for j in range(objects)),
-        episodes=episodes, in_hand=in_hand, moved=involved.copy(),
-        state_changed=np.zeros(shape, np.int64), involved=involved,
+        episodes=episodes,
+        in_hand=in_hand,
+        moved=involved.copy(),
+        state_changed=np.zeros(shape, np.int64),
+        involved=involved,
     )
     return semkg.write_kb(semkg.KnowledgeBase().fit(counts), path)
 
 
-def _load(url: str, path: str, params: dict[str, str], headers: dict[str, str],
-          requests: int, clients: int) -> dict[str, float]:
+def _load(
+    url: str,
+    path: str,
+    params: dict[str, str],
+    headers: dict[str, str],
+    requests: int,
+    clients: int,
+) -> dict[str, float]:
     latencies: list[float] = []
     errors = [0]
     lock = threading.Lock()
@@ -117,25 +127,34 @@ def _load(url: str, path: str, params: dict[str, str], headers: dict[str, str],
         thread.join()
     wall = time.perf_counter() - t0
     ms = np.array(latencies) * 1000
-    return {"rps": requests / wall, "p50": float(np.percentile(ms, 50)),
-            "p99": float(np.percentile(ms, 99)), "errors": errors[0]}
+    return {
+        "rps": requests / wall,
+        "p50": float(np.percentile(ms, 50)),
+        "p99": float(np.percentile(ms, 99)),
+        "errors": errors[0],
+    }
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--requests", type=int, default=400, help="requests per measurement")
     parser.add_argument("--skip-large", action="store_true", help="only the thesis KB")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="semkg-bench-serve-"))
-    thesis = semkg.write_kb(semkg.KnowledgeBase().fit(semkg.thesis_episodes()),
-                            folder / "thesis.ttl")
+    thesis = semkg.write_kb(
+        semkg.KnowledgeBase().fit(semkg.thesis_episodes()), folder / "thesis.ttl"
+    )
     kbs = [("thesis 5 x 11", thesis, "cut the apple")]
     if not args.skip_large:
         t0 = time.perf_counter()
         kbs.append(("200 x 1,000", _large_kb(folder / "large.nt"), "action 7"))
-        print(f"# wrote the 200 x 1,000 KB in {time.perf_counter() - t0:.1f} s "
-              f"({kbs[-1][1].stat().st_size / 1e6:.0f} MB N-Triples)", flush=True)
+        print(
+            f"# wrote the 200 x 1,000 KB in {time.perf_counter() - t0:.1f} s "
+            f"({kbs[-1][1].stat().st_size / 1e6:.0f} MB N-Triples)",
+            flush=True,
+        )
     print(f"# {args.requests} requests per row, {os.cpu_count()} cores, server: 2 SPARQL workers")
     print("| KB | endpoint | clients | req/s | p50 ms | p99 ms | p50 / health p50 | errors |")
     print("|---|---|---|---|---|---|---|---|")
@@ -148,8 +167,12 @@ def main() -> int:
             cases = [
                 ("/health", "/health", {}, {}),
                 ("/objects", "/objects", {"action": action}, {}),
-                ("/sparql objects_for_action", "/sparql", {"query": query},
-                 {"Accept": "application/sparql-results+json"}),
+                (
+                    "/sparql objects_for_action",
+                    "/sparql",
+                    {"query": query},
+                    {"Accept": "application/sparql-results+json"},
+                ),
             ]
             for clients in (1, 8):
                 baseline = None
@@ -157,9 +180,11 @@ def main() -> int:
                     r = _load(url, route, params, headers, args.requests, clients)
                     baseline = baseline or r["p50"]
                     failures += int(r["errors"])
-                    print(f"| {name} | {label} | {clients} | {r['rps']:.0f} | {r['p50']:.2f} | "
-                          f"{r['p99']:.2f} | {r['p50'] / baseline:.1f} | {r['errors']:.0f} |",
-                          flush=True)
+                    print(
+                        f"| {name} | {label} | {clients} | {r['rps']:.0f} | {r['p50']:.2f} | "
+                        f"{r['p99']:.2f} | {r['p50'] / baseline:.1f} | {r['errors']:.0f} |",
+                        flush=True,
+                    )
     return 1 if failures else 0
 
 

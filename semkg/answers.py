@@ -69,7 +69,9 @@ class PairSummary:
             "moved": self.moved,
             "state_changed": self.state_changed,
             "undecided": self.undecided,
-            "episodes_needed": None if self.episodes_needed == float("inf") else self.episodes_needed,
+            "episodes_needed": None
+            if self.episodes_needed == float("inf")
+            else self.episodes_needed,
             "p_required": self.masses[0],
             "p_optional": self.masses[1],
             "p_not_required": self.masses[2],
@@ -133,8 +135,17 @@ class ObjectsForAction:
         """
         return records_frame(
             [o.to_dict() for o in self.objects],
-            ("object", "label", "confidence", "mean", "lower", "upper", "episodes", "involved",
-             "undecided"),
+            (
+                "object",
+                "label",
+                "confidence",
+                "mean",
+                "lower",
+                "upper",
+                "episodes",
+                "involved",
+                "undecided",
+            ),
             index="object",
         )
 

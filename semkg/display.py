@@ -134,8 +134,9 @@ def kb_html(kb: KnowledgeBase, *, max_actions: int = 40, max_objects: int = 40) 
     )
 
 
-def _table(caption: str, columns: Sequence[str], rows: Sequence[Sequence[str]],
-           classes: Sequence[str]) -> str:
+def _table(
+    caption: str, columns: Sequence[str], rows: Sequence[Sequence[str]], classes: Sequence[str]
+) -> str:
     head = "".join(f"<th>{_e(c)}</th>" for c in columns)
     body = "".join(
         f'<tr class="{cls}">' + "".join(f"<td>{cell}</td>" for cell in row) + "</tr>"
@@ -203,8 +204,9 @@ def _pandas() -> Any:
     return pandas
 
 
-def records_frame(records: Sequence[Mapping[str, Any]], columns: Sequence[str],
-                  index: str | None = None) -> pandas.DataFrame:
+def records_frame(
+    records: Sequence[Mapping[str, Any]], columns: Sequence[str], index: str | None = None
+) -> pandas.DataFrame:
     """A :class:`pandas.DataFrame` of *records*, intervals split into ``lower``/``upper``.
 
     Raises

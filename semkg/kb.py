@@ -150,9 +150,7 @@ class KnowledgeBase:
         try:
             return DecisionRule(self.rule)
         except ValueError:
-            raise ParameterError(
-                f"rule must be 'bayes' or 'thesis', found {self.rule!r}"
-            ) from None
+            raise ParameterError(f"rule must be 'bayes' or 'thesis', found {self.rule!r}") from None
 
     @property
     def prior_(self) -> Prior:
@@ -177,7 +175,9 @@ class KnowledgeBase:
         counts: PseudoCounts = {}
         for key, (a, b) in self.pseudo_counts.items():
             if not (a >= 0 and b >= 0 and math.isfinite(a) and math.isfinite(b)):
-                raise ParameterError(f"pseudo-counts of {key!r} must be non-negative, found {(a, b)}")
+                raise ParameterError(
+                    f"pseudo-counts of {key!r} must be non-negative, found {(a, b)}"
+                )
             counts[(str(key[0]), str(key[1]))] = (float(a), float(b))
         return counts
 
@@ -287,9 +287,7 @@ class KnowledgeBase:
         self.undecided_ = undecided
         # Under the thesis rule a pair can be undecided where the bayes
         # posterior already is decided: one more episode is then the least.
-        self.episodes_needed_ = np.where(
-            undecided, np.maximum(summary.episodes_needed, 1.0), 0.0
-        )
+        self.episodes_needed_ = np.where(undecided, np.maximum(summary.episodes_needed, 1.0), 0.0)
         self.mean_ = posterior.mean()
         self.lower_ = summary.lower
         self.upper_ = summary.upper
@@ -307,9 +305,7 @@ class KnowledgeBase:
             for c in CRITERIA
         }
 
-    def _pseudo_arrays(
-        self, counts: CountTable
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _pseudo_arrays(self, counts: CountTable) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         alpha = np.zeros(counts.shape)
         beta = np.zeros(counts.shape)
         pseudo = self._pseudo_counts()
@@ -431,7 +427,9 @@ class KnowledgeBase:
             )
         return ObjectsForAction(action=self.actions[i], rule=self.rule_.value, objects=tuple(rows))
 
-    def actions_for(self, objects: Sequence[str], *, closed_world: bool = False) -> ActionsForObjects:
+    def actions_for(
+        self, objects: Sequence[str], *, closed_world: bool = False
+    ) -> ActionsForObjects:
         """The posterior over actions given the objects in view.
 
         Open world: ``P(a | O)`` is proportional to ``P(a)`` times the
@@ -522,10 +520,9 @@ class KnowledgeBase:
         )
         if not same_settings or not self.counts_.equals(other.counts_):
             return False
-        return (
-            self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts()
-            and _taxonomy_links(self) == _taxonomy_links(other)
-        )
+        return self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts() and _taxonomy_links(
+            self
+        ) == _taxonomy_links(other)
 
     def nonzero_pseudo_counts(self) -> PseudoCounts:
         """The per-pair pseudo-counts in effect (pairs with any)."""

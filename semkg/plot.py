@@ -121,8 +121,9 @@ def heatmap(
         HeatmapValue.CONFIDENCE: kb.confidence_,
     }[kind]
     figure, axes = _figure(ax, size, dpi)
-    image = axes.imshow(values, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto",
-                        interpolation="nearest")
+    image = axes.imshow(
+        values, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto", interpolation="nearest"
+    )
     n_a, n_o = values.shape
     small = n_a * n_o <= 400 if annotate is None else annotate
     if n_o <= 60:
@@ -192,16 +193,29 @@ def posterior(
         density = np.nan_to_num(np.asarray(single.pdf(theta), dtype=float), posinf=0.0)
         lower, upper = float(kb.lower_[i, j]), float(kb.upper_[i, j])
         label = LABELS[int(kb.labels_[i, j])].value.replace("_", " ")
-        axes.plot(theta, density, color=colour,
-                  label=f"{action} × {obj}: {label} ({kb.confidence_[i, j]:.2f})")
+        axes.plot(
+            theta,
+            density,
+            color=colour,
+            label=f"{action} × {obj}: {label} ({kb.confidence_[i, j]:.2f})",
+        )
         inside = (theta >= lower) & (theta <= upper)
         axes.fill_between(theta[inside], density[inside], color=colour, alpha=0.2)
-    for x, name, side in ((thresholds.not_required, "not required ≤", "right"),
-                          (thresholds.required, "required ≥", "left")):
+    for x, name, side in (
+        (thresholds.not_required, "not required ≤", "right"),
+        (thresholds.required, "required ≥", "left"),
+    ):
         axes.axvline(x, color="0.3", linestyle="--", linewidth=1)
-        axes.text(x, 0.98, f" {name} {x:g} ",
-                  transform=axes.get_xaxis_transform(), fontsize=8, va="top",
-                  ha="left" if side == "left" else "right", color="0.3")
+        axes.text(
+            x,
+            0.98,
+            f" {name} {x:g} ",
+            transform=axes.get_xaxis_transform(),
+            fontsize=8,
+            va="top",
+            ha="left" if side == "left" else "right",
+            color="0.3",
+        )
     axes.set_xlim(0, 1)
     axes.set_ylim(bottom=0)
     axes.set_xlabel("involvement rate θ")
@@ -241,14 +255,23 @@ def reliability(
     else:
         raise ParameterError("reliability() needs an Evaluation, or predicted and observed")
     figure, axes = _figure(ax, size, dpi)
-    axes.plot([0, 1], [0, 1], color="0.6", linestyle="--", linewidth=1, label="perfectly calibrated")
+    axes.plot(
+        [0, 1], [0, 1], color="0.6", linestyle="--", linewidth=1, label="perfectly calibrated"
+    )
     if table:
         counts = np.array([b.count for b in table], dtype=float)
         x = [b.mean_predicted for b in table]
         y_obs = [b.observed for b in table]
         axes.plot(x, y_obs, color="C0", linewidth=1)
-        axes.scatter(x, y_obs, s=20 + 400 * counts / counts.max(), color="C0", alpha=0.7,
-                     zorder=3, label="bins (area: predictions)")
+        axes.scatter(
+            x,
+            y_obs,
+            s=20 + 400 * counts / counts.max(),
+            color="C0",
+            alpha=0.7,
+            zorder=3,
+            label="bins (area: predictions)",
+        )
     axes.set_xlim(0, 1)
     axes.set_ylim(0, 1)
     axes.set_aspect("equal")
@@ -300,25 +323,44 @@ def object_action_graph(
         edges = [(u, v) for u, v, d in graph.edges(data=True) if d["label"] == label.value]
         if edges:
             nx.draw_networkx_edges(
-                graph, positions, edgelist=edges, ax=axes,
+                graph,
+                positions,
+                edgelist=edges,
+                ax=axes,
                 edge_color=LABEL_COLOURS[label][0],
                 width=[0.5 + 3.0 * graph.edges[e]["mean"] for e in edges],
             )
     for kind, shape, colour in (("action", "s", "#4393c3"), ("object", "o", "#d6604d")):
         nodes = [n for n, d in graph.nodes(data=True) if d["kind"] == kind]
-        nx.draw_networkx_nodes(graph, positions, nodelist=nodes, node_shape=shape,
-                               node_color=colour, node_size=120, ax=axes)
+        nx.draw_networkx_nodes(
+            graph,
+            positions,
+            nodelist=nodes,
+            node_shape=shape,
+            node_color=colour,
+            node_size=120,
+            ax=axes,
+        )
     for node, (x, y) in positions.items():
         left = graph.nodes[node]["kind"] == "action"
-        axes.text(x + (-0.07 if left else 0.07), y, graph.nodes[node]["name"], fontsize=8,
-                  ha="right" if left else "left", va="center")
+        axes.text(
+            x + (-0.07 if left else 0.07),
+            y,
+            graph.nodes[node]["name"],
+            fontsize=8,
+            ha="right" if left else "left",
+            va="center",
+        )
     axes.set_xlim(-1.9, 1.9)
     axes.set_axis_off()
-    handles: list[Artist] = [Patch(color=LABEL_COLOURS[Label(label)][0], label=Label(label).value.replace("_", " "))
-               for label in labels]
-    handles += [Line2D([], [], marker="s", linestyle="", color="#4393c3", label="action"),
-                Line2D([], [], marker="o", linestyle="", color="#d6604d", label="object")]
-    axes.legend(handles=handles, fontsize=8, loc="lower center", ncol=len(handles),
-                frameon=False)
+    handles: list[Artist] = [
+        Patch(color=LABEL_COLOURS[Label(label)][0], label=Label(label).value.replace("_", " "))
+        for label in labels
+    ]
+    handles += [
+        Line2D([], [], marker="s", linestyle="", color="#4393c3", label="action"),
+        Line2D([], [], marker="o", linestyle="", color="#d6604d", label="object"),
+    ]
+    axes.legend(handles=handles, fontsize=8, loc="lower center", ncol=len(handles), frameon=False)
     axes.set_title("object-action graph (edge width: posterior mean)")
     return figure

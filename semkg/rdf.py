@@ -113,7 +113,9 @@ class IriMinter:
 
 def _check_base(base: str) -> str:
     if not re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*:[^\s<>\"{}|\\^`]*[/#]$", base):
-        raise ParameterError(f"KB base must be an absolute IRI ending in '/' or '#', found {base!r}")
+        raise ParameterError(
+            f"KB base must be an absolute IRI ending in '/' or '#', found {base!r}"
+        )
     return base
 
 
@@ -261,7 +263,9 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     hints = role_hints(kb)
     role_codes = hints.codes.tolist()
     role_confidence = [[_double(x) for x in row] for row in hints.confidence.tolist()]
-    role_iris = [_iri(str(SEMKG[role.value.capitalize()])) for role in ROLES if role is not Role.NONE]
+    role_iris = [
+        _iri(str(SEMKG[role.value.capitalize()])) for role in ROLES if role is not Role.NONE
+    ]
     no_role = Role.NONE.code
     role_hint, role_hint_confidence = _iri(str(SEMKG.roleHint)), _iri(str(SEMKG.roleConfidence))
     pseudo = (kb.pseudo_alpha_ != 0) | (kb.pseudo_beta_ != 0)
@@ -269,10 +273,10 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     restriction_count = 0
     for i, action_iri in enumerate(action_iris):
         a = _iri(action_iri)
-        a_local = action_iri[len(base):]
+        a_local = action_iri[len(base) :]
         for j, object_iri in enumerate(object_iris):
             o = _iri(object_iri)
-            node = _iri(f"{base}Involvement_{a_local}_{object_iri[len(base):]}")
+            node = _iri(f"{base}Involvement_{a_local}_{object_iri[len(base) :]}")
             yield f"{node} {t['type']} {t['Involvement']} ."
             yield f"{node} {t['action']} {a} ."
             yield f"{node} {t['object']} {o} ."
@@ -455,11 +459,27 @@ _INDEXED = {str(RDF.type), str(RDFS.subClassOf)}
 _READ = _INDEXED | {
     str(term)
     for term in (
-        RDFS.label, PROV.used, SEMKG.position, SEMKG.action, SEMKG.object, SEMKG.episodes,
-        SEMKG.graspedEpisodes, SEMKG.movedEpisodes, SEMKG.stateChangedEpisodes,
-        SEMKG.involvedEpisodes, SEMKG.pseudoAlpha, SEMKG.pseudoBeta, SEMKG.decisionRule,
-        SEMKG.priorAlpha, SEMKG.priorBeta, SEMKG.requiredThreshold, SEMKG.notRequiredThreshold,
-        SEMKG.decisiveness, SEMKG.credibleLevel, SEMKG.actionPrior, SEMKG.involvedEstimated,
+        RDFS.label,
+        PROV.used,
+        SEMKG.position,
+        SEMKG.action,
+        SEMKG.object,
+        SEMKG.episodes,
+        SEMKG.graspedEpisodes,
+        SEMKG.movedEpisodes,
+        SEMKG.stateChangedEpisodes,
+        SEMKG.involvedEpisodes,
+        SEMKG.pseudoAlpha,
+        SEMKG.pseudoBeta,
+        SEMKG.decisionRule,
+        SEMKG.priorAlpha,
+        SEMKG.priorBeta,
+        SEMKG.requiredThreshold,
+        SEMKG.notRequiredThreshold,
+        SEMKG.decisiveness,
+        SEMKG.credibleLevel,
+        SEMKG.actionPrior,
+        SEMKG.involvedEstimated,
     )
 }
 _NUMERIC = {
@@ -573,7 +593,9 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
         action = index.one(node, SEMKG.action)
         obj = index.one(node, SEMKG.object)
         if action not in a_index or obj not in o_index:
-            raise RDFFormatError(f"{where}: involvement {node} names an undeclared action or object")
+            raise RDFFormatError(
+                f"{where}: involvement {node} names an undeclared action or object"
+            )
         i, j = a_index[str(action)], o_index[str(obj)]
         seen[i, j] = True
         for row, predicate in enumerate(predicates):

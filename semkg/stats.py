@@ -141,7 +141,11 @@ class BetaPosterior:
 
     @classmethod
     def from_counts(
-        cls, prior_alpha: float, prior_beta: float, successes: NDArray[np.int64], trials: NDArray[np.int64]
+        cls,
+        prior_alpha: float,
+        prior_beta: float,
+        successes: NDArray[np.int64],
+        trials: NDArray[np.int64],
     ) -> BetaPosterior:
         """``Beta(prior_alpha + k, prior_beta + n - k)`` for integer counts.
 
@@ -242,7 +246,11 @@ def _unique_pairs(
     da, db = (alpha - a0) * 2.0, (beta - b0) * 2.0
     ia, ib = np.rint(da), np.rint(db)
     span_a, span_b = float(ia.max()) + 1.0, float(ib.max()) + 1.0
-    if span_a * span_b <= 4 * alpha.size + 1024 and np.array_equal(ia, da) and np.array_equal(ib, db):
+    if (
+        span_a * span_b <= 4 * alpha.size + 1024
+        and np.array_equal(ia, da)
+        and np.array_equal(ib, db)
+    ):
         key = (ia * span_b + ib).astype(np.intp)
         used = np.zeros(int(span_a * span_b), dtype=bool)
         used[key] = True
@@ -337,9 +345,9 @@ def thesis_decision(
     not_req = _exact_fraction(thresholds.not_required)
     n = np.asarray(episodes, np.int64)
     # k / n >= p / q  <=>  k * q >= p * n, in integers (no rounding at 27/30).
-    required = (np.asarray(criteria, np.int64) * req.denominator >= req.numerator * n[..., None]).any(
-        axis=-1
-    )
+    required = (
+        np.asarray(criteria, np.int64) * req.denominator >= req.numerator * n[..., None]
+    ).any(axis=-1)
     not_required = np.asarray(involved, np.int64) * not_req.denominator <= not_req.numerator * n
     labels = np.full(n.shape, Label.OPTIONAL.code, dtype=np.int8)
     labels[not_required] = Label.NOT_REQUIRED.code

@@ -92,9 +92,7 @@ def read_rows(path: PathLike) -> tuple[list[str], Iterator[tuple[int, dict[str, 
     return header, rows()
 
 
-def _read_jsonl(
-    file: Path, text: str
-) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]]]:
+def _read_jsonl(file: Path, text: str) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]]]:
     lines = text.splitlines()
     parsed: list[tuple[int, dict[str, Any]]] = []
     for line_no, line in enumerate(lines, start=1):

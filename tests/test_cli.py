@@ -33,7 +33,9 @@ def test_thesis_table_through_the_cli(
         expected = {(r["action"], r["object"]): r["label"] for r in csv.DictReader(handle)}
     got = {}
     for action in {a for a, _ in expected}:
-        code, out, _ = _run(capsys, "query", "objects-for", action, "--kb", str(kb), "--format", "json")
+        code, out, _ = _run(
+            capsys, "query", "objects-for", action, "--kb", str(kb), "--format", "json"
+        )
         payload = json.loads(out)
         assert code == 0 and payload["action"] == action and payload["rule"] == "thesis"
         got.update({(action, o["object"]): o["label"] for o in payload["objects"]})
@@ -43,25 +45,61 @@ def test_thesis_table_through_the_cli(
 def test_objects_for_json_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     kb = tmp_path / "kb.ttl"
     assert _run(capsys, "build", str(thesis_study_path()), "-o", str(kb))[0] == 0
-    code, out, _ = _run(capsys, "query", "objects-for", "cut the apple", "--kb", str(kb), "--format", "json")
+    code, out, _ = _run(
+        capsys, "query", "objects-for", "cut the apple", "--kb", str(kb), "--format", "json"
+    )
     first = json.loads(out)["objects"][0]
-    assert set(first) == {"object", "label", "confidence", "mean", "interval", "episodes", "involved", "undecided"}
+    assert set(first) == {
+        "object",
+        "label",
+        "confidence",
+        "mean",
+        "interval",
+        "episodes",
+        "involved",
+        "undecided",
+    }
     assert first["object"] == "knife" and first["label"] == "required" and first["episodes"] == 30
-    code, out, _ = _run(capsys, "query", "actions-for", "pen", "paper", "--kb", str(kb), "--format", "json")
+    code, out, _ = _run(
+        capsys, "query", "actions-for", "pen", "paper", "--kb", str(kb), "--format", "json"
+    )
     payload = json.loads(out)
     assert payload["objects"] == ["pen", "paper"]
     assert payload["actions"][0]["action"] == "write something down"
     assert [a["probability"] for a in payload["actions"]] == sorted(
         (a["probability"] for a in payload["actions"]), reverse=True
     )
-    code, out, _ = _run(capsys, "query", "actions-for", "glass", "jar", "--kb", str(kb),
-                        "--closed-world", "--format", "csv")
+    code, out, _ = _run(
+        capsys,
+        "query",
+        "actions-for",
+        "glass",
+        "jar",
+        "--kb",
+        str(kb),
+        "--closed-world",
+        "--format",
+        "csv",
+    )
     rows = list(csv.DictReader(out.splitlines()))
     assert code == 0 and rows[0]["action"] == "refill the glass"
-    code, out, _ = _run(capsys, "query", "actions-for", "glass", "jar", "--kb", str(kb), "--thesis",
-                        "--format", "json")
+    code, out, _ = _run(
+        capsys,
+        "query",
+        "actions-for",
+        "glass",
+        "jar",
+        "--kb",
+        str(kb),
+        "--thesis",
+        "--format",
+        "json",
+    )
     assert json.loads(out)["actions"][0] == {
-        "action": "refill the glass", "matched": 2, "required": ["jar"], "optional": ["glass"]
+        "action": "refill the glass",
+        "matched": 2,
+        "required": ["jar"],
+        "optional": ["glass"],
     }
     code, out, _ = _run(capsys, "query", "objects-for", "cut the apple", "--kb", str(kb))
     assert code == 0 and "knife" in out and "required" in out
@@ -70,7 +108,9 @@ def test_objects_for_json_shape(tmp_path: Path, capsys: pytest.CaptureFixture[st
 def test_refused_input_exits_1_with_one_line_and_writes_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    bad = write(tmp_path / "bad.csv", "episode,action,object,in_hand,moved,state_changed\ne1,a,o,2,0,0\n")
+    bad = write(
+        tmp_path / "bad.csv", "episode,action,object,in_hand,moved,state_changed\ne1,a,o,2,0,0\n"
+    )
     kb = tmp_path / "kb.ttl"
     kb.write_text("an older KB the user keeps")
     code, out, err = _run(capsys, "build", str(bad), "-o", str(kb))
@@ -80,7 +120,9 @@ def test_refused_input_exits_1_with_one_line_and_writes_nothing(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "kb.ttl"]
 
 
-def test_unknown_name_exits_1_and_suggests(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_unknown_name_exits_1_and_suggests(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     kb = tmp_path / "kb.ttl"
     _run(capsys, "build", str(thesis_study_path()), "-o", str(kb))
     code, out, err = _run(capsys, "query", "actions-for", "kinfe", "--kb", str(kb))
@@ -90,7 +132,12 @@ def test_unknown_name_exits_1_and_suggests(tmp_path: Path, capsys: pytest.Captur
 
 
 def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
-    for argv in (["build"], ["query", "objects-for"], ["frobnicate"], ["build", "x.csv", "-o", "k.ttl", "--rule", "vote"]):
+    for argv in (
+        ["build"],
+        ["query", "objects-for"],
+        ["frobnicate"],
+        ["build", "x.csv", "-o", "k.ttl", "--rule", "vote"],
+    ):
         with pytest.raises(SystemExit) as info:
             main(argv)
         assert info.value.code == 2
@@ -98,8 +145,9 @@ def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_bad_parameter_value_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, _, err = _run(capsys, "build", str(thesis_study_path()), "-o", str(tmp_path / "k.ttl"),
-                        "--prior", "flat")
+    code, _, err = _run(
+        capsys, "build", str(thesis_study_path()), "-o", str(tmp_path / "k.ttl"), "--prior", "flat"
+    )
     assert code == 1 and "prior must be" in err
     assert not (tmp_path / "k.ttl").exists()
 
@@ -111,23 +159,39 @@ def test_demo_prints_every_action_and_both_questions(
     code, out, err = _run(capsys, *argv)
     assert code == 0
     assert ("annotated" if "--annotations" in argv else "simulated") in err
-    for text in ("cut the apple", "knife", "write something down", "actions for pen, paper",
-                 "actions for glass, jar", "refill the glass"):
+    for text in (
+        "cut the apple",
+        "knife",
+        "write something down",
+        "actions for pen, paper",
+        "actions for glass, jar",
+        "refill the glass",
+    ):
         assert text in out
 
 
 def test_python_dash_m_semkg_runs() -> None:
-    done = subprocess.run([sys.executable, "-m", "semkg", "--help"], capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "semkg", "--help"], capture_output=True, text=True, check=False
+    )
     assert done.returncode == 0 and "build" in done.stdout and "query" in done.stdout
 
 
-def test_build_with_a_taxonomy(tmp_path: Path, capsys: pytest.CaptureFixture[str], fig4_6: Path) -> None:
+def test_build_with_a_taxonomy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fig4_6: Path
+) -> None:
     taxonomy = write(tmp_path / "tax.csv", "object,parent\nknife,cutting tool\npen,writing tool\n")
     kb = tmp_path / "kb.ttl"
-    code, _, _ = _run(capsys, "build", str(thesis_study_path()), "-o", str(kb), "--taxonomy", str(taxonomy))
+    code, _, _ = _run(
+        capsys, "build", str(thesis_study_path()), "-o", str(kb), "--taxonomy", str(taxonomy)
+    )
     assert code == 0
-    code, out, _ = _run(capsys, "query", "objects-for", "cut the apple", "--kb", str(kb), "--format", "json")
+    code, out, _ = _run(
+        capsys, "query", "objects-for", "cut the apple", "--kb", str(kb), "--format", "json"
+    )
     labels = {o["object"]: o["label"] for o in json.loads(out)["objects"]}
     assert labels["cutting tool"] == "required" and labels["writing tool"] == "not_required"
-    code, _, err = _run(capsys, "build", str(fig4_6), "-o", str(tmp_path / "c.ttl"), "--taxonomy", str(taxonomy))
+    code, _, err = _run(
+        capsys, "build", str(fig4_6), "-o", str(tmp_path / "c.ttl"), "--taxonomy", str(taxonomy)
+    )
     assert code == 1 and "per-episode data" in err and not (tmp_path / "c.ttl").exists()

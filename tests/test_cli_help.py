@@ -13,7 +13,9 @@ from semkg.cli import _common, build_parser
 from semkg.cli._common import OutputFormat, emit_rows
 
 
-def _commands(parser: argparse.ArgumentParser, name: str = "semkg") -> Iterator[tuple[str, argparse.ArgumentParser]]:
+def _commands(
+    parser: argparse.ArgumentParser, name: str = "semkg"
+) -> Iterator[tuple[str, argparse.ArgumentParser]]:
     yield name, parser
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
@@ -44,8 +46,10 @@ def test_tables_colour_labels_and_escape_markup(monkeypatch: pytest.MonkeyPatch)
             super().__init__(file=out, force_terminal=True, color_system="standard", width=120)
 
     monkeypatch.setattr(_common, "Console", Recording)
-    rows = [{"object": "knife [steel]", "label": "required", "undecided": True},
-            {"object": "pen", "label": "not_required", "undecided": False}]
+    rows = [
+        {"object": "knife [steel]", "label": "required", "undecided": True},
+        {"object": "pen", "label": "not_required", "undecided": False},
+    ]
     emit_rows(rows, ("object", "label", "undecided"), OutputFormat.TABLE)
     text = out.getvalue()
     assert "knife [steel]" in text  # brackets are text, not rich markup

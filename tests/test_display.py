@@ -29,7 +29,10 @@ def test_kb_html_escapes_names_and_truncates() -> None:
     counts = CountTable(
         actions=("<b>bold</b>", "a & b", "c"),
         objects=tuple(f"o{j}" for j in range(50)),
-        episodes=np.full(shape, 10), in_hand=zeros, moved=zeros, state_changed=zeros,
+        episodes=np.full(shape, 10),
+        in_hand=zeros,
+        moved=zeros,
+        state_changed=zeros,
         involved=zeros,
     )
     page = kb_html(KnowledgeBase().fit(counts), max_objects=10)
@@ -78,7 +81,8 @@ def test_to_frame_without_pandas(
 ) -> None:
     monkeypatch.setitem(sys.modules, "pandas", None)
     result: ObjectsForAction | ActionsForObjects = (
-        thesis_kb.objects_for("cut the apple") if answer == "objects"
+        thesis_kb.objects_for("cut the apple")
+        if answer == "objects"
         else thesis_kb.actions_for(["pen"])
     )
     with pytest.raises(ImportError, match="pip install pandas"):

@@ -57,24 +57,54 @@ def test_numbers_of_a_pair_match_scipy(thesis_kb: KnowledgeBase) -> None:
 
 def test_partial_fit_equals_fit_on_everything() -> None:
     episodes = thesis_episodes()
-    by_scene = [episodes.select([s == scene for s in episodes.scenes]) for scene in ("setup1", "setup2", "setup3")]
+    by_scene = [
+        episodes.select([s == scene for s in episodes.scenes])
+        for scene in ("setup1", "setup2", "setup3")
+    ]
     whole = KnowledgeBase().fit(episodes)
     piecewise = KnowledgeBase()
     for part in by_scene:
         piecewise.partial_fit(part)
     assert piecewise.equals(whole)
-    for name in ("labels_", "confidence_", "masses_", "mean_", "lower_", "upper_", "episodes_needed_"):
+    for name in (
+        "labels_",
+        "confidence_",
+        "masses_",
+        "mean_",
+        "lower_",
+        "upper_",
+        "episodes_needed_",
+    ):
         np.testing.assert_array_equal(getattr(piecewise, name), getattr(whole, name))
     assert len(piecewise.episodes_) == 150
-    counts_only = KnowledgeBase().fit(by_scene[0].counts()).partial_fit(by_scene[1]).partial_fit(by_scene[2].counts())
+    counts_only = (
+        KnowledgeBase()
+        .fit(by_scene[0].counts())
+        .partial_fit(by_scene[1])
+        .partial_fit(by_scene[2].counts())
+    )
     assert counts_only.equals(whole) and counts_only.episodes_ is None
 
 
 def test_partial_fit_adds_new_actions_and_objects() -> None:
-    first = CountTable(("cut",), ("knife",), np.array([[10]]), np.array([[9]]), np.array([[9]]),
-                       np.array([[0]]), np.array([[9]]))
-    second = CountTable(("write",), ("pen",), np.array([[5]]), np.array([[5]]), np.array([[5]]),
-                        np.array([[0]]), np.array([[5]]))
+    first = CountTable(
+        ("cut",),
+        ("knife",),
+        np.array([[10]]),
+        np.array([[9]]),
+        np.array([[9]]),
+        np.array([[0]]),
+        np.array([[9]]),
+    )
+    second = CountTable(
+        ("write",),
+        ("pen",),
+        np.array([[5]]),
+        np.array([[5]]),
+        np.array([[5]]),
+        np.array([[0]]),
+        np.array([[5]]),
+    )
     kb = KnowledgeBase().fit(first).partial_fit(second)
     assert kb.actions == ("cut", "write") and kb.objects == ("knife", "pen")
     assert kb.pair("cut", "pen").episodes == 0
@@ -96,7 +126,9 @@ def test_actions_for_is_the_normalised_product_of_predictives(thesis_kb: Knowled
     assert cut.required_missing == ("knife", "apple")
 
 
-def test_closed_world_multiplies_the_absence_of_every_other_object(thesis_kb: KnowledgeBase) -> None:
+def test_closed_world_multiplies_the_absence_of_every_other_object(
+    thesis_kb: KnowledgeBase,
+) -> None:
     closed = thesis_kb.actions_for(["jar"], closed_world=True)
     p = thesis_kb.mean_
     jar = thesis_kb.object_index("jar")
@@ -151,7 +183,9 @@ def test_pseudo_counts_move_the_posterior_and_are_overridden(tmp_path: Path) -> 
     assert glass.alpha == 1 + 20 + 21 and glass.beta == 1 + 9
     assert informed.nonzero_pseudo_counts() == {("refill the glass", "glass"): (20.0, 0.0)}
     with pytest.raises(UnknownNameError, match="pseudo-counts"):
-        KnowledgeBase(pseudo_counts={("refill the glas", "glass"): (1.0, 1.0)}).fit(thesis_episodes())
+        KnowledgeBase(pseudo_counts={("refill the glas", "glass"): (1.0, 1.0)}).fit(
+            thesis_episodes()
+        )
 
 
 def test_jeffreys_prior_and_records(thesis_kb: KnowledgeBase) -> None:
@@ -159,4 +193,6 @@ def test_jeffreys_prior_and_records(thesis_kb: KnowledgeBase) -> None:
     assert kb.pair("cut the apple", "knife").alpha == 30.5
     records = thesis_kb.to_records()
     assert len(records) == 55
-    assert {"action", "object", "label", "confidence", "alpha", "beta", "interval"} <= set(records[0])
+    assert {"action", "object", "label", "confidence", "alpha", "beta", "interval"} <= set(
+        records[0]
+    )

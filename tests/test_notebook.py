@@ -28,9 +28,10 @@ def test_python3_kernel_is_this_interpreter() -> None:
         spec = KernelSpecManager().get_kernel_spec("python3")
     except NoSuchKernel:
         pytest.fail("no python3 kernel: is ipykernel installed in this environment?")
-    assert spec.argv[0] in ("python", sys.executable) or Path(spec.argv[0]).resolve() == Path(
-        sys.executable
-    ).resolve()
+    assert (
+        spec.argv[0] in ("python", sys.executable)
+        or Path(spec.argv[0]).resolve() == Path(sys.executable).resolve()
+    )
 
 
 def test_notebook_runs(tmp_path: Path) -> None:

@@ -125,8 +125,10 @@ def test_cli_refusals(kb_file: Path, tmp_path: Path, capsys: pytest.CaptureFixtu
     out = tmp_path / "x.png"
     assert main(["plot", str(kb_file), "--kind", "reliability", "-o", str(out)]) == 1
     assert "needs --episodes" in capsys.readouterr().err
-    assert main(["plot", str(kb_file), "--kind", "posterior", "--pairs", "x:knife",
-                 "-o", str(out)]) == 1
+    assert (
+        main(["plot", str(kb_file), "--kind", "posterior", "--pairs", "x:knife", "-o", str(out)])
+        == 1
+    )
     assert "unknown action" in capsys.readouterr().err
     assert not out.exists()
     with pytest.raises(SystemExit) as exit_:

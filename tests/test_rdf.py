@@ -54,7 +54,9 @@ def test_provenance_records_the_build(thesis_kb: KnowledgeBase) -> None:
 
 
 @pytest.mark.parametrize("suffix", [".ttl", ".nt", ".jsonld", ".rdf"])
-def test_every_serialisation_reads_back_equal(thesis_kb: KnowledgeBase, tmp_path: Path, suffix: str) -> None:
+def test_every_serialisation_reads_back_equal(
+    thesis_kb: KnowledgeBase, tmp_path: Path, suffix: str
+) -> None:
     again = read_kb(write_kb(thesis_kb, tmp_path / f"kb{suffix}"))
     assert again.equals(thesis_kb)
     for name in ("labels_", "confidence_", "masses_", "lower_", "upper_", "episodes_needed_"):
@@ -80,7 +82,9 @@ def test_custom_base_and_bad_base(thesis_kb: KnowledgeBase, tmp_path: Path) -> N
     assert not (tmp_path / "x.ttl").exists()
 
 
-def test_writing_is_atomic(thesis_kb: KnowledgeBase, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_writing_is_atomic(
+    thesis_kb: KnowledgeBase, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     target = tmp_path / "kb.nt"
     target.write_text("previous content")
     import semkg.rdf
@@ -119,7 +123,9 @@ def test_incomplete_involvement_node_is_named(thesis_kb: KnowledgeBase, tmp_path
         read_kb(path)
 
 
-NAMES = st.text(alphabet="abcdefghij XYZ_-é\"'", min_size=1, max_size=12).filter(lambda s: s.strip() != "")
+NAMES = st.text(alphabet="abcdefghij XYZ_-é\"'", min_size=1, max_size=12).filter(
+    lambda s: s.strip() != ""
+)
 
 
 @st.composite
@@ -127,26 +133,47 @@ def count_tables(draw: st.DrawFn) -> CountTable:
     actions = draw(st.lists(NAMES, min_size=1, max_size=4, unique=True))
     objects = draw(st.lists(NAMES, min_size=1, max_size=5, unique=True))
     shape = (len(actions), len(objects))
-    cells = draw(st.lists(st.tuples(st.integers(0, 40), st.integers(0, 40), st.integers(0, 40),
-                                    st.integers(0, 40), st.integers(0, 40)),
-                          min_size=shape[0] * shape[1], max_size=shape[0] * shape[1]))
+    cells = draw(
+        st.lists(
+            st.tuples(
+                st.integers(0, 40),
+                st.integers(0, 40),
+                st.integers(0, 40),
+                st.integers(0, 40),
+                st.integers(0, 40),
+            ),
+            min_size=shape[0] * shape[1],
+            max_size=shape[0] * shape[1],
+        )
+    )
     n = np.array([c[0] for c in cells]).reshape(shape)
     k = np.array([[min(c[i], c[0]) for i in (1, 2, 3)] for c in cells]).reshape(shape + (3,))
-    involved = np.minimum(np.maximum(k.max(axis=-1), np.array([c[4] for c in cells]).reshape(shape)),
-                          np.minimum(n, k.sum(axis=-1)))
+    involved = np.minimum(
+        np.maximum(k.max(axis=-1), np.array([c[4] for c in cells]).reshape(shape)),
+        np.minimum(n, k.sum(axis=-1)),
+    )
     return CountTable(tuple(actions), tuple(objects), n, k[..., 0], k[..., 1], k[..., 2], involved)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(table=count_tables(), rule=st.sampled_from(["bayes", "thesis"]),
-       prior=st.sampled_from(["uniform", "jeffreys", "2.5,0.7"]),
-       suffix=st.sampled_from([".ttl", ".nt", ".jsonld", ".rdf"]),
-       pseudo=st.floats(0.0, 5.0))
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    table=count_tables(),
+    rule=st.sampled_from(["bayes", "thesis"]),
+    prior=st.sampled_from(["uniform", "jeffreys", "2.5,0.7"]),
+    suffix=st.sampled_from([".ttl", ".nt", ".jsonld", ".rdf"]),
+    pseudo=st.floats(0.0, 5.0),
+)
 def test_round_trips_are_exact_on_random_kbs(
     tmp_path: Path, table: CountTable, rule: str, prior: str, suffix: str, pseudo: float
 ) -> None:
-    kb = KnowledgeBase(rule=rule, prior=prior, decisive=0.7,
-                       pseudo_counts={(table.actions[0], table.objects[0]): (pseudo, 1.0)}).fit(table)
+    kb = KnowledgeBase(
+        rule=rule,
+        prior=prior,
+        decisive=0.7,
+        pseudo_counts={(table.actions[0], table.objects[0]): (pseudo, 1.0)},
+    ).fit(table)
     again = read_kb(write_kb(kb, tmp_path / f"kb{suffix}"))
     assert again.equals(kb)
     assert again.actions == kb.actions and again.objects == kb.objects

@@ -31,16 +31,12 @@ from semkg.serve import GENERATION_HEADER, create_app
 from semkg.serve._load import load_snapshot
 from semkg.serve._protocol import QueryForm, Refusal, inspect_query, negotiate
 
+from .servers import answers, free_port, running
+
 PREFIX = "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
 #: A cross product of the whole store with itself four times: runs for hours.
 RUNAWAY = "SELECT (COUNT(*) AS ?n) WHERE { ?a ?b ?c . ?d ?e ?f . ?g ?h ?i . ?j ?k ?l }"
 SUM_ALPHA = PREFIX + "SELECT (SUM(?a) AS ?total) WHERE { ?x semkg:alpha ?a }"
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 @pytest.fixture(scope="module")
@@ -51,42 +47,29 @@ def kb_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _start(kb: Path, *options: str) -> Iterator[str]:
-    port = _free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "semkg", "serve", str(kb), "--port", str(port), *options],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
+    port = free_port()
     url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            if process.poll() is not None:
-                raise RuntimeError(f"server exited: {process.stderr.read().decode()}")  # type: ignore[union-attr]
-            try:
-                if httpx.get(url + "/health", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError("server did not come up")
-            time.sleep(0.2)
+    with running(
+        [sys.executable, "-m", "semkg", "serve", str(kb), "--port", str(port), *options],
+        lambda: answers(url + "/health"),
+        timeout=90,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    ):
         yield url
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 @pytest.fixture(scope="module")
 def server(kb_file: Path) -> Iterator[str]:
     yield from _start(
-        kb_file, "--query-timeout", "2", "--max-result-bytes", "50000", "--max-body", "4096",
-        "--cors", "http://robot.example",
+        kb_file,
+        "--query-timeout",
+        "2",
+        "--max-result-bytes",
+        "50000",
+        "--max-body",
+        "4096",
+        "--cors",
+        "http://robot.example",
     )
 
 
@@ -152,8 +135,11 @@ def test_inspect_query_refusals(query: str, status: int) -> None:
     [
         (QueryForm.SELECT, None, "application/sparql-results+json"),
         (QueryForm.SELECT, "application/json", "application/sparql-results+json"),
-        (QueryForm.SELECT, "text/csv;q=0.2, text/tab-separated-values;q=0.9",
-         "text/tab-separated-values"),
+        (
+            QueryForm.SELECT,
+            "text/csv;q=0.2, text/tab-separated-values;q=0.9",
+            "text/tab-separated-values",
+        ),
         (QueryForm.ASK, "application/xml", "application/sparql-results+xml"),
         (QueryForm.SELECT, "text/*", "text/csv"),
         (QueryForm.DESCRIBE, "application/ld+json, text/turtle;q=0.5", "application/ld+json"),
@@ -187,8 +173,13 @@ def test_create_app_checks_its_settings(kb_file: Path, tmp_path: Path) -> None:
 
 
 def test_serve_cli_refuses_a_bad_kb(tmp_path: Path) -> None:
-    done = subprocess.run([sys.executable, "-m", "semkg", "serve", str(tmp_path / "none.ttl")],
-                          capture_output=True, text=True, timeout=60, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "semkg", "serve", str(tmp_path / "none.ttl")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert done.returncode == 1
     assert done.stderr.strip().splitlines()[-1].startswith("semkg: error:")
 
@@ -227,7 +218,9 @@ def test_objects_is_the_cli_json(server: str, thesis_kb: KnowledgeBase) -> None:
 
 def test_actions_open_and_closed_world(server: str, thesis_kb: KnowledgeBase) -> None:
     for flag, closed in (("false", False), ("true", True)):
-        answer = httpx.get(server + "/actions", params={"objects": "pen, paper", "closed_world": flag})
+        answer = httpx.get(
+            server + "/actions", params={"objects": "pen, paper", "closed_world": flag}
+        )
         expected = thesis_kb.actions_for(["pen", "paper"], closed_world=closed).to_dict()
         assert answer.json() == json.loads(json.dumps(expected))
     assert answer.json()["actions"][0]["action"] == "write something down"
@@ -253,7 +246,9 @@ def test_relation(server: str, kb_file: Path) -> None:
         ("/nowhere", {}, 404, "Not Found"),
     ],
 )
-def test_json_refusals(server: str, path: str, params: dict[str, str], status: int, fragment: str) -> None:
+def test_json_refusals(
+    server: str, path: str, params: dict[str, str], status: int, fragment: str
+) -> None:
     answer = httpx.get(server + path, params=params)
     assert answer.status_code == status
     assert fragment in answer.json()["error"]
@@ -268,11 +263,14 @@ def test_cors(server: str) -> None:
 
 # -- SPARQL 1.1 Protocol ------------------------------------------------------------
 
-_REQUIRED = PREFIX + """
+_REQUIRED = (
+    PREFIX
+    + """
 SELECT ?object WHERE {
   ?x semkg:action ?a ; semkg:object ?o ; semkg:level semkg:Required .
   ?a rdfs:label "cut the apple"@en . ?o rdfs:label ?object .
 } ORDER BY ?object"""
+)
 _REQUIRED = "PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n" + _REQUIRED
 
 
@@ -360,30 +358,74 @@ _UPDATE_REFUSED = "SPARQL Update"
 @pytest.mark.parametrize(
     ("request_kwargs", "status", "fragment"),
     [
-        ({"method": "POST", "content": "INSERT DATA { <a:a> <a:b> <a:c> }",
-          "headers": {"Content-Type": "application/sparql-update"}}, 403, _UPDATE_REFUSED),
+        (
+            {
+                "method": "POST",
+                "content": "INSERT DATA { <a:a> <a:b> <a:c> }",
+                "headers": {"Content-Type": "application/sparql-update"},
+            },
+            403,
+            _UPDATE_REFUSED,
+        ),
         ({"method": "POST", "data": {"update": "CLEAR ALL"}}, 403, _UPDATE_REFUSED),
         ({"method": "GET", "params": {"query": "DELETE WHERE { ?s ?p ?o }"}}, 403, "DELETE WHERE"),
         ({"method": "POST", "data": {"query": "LOAD <http://example.org/x.ttl>"}}, 403, "LOAD"),
-        ({"method": "GET", "params": {
-            "query": "SELECT * WHERE { SERVICE <http://127.0.0.1:1/sparql> { ?s ?p ?o } }"}},
-         403, "SERVICE"),
-        ({"method": "GET", "params": {"query": "SELECT * WHERE { ?s ?p ?o FILTER EXISTS "
-                                      "{ SERVICE SILENT <http://example.org/> { ?s ?p ?o } } }"}},
-         403, "SERVICE"),
+        (
+            {
+                "method": "GET",
+                "params": {
+                    "query": "SELECT * WHERE { SERVICE <http://127.0.0.1:1/sparql> { ?s ?p ?o } }"
+                },
+            },
+            403,
+            "SERVICE",
+        ),
+        (
+            {
+                "method": "GET",
+                "params": {
+                    "query": "SELECT * WHERE { ?s ?p ?o FILTER EXISTS "
+                    "{ SERVICE SILENT <http://example.org/> { ?s ?p ?o } } }"
+                },
+            },
+            403,
+            "SERVICE",
+        ),
         ({"method": "GET", "params": {"query": "SELECT * WHERE { ?s ?p }"}}, 400, "cannot parse"),
         ({"method": "GET", "params": {}}, 400, "missing the 'query'"),
-        ({"method": "GET", "params": {"query": "ASK {}"}, "headers": {"Accept": "image/png"}},
-         406, "cannot answer"),
-        ({"method": "POST", "content": "query=ASK {}", "headers": {"Content-Type": "text/plain"}},
-         415, "application/sparql-query"),
+        (
+            {"method": "GET", "params": {"query": "ASK {}"}, "headers": {"Accept": "image/png"}},
+            406,
+            "cannot answer",
+        ),
+        (
+            {
+                "method": "POST",
+                "content": "query=ASK {}",
+                "headers": {"Content-Type": "text/plain"},
+            },
+            415,
+            "application/sparql-query",
+        ),
         ({"method": "POST", "data": {"query": "ASK {} #" + "x" * 5000}}, 413, "larger than"),
         ({"method": "GET", "params": {"query": "SELECT * WHERE { ?s ?p ?o }"}}, 422, "LIMIT"),
         ({"method": "PUT", "content": "ASK {}"}, 405, "Method Not Allowed"),
     ],
-    ids=["update-post", "update-form", "update-as-query", "load", "service", "service-nested",
-         "syntax", "no-query", "not-acceptable", "content-type", "body-size", "result-size",
-         "method"],
+    ids=[
+        "update-post",
+        "update-form",
+        "update-as-query",
+        "load",
+        "service",
+        "service-nested",
+        "syntax",
+        "no-query",
+        "not-acceptable",
+        "content-type",
+        "body-size",
+        "result-size",
+        "method",
+    ],
 )
 def test_sparql_refusals(server: str, request_kwargs: dict, status: int, fragment: str) -> None:
     answer = httpx.request(url=server + "/sparql", **request_kwargs)
@@ -397,8 +439,9 @@ def test_chunked_body_over_the_limit(server: str) -> None:
         for _ in range(10):
             yield b"x" * 1000
 
-    answer = httpx.post(server + "/sparql", content=chunks(),
-                        headers={"Content-Type": "application/sparql-query"})
+    answer = httpx.post(
+        server + "/sparql", content=chunks(), headers={"Content-Type": "application/sparql-query"}
+    )
     assert answer.status_code == 413
 
 
@@ -461,8 +504,13 @@ def test_reload_is_atomic(tmp_path: Path) -> None:
         if objects.status_code != 200 or objects.json() not in expected_objects:
             errors.append(f"objects: {objects.status_code} {objects.text[:200]}")
         else:
-            seen.append(("objects", expected_objects.index(objects.json()),
-                         int(objects.headers[GENERATION_HEADER])))
+            seen.append(
+                (
+                    "objects",
+                    expected_objects.index(objects.json()),
+                    int(objects.headers[GENERATION_HEADER]),
+                )
+            )
         total = _sparql(url, SUM_ALPHA).queryAndConvert()
         value = float(total["results"]["bindings"][0]["total"]["value"])
         if value not in expected_sums:
@@ -491,8 +539,9 @@ def test_reload_is_atomic(tmp_path: Path) -> None:
     assert {version for kind, version, _ in seen if kind == "objects"} == {0, 1}
     assert {version for kind, version, _ in seen if kind == "sparql"} == {0, 1}
     # The generation number tells which file a JSON answer came from.
-    assert all(version == (generation - 1) % 2 for kind, version, generation in seen
-               if kind == "objects")
+    assert all(
+        version == (generation - 1) % 2 for kind, version, generation in seen if kind == "objects"
+    )
 
 
 def test_reload_keeps_the_old_kb_on_a_bad_file(tmp_path: Path) -> None:
@@ -527,19 +576,26 @@ def test_openapi_finds_no_server_error(server: str) -> None:
     for result in schema.get_all_operations():
         operation = result.ok()
 
-        @settings(max_examples=25, deadline=None, database=None,
-                  suppress_health_check=list(HealthCheck))
+        @settings(
+            max_examples=25, deadline=None, database=None, suppress_health_check=list(HealthCheck)
+        )
         @given(case=operation.as_strategy())
         def check(case: schemathesis.Case) -> None:
             response = case.call(timeout=30)
             calls.append(case.operation.label)
             if response.status_code >= 500:
-                failures.append(f"{case.method} {case.formatted_path} {case.query}: "
-                                f"{response.status_code} {response.text[:200]}")
+                failures.append(
+                    f"{case.method} {case.formatted_path} {case.query}: "
+                    f"{response.status_code} {response.text[:200]}"
+                )
             case.validate_response(
                 response,
-                checks=[not_a_server_error, status_code_conformance, content_type_conformance,
-                        response_schema_conformance],
+                checks=[
+                    not_a_server_error,
+                    status_code_conformance,
+                    content_type_conformance,
+                    response_schema_conformance,
+                ],
             )
 
         check()

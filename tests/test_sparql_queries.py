@@ -97,7 +97,12 @@ def test_actions_for_objects_equals_the_api(
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize(
-    "settings", [{"action_prior": "episodes"}, {"rule": "thesis", "prior": "jeffreys"}]
+    "settings",
+    [
+        {"action_prior": "episodes"},
+        {"rule": "thesis", "prior": "jeffreys"},
+        {"taxonomy": str(Path(__file__).parent / "data" / "taxonomy.csv")},
+    ],
 )
 def test_actions_for_objects_other_settings(engine: str, settings: dict) -> None:
     kb = KnowledgeBase(**settings).fit(thesis_episodes())

@@ -5,10 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
-import subprocess
-import time
-import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,6 +17,8 @@ from semkg.errors import QueryError
 from semkg.kb import KnowledgeBase
 from semkg.rdf import write_kb
 
+from .servers import answers, free_port, running
+
 GRAPH = "https://example.org/graphs/kb"
 
 pytestmark = pytest.mark.skipif(
@@ -29,46 +27,18 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """Base URL of an Oxigraph server on a free loopback port."""
     location = tmp_path_factory.mktemp("oxigraph")
-    port = _free_port()
-    process = subprocess.Popen(
-        ["oxigraph", "serve", "--location", str(location), "--bind", f"127.0.0.1:{port}"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    port = free_port()
     base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            if process.poll() is not None:
-                pytest.fail(f"oxigraph exited: {process.stderr.read().decode()[:500]}")  # type: ignore[union-attr]
-            try:
-                with urllib.request.urlopen(f"{base}/query?query=ASK%7B%7D", timeout=1) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                if time.monotonic() > deadline:
-                    pytest.fail("oxigraph server did not become ready in 30 s")
-                time.sleep(0.1)
+    with running(
+        ["oxigraph", "serve", "--location", str(location), "--bind", f"127.0.0.1:{port}"],
+        lambda: answers(f"{base}/query?query=ASK%7B%7D"),
+        timeout=30,
+    ):
         yield base
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-        if process.stderr is not None:
-            process.stderr.close()
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +151,7 @@ def test_refused_data_and_unreachable_store_are_query_errors(server: str, tmp_pa
         sparql.push_file(broken, f"{server}/store", graph=GRAPH + "/broken")
     with pytest.raises(QueryError, match="HTTP 400"):
         sparql.EndpointBackend(f"{server}/query").select("SELECT WHERE {")
-    port = _free_port()
+    port = free_port()
     with pytest.raises(QueryError, match="cannot reach"):
         sparql.EndpointBackend(f"http://127.0.0.1:{port}/query", timeout=2).select("ASK {}")
     with pytest.raises(QueryError, match="http"):

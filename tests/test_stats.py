@@ -70,7 +70,14 @@ def test_region_masses_sum_to_one_and_match_scipy() -> None:
 
 @pytest.mark.parametrize(
     ("k", "label"),
-    [(27, Label.REQUIRED), (26, Label.OPTIONAL), (10, Label.OPTIONAL), (9, Label.NOT_REQUIRED), (0, Label.NOT_REQUIRED), (30, Label.REQUIRED)],
+    [
+        (27, Label.REQUIRED),
+        (26, Label.OPTIONAL),
+        (10, Label.OPTIONAL),
+        (9, Label.NOT_REQUIRED),
+        (0, Label.NOT_REQUIRED),
+        (30, Label.REQUIRED),
+    ],
 )
 def test_thesis_rule_boundaries_are_exact(k: int, label: Label) -> None:
     criteria = np.array([[k, k, 0]])
@@ -89,8 +96,13 @@ def test_thesis_rule_required_by_one_criterion_not_by_involvement() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"required": 0.3, "not_required": 0.3}, {"required": 1.2}, {"not_required": 0.0},
-     {"decisive": 1.0}, {"credible": 0.0}],
+    [
+        {"required": 0.3, "not_required": 0.3},
+        {"required": 1.2},
+        {"not_required": 0.0},
+        {"decisive": 1.0},
+        {"credible": 0.0},
+    ],
 )
 def test_invalid_thresholds_are_refused(kwargs: dict[str, float]) -> None:
     with pytest.raises(ParameterError):
@@ -102,7 +114,9 @@ RANK = {Label.NOT_REQUIRED.code: 0, Label.OPTIONAL.code: 1, Label.REQUIRED.code:
 
 @settings(max_examples=200, deadline=None)
 @given(n=st.integers(1, 200), prior=st.sampled_from([(1.0, 1.0), (0.5, 0.5), (2.0, 5.0)]))
-def test_bayes_label_moves_monotonically_with_the_counts(n: int, prior: tuple[float, float]) -> None:
+def test_bayes_label_moves_monotonically_with_the_counts(
+    n: int, prior: tuple[float, float]
+) -> None:
     k = np.arange(n + 1, dtype=float)
     more = bayes_decision(BetaPosterior(prior[0] + k, prior[1] + n - k), Thresholds())[0]
     ranks = np.array([RANK[int(c)] for c in more])

@@ -67,15 +67,20 @@ def test_counts_without_involved_are_estimated(tmp_path: Path, fig4_6: Path) -> 
     jar, light = counts.objects.index("jar"), counts.actions.index("light the candle")
     assert counts.involved[light, jar] == 9
     explicit = load_counts(
-        write(tmp_path / "c.csv", "action,object,episodes,in_hand,moved,state_changed,involved\n"
-                                  "a,o,10,3,4,0,5\n")
+        write(
+            tmp_path / "c.csv",
+            "action,object,episodes,in_hand,moved,state_changed,involved\na,o,10,3,4,0,5\n",
+        )
     )
     assert not explicit.involved_estimated and explicit.involved[0, 0] == 5
 
 
 def test_tables_pool_episodes_and_counts(tmp_path: Path, fig4_6: Path) -> None:
     e = write(tmp_path / "e.csv", EPISODES)
-    e2 = write(tmp_path / "e2.csv", EPISODES.replace("e1,", "f1,").replace("e2,", "f2,").replace("e3,", "f3,"))
+    e2 = write(
+        tmp_path / "e2.csv",
+        EPISODES.replace("e1,", "f1,").replace("e2,", "f2,").replace("e3,", "f3,"),
+    )
     both = load_tables([e, e2])
     assert isinstance(both, EpisodeSet) and len(both) == 6
     mixed = load_tables([e, fig4_6])
@@ -91,22 +96,46 @@ def test_episode_rows_round_trip_through_csv(tmp_path: Path) -> None:
 
 
 BAD_EPISODES = [
-    ("episode,action,object,in_hand,moved,state_changed,colour\ne1,a,o,1,1,0,red\n", ":1:", "'colour'"),
+    (
+        "episode,action,object,in_hand,moved,state_changed,colour\ne1,a,o,1,1,0,red\n",
+        ":1:",
+        "'colour'",
+    ),
     ("episode,action,object,in_hand,moved\ne1,a,o,1,1\n", ":1:", "'state_changed'"),
     ("episode,action,object,in_hand,moved,state_changed\ne1,a,o,2,1,0\n", ":2:", "'2'"),
     ("episode,action,object,in_hand,moved,state_changed\ne1,a,o,yes,1,0\n", ":2:", "'yes'"),
-    ("episode,action,object,in_hand,moved,state_changed\ne1,a,o,1,1,0\ne1,a,o,0,0,0\n", ":3:", "duplicate"),
-    ("episode,action,object,in_hand,moved,state_changed\ne1,a,o,1,1,0\ne1,b,p,0,0,0\n", ":3:", "'b'"),
+    (
+        "episode,action,object,in_hand,moved,state_changed\ne1,a,o,1,1,0\ne1,a,o,0,0,0\n",
+        ":3:",
+        "duplicate",
+    ),
+    (
+        "episode,action,object,in_hand,moved,state_changed\ne1,a,o,1,1,0\ne1,b,p,0,0,0\n",
+        ":3:",
+        "'b'",
+    ),
     ("episode,action,object,involvement_type\ne1,a,o,12\n", ":2:", "'12'"),
     ("episode,action,object,in_hand,moved,state_changed\n,a,o,1,1,0\n", ":2:", "'episode'"),
     ("episode,action,object,in_hand,moved,state_changed\ne1,a,o,1,1\n", ":2:", "expected 6"),
     ("episode,action,object,in_hand,moved,state_changed\n", "", "no rows"),
     ("", "", "empty"),
     ("   \n\n", "", "empty"),
-    (('{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
-     '{"episode": "e2", "action": "a", "object": "o", "in_hand": 1}\n'), ":2:", "'moved'"),
-    (('{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
-     "{not json\n"), ":2:", "JSON"),
+    (
+        (
+            '{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
+            '{"episode": "e2", "action": "a", "object": "o", "in_hand": 1}\n'
+        ),
+        ":2:",
+        "'moved'",
+    ),
+    (
+        (
+            '{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
+            "{not json\n"
+        ),
+        ":2:",
+        "JSON",
+    ),
     ("foo,bar\n1,2\n", ":1:", "neither"),
 ]
 

@@ -23,8 +23,26 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-OBJECTS = ("knife", "apple", "board", "lighter", "candle", "glass", "jar", "remote", "TV", "pen", "paper")
-ACTIONS = ("cut the apple", "light the candle", "refill the glass", "turn on the TV", "write something down")
+OBJECTS = (
+    "knife",
+    "apple",
+    "board",
+    "lighter",
+    "candle",
+    "glass",
+    "jar",
+    "remote",
+    "TV",
+    "pen",
+    "paper",
+)
+ACTIONS = (
+    "cut the apple",
+    "light the candle",
+    "refill the glass",
+    "turn on the TV",
+    "write something down",
+)
 PARTICIPANTS = tuple(f"p{i:02d}" for i in range(1, 11))
 SCENES = ("setup1", "setup2", "setup3")
 GRASPED = "110"
@@ -35,7 +53,9 @@ EVERY = {(p, s): GRASPED for p in PARTICIPANTS for s in SCENES}
 USE = {
     ("cut the apple", "knife"): EVERY,
     ("cut the apple", "apple"): EVERY,
-    ("cut the apple", "board"): {(p, s): GRASPED for p in ("p01", "p02", "p03", "p04") for s in SCENES},
+    ("cut the apple", "board"): {
+        (p, s): GRASPED for p in ("p01", "p02", "p03", "p04") for s in SCENES
+    },
     ("cut the apple", "pen"): {(p, "setup2"): GRASPED for p in ("p05", "p07", "p09")},
     ("light the candle", "lighter"): EVERY,
     ("light the candle", "jar"): {

@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
             "examples:\n"
             "  semkg demo\n"
             "  semkg build episodes.csv -o kb.ttl\n"
-            "  semkg query objects-for \"cut the apple\" --kb kb.ttl\n"
+            '  semkg query objects-for "cut the apple" --kb kb.ttl\n'
             "  semkg serve kb.ttl --port 8000\n"
             "  semkg plot kb.ttl --kind heatmap -o heatmap.png\n\n"
             "Run 'semkg COMMAND --help' for the options and examples of a command."

@@ -15,7 +15,7 @@ from semkg.kb import KnowledgeBase
 from semkg.planning import recording_plan, undecided_pairs
 from semkg.taxonomy import load_taxonomy
 
-__all__ = ["analysis", "register", "run"]
+__all__ = ["add_dataset_inputs", "analysis", "register", "run"]
 
 _EXAMPLES = """\
 examples:
@@ -47,18 +47,7 @@ def register(subparsers: Any) -> None:
         epilog=_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument(
-        "inputs",
-        nargs="+",
-        metavar="INPUT",
-        help="episodes tables, EPIC segments, ALFRED subgoals or traj_data.json",
-    )
-    parser.add_argument(
-        "--dataset",
-        choices=[k.value for k in DatasetKind],
-        default="auto",
-        help="input kind (default: detected from each file)",
-    )
+    add_dataset_inputs(parser)
     parser.add_argument(
         "--taxonomy",
         metavar="FILE",
@@ -147,6 +136,22 @@ def analysis(
         is not None
     ]
     return payload, limits
+
+
+def add_dataset_inputs(parser: argparse.ArgumentParser) -> None:
+    """The ``INPUT...`` and ``--dataset`` arguments of commands that read any dataset."""
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="episodes tables, EPIC segments, ALFRED subgoals or traj_data.json",
+    )
+    parser.add_argument(
+        "--dataset",
+        choices=[k.value for k in DatasetKind],
+        default="auto",
+        help="input kind (default: detected from each file)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

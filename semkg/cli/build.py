@@ -25,21 +25,47 @@ examples:
 
 def add_kb_parameters(parser: argparse.ArgumentParser) -> None:
     """The KnowledgeBase constructor parameters as options."""
-    parser.add_argument("--rule", choices=["bayes", "thesis"], default="bayes",
-                        help="decision rule (default: bayes)")
-    parser.add_argument("--prior", default="uniform",
-                        help="Beta prior: uniform, jeffreys or A,B (default: uniform)")
-    parser.add_argument("--pseudo-counts", metavar="CSV",
-                        help="per-pair prior knowledge: a table action,object,alpha,beta")
-    parser.add_argument("--required", type=float, default=0.9, metavar="P",
-                        help="rate at or above which an object is required (default: 0.9)")
-    parser.add_argument("--not-required", type=float, default=0.3, metavar="P",
-                        help="rate at or below which it is not required (default: 0.3)")
-    parser.add_argument("--decisive", type=float, default=0.8, metavar="P",
-                        help="confidence below which a pair is undecided (default: 0.8)")
-    parser.add_argument("--taxonomy", metavar="FILE",
-                        help="object taxonomy (Turtle rdfs:subClassOf or CSV object,parent): "
-                        "parent classes get posteriors of their own; needs episodes tables")
+    parser.add_argument(
+        "--rule",
+        choices=["bayes", "thesis"],
+        default="bayes",
+        help="decision rule (default: bayes)",
+    )
+    parser.add_argument(
+        "--prior", default="uniform", help="Beta prior: uniform, jeffreys or A,B (default: uniform)"
+    )
+    parser.add_argument(
+        "--pseudo-counts",
+        metavar="CSV",
+        help="per-pair prior knowledge: a table action,object,alpha,beta",
+    )
+    parser.add_argument(
+        "--required",
+        type=float,
+        default=0.9,
+        metavar="P",
+        help="rate at or above which an object is required (default: 0.9)",
+    )
+    parser.add_argument(
+        "--not-required",
+        type=float,
+        default=0.3,
+        metavar="P",
+        help="rate at or below which it is not required (default: 0.3)",
+    )
+    parser.add_argument(
+        "--decisive",
+        type=float,
+        default=0.8,
+        metavar="P",
+        help="confidence below which a pair is undecided (default: 0.8)",
+    )
+    parser.add_argument(
+        "--taxonomy",
+        metavar="FILE",
+        help="object taxonomy (Turtle rdfs:subClassOf or CSV object,parent): "
+        "parent classes get posteriors of their own; needs episodes tables",
+    )
 
 
 def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
@@ -72,10 +98,19 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("inputs", nargs="+", metavar="INPUT", help="episodes or counts tables")
-    parser.add_argument("-o", "--output", required=True, metavar="KB",
-                        help="output file; the suffix picks the format (.ttl, .nt, .jsonld, .rdf)")
-    parser.add_argument("--base", default=DEFAULT_KB_BASE, metavar="IRI",
-                        help=f"namespace of the KB's IRIs (default: {DEFAULT_KB_BASE})")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="KB",
+        help="output file; the suffix picks the format (.ttl, .nt, .jsonld, .rdf)",
+    )
+    parser.add_argument(
+        "--base",
+        default=DEFAULT_KB_BASE,
+        metavar="IRI",
+        help=f"namespace of the KB's IRIs (default: {DEFAULT_KB_BASE})",
+    )
     add_kb_parameters(parser)
     parser.set_defaults(func=run)
 

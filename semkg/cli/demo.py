@@ -41,7 +41,9 @@ def register(subparsers: Any) -> None:
         epilog="examples:\n  semkg demo\n  semkg demo --seed 3\n  semkg demo --annotations",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated study (default 0)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the simulated study (default 0)"
+    )
     parser.add_argument(
         "--annotations",
         action="store_true",
@@ -79,7 +81,10 @@ def run(args: argparse.Namespace) -> int:
         if args.annotations:
             episodes, kind = thesis_episodes(), "annotated"
         else:
-            episodes, kind = load_episodes(_simulated_episodes(Path(folder), args.seed)), "simulated"
+            episodes, kind = (
+                load_episodes(_simulated_episodes(Path(folder), args.seed)),
+                "simulated",
+            )
         path = write_kb(KnowledgeBase().fit(episodes), Path(folder) / "kb.ttl")
         note(f"built the KB from {len(episodes)} {kind} episodes -> {path.name}")
         kb = read_kb(path)

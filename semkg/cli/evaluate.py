@@ -7,7 +7,8 @@ import sys
 from typing import Any
 
 from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
-from semkg.datasets import DatasetKind, load_dataset
+from semkg.cli.analyze import add_dataset_inputs
+from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
 from semkg.evaluation import cross_validate
@@ -40,18 +41,7 @@ def register(subparsers: Any) -> None:
         epilog=_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument(
-        "inputs",
-        nargs="+",
-        metavar="INPUT",
-        help="episodes tables, EPIC segments, ALFRED subgoals or traj_data.json",
-    )
-    parser.add_argument(
-        "--dataset",
-        choices=[k.value for k in DatasetKind],
-        default="auto",
-        help="input kind (default: detected from each file)",
-    )
+    add_dataset_inputs(parser)
     parser.add_argument(
         "--groups",
         choices=["participant", "scene", "episode"],
@@ -77,6 +67,19 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
+_SUMMARY_COLUMNS = (
+    "episodes",
+    "actions",
+    "objects",
+    "folds",
+    "groups",
+    "unseen_action_episodes",
+    "object_predictions",
+    "brier",
+    "ece",
+)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``semkg evaluate``."""
     data = load_dataset(args.inputs, kind=args.dataset)
@@ -98,36 +101,11 @@ def run(args: argparse.Namespace) -> int:
     if fmt is OutputFormat.JSON:
         emit_json(payload)
         return 0
-    summary = [
-        {
-            key: payload[key]
-            for key in (
-                "episodes",
-                "actions",
-                "objects",
-                "folds",
-                "groups",
-                "unseen_action_episodes",
-                "object_predictions",
-                "brier",
-                "ece",
-            )
-        }
-    ]
+    summary = [{key: payload[key] for key in _SUMMARY_COLUMNS}]
     tables = (
         (
             summary,
-            (
-                "episodes",
-                "actions",
-                "objects",
-                "folds",
-                "groups",
-                "unseen_action_episodes",
-                "object_predictions",
-                "brier",
-                "ece",
-            ),
+            _SUMMARY_COLUMNS,
             "evaluation",
         ),
         (payload["action_recognition"], ("method", "top1", "top3"), "action recognition"),

@@ -32,7 +32,9 @@ def _size(text: str) -> tuple[float, float]:
     try:
         size = (float(width), float(height))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"size is WIDTHxHEIGHT in inches, found {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"size is WIDTHxHEIGHT in inches, found {text!r}"
+        ) from None
     if not sep or min(size) <= 0:
         raise argparse.ArgumentTypeError(f"size is WIDTHxHEIGHT in inches, found {text!r}")
     return size
@@ -53,16 +55,39 @@ def register(subparsers: Any) -> None:
     parser.add_argument("kb", metavar="KB", help="knowledge base in any RDF serialisation")
     parser.add_argument("--kind", choices=_KINDS, required=True, help="which figure")
     parser.add_argument("-o", "--output", required=True, metavar="FILE", help="image file to write")
-    parser.add_argument("--value", choices=["p_required", "mean", "confidence"],
-                        default="p_required", help="heatmap cells (default: p_required)")
-    parser.add_argument("--pairs", nargs="+", default=[], metavar="ACTION:OBJECT",
-                        help="pairs whose posteriors to draw (--kind posterior)")
-    parser.add_argument("--episodes", nargs="+", default=[], metavar="INPUT",
-                        help="per-episode data to cross-validate (--kind reliability)")
-    parser.add_argument("--groups", choices=["participant", "scene", "episode"],
-                        default="participant", help="held out together (--kind reliability)")
-    parser.add_argument("--size", type=_size, default=None, metavar="WxH",
-                        help="figure size in inches (default depends on --kind)")
+    parser.add_argument(
+        "--value",
+        choices=["p_required", "mean", "confidence"],
+        default="p_required",
+        help="heatmap cells (default: p_required)",
+    )
+    parser.add_argument(
+        "--pairs",
+        nargs="+",
+        default=[],
+        metavar="ACTION:OBJECT",
+        help="pairs whose posteriors to draw (--kind posterior)",
+    )
+    parser.add_argument(
+        "--episodes",
+        nargs="+",
+        default=[],
+        metavar="INPUT",
+        help="per-episode data to cross-validate (--kind reliability)",
+    )
+    parser.add_argument(
+        "--groups",
+        choices=["participant", "scene", "episode"],
+        default="participant",
+        help="held out together (--kind reliability)",
+    )
+    parser.add_argument(
+        "--size",
+        type=_size,
+        default=None,
+        metavar="WxH",
+        help="figure size in inches (default depends on --kind)",
+    )
     parser.add_argument("--dpi", type=float, default=100.0, help="dots per inch (default: 100)")
     parser.set_defaults(func=run)
 
@@ -112,5 +137,10 @@ def _evaluate(args: argparse.Namespace, kb: Any) -> Any:
     if not isinstance(data, EpisodeSet):
         raise ParameterError("--kind reliability needs per-episode data, not a count table")
     with stderr_console().status(f"cross-validating on {len(data)} episodes"):
-        return cross_validate(data, groups=args.groups, prior=str(kb.prior),
-                              required=kb.required, not_required=kb.not_required)
+        return cross_validate(
+            data,
+            groups=args.groups,
+            prior=str(kb.prior),
+            required=kb.required,
+            not_required=kb.not_required,
+        )

@@ -36,8 +36,12 @@ examples:
 
 
 def _add_kb_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--kb", required=True, metavar="FILE",
-                        help="knowledge base in any RDF serialisation semkg writes")
+    parser.add_argument(
+        "--kb",
+        required=True,
+        metavar="FILE",
+        help="knowledge base in any RDF serialisation semkg writes",
+    )
 
 
 def register(subparsers: Any) -> None:
@@ -78,10 +82,14 @@ def register(subparsers: Any) -> None:
     )
     actions_for.add_argument("objects", nargs="+", metavar="OBJECT")
     _add_kb_option(actions_for)
-    actions_for.add_argument("--closed-world", action="store_true",
-                             help="the given objects are all the objects involved")
-    actions_for.add_argument("--thesis", action="store_true",
-                             help="rank with the thesis's deterministic Algorithm 3 instead")
+    actions_for.add_argument(
+        "--closed-world", action="store_true", help="the given objects are all the objects involved"
+    )
+    actions_for.add_argument(
+        "--thesis",
+        action="store_true",
+        help="rank with the thesis's deterministic Algorithm 3 instead",
+    )
     add_format_option(actions_for)
     actions_for.set_defaults(func=_run_actions_for)
 

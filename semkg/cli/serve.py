@@ -37,22 +37,47 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("kb", metavar="KB", help="knowledge base in any RDF serialisation")
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="interface to bind (default: 127.0.0.1, loopback only)")
+    parser.add_argument(
+        "--host", default="127.0.0.1", help="interface to bind (default: 127.0.0.1, loopback only)"
+    )
     parser.add_argument("--port", type=int, default=8000, help="TCP port (default: 8000)")
-    parser.add_argument("--reload-kb", action="store_true",
-                        help="reload KB when the file changes (atomically: a request sees "
-                        "the old KB or the new one)")
-    parser.add_argument("--cors", action="append", default=[], metavar="ORIGIN",
-                        help="allow browser requests from ORIGIN ('*' for any); repeatable")
-    parser.add_argument("--query-timeout", type=float, default=10.0, metavar="S",
-                        help="time limit of a SPARQL query in seconds (default: 10)")
-    parser.add_argument("--max-result-bytes", type=int, default=32 * 1024 * 1024,
-                        metavar="N", help="largest SPARQL result in bytes (default: 32 MiB)")
-    parser.add_argument("--max-body", type=int, default=1024 * 1024, metavar="N",
-                        help="largest request body in bytes (default: 1 MiB)")
-    parser.add_argument("--workers", type=int, default=2, metavar="N",
-                        help="SPARQL worker processes (default: 2)")
+    parser.add_argument(
+        "--reload-kb",
+        action="store_true",
+        help="reload KB when the file changes (atomically: a request sees "
+        "the old KB or the new one)",
+    )
+    parser.add_argument(
+        "--cors",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="allow browser requests from ORIGIN ('*' for any); repeatable",
+    )
+    parser.add_argument(
+        "--query-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="time limit of a SPARQL query in seconds (default: 10)",
+    )
+    parser.add_argument(
+        "--max-result-bytes",
+        type=int,
+        default=32 * 1024 * 1024,
+        metavar="N",
+        help="largest SPARQL result in bytes (default: 32 MiB)",
+    )
+    parser.add_argument(
+        "--max-body",
+        type=int,
+        default=1024 * 1024,
+        metavar="N",
+        help="largest request body in bytes (default: 1 MiB)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=2, metavar="N", help="SPARQL worker processes (default: 2)"
+    )
     parser.set_defaults(func=run)
 
 
@@ -73,6 +98,11 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
         )
     note(f"serving {args.kb} at http://{args.host}:{args.port} (Ctrl-C stops)")
-    uvicorn.run(app, host=args.host, port=args.port, lifespan="on",
-                log_level="info" if args.verbose else "warning")
+    uvicorn.run(
+        app,
+        host=args.host,
+        port=args.port,
+        lifespan="on",
+        log_level="info" if args.verbose else "warning",
+    )
     return 0

@@ -17,10 +17,24 @@ from semkg.tables import load_episodes
 __all__ = ["THESIS_ACTIONS", "THESIS_OBJECTS", "thesis_episodes", "thesis_study_path"]
 
 THESIS_OBJECTS: tuple[str, ...] = (
-    "knife", "apple", "board", "lighter", "candle", "glass", "jar", "remote", "TV", "pen", "paper",
+    "knife",
+    "apple",
+    "board",
+    "lighter",
+    "candle",
+    "glass",
+    "jar",
+    "remote",
+    "TV",
+    "pen",
+    "paper",
 )
 THESIS_ACTIONS: tuple[str, ...] = (
-    "cut the apple", "light the candle", "refill the glass", "turn on the TV", "write something down",
+    "cut the apple",
+    "light the candle",
+    "refill the glass",
+    "turn on the TV",
+    "write something down",
 )
 
 

@@ -80,9 +80,12 @@ class _State:
 
     def open(self, snapshot: Snapshot) -> _Generation:
         """Start workers on *snapshot* (blocking)."""
-        pool = QueryPool(snapshot.store_dir, workers=self.workers,
-                         max_result_bytes=self.max_result_bytes,
-                         prefixes={**PREFIXES, "kb": DEFAULT_KB_BASE})
+        pool = QueryPool(
+            snapshot.store_dir,
+            workers=self.workers,
+            max_result_bytes=self.max_result_bytes,
+            prefixes={**PREFIXES, "kb": DEFAULT_KB_BASE},
+        )
         try:
             pool.start()
         except BaseException:
@@ -170,8 +173,9 @@ def _objects(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
 
 
 def _actions(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
-    return kb.actions_for(_names(request, "objects"),
-                          closed_world=_flag(request, "closed_world")).to_dict()
+    return kb.actions_for(
+        _names(request, "objects"), closed_world=_flag(request, "closed_world")
+    ).to_dict()
 
 
 def _relation(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
@@ -259,8 +263,9 @@ def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
             return _error(500, str(err))
         except QueryFailed as err:
             return _error(400, f"the query failed: {err}")
-        return Response(content, media_type=fmt.media_type,
-                        headers={GENERATION_HEADER: str(generation.number)})
+        return Response(
+            content, media_type=fmt.media_type, headers={GENERATION_HEADER: str(generation.number)}
+        )
 
     return endpoint
 
@@ -328,8 +333,11 @@ def create_app(
     for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
         if not value > 0:
             raise ParameterError(f"{name} must be positive, found {value!r}")
-    for name, number in (("max_result_bytes", max_result_bytes), ("max_body", max_body),
-                         ("workers", workers)):
+    for name, number in (
+        ("max_result_bytes", max_result_bytes),
+        ("max_body", max_body),
+        ("workers", workers),
+    ):
         if number < 1:
             raise ParameterError(f"{name} must be at least 1, found {number!r}")
     state = _State(Path(kb_path), workers=workers, max_result_bytes=max_result_bytes)
@@ -396,5 +404,9 @@ def create_app(
                 expose_headers=[GENERATION_HEADER],
             )
         )
-    return Starlette(routes=routes, middleware=middleware, lifespan=lifespan,
-                     exception_handlers={HTTPException: http_error})
+    return Starlette(
+        routes=routes,
+        middleware=middleware,
+        lifespan=lifespan,
+        exception_handlers={HTTPException: http_error},
+    )

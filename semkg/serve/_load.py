@@ -87,6 +87,11 @@ def load_snapshot(path: str | os.PathLike[str]) -> Snapshot:
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
-    logger.info("loaded %s: %d triples, %d actions x %d objects",
-                source, triples, len(kb.actions), len(kb.objects))
+    logger.info(
+        "loaded %s: %d triples, %d actions x %d objects",
+        source,
+        triples,
+        len(kb.actions),
+        len(kb.objects),
+    )
     return Snapshot(kb=kb, store_dir=store_dir, triples=triples, stamp=stamp)

@@ -44,8 +44,16 @@ _SCHEMAS: dict[str, Any] = {
                 "type": "array",
                 "items": {
                     "type": "object",
-                    "required": ["object", "label", "confidence", "mean", "interval",
-                                 "episodes", "involved", "undecided"],
+                    "required": [
+                        "object",
+                        "label",
+                        "confidence",
+                        "mean",
+                        "interval",
+                        "episodes",
+                        "involved",
+                        "undecided",
+                    ],
                     "properties": {
                         "object": {"type": "string"},
                         "label": _LABEL,
@@ -105,8 +113,16 @@ _SCHEMAS: dict[str, Any] = {
     },
     "Health": {
         "type": "object",
-        "required": ["status", "kb", "actions", "objects", "triples", "sparql_workers",
-                     "generation", "loaded_at"],
+        "required": [
+            "status",
+            "kb",
+            "actions",
+            "objects",
+            "triples",
+            "sparql_workers",
+            "generation",
+            "loaded_at",
+        ],
         "properties": {
             "status": {"type": "string", "enum": ["ok"]},
             "kb": {"type": "string"},
@@ -156,8 +172,14 @@ def openapi_document() -> dict[str, Any]:
             "get": {
                 "summary": "Objects for an action (required first)",
                 "operationId": "objectsFor",
-                "parameters": [{"name": "action", "in": "query", "required": True,
-                                "schema": {"type": "string", "minLength": 1}}],
+                "parameters": [
+                    {
+                        "name": "action",
+                        "in": "query",
+                        "required": True,
+                        "schema": {"type": "string", "minLength": 1},
+                    }
+                ],
                 "responses": {
                     "200": _json({"$ref": ref + "ObjectsForAction"}, "the objects of the action"),
                     "400": _ERROR,
@@ -171,11 +193,17 @@ def openapi_document() -> dict[str, Any]:
                 "operationId": "actionsFor",
                 "parameters": [
                     {"name": "objects", "in": "query", "required": True, "schema": _NAMES},
-                    {"name": "closed_world", "in": "query", "required": False,
-                     "schema": {"type": "boolean", "default": False}},
+                    {
+                        "name": "closed_world",
+                        "in": "query",
+                        "required": False,
+                        "schema": {"type": "boolean", "default": False},
+                    },
                 ],
                 "responses": {
-                    "200": _json({"$ref": ref + "ActionsForObjects"}, "actions, most probable first"),
+                    "200": _json(
+                        {"$ref": ref + "ActionsForObjects"}, "actions, most probable first"
+                    ),
                     "400": _ERROR,
                     "404": _ERROR,
                 },
@@ -192,8 +220,9 @@ def openapi_document() -> dict[str, Any]:
             "get": {
                 "summary": "SPARQL 1.1 Protocol query (read-only)",
                 "operationId": "sparqlGet",
-                "parameters": [{"name": "query", "in": "query", "required": True,
-                                "schema": {"type": "string"}}],
+                "parameters": [
+                    {"name": "query", "in": "query", "required": True, "schema": {"type": "string"}}
+                ],
                 "responses": _SPARQL_RESPONSES,
             },
             "post": {
@@ -203,8 +232,11 @@ def openapi_document() -> dict[str, Any]:
                     "required": True,
                     "content": {
                         "application/x-www-form-urlencoded": {
-                            "schema": {"type": "object", "required": ["query"],
-                                       "properties": {"query": {"type": "string"}}}
+                            "schema": {
+                                "type": "object",
+                                "required": ["query"],
+                                "properties": {"query": {"type": "string"}},
+                            }
                         },
                         "application/sparql-query": {"schema": {"type": "string"}},
                     },
@@ -217,8 +249,15 @@ def openapi_document() -> dict[str, Any]:
         "get": {
             "summary": "How two objects are related (linking actions, explanation path)",
             "operationId": "relation",
-            "parameters": [{"name": "objects", "in": "query", "required": True,
-                            "schema": _NAMES, "description": "exactly two object names"}],
+            "parameters": [
+                {
+                    "name": "objects",
+                    "in": "query",
+                    "required": True,
+                    "schema": _NAMES,
+                    "description": "exactly two object names",
+                }
+            ],
             "responses": {
                 "200": _json({"$ref": ref + "Relation"}, "the relation"),
                 "400": _ERROR,

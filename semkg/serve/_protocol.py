@@ -160,8 +160,11 @@ def inspect_query(text: str) -> QueryForm:
     form: QueryForm | None = None
     for node in _nodes(tree):
         if node.name == "ServiceGraphPattern":
-            raise Refusal(403, "SERVICE (federated query) is refused: this endpoint only "
-                          "answers from its own knowledge base")
+            raise Refusal(
+                403,
+                "SERVICE (federated query) is refused: this endpoint only "
+                "answers from its own knowledge base",
+            )
         if form is None and node.name.endswith("Query"):
             form = QueryForm(node.name[: -len("Query")].upper())
     if form is None:
