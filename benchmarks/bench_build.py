@@ -1,7 +1,7 @@
 """Build speed: KnowledgeBase.fit on counts vs a plain numpy pass.
 
-Builds KBs of growing size from synthetic count tables (30 episodes per
-action, as in the thesis study) and prints, for each size, the build time,
+Builds KBs of growing size from the synthetic count tables of
+``benchmarks/synthetic.py`` (20-40 episodes per pair) and prints, for each size, the build time,
 the time of a numpy lower bound over the same arrays (posterior mean and a
 threshold test: the least any build must do), their ratio, and nanoseconds
 per pair (flat when the build scales linearly).
@@ -17,31 +17,10 @@ from collections.abc import Callable
 from functools import partial
 
 import numpy as np
+from synthetic import synthetic_counts
 
 from semkg.episodes import CountTable
 from semkg.kb import KnowledgeBase
-
-
-def synthetic_counts(n_actions: int, n_objects: int, *, seed: int = 0) -> CountTable:
-    """A count table with mostly uninvolved objects and a few used ones."""
-    rng = np.random.default_rng(seed)
-    shape = (n_actions, n_objects)
-    episodes = np.full(shape, 30, dtype=np.int64)
-    rate = np.where(
-        rng.random(shape) < 0.02, rng.uniform(0.3, 1.0, shape), rng.uniform(0, 0.05, shape)
-    )
-    in_hand = rng.binomial(30, rate).astype(np.int64)
-    moved = np.minimum(30, in_hand + rng.binomial(2, 0.1, shape)).astype(np.int64)
-    state = np.zeros(shape, dtype=np.int64)
-    return CountTable(
-        actions=tuple(f"action {i}" for i in range(n_actions)),
-        objects=tuple(f"object {j}" for j in range(n_objects)),
-        episodes=episodes,
-        in_hand=in_hand,
-        moved=moved,
-        state_changed=state,
-        involved=np.maximum(in_hand, moved),
-    )
 
 
 def numpy_lower_bound(counts: CountTable) -> np.ndarray:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+from synthetic import synthetic_counts
 
 import semkg
 from semkg import sparql
@@ -72,20 +73,7 @@ def _server(kb: Path) -> Iterator[str]:
 
 
 def _large_kb(path: Path, actions: int = 200, objects: int = 1000) -> Path:
-    rng = np.random.default_rng(0)
-    shape = (actions, objects)
-    episodes = np.full(shape, 30, np.int64)
-    involved = rng.binomial(30, rng.beta(0.3, 0.7, shape))
-    in_hand = rng.binomial(involved, 0.5)
-    counts = semkg.CountTable(
-        actions=tuple(f"action {i}" for i in range(actions)),
-        objects=tuple(f"object {j}" for j in range(objects)),
-        episodes=episodes,
-        in_hand=in_hand,
-        moved=involved.copy(),
-        state_changed=np.zeros(shape, np.int64),
-        involved=involved,
-    )
+    counts = synthetic_counts(actions, objects)
     return semkg.write_kb(semkg.KnowledgeBase().fit(counts), path)
 
 

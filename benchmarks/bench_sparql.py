@@ -23,34 +23,12 @@ from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
-import numpy as np
 from rdflib import Graph
+from synthetic import synthetic_counts
 
 from semkg import sparql
-from semkg.episodes import CountTable
 from semkg.kb import KnowledgeBase
 from semkg.rdf import kb_ntriples, write_kb
-
-
-def synthetic_counts(actions: int, objects: int, *, seed: int = 0) -> CountTable:
-    """A random count table: each action needs a few objects, uses some, ignores most."""
-    rng = np.random.default_rng(seed)
-    shape = (actions, objects)
-    n = rng.integers(20, 40, size=shape)
-    rate = rng.choice([0.02, 0.5, 0.97], p=[0.9, 0.05, 0.05], size=shape)
-    involved = rng.binomial(n, rate)
-    in_hand = rng.binomial(involved, 0.9)
-    moved = involved
-    state = rng.binomial(involved, 0.1)
-    return CountTable(
-        actions=tuple(f"action {i}" for i in range(actions)),
-        objects=tuple(f"object {j}" for j in range(objects)),
-        episodes=n,
-        in_hand=in_hand,
-        moved=moved,
-        state_changed=state,
-        involved=involved,
-    )
 
 
 def _median_ms(fn: Callable[[], object], runs: int) -> float:

@@ -216,19 +216,16 @@ class EpisodeSet:
         >>> int(table.episodes[0, 0]), int(table.in_hand[0, 0]), int(table.involved[0, 0])
         (2, 1, 1)
         """
-        # Episodes sorted by action, then one reduceat per array: O(E x O),
-        # where a one-hot matrix product would cost O(A x E x O) in integers.
-        order = np.argsort(self.action_index, kind="stable")
-        sorted_actions = self.action_index[order]
-        starts = np.searchsorted(sorted_actions, np.arange(len(self.actions)))
-        has_episodes = np.bincount(self.action_index, minlength=len(self.actions)) > 0
+        n_actions, n_objects = len(self.actions), len(self.objects)
 
-        def per_action(values: BoolArray) -> IntArray:
-            out = np.zeros((len(self.actions), len(self.objects)), dtype=np.int64)
-            if len(self):
-                sums = np.add.reduceat(values[order].astype(np.int64), starts[has_episodes], axis=0)
-                out[has_episodes] = sums
-            return out
+        def per_action(mask: BoolArray) -> IntArray:
+            # Only the true cells are counted (bincount over action x object
+            # cell numbers): O(true cells), fast on wide sparse tables such
+            # as EPIC-KITCHENS, where a dense product would be O(A x E x O).
+            episode, obj = np.nonzero(mask)
+            cells = self.action_index[episode] * n_objects + obj
+            counts = np.bincount(cells, minlength=n_actions * n_objects)
+            return counts.reshape(n_actions, n_objects).astype(np.int64)
 
         return CountTable(
             actions=self.actions,

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from semkg.episodes import CRITERIA, CountTable, EpisodeSet
+from semkg.episodes import CRITERIA, EpisodeSet
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
 from semkg.stats import Label, thesis_decision
@@ -54,7 +54,6 @@ __all__ = [
     "ReliabilityBin",
     "RequiredScores",
     "calibration",
-    "count_table",
     "cross_validate",
     "fold_labels",
     "top_k_credit",
@@ -154,32 +153,6 @@ class Evaluation:
             "ece": self.ece,
             "reliability": [b.to_dict() for b in self.reliability],
         }
-
-
-def count_table(episodes: EpisodeSet) -> CountTable:
-    """The same table as :meth:`EpisodeSet.counts`, summed sparsely.
-
-    Counting only the true cells with ``bincount`` is much faster than a
-    dense product on wide, sparse datasets (EPIC: 38,000 episodes x 267
-    nouns), which cross-validation fits many times.
-    """
-    n_a, n_o = len(episodes.actions), len(episodes.objects)
-
-    def total(mask: NDArray[np.bool_]) -> NDArray[np.int64]:
-        e, o = np.nonzero(mask)
-        cells = episodes.action_index[e] * n_o + o
-        return np.bincount(cells, minlength=n_a * n_o).reshape(n_a, n_o).astype(np.int64)
-
-    return CountTable(
-        actions=episodes.actions,
-        objects=episodes.objects,
-        episodes=total(episodes.present),
-        in_hand=total(episodes.flags[:, :, 0]),
-        moved=total(episodes.flags[:, :, 1]),
-        state_changed=total(episodes.flags[:, :, 2]),
-        involved=total(episodes.involved),
-        sources=episodes.sources,
-    )
 
 
 def fold_labels(
@@ -340,7 +313,7 @@ def cross_validate(
         test = fold == f
         if not test.any():
             continue
-        counts = count_table(episodes.select(~test))
+        counts = episodes.select(~test).counts()
         kb = KnowledgeBase(prior=prior, required=required, not_required=not_required).fit(counts)
         criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
         thesis_labels = thesis_decision(counts.episodes, criteria, counts.involved, kb.thresholds_)

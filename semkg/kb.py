@@ -278,6 +278,8 @@ class KnowledgeBase:
 
         self.counts_ = counts
         self.episodes_ = episodes
+        self._action_positions = {name: i for i, name in enumerate(counts.actions)}
+        self._object_positions = {name: j for j, name in enumerate(counts.objects)}
         self.pseudo_alpha_ = pseudo_alpha
         self.pseudo_beta_ = pseudo_beta
         self.posterior_ = posterior
@@ -349,13 +351,13 @@ class KnowledgeBase:
         """Position of action *name*; raises :class:`UnknownNameError` with
         the nearest known names."""
         self._check_fitted()
-        return _lookup(name, {a: i for i, a in enumerate(self.actions)}, "action")
+        return _lookup(name, self._action_positions, "action")
 
     def object_index(self, name: str) -> int:
         """Position of object *name*; raises :class:`UnknownNameError` with
         the nearest known names."""
         self._check_fitted()
-        return _lookup(name, {o: j for j, o in enumerate(self.objects)}, "object")
+        return _lookup(name, self._object_positions, "object")
 
     def label(self, action: str, obj: str) -> Label:
         """The label of one pair."""
@@ -406,25 +408,30 @@ class KnowledgeBase:
         """The objects of *action*: required first, then optional, then not
         required; within a label by decreasing posterior mean."""
         i = self.action_index(action)
-        order = sorted(
-            range(len(self.objects)),
-            key=lambda j: (int(self.labels_[i, j]), -float(self.mean_[i, j]), j),
-        )
-        rows = []
-        for j in order:
-            s = self._summary(i, j)
-            rows.append(
-                ObjectInvolvement(
-                    object=s.object,
-                    label=s.label,
-                    confidence=s.confidence,
-                    mean=s.mean,
-                    interval=s.interval,
-                    episodes=s.episodes,
-                    involved=s.involved,
-                    undecided=s.undecided,
-                )
+        # One lexsort and one tolist per column: this answers robots over
+        # HTTP, so no per-object numpy scalar work.
+        order = np.lexsort((np.arange(len(self.objects)), -self.mean_[i], self.labels_[i]))
+        labels = self.labels_[i, order].tolist()
+        confidence = self.confidence_[i, order].tolist()
+        mean = self.mean_[i, order].tolist()
+        lower = self.lower_[i, order].tolist()
+        upper = self.upper_[i, order].tolist()
+        episodes = self.counts_.episodes[i, order].tolist()
+        involved = self.counts_.involved[i, order].tolist()
+        undecided = self.undecided_[i, order].tolist()
+        rows = [
+            ObjectInvolvement(
+                object=self.objects[j],
+                label=LABELS[labels[r]],
+                confidence=confidence[r],
+                mean=mean[r],
+                interval=(lower[r], upper[r]),
+                episodes=episodes[r],
+                involved=involved[r],
+                undecided=undecided[r],
             )
+            for r, j in enumerate(order.tolist())
+        ]
         return ObjectsForAction(action=self.actions[i], rule=self.rule_.value, objects=tuple(rows))
 
     def actions_for(

@@ -10,7 +10,6 @@ from semkg.errors import ParameterError
 from semkg.evaluation import (
     Method,
     calibration,
-    count_table,
     cross_validate,
     fold_labels,
     top_k_credit,
@@ -88,8 +87,3 @@ def test_folds() -> None:
         fold_labels(episodes, groups="kitchen")
     with pytest.raises(ParameterError):
         fold_labels(episodes, folds=1)
-
-
-def test_count_table_equals_episode_counts() -> None:
-    episodes = substitutes_study()
-    assert count_table(episodes).equals(episodes.counts())

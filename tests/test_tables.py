@@ -185,3 +185,30 @@ def test_missing_file_and_clashing_episode_ids(tmp_path: Path) -> None:
     b = write(tmp_path / "b.csv", EPISODES)
     with pytest.raises(EpisodeFormatError, match=r"b\.csv: episode 'e1' occurs in more than one"):
         load_tables([a, b])
+
+
+def test_counts_equal_a_plain_loop_over_episodes() -> None:
+    rng = np.random.default_rng(3)
+    n_episodes, n_objects, n_actions = 60, 7, 4
+    action_index = rng.integers(0, n_actions - 1, n_episodes)  # the last action has no episodes
+    present = rng.random((n_episodes, n_objects)) < 0.6
+    flags = (rng.random((n_episodes, n_objects, 3)) < 0.3) & present[..., None]
+    episodes = EpisodeSet(
+        tuple(f"e{i}" for i in range(n_episodes)),
+        tuple("abcd"),
+        tuple("opqrstu"),
+        action_index,
+        ("",) * n_episodes,
+        ("",) * n_episodes,
+        present,
+        flags,
+    )
+    counts = episodes.counts()
+    expected = np.zeros((5, n_actions, n_objects), np.int64)
+    for e in range(n_episodes):
+        a = action_index[e]
+        expected[0, a] += present[e]
+        expected[1:4, a] += flags[e].T
+        expected[4, a] += flags[e].any(axis=1)
+    got = [counts.episodes, counts.in_hand, counts.moved, counts.state_changed, counts.involved]
+    np.testing.assert_array_equal(np.stack(got), expected)
