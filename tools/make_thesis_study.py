@@ -23,26 +23,10 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-OBJECTS = (
-    "knife",
-    "apple",
-    "board",
-    "lighter",
-    "candle",
-    "glass",
-    "jar",
-    "remote",
-    "TV",
-    "pen",
-    "paper",
-)
-ACTIONS = (
-    "cut the apple",
-    "light the candle",
-    "refill the glass",
-    "turn on the TV",
-    "write something down",
-)
+from semkg.data import THESIS_ACTIONS, THESIS_OBJECTS
+
+OBJECTS = THESIS_OBJECTS
+ACTIONS = THESIS_ACTIONS
 PARTICIPANTS = tuple(f"p{i:02d}" for i in range(1, 11))
 SCENES = ("setup1", "setup2", "setup3")
 GRASPED = "110"
