@@ -48,6 +48,7 @@ from semkg.kb import KnowledgeBase
 from semkg.stats import Label, thesis_decision
 
 __all__ = [
+    "GROUPINGS",
     "ActionScores",
     "Evaluation",
     "Method",
@@ -155,6 +156,10 @@ class Evaluation:
         }
 
 
+#: The named ways of holding episodes out together (see :func:`fold_labels`).
+GROUPINGS: tuple[str, ...] = ("participant", "scene", "episode")
+
+
 def fold_labels(
     episodes: EpisodeSet,
     *,
@@ -179,16 +184,14 @@ def fold_labels(
         For fewer than two groups or folds, or labels of the wrong length.
     """
     if isinstance(groups, str):
-        if groups == "participant":
-            labels: Sequence[str] = episodes.participants
-        elif groups == "scene":
-            labels = episodes.scenes
-        elif groups == "episode":
-            labels = episodes.episode_ids
-        else:
+        by_name: dict[str, Sequence[str]] = dict(
+            zip(GROUPINGS, (episodes.participants, episodes.scenes, episodes.episode_ids))
+        )
+        if groups not in by_name:
             raise ParameterError(
-                f"groups must be 'participant', 'scene', 'episode' or labels, found {groups!r}"
+                f"groups must be one of {', '.join(GROUPINGS)} or labels, found {groups!r}"
             )
+        labels: Sequence[str] = by_name[groups]
     else:
         labels = groups
     if len(labels) != len(episodes):

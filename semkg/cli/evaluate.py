@@ -11,7 +11,7 @@ from semkg.cli.analyze import add_dataset_inputs
 from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.evaluation import cross_validate
+from semkg.evaluation import GROUPINGS, cross_validate
 
 __all__ = ["register", "run"]
 
@@ -44,7 +44,7 @@ def register(subparsers: Any) -> None:
     add_dataset_inputs(parser)
     parser.add_argument(
         "--groups",
-        choices=["participant", "scene", "episode"],
+        choices=GROUPINGS,
         default="participant",
         help="what is held out together (default: participant)",
     )

@@ -7,6 +7,7 @@ from typing import Any
 
 from semkg.cli._common import note, stderr_console
 from semkg.errors import ParameterError
+from semkg.evaluation import GROUPINGS
 
 __all__ = ["register", "run"]
 
@@ -77,7 +78,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--groups",
-        choices=["participant", "scene", "episode"],
+        choices=GROUPINGS,
         default="participant",
         help="held out together (--kind reliability)",
     )
