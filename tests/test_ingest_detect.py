@@ -62,7 +62,7 @@ def test_carry_half_hidden_by_occlusion() -> None:
 
 def test_tight_distance_gate_misses_offset_grasp() -> None:
     obj, hand = _carry()
-    tight = DetectionParams(grasp_distance=0.05)
+    tight = DetectionParams(grasp_distance=0.05, contact_distance=0.05)
     assert not detect_in_hand(obj, [hand], tight)
 
 

@@ -128,15 +128,16 @@ def test_configured_object_missing_is_reported(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     t = 1.7e9 + np.arange(0.0, 2.0, 1 / 90)
+    still = PoseStream(t, np.zeros((t.size, 3)))
+    write_recording(tmp_path / "p1_s1_cut_the_apple.bag", {"knife": still, "hand_right": still})
     write_recording(
-        tmp_path / "p1_s1_cut_the_apple.bag", {"knife": PoseStream(t, np.zeros((t.size, 3)))}
+        tmp_path / "p2_s1_cut_the_apple.bag", {"knife": still, "apple": still, "hand_right": still}
     )
     config = IngestConfig(objects=("knife", "apple"))
     with caplog.at_level(logging.WARNING):
         rows = ingest(tmp_path, config=config).rows
-    assert [r.object for r in rows] == ["knife"]
-    assert "configured objects missing: apple" in caplog.text
-    assert "no hand stream (hand_left, hand_right): in_hand is 0" in caplog.text
+    assert [r.object for r in rows] == ["knife", "apple", "knife"]
+    assert "p1_s1_cut_the_apple.bag: configured objects missing: apple" in caplog.text
 
 
 @pytest.mark.parametrize(

@@ -152,14 +152,22 @@ def test_garbage_bag(tmp_path: Path) -> None:
 
 
 def test_bag_without_configured_topic(tmp_path: Path) -> None:
-    poses, _ = _streams()
+    _, states = _streams()
     path = tmp_path / "other.bag"
-    write_recording(path, {"camera/pose": poses["knife"]})
+    write_recording(path, {}, {"camera/info": states["TV"]})
     with pytest.raises(
         IngestError,
-        match=r"other.bag: no configured pose, TF or state topic \(topics: /camera/pose\)",
+        match=r"other.bag: no pose, TF or state topic to read \(topics: /camera/info/state\)",
     ):
         read_recording(path)
+
+
+def test_deeper_pose_topic_is_a_stream_named_by_its_path(tmp_path: Path) -> None:
+    poses, _ = _streams()
+    path = tmp_path / "deep.bag"
+    write_recording(path, {"camera/pose": poses["knife"], "hand/right/pose": poses["hand_right"]})
+    rec = read_recording(path)
+    assert sorted(rec.objects) == ["camera/pose"] and sorted(rec.hands) == ["hand/right/pose"]
 
 
 def test_backwards_timestamps(tmp_path: Path) -> None:

@@ -2,23 +2,23 @@
 
 A recording names its streams by ROS topic (``/knife`` with
 ``geometry_msgs/PoseStamped``), by TF child frame (``knife`` on ``/tf``) or by
-the ``frame`` column of a CSV pose table. :class:`IngestConfig` maps those
-names to objects and hands; the defaults follow the thesis's layout so that a
-recording made like the thesis's needs no configuration at all:
+the ``frame`` column of a CSV pose table. Each stream gets a *name*: the
+topic without its leading ``/`` (single-level topics only), the TF or CSV
+frame, or the key under which ``[topics]`` / ``[frames]`` renames it. Without
+a configuration:
 
-* pose of object or hand ``NAME``: topic ``/NAME`` or TF child frame ``NAME``;
-* hands: ``hand_left`` and ``hand_right``;
+* hands: every stream whose name says hand or wrist
+  (:func:`semkg.ingest.names.is_hand_name`: ``HandLeft``, ``r_hand``,
+  ``l_wrist``, ...); a hand is never an object;
+* objects: every other pose or state stream;
 * state of object ``NAME``: topic ``/NAME/state`` (``std_msgs/Bool`` or
-  ``std_msgs/String``);
-* objects: every pose or state stream that is not a hand, unless the
-  configuration lists them (then a listed object missing from a recording is
-  reported, and unlisted streams are ignored).
+  ``std_msgs/String``).
 
 A TOML file overrides any of this (every key optional)::
 
     actions = ["cut the apple"]           # actions file names may name (default: thesis's 5)
-    objects = ["knife", "apple"]          # default: discover from the recording
-    hands = ["hand_left", "hand_right"]
+    objects = ["knife", "apple"]          # default: every stream that is not a hand
+    hands = ["HandLeft", "HandRight"]     # stream names; default: found by name
     tf_topics = ["/tf"]
 
     [topics]                              # name -> pose topic
@@ -32,6 +32,9 @@ A TOML file overrides any of this (every key optional)::
 
     [detection]                           # fields of DetectionParams
     grasp_distance = 0.4
+
+Every name a configuration gives must exist in at least one recording (see
+:func:`semkg.ingest.pipeline.ingest`).
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ if sys.version_info >= (3, 11):
 else:  # Python 3.10: the same parser, released as tomli
     import tomli as tomllib  # type: ignore[import-not-found,unused-ignore]
 from semkg.ingest.detect import DetectionParams
+from semkg.ingest.names import is_hand_name
 
 __all__ = ["THESIS_ACTIONS", "IngestConfig", "load_config"]
 
@@ -78,7 +82,13 @@ class IngestConfig:
         Object names to report; empty (the default) means every pose or state
         stream of the recording that is not a hand.
     hands
-        Names of the hand (controller, glove) streams.
+        Stream names of the hands (controllers, gloves, hand rigid bodies):
+        the name a stream has after ``[topics]`` / ``[frames]``, which is the
+        frame or topic name itself unless renamed there. Empty (the default):
+        every stream whose name says hand or wrist.
+    measure_hands
+        ``False`` (``--no-hands``): the recordings have no hand stream, so
+        *in_hand* is not measured (written as 0) and no hand is looked for.
     tf_topics
         Topics carrying ``tf2_msgs/TFMessage``.
     topics
@@ -89,11 +99,14 @@ class IngestConfig:
         Overrides of the state topic per object (default ``/NAME/state``).
     detection
         Thresholds of the involvement rules.
+    source
+        Where the configuration came from (its file), for error messages.
     """
 
     actions: tuple[str, ...] = THESIS_ACTIONS
     objects: tuple[str, ...] = ()
-    hands: tuple[str, ...] = ("hand_left", "hand_right")
+    hands: tuple[str, ...] = ()
+    measure_hands: bool = True
     tf_topics: tuple[str, ...] = ("/tf",)
     # Plain dicts rather than read-only proxies: the configuration travels to
     # worker processes and dask workers, and mapping proxies do not pickle.
@@ -101,6 +114,7 @@ class IngestConfig:
     frames: Mapping[str, str] = field(default_factory=dict)
     states: Mapping[str, str] = field(default_factory=dict)
     detection: DetectionParams = field(default_factory=DetectionParams)
+    source: str = "the configuration"
 
     def pose_topic(self, name: str) -> str:
         """The pose topic of object or hand *name*."""
@@ -115,14 +129,13 @@ class IngestConfig:
         return self.states.get(name, f"/{name}/state")
 
     def name_of_topic(self, topic: str) -> str | None:
-        """The object or hand a pose topic belongs to, or ``None``."""
+        """The stream name of a pose topic, or ``None`` if another topic is renamed to it."""
         for name, mapped in self.topics.items():
             if mapped == topic:
                 return name
-        if topic.count("/") == 1 and topic.startswith("/"):
-            name = topic[1:]
-            return name if name not in self.topics else None
-        return None
+        # /knife -> knife; a deeper topic keeps its path: /hand/right/pose -> hand/right/pose.
+        name = topic.strip("/")
+        return name if name and name not in self.topics else None
 
     def name_of_frame(self, frame: str) -> str | None:
         """The object or hand a TF child frame belongs to, or ``None``.
@@ -145,9 +158,25 @@ class IngestConfig:
             return parts[1] if parts[1] not in self.states else None
         return None
 
+    def role(self, name: str) -> str | None:
+        """``"hand"``, ``"object"`` or ``None`` (ignored) for stream *name*.
+
+        A listed hand or object is that; a stream named like a hand is a hand
+        when no hand is listed and hands are measured, and otherwise ignored
+        (never an object unless listed in ``objects``); any other stream is an
+        object unless ``objects`` lists others.
+        """
+        if name in self.hands:
+            return "hand" if self.measure_hands else None
+        if name in self.objects:
+            return "object"
+        if is_hand_name(name):
+            return "hand" if self.measure_hands and not self.hands else None
+        return None if self.objects else "object"
+
     def wants(self, name: str) -> bool:
-        """Whether stream *name* is a configured object or hand."""
-        return name in self.hands or not self.objects or name in self.objects
+        """Whether stream *name* is read (as a hand or an object)."""
+        return self.role(name) is not None
 
 
 def _strings(path: Path, key: str, value: Any) -> tuple[str, ...]:
@@ -192,7 +221,7 @@ def load_config(path: str | Path | None = None) -> IngestConfig:
         return IngestConfig()
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except FileNotFoundError as err:
         raise IngestError(f"{path}: configuration file not found") from err
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
@@ -211,4 +240,4 @@ def load_config(path: str | Path | None = None) -> IngestConfig:
             kwargs[key] = _table(path, key, data[key])
     if "detection" in data:
         kwargs["detection"] = _detection(path, data["detection"])
-    return IngestConfig(**kwargs)
+    return IngestConfig(**kwargs, source=str(path))

@@ -30,6 +30,7 @@ __all__ = [
     "decode_pose_stamped_at",
     "decode_states",
     "decode_tf",
+    "decode_tf_indexed",
 ]
 
 _POSE_BYTES = 56  # Pose = Point (3 float64) + Quaternion (4 float64)
@@ -160,7 +161,18 @@ def decode_tf(raws: Sequence[bytes | memoryview], *, cdr: bool) -> dict[str, Sta
     ValueError
         If a message is truncated or malformed.
     """
-    parts: dict[str, list[Stamped]] = {}
+    return {child: (t, xyz) for child, (t, xyz, _) in decode_tf_indexed(raws, cdr=cdr).items()}
+
+
+def decode_tf_indexed(
+    raws: Sequence[bytes | memoryview], *, cdr: bool
+) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]]:
+    """Like :func:`decode_tf`, with the index in *raws* of each transform's message.
+
+    The index lets a caller replace unusable header stamps by the messages'
+    log times.
+    """
+    parts: dict[str, list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]]] = {}
     if not raws:
         return {}
     raw_list = [bytes(r) for r in raws]
@@ -184,19 +196,22 @@ def decode_tf(raws: Sequence[bytes | memoryview], *, cdr: bool) -> dict[str, Sta
                 same = np.zeros(remaining.size, dtype=bool)
                 same[0] = True
             rows = table[remaining[same]]
+            message = group[remaining[same]].astype(np.int64)
             little = np.full(rows.shape[0], not (cdr and first[1] == 0))
             for slot in slots:
                 t = _stamps(rows[:, slot.stamp : slot.stamp + 8], little)
                 xyz = _floats(rows[:, slot.translation : slot.translation + 24], little, 3)
-                parts.setdefault(slot.child, []).append((t, xyz))
+                parts.setdefault(slot.child, []).append((t, xyz, message))
             remaining = remaining[~same]
             templates += 1
-    out: dict[str, Stamped] = {}
+    out: dict[str, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]] = {}
     for child, pieces in parts.items():
         t = np.concatenate([p[0] for p in pieces])
         xyz = np.concatenate([p[1] for p in pieces])
-        order = np.argsort(t, kind="stable")
-        out[child] = (t[order], xyz[order])
+        index = np.concatenate([p[2] for p in pieces])
+        # Message order breaks ties, so equal (e.g. all-zero) stamps keep the bag's order.
+        order = np.lexsort((index, t))
+        out[child] = (t[order], xyz[order], index[order])
     return out
 
 

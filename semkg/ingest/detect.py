@@ -11,14 +11,41 @@ Three rules, one per criterion of the thesis (Sec. 3.3):
     The floor matters: a game engine publishes a resting object exactly
     constant, with zero noise.
 *in_hand*
-    Some hand moves *with* the object: on a common grid, both move faster than
-    ``min_speed``, their velocities point the same way (cosine at least
-    ``min_velocity_correlation``), their relative speed stays below
+    Some hand *carries* or *steadies* the object.
+
+    Carried: the hand moves with the object. On a common grid, both move
+    faster than ``min_speed``, their velocities point the same way (cosine
+    at least ``min_velocity_correlation``), their relative speed stays below
     ``max_relative_speed`` times the faster of the two (the relative position
     is steady), and the hand is within the generous ``grasp_distance`` gate —
     for at least ``min_grasp_duration`` seconds in total. A motion-capture
     hand sits on the back of the hand, 10-25 cm from a grasped object's
     origin, so a tight radius would miss real grasps; co-motion does not.
+
+    Steadied: the hand holds a still object in place while something else
+    works on it (a bowl held while whisking, a jar while opening it). The
+    object moves only millimetres, so co-motion's speeds never show; what
+    shows is that those small motions are the hand's. Over a window of
+    ``steady_window`` seconds, with both streams smoothed over
+    ``velocity_window``: the hand stays within ``contact_distance`` of the
+    object; the object's spread (RMS deviation from its window mean) is
+    above its noise floor (``steady_noise_sigmas`` times its measured noise
+    after smoothing, or, for an exactly noise-free stream, the smallest step
+    its values take: the quantisation); and the hand follows the object, the
+    relative position varying much less than the object itself does:
+    ``1 - var(hand - object) / var(object) >= min_follow``. A hand resting
+    beside an object fails the last test whenever the object moves (the
+    relative position then varies as much as the object), and there is
+    nothing to test while the object is still: that is not a grasp the
+    poses can show.
+
+    Carried on another: an object that sits on another one the same hand
+    holds (a cup on a carried tray) moves exactly as if held. Evidence for an
+    object B is dropped at the times B lies on an object A (B's origin
+    ``support_min_height``..``support_height`` above A's, z up as in ROS
+    REP 103, and within ``support_radius`` horizontally) while the same hand
+    carries or steadies A. Two objects held side by side in one hand stay in
+    hand; two held stacked count as the lower one only.
 *state_changed*
     A state value differs from the first one.
 
@@ -47,9 +74,12 @@ from semkg.ingest.streams import PoseStream, Recording, StateStream
 __all__ = [
     "DetectionParams",
     "Flags",
+    "Interval",
+    "ObjectReport",
     "detect_flags",
     "detect_in_hand",
     "detect_moved",
+    "detect_report",
     "detect_state_changed",
     "estimate_noise",
 ]
@@ -96,6 +126,22 @@ class DetectionParams:
     min_grasp_duration
         Seconds of co-motion needed for *in_hand* (0.4); a knock moves an
         object along with a hand only briefly.
+    contact_distance
+        Largest hand-to-object distance in metres for *steadied* (0.30): a
+        hand body 10-25 cm from the object's origin, as when grasping.
+    steady_window
+        Seconds the steadying must hold without a break (1.0).
+    steady_noise_sigmas
+        The object's spread must exceed this many times its smoothed noise (4.0).
+    min_follow
+        Smallest share of the object's motion the hand must follow (0.75).
+    support_height
+        Highest an object's origin may be above a carried object's to count
+        as carried on it, in metres (0.30).
+    support_min_height
+        Lowest it may be (0.01); objects side by side in one hand are level.
+    support_radius
+        Largest horizontal distance for *carried on* in metres (0.25).
     """
 
     rest_window: float = 0.5
@@ -109,6 +155,13 @@ class DetectionParams:
     min_velocity_correlation: float = 0.8
     max_relative_speed: float = 0.5
     min_grasp_duration: float = 0.4
+    contact_distance: float = 0.30
+    steady_window: float = 1.0
+    steady_noise_sigmas: float = 4.0
+    min_follow: float = 0.75
+    support_height: float = 0.30
+    support_min_height: float = 0.01
+    support_radius: float = 0.25
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -118,6 +171,10 @@ class DetectionParams:
             raise ValueError(
                 f"min_velocity_correlation must be in (0, 1], got {self.min_velocity_correlation!r}"
             )
+        if not 0 < self.min_follow <= 1:
+            raise ValueError(f"min_follow must be in (0, 1], got {self.min_follow!r}")
+        if self.max_gap <= 0:
+            raise ValueError(f"max_gap must be above 0 s, got {self.max_gap!r}")
 
 
 @dataclass(frozen=True)
@@ -171,14 +228,85 @@ def _velocity(
     return velocity, window_valid(valid, half)
 
 
-def _co_motion_time(obj: PoseStream, hand: PoseStream, params: DetectionParams) -> float:
+def _window_sums(values: NDArray[np.float64], width: int) -> NDArray[np.float64]:
+    """Sums over every run of *width* consecutive rows (``n - width + 1`` rows)."""
+    total = np.concatenate((np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)))
+    out: NDArray[np.float64] = total[width:] - total[:-width]
+    return out
+
+
+def _smooth(xyz: NDArray[np.float64], half: int) -> NDArray[np.float64]:
+    """Moving average over ``2 * half + 1`` samples (borders keep their values)."""
+    out = xyz.copy()
+    width = 2 * half + 1
+    if xyz.shape[0] > width:
+        out[half:-half] = _window_sums(xyz, width) / width
+    return out
+
+
+def _quantum(xyz: NDArray[np.float64]) -> float:
+    """Smallest step between consecutive distinct values (the quantisation), 0 if none."""
+    steps = np.abs(np.diff(xyz, axis=0))
+    steps = steps[steps > 0]
+    return float(steps.min()) if steps.size else 0.0
+
+
+@dataclass(frozen=True)
+class _Evidence:
+    """Where one hand carried or steadied one object, on their common grid."""
+
+    grid: NDArray[np.float64]
+    carried: NDArray[np.bool_]
+    steadied: NDArray[np.bool_]
+    positions: NDArray[np.float64]
+
+
+def _steadied(
+    obj_xyz: NDArray[np.float64],
+    hand_xyz: NDArray[np.float64],
+    ok: NDArray[np.bool_],
+    floor: float,
+    width: int,
+    params: DetectionParams,
+) -> NDArray[np.bool_]:
+    """Samples covered by a window in which the hand holds the object in place."""
+    n = obj_xyz.shape[0]
+    covered = np.zeros(n, dtype=bool)
+    if n < width:
+        return covered
+    # Centred first, so that sums of squares keep millimetres at any origin.
+    centre = obj_xyz[ok].mean(axis=0) if ok.any() else np.zeros(3)
+    obj = np.where(ok[:, None], obj_xyz - centre, 0.0)
+    rel = np.where(ok[:, None], hand_xyz - obj_xyz, 0.0)
+    near = ok & (np.linalg.norm(rel, axis=1) <= params.contact_distance)
+    whole = _window_sums(near.astype(np.float64), width) == width
+
+    def spread(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        sums = _window_sums(x, width)
+        squares = _window_sums(x * x, width)
+        return np.maximum(np.sum(squares - sums * sums / width, axis=1), 0.0)
+
+    var_obj = spread(obj)
+    var_rel = spread(rel)
+    moving = var_obj > width * floor * floor
+    ratio = np.divide(var_rel, var_obj, out=np.ones_like(var_obj), where=var_obj > 0)
+    starts = np.flatnonzero(whole & moving & (1.0 - ratio >= params.min_follow))
+    if starts.size:
+        marks = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(marks, starts, 1)
+        np.add.at(marks, starts + width, -1)
+        covered = np.cumsum(marks[:n]) > 0
+    return covered
+
+
+def _evidence(obj: PoseStream, hand: PoseStream, params: DetectionParams) -> _Evidence | None:
     grid = common_grid(obj, hand)
     if grid.size < 3:
-        return 0.0
+        return None
     step = float(grid[1] - grid[0])
     half = max(1, round(params.velocity_window / step))
     if grid.size <= 2 * half:
-        return 0.0
+        return None
     obj_xyz, obj_ok = resample(obj, grid, max_gap=params.max_gap)
     hand_xyz, hand_ok = resample(hand, grid, max_gap=params.max_gap)
     v_obj, obj_vok = _velocity(obj_xyz, obj_ok, step, half)
@@ -187,12 +315,13 @@ def _co_motion_time(obj: PoseStream, hand: PoseStream, params: DetectionParams) 
     s_hand = np.linalg.norm(v_hand, axis=1)
     faster = np.maximum(s_obj, s_hand)
     moving = (s_obj > params.min_speed) & (s_hand > params.min_speed)
-    # Division only where both speeds are positive, which `moving` guarantees.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cosine = np.einsum("ij,ij->i", v_obj, v_hand) / (s_obj * s_hand)
-        relative = np.linalg.norm(v_obj - v_hand, axis=1) / faster
+    both = s_obj * s_hand
+    cosine = np.divide(np.einsum("ij,ij->i", v_obj, v_hand), both, out=np.zeros_like(both),
+                       where=both > 0)  # fmt: skip
+    relative = np.divide(np.linalg.norm(v_obj - v_hand, axis=1), faster,
+                         out=np.ones_like(faster), where=faster > 0)  # fmt: skip
     near = np.linalg.norm(obj_xyz - hand_xyz, axis=1) <= params.grasp_distance
-    together = (
+    carried = (
         obj_vok
         & hand_vok
         & moving
@@ -200,12 +329,35 @@ def _co_motion_time(obj: PoseStream, hand: PoseStream, params: DetectionParams) 
         & (cosine >= params.min_velocity_correlation)
         & (relative <= params.max_relative_speed)
     )
-    return float(np.count_nonzero(together)) * step
+    width = 2 * half + 1
+    floor = max(params.steady_noise_sigmas * estimate_noise(obj.xyz) / math.sqrt(width),
+                _quantum(obj.xyz))  # fmt: skip
+    steady_width = max(width, round(params.steady_window / step))
+    smoothed_ok = obj_vok & hand_vok
+    steadied = _steadied(_smooth(obj_xyz, half), _smooth(hand_xyz, half), smoothed_ok, floor,
+                         steady_width, params)  # fmt: skip
+    return _Evidence(grid, carried, steadied, obj_xyz)
+
+
+def _held(evidence: _Evidence, params: DetectionParams) -> bool:
+    step = float(evidence.grid[1] - evidence.grid[0])
+    if np.count_nonzero(evidence.carried) * step >= params.min_grasp_duration:
+        return True
+    # A steadied stretch is one window long at least, by construction.
+    return bool(evidence.steadied.any())
 
 
 def detect_in_hand(obj: PoseStream, hands: Sequence[PoseStream], params: DetectionParams) -> bool:
-    """Whether some hand carried the object (co-motion, see module doc)."""
-    return any(_co_motion_time(obj, hand, params) >= params.min_grasp_duration for hand in hands)
+    """Whether some hand carried or steadied the object (see module doc).
+
+    This judges one object alone; :func:`detect_report` also drops the
+    evidence of an object carried on another.
+    """
+    for hand in hands:
+        evidence = _evidence(obj, hand, params)
+        if evidence is not None and _held(evidence, params):
+            return True
+    return False
 
 
 def detect_state_changed(state: StateStream) -> bool:
@@ -215,16 +367,136 @@ def detect_state_changed(state: StateStream) -> bool:
     return bool(np.any(state.values[1:] != state.values[0]))
 
 
-def detect_flags(recording: Recording, params: DetectionParams) -> Mapping[str, Flags]:
-    """Flags of every object present in *recording*, by object name."""
-    hands = list(recording.hands.values())
-    flags: dict[str, Flags] = {}
+@dataclass(frozen=True)
+class Interval:
+    """A stretch of time in which a hand held an object."""
+
+    hand: str
+    start: float
+    stop: float
+    how: str
+    """``"carried"`` or ``"steadied"``."""
+
+
+@dataclass(frozen=True)
+class ObjectReport:
+    """An object's flags and what they rest on (for ``-v`` summaries).
+
+    Attributes
+    ----------
+    flags
+        The three criteria.
+    held
+        Stretches in which a hand carried or steadied it.
+    carried_on
+        Objects it was carried on (their hand's evidence was dropped for it).
+    gaps_bridged
+        Gaps in its stream (longer than twice its sample interval, at most
+        ``max_gap``) that *in_hand* interpolated across.
+    """
+
+    flags: Flags
+    held: tuple[Interval, ...] = ()
+    carried_on: tuple[str, ...] = ()
+    gaps_bridged: int = 0
+
+
+def _runs(
+    mask: NDArray[np.bool_], grid: NDArray[np.float64], join: float
+) -> list[tuple[float, float]]:
+    """``(start, stop)`` times of the runs of *mask*, runs closer than *join* merged."""
+    if not mask.any():
+        return []
+    edges = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
+    starts = grid[np.flatnonzero(edges == 1)]
+    stops = grid[np.flatnonzero(edges == -1) - 1]
+    merged: list[tuple[float, float]] = []
+    for a, b in zip(starts.tolist(), stops.tolist()):
+        if merged and a - merged[-1][1] <= join:
+            merged[-1] = (merged[-1][0], b)
+        else:
+            merged.append((a, b))
+    return merged
+
+
+def _on_top(
+    upper: NDArray[np.float64], lower: NDArray[np.float64], params: DetectionParams
+) -> NDArray[np.bool_]:
+    """Where *upper* sits on *lower* (z up): above it, within its footprint."""
+    rise = upper[:, 2] - lower[:, 2]
+    across = np.linalg.norm(upper[:, :2] - lower[:, :2], axis=1)
+    on: NDArray[np.bool_] = (
+        (rise >= params.support_min_height)
+        & (rise <= params.support_height)
+        & (across <= params.support_radius)
+    )
+    return on
+
+
+def _gaps_bridged(stream: PoseStream, max_gap: float) -> int:
+    if len(stream) < 3:
+        return 0
+    dt = np.diff(stream.t)
+    step = float(np.median(dt))
+    return int(np.count_nonzero((dt > 2.0 * step) & (dt <= max_gap)))
+
+
+def detect_report(
+    recording: Recording, params: DetectionParams
+) -> Mapping[str, ObjectReport]:
+    """Flags of every object present in *recording* with their evidence, by object name."""
+    evidence: dict[tuple[str, str], _Evidence] = {}
+    for name, pose in recording.objects.items():
+        for hand_name, hand in recording.hands.items():
+            found = _evidence(pose, hand, params)
+            if found is not None and (found.carried.any() or found.steadied.any()):
+                evidence[(name, hand_name)] = found
+    reports: dict[str, ObjectReport] = {}
     for name in recording.object_names:
         pose = recording.objects.get(name)
         state = recording.states.get(name)
-        flags[name] = Flags(
-            in_hand=pose is not None and detect_in_hand(pose, hands, params),
+        held: list[Interval] = []
+        carried_on: set[str] = set()
+        in_hand = False
+        for (obj, hand_name), mine in evidence.items():
+            if obj != name:
+                continue
+            carried, steadied = mine.carried.copy(), mine.steadied.copy()
+            for (other, other_hand), theirs in evidence.items():
+                if other_hand != hand_name or other == name:
+                    continue
+                # The other object's evidence and position on this pair's grid.
+                theirs_held = np.interp(mine.grid, theirs.grid,
+                                        (theirs.carried | theirs.steadied).astype(float)) > 0.5
+                below = np.column_stack([np.interp(mine.grid, theirs.grid, theirs.positions[:, k])
+                                         for k in range(3)])  # fmt: skip
+                support = theirs_held & _on_top(mine.positions, below, params)
+                if np.any(support & (carried | steadied)):
+                    carried_on.add(other)
+                carried &= ~support
+                steadied &= ~support
+            kept = _Evidence(mine.grid, carried, steadied, mine.positions)
+            if _held(kept, params):
+                in_hand = True
+                join = params.max_gap
+                held.extend(Interval(hand_name, a, b, "carried")
+                            for a, b in _runs(carried, mine.grid, join))  # fmt: skip
+                held.extend(Interval(hand_name, a, b, "steadied")
+                            for a, b in _runs(steadied & ~carried, mine.grid, join))  # fmt: skip
+        flags = Flags(
+            in_hand=in_hand,
             moved=pose is not None and detect_moved(pose, params),
             state_changed=state is not None and detect_state_changed(state),
         )
-    return flags
+        reports[name] = ObjectReport(
+            flags,
+            tuple(sorted(held, key=lambda h: h.start)),
+            tuple(sorted(carried_on)),
+            _gaps_bridged(pose, params.max_gap) if pose is not None else 0,
+        )
+    return reports
+
+
+def detect_flags(recording: Recording, params: DetectionParams) -> Mapping[str, Flags]:
+    """Flags of every object present in *recording*, by object name."""
+    return {name: report.flags for name, report in detect_report(recording, params).items()}

@@ -23,11 +23,15 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from semkg._atomic import atomic_write
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
-from semkg.ingest.detect import detect_flags
+from semkg.ingest.detect import ObjectReport, detect_report
+from semkg.ingest.names import nearest
 from semkg.ingest.readers import is_recording, read_recording
+from semkg.ingest.streams import Recording
 
 __all__ = [
     "EPISODE_COLUMNS",
@@ -35,6 +39,7 @@ __all__ = [
     "IngestResult",
     "Job",
     "MapResult",
+    "check_names",
     "discover_recordings",
     "ingest",
     "load_manifest",
@@ -95,12 +100,37 @@ class EpisodeRow:
 
 @dataclass(frozen=True)
 class MapResult:
-    """What the map step sends back: the rows or the error, warnings, messages read."""
+    """What the map step sends back for one recording.
+
+    Attributes
+    ----------
+    rows
+        Its rows of the episodes table (empty on error).
+    error
+        Why it could not be ingested, or ``None``.
+    warnings
+        Lines to warn about (zero stamps, masked positions, missing names).
+    messages
+        Messages (or CSV rows) read.
+    hands, objects
+        Stream names taken as hands and as objects.
+    names, topics, frames
+        Every stream name, topic and TF/CSV frame the recording has, for
+        checking the configuration's names against all recordings.
+    summary
+        What was detected, for ``-v``.
+    """
 
     rows: tuple[EpisodeRow, ...]
     error: str | None
     warnings: tuple[str, ...]
     messages: int
+    hands: tuple[str, ...] = ()
+    objects: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()
+    topics: tuple[str, ...] = ()
+    frames: tuple[str, ...] = ()
+    summary: str = ""
 
 
 @dataclass(frozen=True)
@@ -117,12 +147,16 @@ class IngestResult:
         Number of recordings ingested.
     messages
         Number of messages (or CSV rows) read.
+    hands, objects
+        Stream names taken as hands and as objects in some recording.
     """
 
     rows: tuple[EpisodeRow, ...]
     failures: tuple[tuple[str, str], ...]
     recordings: int
     messages: int
+    hands: tuple[str, ...] = ()
+    objects: tuple[str, ...] = ()
 
 
 def load_manifest(path: str | Path) -> list[Job]:
@@ -136,7 +170,8 @@ def load_manifest(path: str | Path) -> list[Job]:
     """
     path = Path(path)
     try:
-        with path.open(newline="", encoding="utf-8") as handle:
+        # utf-8-sig: spreadsheet programs start their CSV with a byte-order mark.
+        with path.open(newline="", encoding="utf-8-sig") as handle:
             table = list(csv.reader(handle))
     except FileNotFoundError as err:
         raise IngestError(f"{path}: manifest not found") from err
@@ -226,34 +261,147 @@ def _jobs(source: Path, config: IngestConfig) -> list[Job]:
     raise IngestError(f"{source}: not a manifest (.csv) or a folder of recordings")
 
 
+def _suggest(name: str, present: Sequence[str]) -> str:
+    close = nearest(name, present)
+    if close:
+        return f"did you mean {', '.join(close)}?"
+    return f"present: {', '.join(present) or 'none'}"
+
+
+def _check_hands(job: Job, recording: Recording, config: IngestConfig) -> None:
+    if not config.measure_hands or recording.hands:
+        return
+    present = sorted(set(recording.names) | set(recording.frames))
+    if config.hands:
+        wanted = "; ".join(f"{h!r}: {_suggest(h, present)}" for h in config.hands)
+        raise IngestError(f"{job.path}: no configured hand in this recording ({wanted})")
+    raise IngestError(
+        f"{job.path}: no hand stream (no frame or topic name says hand or wrist; present: "
+        f"{', '.join(present) or 'none'}); name the hands in the configuration "
+        "(hands = [...]) or pass --no-hands"
+    )
+
+
+def _check_max_gap(job: Job, recording: Recording, config: IngestConfig) -> None:
+    """Refuse a ``max_gap`` that would cut a stream between every two samples."""
+    max_gap = config.detection.max_gap
+    for name, stream in sorted({**recording.objects, **recording.hands}.items()):
+        if len(stream) < 2:
+            continue
+        interval = float(np.median(np.diff(stream.t)))
+        if max_gap < interval:
+            raise IngestError(
+                f"{job.path}: [detection] max_gap {max_gap:g} s is below the median sample "
+                f"interval {interval:.4g} s of {name}; set it to at least {interval:.4g} s"
+            )
+
+
+def _summary(job: Job, recording: Recording, reports: dict[str, ObjectReport]) -> str:
+    hands = ", ".join(sorted(recording.hands)) or "none"
+    objects = ", ".join(sorted(reports)) or "none"
+    lines = [f"{job.path.name}: hands {hands}; objects {objects}"]
+    for name, report in sorted(reports.items()):
+        f = report.flags
+        said = [flag for flag, on in (("in_hand", f.in_hand), ("moved", f.moved),
+                                      ("state_changed", f.state_changed)) if on]  # fmt: skip
+        held = ", ".join(f"{h.how} by {h.hand} {h.start - recording_start(recording):.2f}-"
+                         f"{h.stop - recording_start(recording):.2f} s" for h in report.held)  # fmt: skip
+        extra = [held] if held else []
+        if report.carried_on:
+            extra.append(f"carried on {', '.join(report.carried_on)}")
+        if report.gaps_bridged:
+            extra.append(f"{report.gaps_bridged} gaps bridged")
+        if said or extra:
+            lines.append(f"  {name}: {' '.join(said) or 'not involved'}"
+                         + (f" ({'; '.join(extra)})" if extra else ""))  # fmt: skip
+    return "\n".join(lines)
+
+
+def recording_start(recording: Recording) -> float:
+    """Earliest time of any pose stream (0 if none): summaries count seconds from it."""
+    starts = [float(s.t[0]) for s in (*recording.objects.values(), *recording.hands.values())
+              if len(s)]  # fmt: skip
+    return min(starts) if starts else 0.0
+
+
 def process_recording(job: Job, config: IngestConfig) -> MapResult:
     """The map step: read one recording and detect its flags (never raises IngestError)."""
     try:
         recording = read_recording(job.path, config)
+        _check_hands(job, recording, config)
+        _check_max_gap(job, recording, config)
     except IngestError as err:
         return MapResult((), str(err), (), 0)
-    flags = detect_flags(recording, config.detection)
-    missing = [name for name in config.objects if name not in flags]
-    warnings: list[str] = []
+    # Whatever numpy meets in a stream is handled above; none of its warnings is the user's.
+    with np.errstate(all="ignore"):
+        reports = dict(detect_report(recording, config.detection))
+    warnings = list(recording.warnings)
+    missing = [name for name in config.objects if name not in reports]
     if missing:
         warnings.append(f"{job.path}: configured objects missing: {', '.join(missing)}")
-    if not recording.hands:
-        warnings.append(f"{job.path}: no hand stream ({', '.join(config.hands)}): in_hand is 0")
+    lost = [h for h in config.hands if h not in recording.hands]
+    if config.measure_hands and lost:
+        warnings.append(f"{job.path}: configured hands missing: {', '.join(lost)}")
     rows = tuple(
         EpisodeRow(
             job.episode,
             job.action,
             name,
-            f.in_hand,
-            f.moved,
-            f.state_changed,
+            r.flags.in_hand,
+            r.flags.moved,
+            r.flags.state_changed,
             job.participant,
             job.scene,
         )
-        for name, f in sorted(flags.items())
+        for name, r in sorted(reports.items())
         if not config.objects or name in config.objects
     )
-    return MapResult(rows, None, tuple(warnings), recording.messages)
+    return MapResult(
+        rows, None, tuple(warnings), recording.messages,
+        hands=tuple(sorted(recording.hands)), objects=tuple(sorted(reports)),
+        names=recording.names, topics=recording.topics, frames=recording.frames,
+        summary=_summary(job, recording, reports),
+    )  # fmt: skip
+
+
+def _report(result: MapResult) -> None:
+    """Log one finished recording: its warnings, and with ``-v`` what was detected."""
+    for warning in result.warnings:
+        logger.warning("%s", warning)
+    if result.summary:
+        logger.info("%s", result.summary)
+
+
+def check_names(config: IngestConfig, results: Iterable[MapResult]) -> None:
+    """Refuse a configured name that no ingested recording has.
+
+    Raises
+    ------
+    IngestError
+        Naming the configuration, the name and the nearest names present.
+    """
+    names: set[str] = set()
+    topics: set[str] = set()
+    frames: set[str] = set()
+    for result in results:
+        names.update(result.names)
+        topics.update(result.topics)
+        frames.update(result.frames)
+    checks: list[tuple[str, str, set[str]]] = []
+    if config.measure_hands:
+        checks += [("hand", h, names) for h in config.hands]
+    checks += [("object", o, names) for o in config.objects]
+    checks += [(f"[topics] {k} =", v, topics) for k, v in config.topics.items()]
+    checks += [(f"[frames] {k} =", v.lstrip("/"), frames) for k, v in config.frames.items()]
+    checks += [(f"[states] {k} =", v, topics) for k, v in config.states.items()]
+    if tuple(config.tf_topics) != ("/tf",):
+        checks += [("tf_topics", v, topics) for v in config.tf_topics]
+    for what, name, present in checks:
+        if name not in present:
+            raise IngestError(
+                f"{config.source}: {what} {name!r} is in no recording; "
+                f"{_suggest(name, sorted(present))}"
+            )
 
 
 def _run_local(
@@ -262,7 +410,8 @@ def _run_local(
     results: list[MapResult | None] = [None] * len(jobs)
     if workers <= 1:
         for done, job in enumerate(jobs, start=1):
-            results[done - 1] = process_recording(job, config)
+            results[done - 1] = result = process_recording(job, config)
+            _report(result)
             if progress is not None:
                 progress(done, len(jobs))
     else:
@@ -272,7 +421,8 @@ def _run_local(
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             futures = {pool.submit(process_recording, job, config): i for i, job in enumerate(jobs)}
             for done, future in enumerate(as_completed(futures), start=1):
-                results[futures[future]] = future.result()
+                results[futures[future]] = result = future.result()
+                _report(result)
                 if progress is not None:
                     progress(done, len(jobs))
     return [r for r in results if r is not None]
@@ -296,7 +446,8 @@ def _run_dask(
         results: list[MapResult | None] = [None] * len(jobs)
         finished = dask_completed(futures)  # type: ignore[no-untyped-call]
         for done, future in enumerate(finished, start=1):
-            results[index[future.key]] = future.result()
+            results[index[future.key]] = result = future.result()
+            _report(result)
             if progress is not None:
                 progress(done, len(jobs))
     return [r for r in results if r is not None]
@@ -363,10 +514,9 @@ def ingest(
     else:
         mapped = _run_local(usable, config, workers, progress)
     rows: list[EpisodeRow] = []
-    messages = ingested = 0
+    messages = 0
+    done: list[MapResult] = []
     for job, result in zip(usable, mapped):
-        for warning in result.warnings:
-            logger.warning("%s", warning)
         if result.error is not None:
             if not keep_going:
                 raise IngestError(result.error)
@@ -375,8 +525,13 @@ def ingest(
             continue
         rows.extend(result.rows)
         messages += result.messages
-        ingested += 1
-    return IngestResult(tuple(rows), tuple(failures), ingested, messages)
+        done.append(result)
+    check_names(config, done)
+    if not config.measure_hands and done:
+        logger.warning("in_hand not measured (no hand streams): written as 0 for every object")
+    hands = tuple(sorted({h for r in done for h in r.hands}))
+    objects = tuple(sorted({o for r in done for o in r.objects}))
+    return IngestResult(tuple(rows), tuple(failures), len(done), messages, hands, objects)
 
 
 def write_episodes(path: str | Path, rows: Iterable[EpisodeRow]) -> Path:

@@ -31,14 +31,24 @@ from rosbags.rosbag2 import ReaderError as Reader2Error
 
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
-from semkg.ingest.decode import concat_payloads, decode_pose_stamped_at, decode_states, decode_tf
+from semkg.ingest.decode import (
+    concat_payloads,
+    decode_pose_stamped_at,
+    decode_states,
+    decode_tf_indexed,
+)
 from semkg.ingest.rosbag1 import PayloadTable, payload_tables
 from semkg.ingest.streams import PoseStream, Recording, StateStream
 
-__all__ = ["is_recording", "read_recording"]
+__all__ = ["MAX_COORDINATE", "is_recording", "read_recording"]
 
-_POSE = "geometry_msgs/msg/PoseStamped"
-_TF = "tf2_msgs/msg/TFMessage"
+# TransformStamped ends with the same 7 float64 (translation, rotation) as
+# PoseStamped does (position, orientation): one decoder reads both.
+_POSES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TransformStamped")
+# ROS1's tf/tfMessage has the wire layout of tf2_msgs/TFMessage.
+_TFS = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+#: Coordinates beyond this many metres are tracking garbage (a 1e300 glitch), not positions.
+MAX_COORDINATE = 1.0e6
 _STATES = ("std_msgs/msg/Bool", "std_msgs/msg/String")
 _CSV_COLUMNS = ("time", "frame", "x", "y", "z")
 _CSV_OPTIONAL = ("qx", "qy", "qz", "qw")
@@ -63,29 +73,73 @@ def is_recording(path: Path) -> bool:
     return path.suffix in {".bag", ".mcap", ".db3", ".csv"}
 
 
-def _checked(path: Path, where: str, t: np.ndarray, xyz: np.ndarray) -> PoseStream:
-    """Drop NaN positions (some rigs publish NaN when a marker is lost); refuse bad times."""
-    if not np.all(np.isfinite(t)):
-        raise IngestError(f"{path}: {where}: non-finite timestamp")
-    if t.size > 1 and np.any(np.diff(t) < 0):
-        bad = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
-        raise IngestError(f"{path}: {where}: timestamps go backwards at message {bad + 1}")
-    keep = np.all(np.isfinite(xyz), axis=1)
-    return PoseStream(t[keep], xyz[keep])
+class _Collector:
+    """Streams of one recording by role, and what the reader had to repair."""
+
+    def __init__(self, path: Path, config: IngestConfig) -> None:
+        self.path = path
+        self.config = config
+        self.objects: dict[str, PoseStream] = {}
+        self.hands: dict[str, PoseStream] = {}
+        self.states: dict[str, StateStream] = {}
+        self.names: set[str] = set()
+        self.frames: set[str] = set()
+        self.masked: dict[str, int] = {}
+        self.unstamped: list[str] = []
+
+    def pose(self, where: str, name: str, t: np.ndarray, xyz: np.ndarray) -> None:
+        """Check and keep one pose stream (a name seen twice keeps its first source)."""
+        self.names.add(name)
+        role = self.config.role(name)
+        if role is None:
+            return
+        if not np.all(np.isfinite(t)):
+            raise IngestError(f"{self.path}: {where}: non-finite timestamp")
+        if t.size > 1 and np.any(np.diff(t) < 0):
+            bad = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
+            raise IngestError(f"{self.path}: {where}: timestamps go backwards at message {bad + 1}")
+        # NaN (a lost marker), inf or absurd values are gaps, not positions.
+        with np.errstate(invalid="ignore"):
+            keep = np.all(np.abs(xyz) <= MAX_COORDINATE, axis=1)
+        if not keep.all():
+            self.masked[where] = int(keep.size - np.count_nonzero(keep))
+        stream = PoseStream(t[keep], xyz[keep])
+        (self.hands if role == "hand" else self.objects).setdefault(name, stream)
+
+    def state(self, name: str, stream: StateStream) -> None:
+        self.names.add(name)
+        if self.config.role(name) == "object":
+            self.states.setdefault(name, stream)
+
+    def recording(self, messages: int, topics: tuple[str, ...] = ()) -> Recording:
+        warnings = []
+        if self.unstamped:
+            warnings.append(
+                f"{self.path}: header stamps are all 0 on {', '.join(self.unstamped)}: "
+                "used the bag's receive times instead"
+            )
+        if self.masked:
+            total = sum(self.masked.values())
+            where = ", ".join(f"{w} ({n})" for w, n in sorted(self.masked.items()))
+            warnings.append(
+                f"{self.path}: {total} positions NaN, infinite or beyond {MAX_COORDINATE:g} m "
+                f"treated as gaps: {where}"
+            )
+        return Recording(
+            self.path, self.objects, self.hands, self.states, messages,
+            names=tuple(sorted(self.names)), topics=topics,
+            frames=tuple(sorted(self.frames)), warnings=tuple(warnings),
+        )  # fmt: skip
 
 
-def _add(
-    rec_objects: dict[str, PoseStream],
-    rec_hands: dict[str, PoseStream],
-    config: IngestConfig,
-    name: str,
-    stream: PoseStream,
-) -> None:
-    # A name seen on a pose topic and as a TF frame keeps the first source.
-    if name in config.hands:
-        rec_hands.setdefault(name, stream)
-    elif config.wants(name):
-        rec_objects.setdefault(name, stream)
+def _stamped_or_logged(
+    t: np.ndarray, log_times: np.ndarray, where: str, found: _Collector
+) -> np.ndarray:
+    """Header stamps, or the log (receive) times when a publisher left every stamp at 0."""
+    if t.size and not np.any(t):
+        found.unstamped.append(where)
+        return 1e-9 * log_times.astype(np.float64)
+    return t
 
 
 def _iterate(
@@ -106,31 +160,55 @@ def _iterate(
     return tables
 
 
+def _wanted(
+    path: Path, reader: Reader1 | Reader2, config: IngestConfig, found: _Collector
+) -> dict[int, tuple[str, str, Any]]:
+    """The connections to read, by id; a configured topic of another type is refused."""
+    pose_topics = set(config.topics.values())
+    state_topics = set(config.states.values())
+    wanted: dict[int, tuple[str, str, Any]] = {}
+    for conn in reader.connections:
+        topic, msgtype = conn.topic, conn.msgtype
+        if topic in pose_topics and msgtype not in _POSES:
+            raise IngestError(
+                f"{path}: topic {topic} has type {msgtype}; a pose topic needs {' or '.join(_POSES)}"
+            )
+        if topic in state_topics and msgtype not in _STATES:
+            raise IngestError(
+                f"{path}: topic {topic} has type {msgtype}; a state topic needs {' or '.join(_STATES)}"
+            )
+        if topic in config.tf_topics and msgtype not in _TFS:
+            raise IngestError(f"{path}: topic {topic} has type {msgtype}; a TF topic needs {_TFS[0]}")
+        if msgtype in _POSES:
+            name = config.name_of_topic(topic)
+            if name is not None:
+                found.names.add(name)
+                if config.wants(name):
+                    wanted[conn.id] = ("pose", name, conn)
+        elif msgtype in _TFS and topic in config.tf_topics:
+            wanted[conn.id] = ("tf", topic, conn)
+        elif msgtype in _STATES:
+            name = config.name_of_state_topic(topic)
+            if name is not None:
+                found.names.add(name)
+                if config.role(name) == "object":
+                    wanted[conn.id] = ("state", name, conn)
+    return wanted
+
+
 def _read_bag(path: Path, config: IngestConfig) -> Recording:
-    objects: dict[str, PoseStream] = {}
-    hands: dict[str, PoseStream] = {}
-    states: dict[str, StateStream] = {}
+    found = _Collector(path, config)
     # The storage readers, not AnyReader: payloads are decoded here, so the
     # typestore AnyReader builds from the bag's message definitions (a
     # parse per bag) and its multi-bag merge would only cost time.
     cdr = path.suffix != ".bag"
     reader: Reader1 | Reader2 = Reader2(path) if cdr else Reader1(path)
     with reader:
-        wanted: dict[int, tuple[str, str, Any]] = {}
-        for conn in reader.connections:
-            if conn.msgtype == _POSE:
-                name = config.name_of_topic(conn.topic)
-                if name is not None and (name in config.hands or config.wants(name)):
-                    wanted[conn.id] = ("pose", name, conn)
-            elif conn.msgtype == _TF and conn.topic in config.tf_topics:
-                wanted[conn.id] = ("tf", conn.topic, conn)
-            elif conn.msgtype in _STATES:
-                name = config.name_of_state_topic(conn.topic)
-                if name is not None and config.wants(name) and name not in config.hands:
-                    wanted[conn.id] = ("state", name, conn)
+        topics = tuple(sorted({c.topic for c in reader.connections}))
+        wanted = _wanted(path, reader, config, found)
         if not wanted:
-            topics = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
-            raise IngestError(f"{path}: no configured pose, TF or state topic (topics: {topics})")
+            listed = ", ".join(topics) or "none"
+            raise IngestError(f"{path}: no pose, TF or state topic to read (topics: {listed})")
         tables = payload_tables(reader, list(wanted)) if isinstance(reader, Reader1) else None
         if tables is None:
             tables = _iterate(reader, wanted)
@@ -144,28 +222,40 @@ def _read_bag(path: Path, config: IngestConfig) -> Recording:
         try:
             if kind == "pose":
                 t, xyz = decode_pose_stamped_at(buf, starts, ends, cdr=cdr)
-                _add(objects, hands, config, name, _checked(path, where, t, xyz))
+                found.pose(where, name, _stamped_or_logged(t, log_times, conn.topic, found), xyz)
                 continue
             raws = [buf[s:e].tobytes() for s, e in zip(starts.tolist(), ends.tolist())]
             if kind == "tf":
-                for frame, (t, xyz) in sorted(decode_tf(raws, cdr=cdr).items()):
+                frames = decode_tf_indexed(raws, cdr=cdr)
+                found.frames.update(f.lstrip("/") for f in frames)
+                zero = sorted(f for f, (t, _, _) in frames.items() if t.size and not np.any(t))
+                if zero:
+                    found.unstamped.append(f"{conn.topic} (frames {', '.join(zero)})")
+                for frame, (t, xyz, index) in sorted(frames.items()):
                     frame_name = config.name_of_frame(frame)
-                    if frame_name is not None:
-                        stream = _checked(path, f"{where} frame {frame}", t, xyz)
-                        _add(objects, hands, config, frame_name, stream)
+                    if frame_name is None:
+                        continue
+                    if frame in zero:
+                        t = 1e-9 * log_times[index].astype(np.float64)
+                        order = np.argsort(t, kind="stable")
+                        t, xyz = t[order], xyz[order]
+                    found.pose(f"{where} frame {frame}", frame_name, t, xyz)
             else:
                 values = decode_states(raws, conn.msgtype, cdr=cdr)
                 t = 1e-9 * log_times.astype(np.float64)
-                states.setdefault(name, StateStream(t, values))
+                found.state(name, StateStream(t, values))
         except (ValueError, UnicodeDecodeError) as err:
             raise IngestError(f"{path}: {where}: cannot decode message: {err}") from err
-    if not (objects or hands or states):
+    if not (found.objects or found.hands or found.states):
+        if count and (found.names or found.frames):
+            present = ", ".join(sorted(found.names | found.frames))
+            raise IngestError(f"{path}: no configured stream among those present: {present}")
         raise IngestError(f"{path}: no message on any configured topic")
-    return Recording(path, objects, hands, states, count)
+    return found.recording(count, topics)
 
 
 def _csv_rows(path: Path) -> Iterator[tuple[int, list[str]]]:
-    with path.open(newline="", encoding="utf-8") as handle:
+    with path.open(newline="", encoding="utf-8-sig") as handle:
         for number, row in enumerate(csv.reader(handle), start=1):
             if row:
                 yield number, row
@@ -205,8 +295,8 @@ def _read_csv(path: Path, config: IngestConfig) -> Recording:
     data = np.asarray(numbers, dtype=np.float64)
     names, inverse = np.unique(np.asarray(frames), return_inverse=True)
     line_of = np.asarray(lines)
-    objects: dict[str, PoseStream] = {}
-    hands: dict[str, PoseStream] = {}
+    found = _Collector(path, config)
+    found.frames.update(names.tolist())
     for index, frame in enumerate(names.tolist()):
         name = config.name_of_frame(frame)
         if name is None:
@@ -217,10 +307,11 @@ def _read_csv(path: Path, config: IngestConfig) -> Recording:
         if back.size:
             line = int(line_of[rows_of[back[0] + 1]])
             raise IngestError(f"{path}: line {line}: time goes backwards for frame {frame!r}")
-        _add(objects, hands, config, name, _checked(path, f"frame {frame}", t, data[rows_of, 1:]))
-    if not objects and not hands:
-        raise IngestError(f"{path}: no configured frame in the pose table")
-    return Recording(path, objects, hands, {}, len(numbers))
+        found.pose(f"frame {frame}", name, t, data[rows_of, 1:])
+    if not found.objects and not found.hands:
+        present = ", ".join(names.tolist())
+        raise IngestError(f"{path}: no configured frame in the pose table (frames: {present})")
+    return found.recording(len(numbers))
 
 
 def read_recording(path: str | Path, config: IngestConfig | None = None) -> Recording:

@@ -59,6 +59,16 @@ class Recording:
         State stream per object name (an object may have a state and no pose).
     messages
         Number of messages (or CSV rows) read.
+    names
+        Every pose or state stream name found, whatever its role (hands and
+        objects, and the streams the configuration leaves out).
+    topics
+        Every topic of the bag (empty for a CSV pose table).
+    frames
+        Every TF child frame (or CSV frame) found.
+    warnings
+        What the reader had to repair, one line each (zero stamps, positions
+        treated as gaps).
     """
 
     path: Path
@@ -66,6 +76,10 @@ class Recording:
     hands: Mapping[str, PoseStream] = field(default_factory=dict)
     states: Mapping[str, StateStream] = field(default_factory=dict)
     messages: int = 0
+    names: tuple[str, ...] = ()
+    topics: tuple[str, ...] = ()
+    frames: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def object_names(self) -> list[str]:
