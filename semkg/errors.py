@@ -12,6 +12,7 @@ from __future__ import annotations
 __all__ = [
     "EpisodeFormatError",
     "IngestError",
+    "KBIntegrityError",
     "NotFittedError",
     "ParameterError",
     "QueryError",
@@ -65,4 +66,12 @@ class ValidationError(SemkgError, ValueError):
     """A knowledge base violates the SHACL shapes of ``ontology/shapes.ttl``.
 
     The message names the first offending node and the number of violations.
+    """
+
+
+class KBIntegrityError(RDFFormatError):
+    """A KB file's stored values do not follow from its own counts and parameters.
+
+    Raised when a KB is read without ``trust``: the message names the first
+    inconsistent node and value and how many more problems there are.
     """

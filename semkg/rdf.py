@@ -21,6 +21,7 @@ was written (:meth:`KnowledgeBase.equals`).
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from collections.abc import Iterator
@@ -492,10 +493,34 @@ class _TripleIndex:
             raise RDFFormatError(
                 f"{self.where}: {predicate} of {subject} is not a number: {value!r}"
             )
-        return float(value)
+        number = float(value) if abs(value) < 2.0**1023 else math.inf
+        if not math.isfinite(number):
+            raise RDFFormatError(
+                f"{self.where}: {predicate} of {subject} is not a finite number: {value!r}"
+            )
+        return number
+
+    def count(self, subject: str, predicate: URIRef) -> int:
+        """A whole number of episodes: 0 <= n <= 2**53 (exact as a double)."""
+        value = self.one(subject, predicate)
+        whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        if isinstance(value, bool) or not whole or not 0 <= value <= _MAX_COUNT:  # type: ignore[operator]
+            raise RDFFormatError(
+                f"{self.where}: {predicate} of {subject} must be a whole number of episodes "
+                f"between 0 and 2^53, found {_shown(value)}"
+            )
+        return int(value)  # type: ignore[arg-type]
 
     def text(self, subject: str, predicate: URIRef) -> str:
         return str(self.one(subject, predicate))
+
+
+_MAX_COUNT = 2**53
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 _INDEXED = {str(RDF.type), str(RDFS.subClassOf)}
@@ -566,9 +591,11 @@ def _index_graph(graph: Graph, where: str) -> _TripleIndex:
     return index
 
 
-def _index_file(file: Path, fmt: str) -> _TripleIndex:
+def _index_file(file: Path, fmt: str, keep: list[pyoxigraph.Quad] | None = None) -> _TripleIndex:
     index = _TripleIndex(str(file))
     for quad in pyoxigraph.parse(path=str(file), format=_OXIGRAPH_FORMATS[fmt]):
+        if keep is not None:
+            keep.append(quad)  # every triple, for the consistency check
         predicate = quad.predicate.value
         if predicate not in _READ:
             continue
@@ -600,6 +627,8 @@ def graph_to_kb(graph: Graph, *, where: str = "graph") -> KnowledgeBase:
 def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     where = index.where
     builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
+    if not builds:
+        raise RDFFormatError(f"{where}: no semkg KB found (no semkg:KnowledgeBaseBuild record)")
     if len(builds) != 1:
         raise RDFFormatError(f"{where}: expected one semkg:KnowledgeBaseBuild, found {len(builds)}")
     build = builds[0]
@@ -644,7 +673,7 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
         i, j = a_index[str(action)], o_index[str(obj)]
         seen[i, j] = True
         for row, predicate in enumerate(predicates):
-            arrays[row, i, j] = int(index.number(node, predicate))
+            arrays[row, i, j] = index.count(node, predicate)
         if index.has(node, SEMKG.pseudoAlpha):
             pseudo[(actions[i][1], objects[j][1])] = (
                 index.number(node, SEMKG.pseudoAlpha),
@@ -686,15 +715,30 @@ def _uri_to_path(uri: str) -> str:
     return unquote(parsed.path) if parsed.scheme == "file" else uri
 
 
-def read_kb(path: str | os.PathLike[str], *, format: str | None = None) -> KnowledgeBase:
+def read_kb(
+    path: str | os.PathLike[str], *, format: str | None = None, trust: bool = False
+) -> KnowledgeBase:
     """Read a KB written by :func:`write_kb` in any RDF serialisation.
 
     The file is parsed by Oxigraph (Turtle, N-Triples, JSON-LD, RDF/XML).
+    Unless *trust* is true, the KB is then checked (:mod:`semkg.consistency`):
+    every stored node and number must be what semkg writes for the counts
+    and parameters the file records, so no reader of the file can get an
+    answer the counts do not support.
+
+    Parameters
+    ----------
+    trust
+        Skip the consistency check (faster on large KBs one has written
+        oneself).
 
     Raises
     ------
     RDFFormatError
         For a missing file, a parse error, or a graph that is not a semkg KB.
+    KBIntegrityError
+        For a KB whose stored values do not follow from its counts (a
+        subclass of :class:`RDFFormatError`).
     """
     file = Path(path)
     if not file.is_file():
@@ -702,9 +746,19 @@ def read_kb(path: str | os.PathLike[str], *, format: str | None = None) -> Knowl
     fmt = format or guess_format(file)
     if fmt not in _OXIGRAPH_FORMATS:
         raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
+    quads: list[pyoxigraph.Quad] | None = None if trust else []
     try:
-        index = _index_file(file, fmt)
+        index = _index_file(file, fmt, quads)
     except (SyntaxError, ValueError, OSError) as err:
         first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line})") from err
-    return _index_to_kb(index)
+    try:
+        kb = _index_to_kb(index)
+    except ParameterError as err:
+        raise RDFFormatError(f"{file}: the recorded build parameters are refused ({err})") from err
+    if quads is not None:
+        from semkg.consistency import check_read  # imported late: it uses this module's writer
+
+        build = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)[0]
+        check_read(kb, quads, build=build, where=str(file)).raise_for_problems()
+    return kb

@@ -1,0 +1,481 @@
+"""Is a KB file what semkg would have written? The check behind reading a KB.
+
+A KB file stores counts and recorded parameters *and* every number derived
+from them (posteriors, masses, labels, log terms). Readers that recompute
+(``query``, ``/objects``) and readers that return stored values
+(``sparql``, ``/sparql``) only agree when the two sides are consistent, so
+a KB is checked before it is believed:
+
+1. the KB is re-derived from what the file states (counts, thresholds,
+   prior, pseudo-counts, as :func:`semkg.rdf.read_kb` does);
+2. the counts are checked: whole, non-negative and
+   ``criterion <= involved <= episodes``, ``involved <= sum of criteria``;
+3. semkg's own writer (:func:`semkg.rdf.kb_ntriples`) renders the
+   re-derived KB, and every statement about the KB's resources must match
+   the file: same nodes, same values (numbers to 1e-9 relative), nothing
+   missing, nothing extra, no second node for a pair.
+
+The statistics are not re-implemented here: whatever the writer emits is
+what the file must hold. Only the build time, the software version and
+the source records (``prov:used``) are compared by form, not by value.
+
+Statements about other resources (an ontology header, the semkg TBox,
+DUL) are not part of the KB and are not compared; a statement that uses
+semkg's vocabulary or names a KB resource is.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pyoxigraph
+
+from semkg.episodes import CountTable
+from semkg.errors import KBIntegrityError
+from semkg.kb import KnowledgeBase
+from semkg.namespace import SEMKG_IRI
+
+__all__ = [
+    "ConsistencyReport",
+    "Term",
+    "Triple",
+    "check_counts",
+    "check_kb",
+    "check_read",
+    "oxigraph_triples",
+]
+
+#: One RDF term: ``("I", iri)``, ``("B", label)`` or
+#: ``("L", lexical, datatype, language)``.
+Term = tuple[str, ...]
+#: ``(subject, predicate IRI, object)``; a blank subject is ``("B", label)``.
+Triple = tuple[Term, str, Term]
+
+_XSD = "http://www.w3.org/2001/XMLSchema#"
+_RDF = "http://www.w3.org/1999/02/22-rdf-syntax-ns#"
+_RDFS = "http://www.w3.org/2000/01/rdf-schema#"
+_OWL = "http://www.w3.org/2002/07/owl#"
+_PROV = "http://www.w3.org/ns/prov#"
+_FLOATS = {_XSD + "double", _XSD + "float", _XSD + "decimal"}
+_INTEGERS = {
+    _XSD + name
+    for name in ("integer", "nonNegativeInteger", "int", "long", "positiveInteger", "short")
+}
+#: Vocabulary namespaces: statements about their terms are TBox, not KB.
+_VOCABULARIES = (SEMKG_IRI, _RDF, _RDFS, _OWL, _PROV, _XSD)
+_SOFTWARE = "https://w3id.org/semkg/software/"
+#: Build-record properties compared by form only (they describe the run).
+_BY_FORM = {_PROV + "endedAtTime", _PROV + "wasAssociatedWith", _PROV + "used"}
+_LIMIT = 20
+_BASE = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:[^\s<>\"{}|\\^`]*[/#]$")
+_REL = 1e-9
+
+
+@dataclass(frozen=True)
+class ConsistencyReport:
+    """What the consistency check found in one KB.
+
+    Attributes
+    ----------
+    source
+        The file (or graph) name used in messages.
+    problems
+        One line per violation, without the source prefix.
+    """
+
+    source: str
+    problems: tuple[str, ...]
+
+    @property
+    def consistent(self) -> bool:
+        """True when nothing was found."""
+        return not self.problems
+
+    def lines(self, limit: int | None = _LIMIT) -> list[str]:
+        """One line per problem, prefixed by the source; at most *limit*
+        of them, then one line saying how many more there are."""
+        shown = self.problems if limit is None else self.problems[:limit]
+        out = [f"{self.source}: {p}" for p in shown]
+        if limit is not None and len(self.problems) > limit:
+            out.append(f"{self.source}: and {len(self.problems) - limit} more")
+        return out
+
+    def raise_for_problems(self) -> None:
+        """Raise :class:`~semkg.errors.KBIntegrityError` naming the first
+        problem and their number, unless the KB is consistent."""
+        if self.problems:
+            more = len(self.problems) - 1
+            tail = f" (and {more} more problem(s); 'semkg validate' lists them)" if more else ""
+            raise KBIntegrityError(
+                f"{self.source}: not a consistent semkg KB: {self.problems[0]}{tail}"
+            )
+
+
+def oxigraph_triples(quads: Iterable[pyoxigraph.Quad | pyoxigraph.Triple]) -> Iterator[Triple]:
+    """Oxigraph's parsed quads as plain :data:`Triple` tuples."""
+    for quad in quads:
+        yield (_term(quad.subject), quad.predicate.value, _term(quad.object))
+
+
+def _term(node: object) -> Term:
+    if isinstance(node, pyoxigraph.NamedNode):
+        return ("I", node.value)
+    if isinstance(node, pyoxigraph.BlankNode):
+        return ("B", node.value)
+    if isinstance(node, pyoxigraph.Literal):
+        return ("L", node.value, node.datatype.value, node.language or "")
+    return ("I", str(node))  # RDF-star triple terms: never equal to what semkg writes
+
+
+def check_counts(counts: CountTable) -> list[str]:
+    """Count problems of a re-derived KB, one line per pair at fault.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> one = np.array([[1]])
+    >>> table = CountTable(("cut",), ("knife",), one * 3, one * 4, one, one, one * 4)
+    >>> check_counts(table)[0]
+    "action 'cut', object 'knife': graspedEpisodes 4 is above episodes 3"
+    """
+    problems: list[str] = []
+    criteria = {
+        "graspedEpisodes": counts.in_hand,
+        "movedEpisodes": counts.moved,
+        "stateChangedEpisodes": counts.state_changed,
+    }
+    stacked = np.stack(list(criteria.values()))
+    bad = (
+        (stacked > counts.episodes).any(axis=0)
+        | (counts.involved > counts.episodes)
+        | (counts.involved < stacked.max(axis=0))
+        | (counts.involved > stacked.sum(axis=0))
+    )
+    for i, j in np.argwhere(bad).tolist():
+        where = f"action {counts.actions[i]!r}, object {counts.objects[j]!r}"
+        n, k = int(counts.episodes[i, j]), int(counts.involved[i, j])
+        for name, values in criteria.items():
+            if values[i, j] > n:
+                problems.append(f"{where}: {name} {int(values[i, j])} is above episodes {n}")
+        if k > n:
+            problems.append(f"{where}: involvedEpisodes {k} is above episodes {n}")
+        largest, total = int(stacked[:, i, j].max()), int(stacked[:, i, j].sum())
+        if k < largest:
+            problems.append(
+                f"{where}: involvedEpisodes {k} is below the largest criterion count {largest}"
+            )
+        if k > total:
+            problems.append(
+                f"{where}: involvedEpisodes {k} is above the sum of the criterion counts {total}"
+            )
+    return problems
+
+
+def check_kb(
+    kb: KnowledgeBase,
+    stored: Iterable[Triple],
+    *,
+    base: str,
+    where: str,
+    lines: list[str] | None = None,
+) -> ConsistencyReport:
+    """Compare a KB file's statements with what semkg writes for *kb*.
+
+    Parameters
+    ----------
+    kb
+        The KB re-derived from the file (:func:`semkg.rdf.read_kb` with
+        ``trust=True``).
+    stored
+        Every triple of the file.
+    base
+        The KB's IRI namespace (read from its build record's IRI).
+    where
+        Name of the file, for messages.
+    lines
+        The writer's N-Triples lines for *kb* (the part to compare), when
+        the caller has them already.
+    """
+    from semkg.rdf import kb_ntriples  # the writer; imported here to avoid a cycle
+
+    problems = check_counts(kb.counts_)
+    text = "\n".join(kb_ntriples(kb, base=base) if lines is None else lines)
+    expected = list(oxigraph_triples(pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES)))
+    names = _Names(base)
+    problems.extend(_compare(_canonical(expected, base), _canonical(list(stored), base), names))
+    return ConsistencyReport(source=where, problems=tuple(problems))
+
+
+def kb_base(build: str) -> str:
+    """The KB's IRI namespace, from its build record's IRI (``BASE + "build"``).
+
+    Raises
+    ------
+    KBIntegrityError
+        When the build record is not named that way.
+    """
+    base = build[: -len("build")] if build.endswith("build") else ""
+    if not _BASE.match(base):
+        raise KBIntegrityError(
+            f"the build record {build} is not named BASE + 'build' with an absolute IRI "
+            "BASE ending in '/' or '#'"
+        )
+    return base
+
+
+def check_read(
+    kb: KnowledgeBase,
+    quads: Iterable[pyoxigraph.Quad | pyoxigraph.Triple],
+    *,
+    build: str,
+    where: str,
+) -> ConsistencyReport:
+    """:func:`check_kb` on a file's parsed quads, the base taken from *build*.
+
+    A file semkg wrote holds exactly the writer's N-Triples lines, so they
+    are compared as text first; only when that fails (another writer's
+    number forms, a TBox beside the KB, or a real problem) are the
+    statements compared term by term.
+    """
+    try:
+        base = kb_base(build)
+    except KBIntegrityError as err:
+        return ConsistencyReport(source=where, problems=(str(err),))
+    from semkg.rdf import kb_ntriples  # the writer; imported here to avoid a cycle
+
+    quads = list(quads)
+    lines = list(kb_ntriples(kb, base=base))
+    special = {f" <{p}> " for p in _BY_FORM}
+    plain: Counter[str] = Counter()
+    expected_rest: list[str] = []
+    for line in lines:
+        body = line[:-2]  # without " ."
+        if body.startswith("_:") or " _:" in body or any(p in body for p in special):
+            expected_rest.append(line)
+        else:
+            plain[body] += 1
+    stored_rest = []
+    for quad in quads:
+        if (
+            isinstance(quad.subject, pyoxigraph.BlankNode)
+            or isinstance(quad.object, pyoxigraph.BlankNode)
+            or quad.predicate.value in _BY_FORM
+        ):
+            stored_rest.append(quad)
+            continue
+        text = str(quad.triple) if isinstance(quad, pyoxigraph.Quad) else str(quad)
+        if plain[text] <= 0:
+            return check_kb(kb, oxigraph_triples(quads), base=base, where=where, lines=lines)
+        plain[text] -= 1
+    if any(plain.values()):
+        return check_kb(kb, oxigraph_triples(quads), base=base, where=where, lines=lines)
+    return check_kb(kb, oxigraph_triples(stored_rest), base=base, where=where, lines=expected_rest)
+
+
+def _in_kb(term: Term, base: str) -> bool:
+    return term[0] == "I" and term[1].startswith(base)
+
+
+def _is_vocabulary(term: Term) -> bool:
+    return term[0] == "I" and term[1].startswith(_VOCABULARIES)
+
+
+def _canonical(triples: list[Triple], base: str) -> dict[tuple[Term, str], list[Term]]:
+    """The triples that concern the KB, grouped by (subject, predicate).
+
+    A blank node that a KB resource points to (the restriction of a class
+    axiom) is replaced by the set of its own statements, so two files agree
+    whatever their blank-node labels.
+    """
+    outgoing: dict[Term, list[tuple[str, Term]]] = {}
+    for s, p, o in triples:
+        if s[0] == "B":
+            outgoing.setdefault(s, []).append((p, o))
+
+    def blank(term: Term) -> Term:
+        if term[0] != "B":
+            return term
+        # Nested blank nodes keep their labels: semkg writes none.
+        body = sorted(f"{p}\x01{chr(0).join(o)}" for p, o in outgoing.get(term, []))
+        return ("B*", *body)
+
+    referenced: set[Term] = set()
+    groups: dict[tuple[Term, str], list[Term]] = {}
+    for s, p, o in triples:
+        if s[0] == "B":
+            continue
+        concerns = _in_kb(s, base) or (
+            not _is_vocabulary(s)
+            and (
+                p.startswith(SEMKG_IRI)
+                or _in_kb(o, base)
+                or (o[0] == "I" and o[1].startswith(SEMKG_IRI))
+            )
+        )
+        if not concerns:
+            continue
+        if (
+            _in_kb(s, base)
+            and p == _RDFS + "subClassOf"
+            and o[0] == "I"
+            and not _in_kb(o, base)
+            and not _is_vocabulary(o)
+        ):
+            continue  # an alignment to another ontology (e.g. SOMA in the OWL export)
+        if o[0] == "B":
+            referenced.add(o)
+        groups.setdefault((s, p), []).append(blank(o))
+    # Unreferenced blank nodes that speak about the KB are statements of their own.
+    for node, body in outgoing.items():
+        if node in referenced:
+            continue
+        if any(_in_kb(o, base) or p.startswith(SEMKG_IRI) for p, o in body):
+            groups.setdefault((blank(node), "*"), []).append(("L", "blank node", "", ""))
+    return groups
+
+
+def _number(term: Term) -> float | None:
+    if term[0] != "L":
+        return None
+    if term[2] in _FLOATS:
+        text = term[1].strip()
+        try:
+            return float({"INF": "inf", "-INF": "-inf"}.get(text, text))
+        except ValueError:
+            return None
+    if term[2] in _INTEGERS:
+        try:
+            return float(int(term[1]))
+        except (ValueError, OverflowError):
+            return None
+    return None
+
+
+def _same(a: Term, b: Term) -> bool:
+    if a == b:
+        return True
+    if a[0] != "L" or b[0] != "L" or a[2] != b[2]:
+        return False
+    x, y = _number(a), _number(b)
+    if x is None or y is None:
+        if a[2] == _XSD + "boolean":
+            return (a[1].strip() in ("true", "1")) == (b[1].strip() in ("true", "1"))
+        return False
+    if a[2] in _INTEGERS:
+        return int(a[1]) == int(b[1])
+    if math.isnan(x) or math.isnan(y):
+        return False
+    return x == y or math.isclose(x, y, rel_tol=_REL, abs_tol=1e-300)
+
+
+class _Names:
+    """Short names for messages: ``kb:Knife``, ``semkg:alpha``, ``"31.0"``."""
+
+    def __init__(self, base: str) -> None:
+        self.prefixes = [
+            ("kb", base),
+            ("semkg", SEMKG_IRI),
+            ("rdf", _RDF),
+            ("rdfs", _RDFS),
+            ("owl", _OWL),
+            ("prov", _PROV),
+            ("xsd", _XSD),
+        ]
+
+    def iri(self, iri: str) -> str:
+        for prefix, namespace in self.prefixes:
+            if iri.startswith(namespace) and len(iri) > len(namespace):
+                return f"{prefix}:{iri[len(namespace) :]}"
+        return f"<{iri}>"
+
+    def term(self, term: Term) -> str:
+        if term[0] == "I":
+            return self.iri(term[1])
+        if term[0] == "B*":
+            parts = []
+            for entry in term[1:]:
+                predicate, _, value = entry.partition("\x01")
+                if predicate != _RDF + "type":
+                    parts.append(f"{self.iri(predicate)} {self.term(tuple(value.split(chr(0))))}")
+            return "[" + "; ".join(parts) + "]"
+        if term[0] == "B":
+            return f"_:{term[1]}"
+        text = term[1] if len(term[1]) <= 60 else term[1][:57] + "..."
+        if term[3]:
+            return f'"{text}"@{term[3]}'
+        if term[2] in _FLOATS | _INTEGERS or term[2] == _XSD + "boolean":
+            return f'"{text}"'
+        return f'"{text}"^^{self.iri(term[2])}'
+
+
+def _compare(
+    expected: dict[tuple[Term, str], list[Term]],
+    stored: dict[tuple[Term, str], list[Term]],
+    names: _Names,
+) -> list[str]:
+    problems: list[str] = []
+    later: list[str] = []
+    expected_subjects = Counter(s for s, _ in expected)
+    stored_subjects = Counter(s for s, _ in stored)
+    for subject in stored_subjects.keys() - expected_subjects.keys():
+        problems.append(
+            f"{names.term(subject)}: unexpected node ({stored_subjects[subject]} "
+            "propert(ies) that semkg does not write for this KB)"
+        )
+    for subject in expected_subjects.keys() - stored_subjects.keys():
+        problems.append(f"{names.term(subject)}: missing node")
+    keys = [k for k in dict.fromkeys([*expected, *stored]) if k[0] in expected_subjects]
+    keys = [k for k in keys if k[0] in stored_subjects]
+    for key in keys:
+        subject, predicate = key
+        want, have = expected.get(key, []), stored.get(key, [])
+        if len(want) == 1 and len(have) == 1 and want[0] == have[0]:
+            continue  # the common case, without building a message
+        where = f"{names.term(subject)} {names.iri(predicate)}"
+        if predicate in _BY_FORM:
+            problems.extend(_by_form(where, predicate, have))
+            continue
+        if len(want) == 1 and len(have) == 1:
+            if not _same(want[0], have[0]):
+                problems.append(
+                    f"{where}: stored {names.term(have[0])}, but the counts and recorded "
+                    f"parameters give {names.term(want[0])}"
+                )
+            continue
+        missing = list(want)
+        extra: list[Term] = []
+        for value in have:
+            match = next((m for m in missing if _same(m, value)), None)
+            if match is None:
+                extra.append(value)
+            else:
+                missing.remove(match)
+        for value in missing:
+            later.append(f"{where}: missing value {names.term(value)}")
+        for value in extra:
+            later.append(f"{where}: unexpected value {names.term(value)}")
+    # Wrong values first: they say what was edited; a missing or extra
+    # class axiom is usually their consequence.
+    return problems + later
+
+
+def _by_form(where: str, predicate: str, have: list[Term]) -> list[str]:
+    if predicate == _PROV + "used":
+        return [
+            f"{where}: expected an IRI, found {v[1]!r}" for v in have if v[0] != "I"
+        ]
+    if len(have) != 1:
+        return [f"{where}: expected one value, found {len(have)}"]
+    value = have[0]
+    if predicate == _PROV + "endedAtTime":
+        if value[0] != "L" or value[2] != _XSD + "dateTime":
+            return [f"{where}: expected an xsd:dateTime, found {value[1]!r}"]
+        return []
+    if value[0] != "I" or not value[1].startswith(_SOFTWARE):
+        return [f"{where}: expected a semkg software IRI, found {value[1]!r}"]
+    return []
