@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +15,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from semkg.cli._common import note, stderr_console
 from semkg.errors import IngestError
-from semkg.ingest import ingest, load_config, write_episodes
+from semkg.ingest import IngestConfig, IngestResult, ingest, load_config, write_episodes
 
 __all__ = ["register", "run"]
 
@@ -26,6 +31,11 @@ A folder is read through its manifest.csv (path,action[,participant,scene],
 paths relative to the manifest) or, without one, by file names
 <participant>_<scene>_<action_with_underscores>.bag (or .mcap, .csv, or a
 ROS2 bag folder of that name), e.g. p01_s2_cut_the_apple.bag.
+
+Without a configuration, streams whose names say hand or wrist (HandLeft,
+r_hand, l_wrist, /hand/right/pose) are the hands and every other stream is an
+object; the summary line says which were taken as which, and -v prints what
+was detected in every recording.
 """
 
 
@@ -55,37 +65,82 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--keep-going", action="store_true", help="skip unreadable recordings with a warning"
     )
+    parser.add_argument(
+        "--no-hands", action="store_true",
+        help="the recordings have no hand stream: do not measure in_hand (written as 0)",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "-v", "--verbose", dest="ingest_verbose", action="store_true",
+        help="per recording: hands, objects, grasp intervals, gaps bridged",
+    )  # fmt: skip
     parser.set_defaults(func=run)
+
+
+@contextmanager
+def _logs_through(stream: object) -> Iterator[None]:
+    """Point the stderr log handlers at *stream* (rich's proxy above its live bar)."""
+    moved = [
+        h for h in logging.getLogger().handlers
+        if isinstance(h, logging.StreamHandler) and h.stream in (sys.__stderr__, sys.stderr)
+    ]  # fmt: skip
+    previous = [h.setStream(stream) for h in moved]  # type: ignore[arg-type]
+    try:
+        yield
+    finally:
+        for handler, old in zip(moved, previous):
+            if old is not None:
+                handler.setStream(old)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``semkg ingest``; return the exit code."""
     config = load_config(args.config)
-    console = stderr_console()
-    columns = (
-        TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-    )  # fmt: skip
-    with Progress(*columns, console=console, disable=args.no_progress, transient=True) as bar:
-        task = bar.add_task("ingest", total=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        result = ingest(
-            args.source,
-            config=config,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            keep_going=args.keep_going,
-            progress=progress,
-        )
+    if args.no_hands:
+        config = replace(config, measure_hands=False)
+    ingest_logger = logging.getLogger("semkg.ingest")
+    level = ingest_logger.level
+    if args.ingest_verbose or getattr(args, "verbose", False):
+        ingest_logger.setLevel(logging.INFO)
+    try:
+        result = _ingest(args, config)
+    finally:
+        ingest_logger.setLevel(level)
     if not result.rows:
         raise IngestError(f"{args.source}: no recording could be ingested")
     write_episodes(args.output, result.rows)
     skipped = f", {len(result.failures)} skipped" if result.failures else ""
     note(
-        f"{result.recordings} recordings, {result.messages} messages -> {args.output} "
-        f"({len(result.rows)} rows{skipped})"
+        f"{result.recordings} recordings ingested{skipped}, {result.messages} messages -> "
+        f"{args.output} ({len(result.rows)} rows)"
     )
+    hands = ", ".join(result.hands) or ("none (--no-hands)" if args.no_hands else "none")
+    note(f"hands: {hands}; objects: {', '.join(result.objects) or 'none'}")
     return 0
+
+
+def _ingest(args: argparse.Namespace, config: IngestConfig) -> IngestResult:
+    console = stderr_console()
+    options = {
+        "config": config, "workers": args.workers, "scheduler": args.scheduler,
+        "keep_going": args.keep_going,
+    }  # fmt: skip
+    if args.no_progress:
+        return ingest(args.source, **options)  # type: ignore[arg-type]
+    if not console.is_terminal:
+        # No bar to redraw: one plain line per finished recording.
+        def line(done: int, total: int) -> None:
+            sys.stderr.write(f"semkg: ingest {done}/{total}\n")
+
+        return ingest(args.source, progress=line, **options)  # type: ignore[arg-type]
+    columns = (
+        TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+    )  # fmt: skip
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("ingest", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        with _logs_through(sys.stderr):
+            return ingest(args.source, progress=progress, **options)  # type: ignore[arg-type]

@@ -33,7 +33,9 @@ Three rules, one per criterion of the thesis (Sec. 3.3):
     after smoothing, or, for an exactly noise-free stream, the smallest step
     its values take: the quantisation); and the hand follows the object, the
     relative position varying much less than the object itself does:
-    ``1 - var(hand - object) / var(object) >= min_follow``. A hand resting
+    ``1 - var(hand - object) / var(object) >= min_follow``, for positions and
+    for velocities (over one window two slow drifts may look alike by
+    chance; quick knocks do not unless hand and object move as one). A hand resting
     beside an object fails the last test whenever the object moves (the
     relative position then varies as much as the object), and there is
     nothing to test while the object is still: that is not a grasp the
@@ -264,12 +266,18 @@ class _Evidence:
 def _steadied(
     obj_xyz: NDArray[np.float64],
     hand_xyz: NDArray[np.float64],
+    velocities: tuple[NDArray[np.float64], NDArray[np.float64]],
     ok: NDArray[np.bool_],
     floor: float,
     width: int,
     params: DetectionParams,
 ) -> NDArray[np.bool_]:
-    """Samples covered by a window in which the hand holds the object in place."""
+    """Samples covered by a window in which the hand holds the object in place.
+
+    The hand must follow the object's positions and its velocities: over
+    one window two slow drifts look alike by chance, the object's quick
+    knocks and the hand's do not unless they move as one.
+    """
     n = obj_xyz.shape[0]
     covered = np.zeros(n, dtype=bool)
     if n < width:
@@ -286,11 +294,17 @@ def _steadied(
         squares = _window_sums(x * x, width)
         return np.maximum(np.sum(squares - sums * sums / width, axis=1), 0.0)
 
-    var_obj = spread(obj)
-    var_rel = spread(rel)
-    moving = var_obj > width * floor * floor
-    ratio = np.divide(var_rel, var_obj, out=np.ones_like(var_obj), where=var_obj > 0)
-    starts = np.flatnonzero(whole & moving & (1.0 - ratio >= params.min_follow))
+    def follows(of_obj: NDArray[np.float64], of_rel: NDArray[np.float64]) -> NDArray[np.bool_]:
+        var_obj, var_rel = spread(of_obj), spread(of_rel)
+        ratio = np.divide(var_rel, var_obj, out=np.ones_like(var_obj), where=var_obj > 0)
+        out: NDArray[np.bool_] = 1.0 - ratio >= params.min_follow
+        return out
+
+    v_obj, v_hand = velocities
+    v_obj = np.where(ok[:, None], v_obj, 0.0)
+    v_rel = np.where(ok[:, None], v_hand, 0.0) - v_obj
+    moving = spread(obj) > width * floor * floor
+    starts = np.flatnonzero(whole & moving & follows(obj, rel) & follows(v_obj, v_rel))
     if starts.size:
         marks = np.zeros(n + 1, dtype=np.int64)
         np.add.at(marks, starts, 1)
@@ -334,8 +348,8 @@ def _evidence(obj: PoseStream, hand: PoseStream, params: DetectionParams) -> _Ev
                 _quantum(obj.xyz))  # fmt: skip
     steady_width = max(width, round(params.steady_window / step))
     smoothed_ok = obj_vok & hand_vok
-    steadied = _steadied(_smooth(obj_xyz, half), _smooth(hand_xyz, half), smoothed_ok, floor,
-                         steady_width, params)  # fmt: skip
+    steadied = _steadied(_smooth(obj_xyz, half), _smooth(hand_xyz, half), (v_obj, v_hand),
+                         smoothed_ok, floor, steady_width, params)  # fmt: skip
     return _Evidence(grid, carried, steadied, obj_xyz)
 
 
@@ -343,8 +357,22 @@ def _held(evidence: _Evidence, params: DetectionParams) -> bool:
     step = float(evidence.grid[1] - evidence.grid[0])
     if np.count_nonzero(evidence.carried) * step >= params.min_grasp_duration:
         return True
-    # A steadied stretch is one window long at least, by construction.
-    return bool(evidence.steadied.any())
+    # A steadied stretch is one window long (what is left after dropping
+    # carried-on times must still be).
+    return _longest_run(evidence.steadied, evidence.grid) >= params.steady_window - 1.5 * step
+
+
+def _dilate(mask: NDArray[np.bool_], width: int) -> NDArray[np.bool_]:
+    """*mask* grown by *width* samples on either side."""
+    if width <= 0 or not mask.any():
+        return mask
+    marks = np.concatenate(([0], np.cumsum(mask.astype(np.int64))))
+    n = mask.size
+    index = np.arange(n)
+    lo = np.clip(index - width, 0, n)
+    hi = np.clip(index + width + 1, 0, n)
+    grown: NDArray[np.bool_] = (marks[hi] - marks[lo]) > 0
+    return grown
 
 
 def detect_in_hand(obj: PoseStream, hands: Sequence[PoseStream], params: DetectionParams) -> bool:
@@ -470,7 +498,11 @@ def detect_report(
                                         (theirs.carried | theirs.steadied).astype(float)) > 0.5
                 below = np.column_stack([np.interp(mine.grid, theirs.grid, theirs.positions[:, k])
                                          for k in range(3)])  # fmt: skip
-                support = theirs_held & _on_top(mine.positions, below, params)
+                # Grown by a window: a window that saw the support for part of
+                # its length is no evidence of its own.
+                step = float(mine.grid[1] - mine.grid[0])
+                support = _dilate(theirs_held & _on_top(mine.positions, below, params),
+                                  round(params.steady_window / step))  # fmt: skip
                 if np.any(support & (carried | steadied)):
                     carried_on.add(other)
                 carried &= ~support

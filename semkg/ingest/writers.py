@@ -66,11 +66,11 @@ def bag_path(stem: Path, fmt: BagFormat) -> Path:
     return stem.with_suffix(".bag") if fmt is BagFormat.ROS1 else stem
 
 
-def _pose_payloads(stream: PoseStream, cdr: bool) -> tuple[bytes, int]:
+def _pose_payloads(stream: PoseStream, cdr: bool, zero_stamps: bool) -> tuple[bytes, int]:
     """All PoseStamped messages of *stream* serialised in one buffer, and the message size."""
     frame = _FRAME_ID.encode()
     n = len(stream)
-    stamps_ns = np.round(stream.t * 1e9).astype(np.int64)
+    stamps_ns = np.round(stream.t * 1e9).astype(np.int64) * (not zero_stamps)
     if cdr:
         # Header string carries its NUL; the Pose doubles align to 8 counted
         # from the end of the 4-byte encapsulation header.
@@ -114,7 +114,7 @@ def _pose_payloads(stream: PoseStream, cdr: bool) -> tuple[bytes, int]:
 
 
 def _tf_messages(
-    poses: Mapping[str, PoseStream], typestore: Typestore, ros1: bool
+    poses: Mapping[str, PoseStream], typestore: Typestore, ros1: bool, zero_stamps: bool
 ) -> tuple[NDArray[np.int64], list[bytes]]:
     types = typestore.types
     names = sorted(poses)
@@ -128,8 +128,9 @@ def _tf_messages(
     payloads: list[bytes] = []
     for group in np.split(order, bounds):
         stamp = int(stamps[group[0]])
+        header_stamp = 0 if zero_stamps else stamp
         stamp_msg = types["builtin_interfaces/msg/Time"](
-            sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000
+            sec=header_stamp // 1_000_000_000, nanosec=header_stamp % 1_000_000_000
         )
         header_kw = {"seq": 0} if ros1 else {}
         transforms = []
@@ -179,6 +180,7 @@ def write_recording(
     *,
     fmt: BagFormat = BagFormat.ROS1,
     layout: PoseLayout = PoseLayout.TOPICS,
+    zero_stamps: bool = False,
 ) -> int:
     """Write pose streams (objects and hands alike) and state streams as one bag.
 
@@ -191,6 +193,9 @@ def write_recording(
     ----------
     path
         A ``.bag`` file for ``ROS1``, a new folder for ``ROS2`` and ``MCAP``.
+    zero_stamps
+        Leave every header stamp at 0 (log times stay the true times), as
+        some publishers do.
 
     Returns
     -------
@@ -204,11 +209,11 @@ def write_recording(
     topics: list[tuple[str, str, NDArray[np.int64], bytes | list[bytes], int]] = []
     if layout is PoseLayout.TOPICS:
         for name in sorted(poses):
-            buffer, size = _pose_payloads(poses[name], cdr=not ros1)
+            buffer, size = _pose_payloads(poses[name], cdr=not ros1, zero_stamps=zero_stamps)
             stamps = np.round(poses[name].t * 1e9).astype(np.int64)
             topics.append((f"/{name}", _POSE, stamps, buffer, size))
     else:
-        stamps, tf_payloads = _tf_messages(poses, typestore, ros1)
+        stamps, tf_payloads = _tf_messages(poses, typestore, ros1, zero_stamps)
         topics.append(("/tf", _TF, stamps, tf_payloads, 0))
     for name in sorted(states or {}):
         msgtype, stamps, payloads = _state_messages((states or {})[name], typestore, ros1)
