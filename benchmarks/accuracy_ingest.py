@@ -8,7 +8,15 @@ and print precision / recall of each flag, and how many of the 55
 ``--stress`` simulates a worse rig (noise 2-5 mm, occlusion gaps in 80 % of
 streams, marker glitches in 50 %) with the same thresholds.
 
-Run: ``python benchmarks/accuracy_ingest.py [--seeds 0 1 2 3 4] [--stress]``.
+``--hard-cases`` measures instead the hard cases of
+:mod:`semkg.simulate.hard` (a 236 Hz TF rig: a cup on a carried tray, two
+objects in one hand, a hand-over, a hand passing close by, a bowl steadied
+while the other hand whisks and its twin with the hand only resting beside,
+all-zero header stamps, 20 % of frames dropped in bursts), ingested without
+any configuration: precision / recall of in_hand and moved per case.
+
+Run: ``python benchmarks/accuracy_ingest.py [--seeds 0 1 2 3 4] [--stress]``
+or ``python benchmarks/accuracy_ingest.py --hard-cases [--per-case 20] [--format ros1]``.
 """
 
 from __future__ import annotations
@@ -22,10 +30,34 @@ from pathlib import Path
 from semkg.ingest import ingest, write_episodes
 from semkg.ingest.accuracy import FLAGS, read_episodes, score_flags
 from semkg.kb import KnowledgeBase
-from semkg.simulate import SimulationParams, simulate_study
+from semkg.simulate import HARD_CASES, SimulationParams, simulate_hard_cases, simulate_study
 from semkg.tables import load_episodes
 
 FIG_4_7 = Path(__file__).resolve().parents[1] / "tests" / "data" / "fig4_7_labels.csv"
+
+
+def hard_cases(seeds: list[int], per_case: int, fmt: str) -> int:
+    """Print precision / recall of in_hand and moved per hard case, all seeds pooled."""
+    detected, truth = [], []
+    for seed in seeds:
+        with tempfile.TemporaryDirectory(prefix="semkg-hard-") as folder:
+            manifest = simulate_hard_cases(folder, fmt=fmt, seed=seed, per_case=per_case)
+            detected.extend(ingest(manifest).rows)
+            truth.extend(read_episodes(Path(folder) / "ground_truth.csv"))
+    print(f"{per_case} recordings per case and seed, seeds {seeds}, {fmt}; "
+          "precision / recall (true positives + false negatives, false positives)")
+    print("| case | in_hand P / R | moved P / R |")
+    print("|---|---|---|")
+    for case in HARD_CASES:
+        scores = score_flags([r for r in detected if r.scene == case],
+                             [r for r in truth if r.scene == case])  # fmt: skip
+        cells = [
+            f"{scores[f].precision:.3f} / {scores[f].recall:.3f} "
+            f"({scores[f].true_positive}+{scores[f].false_negative}, {scores[f].false_positive} FP)"
+            for f in ("in_hand", "moved")
+        ]
+        print(f"| {case} | " + " | ".join(cells) + " |")
+    return 0
 
 
 def main() -> int:
@@ -34,7 +66,12 @@ def main() -> int:
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--stress", action="store_true", help="a noisier, more occluded rig")
+    parser.add_argument("--hard-cases", action="store_true", help="the hard cases, per case")
+    parser.add_argument("--per-case", type=int, default=20, help="hard-case recordings per seed")
+    parser.add_argument("--format", default="ros1", choices=["ros1", "ros2", "mcap"])
     args = parser.parse_args()
+    if args.hard_cases:
+        return hard_cases(args.seeds, args.per_case, args.format)
     params = (
         SimulationParams(noise_range=(0.002, 0.005), gap_probability=0.8, glitch_probability=0.5)
         if args.stress

@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from semkg.cli._common import stderr_console
 from semkg.ingest import BagFormat
 from semkg.simulate import simulate_study
+from semkg.simulate.hard import HARD_CASES, simulate_hard_cases
 
 __all__ = ["register", "run"]
 
@@ -21,10 +22,13 @@ examples:
   semkg simulate -o study2 --format mcap --seed 3
   semkg simulate -o small --participants 2
   semkg ingest study -o episodes.csv
+  semkg simulate -o hard --hard-cases --per-case 10   # the hard cases of detection
 
 Writes <participant>_<scene>_<action>.bag (ROS2: bag folders) for 10 participants
 x 5 actions x 3 setups, manifest.csv (path,action,participant,scene) and
 ground_truth.csv (the true episodes table) beside them; prints the manifest path.
+--hard-cases writes instead short 236 Hz TF recordings of the cases detection
+finds hard (the scene column of the ground truth names the case): {cases}.
 """
 
 
@@ -39,7 +43,7 @@ def register(subparsers: Any) -> None:
             "gaps and TV/candle state topics; write the bags, a manifest and the "
             "ground-truth episodes table."
         ),
-        epilog=_EPILOG,
+        epilog=_EPILOG.format(cases=", ".join(HARD_CASES)),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("-o", "--output", required=True, type=Path, help="folder to write")
@@ -51,6 +55,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--participants", type=int, default=10, help="number of participants (default 10)"
     )
+    parser.add_argument(
+        "--hard-cases", action="store_true",
+        help="write the hard cases of detection instead of the thesis study",
+    )  # fmt: skip
+    parser.add_argument(
+        "--per-case", type=int, default=10, help="recordings per hard case (default 10)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -60,6 +71,15 @@ def run(args: argparse.Namespace) -> int:
     if args.participants < 1:
         sys.stderr.write("semkg simulate: error: --participants must be at least 1\n")
         return 2
+    if args.hard_cases:
+        if args.per_case < 1:
+            sys.stderr.write("semkg simulate: error: --per-case must be at least 1\n")
+            return 2
+        manifest = simulate_hard_cases(
+            args.output, fmt=BagFormat(args.format), seed=args.seed, per_case=args.per_case
+        )
+        sys.stdout.write(f"{manifest}\n")
+        return 0
     console = stderr_console()
     columns = (TextColumn("simulate"), BarColumn(), MofNCompleteColumn())
     with Progress(*columns, console=console, disable=args.no_progress, transient=True) as bar:

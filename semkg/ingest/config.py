@@ -186,6 +186,12 @@ def _strings(path: Path, key: str, value: Any) -> tuple[str, ...]:
 
 
 def _table(path: Path, key: str, value: Any) -> Mapping[str, str]:
+    stray = sorted(set(value) & _TOP_KEYS) if isinstance(value, dict) else []
+    if stray:
+        raise IngestError(
+            f"{path}: [{key}] holds {stray[0]!r}: in TOML, top-level keys must come before "
+            "the first [table]"
+        )
     if not isinstance(value, dict) or not all(isinstance(v, str) and v for v in value.values()):
         raise IngestError(f"{path}: [{key}] must map names to non-empty strings, got {value!r}")
     return dict(value)

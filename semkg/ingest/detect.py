@@ -511,10 +511,10 @@ def detect_report(
             if _held(kept, params):
                 in_hand = True
                 join = params.max_gap
-                held.extend(Interval(hand_name, a, b, "carried")
-                            for a, b in _runs(carried, mine.grid, join))  # fmt: skip
-                held.extend(Interval(hand_name, a, b, "steadied")
-                            for a, b in _runs(steadied & ~carried, mine.grid, join))  # fmt: skip
+                # A carry's start and end also pass as steadied windows; an
+                # object the hand carried is reported as carried only.
+                how, mask = ("carried", carried) if carried.any() else ("steadied", steadied)
+                held.extend(Interval(hand_name, a, b, how) for a, b in _runs(mask, mine.grid, join))
         flags = Flags(
             in_hand=in_hand,
             moved=pose is not None and detect_moved(pose, params),

@@ -1,5 +1,6 @@
 """Simulated demonstration studies written as ROS bags (see :mod:`semkg.simulate.study`)."""
 
+from semkg.simulate.hard import HARD_CASES, simulate_hard_cases
 from semkg.simulate.motion import BEHAVIOURS, Behaviour
 from semkg.simulate.study import (
     ACTIONS,
@@ -20,6 +21,7 @@ __all__ = [
     "BEHAVIOURS",
     "EPISODE_COLUMNS",
     "HANDS",
+    "HARD_CASES",
     "MANIFEST_COLUMNS",
     "OBJECTS",
     "SCENES",
@@ -28,5 +30,6 @@ __all__ = [
     "SimulationParams",
     "episode_name",
     "simulate_episode",
+    "simulate_hard_cases",
     "simulate_study",
 ]
