@@ -42,6 +42,7 @@ from semkg.namespace import SEMKG_IRI
 
 __all__ = [
     "ConsistencyReport",
+    "Problem",
     "Term",
     "Triple",
     "check_counts",
@@ -77,6 +78,18 @@ _REL = 1e-9
 
 
 @dataclass(frozen=True)
+class Problem:
+    """One inconsistency: where (a node, or a pair), which property, and what."""
+
+    where: str
+    message: str
+    path: str | None = None
+
+    def __str__(self) -> str:
+        return f"{self.where}{' ' + self.path if self.path else ''}: {self.message}"
+
+
+@dataclass(frozen=True)
 class ConsistencyReport:
     """What the consistency check found in one KB.
 
@@ -89,7 +102,7 @@ class ConsistencyReport:
     """
 
     source: str
-    problems: tuple[str, ...]
+    problems: tuple[Problem, ...]
 
     @property
     def consistent(self) -> bool:
@@ -132,7 +145,7 @@ def _term(node: object) -> Term:
     return ("I", str(node))  # RDF-star triple terms: never equal to what semkg writes
 
 
-def check_counts(counts: CountTable) -> list[str]:
+def check_counts(counts: CountTable) -> list[Problem]:
     """Count problems of a re-derived KB, one line per pair at fault.
 
     Examples
@@ -140,10 +153,10 @@ def check_counts(counts: CountTable) -> list[str]:
     >>> import numpy as np
     >>> one = np.array([[1]])
     >>> table = CountTable(("cut",), ("knife",), one * 3, one * 4, one, one, one * 4)
-    >>> check_counts(table)[0]
+    >>> str(check_counts(table)[0])
     "action 'cut', object 'knife': graspedEpisodes 4 is above episodes 3"
     """
-    problems: list[str] = []
+    problems: list[Problem] = []
     criteria = {
         "graspedEpisodes": counts.in_hand,
         "movedEpisodes": counts.moved,
@@ -161,17 +174,22 @@ def check_counts(counts: CountTable) -> list[str]:
         n, k = int(counts.episodes[i, j]), int(counts.involved[i, j])
         for name, values in criteria.items():
             if values[i, j] > n:
-                problems.append(f"{where}: {name} {int(values[i, j])} is above episodes {n}")
+                value = int(values[i, j])
+                problems.append(Problem(where, f"{name} {value} is above episodes {n}"))
         if k > n:
-            problems.append(f"{where}: involvedEpisodes {k} is above episodes {n}")
+            problems.append(Problem(where, f"involvedEpisodes {k} is above episodes {n}"))
         largest, total = int(stacked[:, i, j].max()), int(stacked[:, i, j].sum())
         if k < largest:
             problems.append(
-                f"{where}: involvedEpisodes {k} is below the largest criterion count {largest}"
+                Problem(
+                    where, f"involvedEpisodes {k} is below the largest criterion count {largest}"
+                )
             )
         if k > total:
             problems.append(
-                f"{where}: involvedEpisodes {k} is above the sum of the criterion counts {total}"
+                Problem(
+                    where, f"involvedEpisodes {k} is above the sum of the criterion counts {total}"
+                )
             )
     return problems
 
@@ -245,7 +263,7 @@ def check_read(
     try:
         base = kb_base(build)
     except KBIntegrityError as err:
-        return ConsistencyReport(source=where, problems=(str(err),))
+        return ConsistencyReport(source=where, problems=(Problem(build, str(err)),))
     from semkg.rdf import kb_ntriples  # the writer; imported here to avoid a cycle
 
     quads = list(quads)
@@ -417,18 +435,21 @@ def _compare(
     expected: dict[tuple[Term, str], list[Term]],
     stored: dict[tuple[Term, str], list[Term]],
     names: _Names,
-) -> list[str]:
-    problems: list[str] = []
-    later: list[str] = []
+) -> list[Problem]:
+    problems: list[Problem] = []
+    later: list[Problem] = []
     expected_subjects = Counter(s for s, _ in expected)
     stored_subjects = Counter(s for s, _ in stored)
     for subject in stored_subjects.keys() - expected_subjects.keys():
         problems.append(
-            f"{names.term(subject)}: unexpected node ({stored_subjects[subject]} "
-            "propert(ies) that semkg does not write for this KB)"
+            Problem(
+                names.term(subject),
+                f"unexpected node ({stored_subjects[subject]} propert(ies) that semkg "
+                "does not write for this KB)",
+            )
         )
     for subject in expected_subjects.keys() - stored_subjects.keys():
-        problems.append(f"{names.term(subject)}: missing node")
+        problems.append(Problem(names.term(subject), "missing node"))
     keys = [k for k in dict.fromkeys([*expected, *stored]) if k[0] in expected_subjects]
     keys = [k for k in keys if k[0] in stored_subjects]
     for key in keys:
@@ -436,15 +457,19 @@ def _compare(
         want, have = expected.get(key, []), stored.get(key, [])
         if len(want) == 1 and len(have) == 1 and want[0] == have[0]:
             continue  # the common case, without building a message
-        where = f"{names.term(subject)} {names.iri(predicate)}"
+        where, path = names.term(subject), names.iri(predicate)
         if predicate in _BY_FORM:
-            problems.extend(_by_form(where, predicate, have))
+            problems.extend(_by_form(where, path, predicate, have))
             continue
         if len(want) == 1 and len(have) == 1:
             if not _same(want[0], have[0]):
                 problems.append(
-                    f"{where}: stored {names.term(have[0])}, but the counts and recorded "
-                    f"parameters give {names.term(want[0])}"
+                    Problem(
+                        where,
+                        f"stored {names.term(have[0])}, but the counts and recorded "
+                        f"parameters give {names.term(want[0])}",
+                        path,
+                    )
                 )
             continue
         missing = list(want)
@@ -456,26 +481,26 @@ def _compare(
             else:
                 missing.remove(match)
         for value in missing:
-            later.append(f"{where}: missing value {names.term(value)}")
+            later.append(Problem(where, f"missing value {names.term(value)}", path))
         for value in extra:
-            later.append(f"{where}: unexpected value {names.term(value)}")
+            later.append(Problem(where, f"unexpected value {names.term(value)}", path))
     # Wrong values first: they say what was edited; a missing or extra
     # class axiom is usually their consequence.
     return problems + later
 
 
-def _by_form(where: str, predicate: str, have: list[Term]) -> list[str]:
+def _by_form(where: str, path: str, predicate: str, have: list[Term]) -> list[Problem]:
     if predicate == _PROV + "used":
         return [
-            f"{where}: expected an IRI, found {v[1]!r}" for v in have if v[0] != "I"
+            Problem(where, f"expected an IRI, found {v[1]!r}", path) for v in have if v[0] != "I"
         ]
     if len(have) != 1:
-        return [f"{where}: expected one value, found {len(have)}"]
+        return [Problem(where, f"expected one value, found {len(have)}", path)]
     value = have[0]
     if predicate == _PROV + "endedAtTime":
         if value[0] != "L" or value[2] != _XSD + "dateTime":
-            return [f"{where}: expected an xsd:dateTime, found {value[1]!r}"]
+            return [Problem(where, f"expected an xsd:dateTime, found {value[1]!r}", path)]
         return []
     if value[0] != "I" or not value[1].startswith(_SOFTWARE):
-        return [f"{where}: expected a semkg software IRI, found {value[1]!r}"]
+        return [Problem(where, f"expected a semkg software IRI, found {value[1]!r}", path)]
     return []

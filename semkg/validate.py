@@ -1,7 +1,11 @@
-"""SHACL validation of knowledge bases against ``ontology/shapes.ttl``.
+"""Validation of knowledge bases: consistency and the SHACL shapes.
 
-Every KB semkg writes conforms; a hand-edited or foreign KB that does not
-gets a report naming each offending node, the property and the value.
+:func:`validate_file` runs every check semkg has on a KB file: that it is a
+semkg KB at all, that its stored values follow from its own counts and
+recorded parameters (:mod:`semkg.consistency`, what reading a KB checks
+too), and the SHACL shapes of ``ontology/shapes.ttl``. Every KB semkg
+writes passes; a hand-edited or foreign KB that does not gets one line per
+problem naming the node, the property and the value.
 
 Examples
 --------
@@ -14,21 +18,32 @@ True
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import pyoxigraph
 from pyshacl import validate as shacl_validate
 from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import RDF, SH
 from rdflib.term import Node
 
+from semkg.consistency import check_read
 from semkg.errors import RDFFormatError, ValidationError
-from semkg.rdf import PREFIXES, guess_format
+from semkg.namespace import SEMKG_IRI
+from semkg.rdf import _OXIGRAPH_FORMATS, PREFIXES, guess_format, read_kb  # noqa: PLC2701
 from semkg.resources import ontology_file
 
-__all__ = ["ValidationReport", "Violation", "shapes_graph", "validate_file", "validate_graph"]
+__all__ = [
+    "ValidationReport",
+    "Violation",
+    "consistency_violations",
+    "shapes_graph",
+    "validate_file",
+    "validate_graph",
+]
 
 
 @dataclass(frozen=True)
@@ -55,7 +70,7 @@ class Violation:
         """The violation as one readable line."""
         where = self.focus_node + (f" {self.path}" if self.path else "")
         value = f" (value {self.value})" if self.value is not None else ""
-        return f"{self.severity}: {where}: {self.message}{value}"
+        return f"{self.severity}: " + (f"{where}: " if where else "") + f"{self.message}{value}"
 
 
 @dataclass(frozen=True)
@@ -66,16 +81,21 @@ class ValidationReport:
     conforms: bool
     violations: tuple[Violation, ...]
 
-    def lines(self) -> list[str]:
-        """One line per violation, prefixed by the source."""
-        return [f"{self.source}: {v.line()}" for v in self.violations]
+    def lines(self, limit: int | None = None) -> list[str]:
+        """One line per violation, prefixed by the source; with *limit*, at
+        most that many, then one line saying how many more there are."""
+        shown = self.violations if limit is None else self.violations[:limit]
+        out = [f"{self.source}: {v.line()}" for v in shown]
+        if limit is not None and len(self.violations) > limit:
+            out.append(f"{self.source}: and {len(self.violations) - limit} more")
+        return out
 
     def raise_for_violations(self) -> None:
         """Raise :class:`ValidationError` unless the graph conforms."""
         if not self.conforms:
             first = self.violations[0].line() if self.violations else "does not conform"
             raise ValidationError(
-                f"{self.source}: {len(self.violations)} SHACL violation(s); first: {first}"
+                f"{self.source}: {len(self.violations)} violation(s); first: {first}"
             )
 
 
@@ -94,6 +114,8 @@ def shapes_graph() -> Graph:
     return copy
 
 
+_TYPE = pyoxigraph.NamedNode(str(RDF.type))
+_BUILD = pyoxigraph.NamedNode(SEMKG_IRI + "KnowledgeBaseBuild")
 _SHORT = {**PREFIXES, "kb": "https://w3id.org/semkg/kb/"}
 
 
@@ -122,10 +144,28 @@ def validate_graph(graph: Graph, *, source: str = "graph") -> ValidationReport:
     source
         Name used in report lines (a file name).
     """
-    conforms, results, _ = shacl_validate(
-        graph, shacl_graph=_shapes(), inference="none", advanced=True, allow_warnings=True
-    )
     violations = []
+    # pySHACL cannot order NaN: such literals are reported here and left out.
+    nan = [(s, p, o) for s, p, o in graph if isinstance(o, Literal) and _is_nan(o)]
+    if nan:
+        kept = Graph(bind_namespaces="none")
+        for triple in graph:
+            kept.add(triple)
+        for s, p, o in nan:
+            kept.remove((s, p, o))
+            violations.append(
+                Violation(_short(s) or "?", _short(p), _short(o), "a number is NaN", "Violation")
+            )
+        graph = kept
+    try:
+        conforms, results, _ = shacl_validate(
+            graph, shacl_graph=_shapes(), inference="none", advanced=True, allow_warnings=True
+        )
+    except Exception as err:  # pySHACL fails in many ways on odd literals
+        raise ValidationError(
+            f"{source}: the SHACL shapes cannot be evaluated on this graph "
+            f"({type(err).__name__}: {str(err)[:120]})"
+        ) from err
     for result in results.subjects(RDF.type, SH.ValidationResult):
         message = results.value(result, SH.resultMessage)
         severity = results.value(result, SH.resultSeverity)
@@ -139,11 +179,64 @@ def validate_graph(graph: Graph, *, source: str = "graph") -> ValidationReport:
             )
         )
     violations.sort(key=lambda v: (v.focus_node, v.path or "", v.message))
-    return ValidationReport(source=source, conforms=bool(conforms), violations=tuple(violations))
+    return ValidationReport(
+        source=source, conforms=bool(conforms) and not nan, violations=tuple(violations)
+    )
 
 
-def validate_file(path: str | os.PathLike[str], *, format: str | None = None) -> ValidationReport:
-    """Parse an RDF file (any serialisation) and validate it.
+def _is_nan(literal: Literal) -> bool:
+    value = literal.toPython()
+    return isinstance(value, float) and math.isnan(value)
+
+
+def consistency_violations(
+    path: str | os.PathLike[str], *, format: str | None = None
+) -> list[Violation]:
+    """What reading the KB file would refuse, one :class:`Violation` each.
+
+    A file that is not a semkg KB at all (no build record, an incomplete
+    involvement node, a count that is no whole number) gives one violation;
+    a KB whose stored values do not follow from its counts gives one per
+    value (see :mod:`semkg.consistency`).
+
+    Raises
+    ------
+    RDFFormatError
+        For a missing file or one that does not parse.
+    """
+    file = Path(path)
+    fmt = format or guess_format(file)
+    try:
+        kb = read_kb(file, format=fmt, trust=True)
+    except RDFFormatError as err:
+        text = str(err)
+        if "cannot parse as RDF" in text or text.endswith("no such file"):
+            raise
+        prefix = f"{file}: "
+        message = text[len(prefix) :] if text.startswith(prefix) else text
+        return [Violation("", None, None, message, "Violation")]
+    quads = list(pyoxigraph.parse(path=str(file), format=_OXIGRAPH_FORMATS[fmt]))
+    builds = [
+        q.subject.value if isinstance(q.subject, pyoxigraph.NamedNode) else str(q.subject)
+        for q in quads
+        if q.predicate == _TYPE and q.object == _BUILD
+    ]
+    report = check_read(kb, quads, build=builds[0], where=str(file))
+    return [
+        Violation(problem.where, problem.path, None, problem.message, "Violation")
+        for problem in report.problems
+    ]
+
+
+def validate_file(
+    path: str | os.PathLike[str], *, format: str | None = None, shapes: bool = True
+) -> ValidationReport:
+    """Parse an RDF file (any serialisation) and run every check on it.
+
+    Parameters
+    ----------
+    shapes
+        Also run the SHACL shapes (pySHACL; the slow part on large KBs).
 
     Raises
     ------
@@ -153,11 +246,16 @@ def validate_file(path: str | os.PathLike[str], *, format: str | None = None) ->
     file = Path(path)
     if not file.is_file():
         raise RDFFormatError(f"{file}: no such file")
+    fmt = format or guess_format(file)
     graph = Graph(bind_namespaces="none")
     try:
-        graph.parse(file, format=format or guess_format(file))
+        graph.parse(file, format=fmt)
     except Exception as err:  # rdflib raises many unrelated types on bad input
         text = str(err).strip()
         first = text.splitlines()[0] if text else type(err).__name__
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first})") from err
-    return validate_graph(graph, source=str(file))
+    found = consistency_violations(file, format=fmt)
+    if shapes:
+        shacl = validate_graph(graph, source=str(file))
+        found.extend(shacl.violations)
+    return ValidationReport(source=str(file), conforms=not found, violations=tuple(found))

@@ -30,6 +30,7 @@ __all__ = [
     "DEFAULT_STYLES",
     "OutputFormat",
     "add_format_option",
+    "add_trust_option",
     "emit_json",
     "emit_rows",
     "note",
@@ -52,6 +53,16 @@ def add_format_option(parser: Any) -> None:
         choices=[f.value for f in OutputFormat],
         default=OutputFormat.TABLE.value,
         help="output format on stdout (default: table)",
+    )
+
+
+def add_trust_option(parser: Any) -> None:
+    """Add ``--trust``: read the KB without checking its consistency."""
+    parser.add_argument(
+        "--trust",
+        action="store_true",
+        help="read the KB without checking that its stored values follow from its counts "
+        "(faster on large KBs you wrote yourself)",
     )
 
 

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.cli._common import (
+    OutputFormat,
+    add_format_option,
+    add_trust_option,
+    emit_json,
+    emit_rows,
+)
 from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
@@ -46,6 +52,7 @@ def register_relation(questions: Any) -> None:
         metavar="FILE",
         help="knowledge base in any RDF serialisation semkg writes",
     )
+    add_trust_option(parser)
     parser.add_argument(
         "--episodes",
         nargs="+",
@@ -72,7 +79,7 @@ def print_relation(answer: Relation, fmt: OutputFormat) -> None:
 
 
 def _run_relation(args: argparse.Namespace) -> int:
-    kb: KnowledgeBase = read_kb(args.kb)
+    kb: KnowledgeBase = read_kb(args.kb, trust=args.trust)
     if args.episodes:
         episodes = load_dataset(args.episodes)
         if not isinstance(episodes, EpisodeSet):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 
+from semkg.cli._common import add_trust_option
 from semkg.export import ExportFormat, export_kb
 from semkg.graph import write_graphml
 from semkg.namespace import DEFAULT_KB_BASE
@@ -37,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("kb", metavar="KB", help="KB file in any RDF serialisation")
+    add_trust_option(parser)
     parser.add_argument(
         "--to",
         required=True,
@@ -55,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``export`` command."""
-    kb = read_kb(args.kb)
+    kb = read_kb(args.kb, trust=args.trust)
     if args.to == "graphml":
         path = write_graphml(kb, args.output)
     else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from semkg.cli._common import note, stderr_console
+from semkg.cli._common import add_trust_option, note, stderr_console
 from semkg.errors import ParameterError
 from semkg.evaluation import GROUPINGS
 
@@ -54,6 +54,7 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("kb", metavar="KB", help="knowledge base in any RDF serialisation")
+    add_trust_option(parser)
     parser.add_argument("--kind", choices=_KINDS, required=True, help="which figure")
     parser.add_argument("-o", "--output", required=True, metavar="FILE", help="image file to write")
     parser.add_argument(
@@ -110,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from semkg import plot
     from semkg.rdf import read_kb
 
-    kb = read_kb(args.kb)
+    kb = read_kb(args.kb, trust=args.trust)
     size = {"size": args.size} if args.size else {}
     if args.kind == "heatmap":
         figure = plot.heatmap(kb, value=args.value, dpi=args.dpi, **size)

@@ -6,7 +6,13 @@ import argparse
 from typing import Any
 
 from semkg.answers import ActionsForObjects, ObjectsForAction, ThesisActionMatch
-from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.cli._common import (
+    OutputFormat,
+    add_format_option,
+    add_trust_option,
+    emit_json,
+    emit_rows,
+)
 from semkg.cli._relation import register_relation
 from semkg.kb import KnowledgeBase
 from semkg.rdf import read_kb
@@ -42,6 +48,7 @@ def _add_kb_option(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="knowledge base in any RDF serialisation semkg writes",
     )
+    add_trust_option(parser)
 
 
 def register(subparsers: Any) -> None:
@@ -142,7 +149,7 @@ def _print_thesis_actions(
 
 
 def _load(args: argparse.Namespace) -> KnowledgeBase:
-    return read_kb(args.kb)
+    return read_kb(args.kb, trust=args.trust)
 
 
 def _run_objects_for(args: argparse.Namespace) -> int:

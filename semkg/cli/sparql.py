@@ -8,9 +8,15 @@ import sys
 
 from rich.markup import escape
 
-from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.cli._common import (
+    OutputFormat,
+    add_format_option,
+    add_trust_option,
+    emit_json,
+    emit_rows,
+)
 from semkg.errors import QueryError
-from semkg.rdf import PREFIXES
+from semkg.rdf import PREFIXES, read_kb
 from semkg.sparql import EndpointBackend, QueryFile, find_query, list_queries, open_kb
 from semkg.sparql.backends import Backend, Value
 
@@ -67,6 +73,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="local engine for --kb (default: auto, Oxigraph for large files)",
     )
     parser.add_argument("--list", action="store_true", help="list the shipped queries and exit")
+    add_trust_option(parser)
     add_format_option(parser)
     parser.set_defaults(func=run)
 
@@ -136,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
     if args.endpoint:
         backend = EndpointBackend(args.endpoint, default_graph=args.graph)
     elif args.kb:
+        if not args.trust:
+            read_kb(args.kb)  # queries return stored values: refuse a KB its counts contradict
         backend = open_kb(args.kb, engine=args.engine)
     else:
         sys.stderr.write("semkg sparql: error: give --kb FILE or --endpoint URL\n")

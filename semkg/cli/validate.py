@@ -1,4 +1,4 @@
-"""``semkg validate``: check a KB against the SHACL shapes (pySHACL)."""
+"""``semkg validate``: check a KB's consistency and its SHACL shapes (pySHACL)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,19 @@ from semkg.validate import validate_file
 
 __all__ = ["register", "run"]
 
+#: Violation lines printed in table format (JSON and CSV carry all).
+_LIMIT = 20
+
 _EPILOG = """\
 examples:
   semkg validate kb.ttl
   semkg validate kb.jsonld --format json
 
-Exit code 0 when the KB conforms to ontology/shapes.ttl, 1 with one line per
-violation (the offending node, property, value and rule) when it does not.
+Checks that the file is a semkg KB, that every stored node and number
+follows from its own counts and recorded parameters (what reading a KB
+checks too), and the SHACL shapes of ontology/shapes.ttl. Exit code 0 when
+all hold; 1 with one line per violation (node, property, value and why; the
+first 20, then how many more) when they do not.
 """
 
 
@@ -24,9 +30,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     """Add the ``validate`` sub-command."""
     parser = subparsers.add_parser(
         "validate",
-        help="check a KB against the SHACL shapes",
-        description="Validate a KB file (any RDF serialisation) with the SHACL shapes of "
-        "ontology/shapes.ttl and report every violation with its focus node.",
+        help="check a KB's consistency and SHACL shapes",
+        description="Validate a KB file (any RDF serialisation): its stored values must "
+        "follow from its counts and parameters, and it must satisfy the SHACL shapes of "
+        "ontology/shapes.ttl; every violation is reported with its node.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -54,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
             fmt,
         )
     elif report.conforms:
-        sys.stderr.write(f"{report.source}: conforms to the semkg SHACL shapes\n")
+        sys.stderr.write(f"{report.source}: a consistent semkg KB, conforms to the SHACL shapes\n")
     else:
-        sys.stdout.write("\n".join(report.lines()) + "\n")
+        sys.stdout.write("\n".join(report.lines(limit=_LIMIT)) + "\n")
         sys.stderr.write(f"{report.source}: {len(report.violations)} violation(s)\n")
     return 0 if report.conforms else 1
