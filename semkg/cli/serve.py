@@ -76,6 +76,13 @@ def register(subparsers: Any) -> None:
         help="largest request body in bytes (default: 1 MiB)",
     )
     parser.add_argument(
+        "--max-query-bytes",
+        type=int,
+        default=256 * 1024,
+        metavar="N",
+        help="longest SPARQL query in bytes (default: 256 KiB)",
+    )
+    parser.add_argument(
         "--workers", type=int, default=2, metavar="N", help="SPARQL worker processes (default: 2)"
     )
     parser.set_defaults(func=run)
@@ -93,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
             query_timeout=args.query_timeout,
             max_result_bytes=args.max_result_bytes,
             max_body=args.max_body,
+            max_query_bytes=args.max_query_bytes,
             cors_origins=tuple(args.cors),
             reload_kb=args.reload_kb,
             workers=args.workers,

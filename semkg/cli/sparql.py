@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import threading
 
 from rich.markup import escape
 
@@ -18,7 +19,8 @@ from semkg.cli._common import (
 from semkg.errors import QueryError
 from semkg.rdf import PREFIXES, read_kb
 from semkg.sparql import EndpointBackend, QueryFile, find_query, list_queries, open_kb
-from semkg.sparql.backends import Backend, Value
+from semkg.sparql.backends import Backend, QueryResult, Value
+from semkg.sparql.guard import guard_query
 
 __all__ = ["parse_params", "register", "run"]
 
@@ -36,7 +38,16 @@ examples:
 A parameter of type TYPE+ takes several values: repeat --param, or separate
 them by commas (write \\, for a comma inside a value). Values are bound as
 escaped RDF terms, never pasted into the query text.
+
+With --kb a query may not use SERVICE (federated query: it would make the
+engine fetch from the network) unless --allow-service is given, and may not
+nest brackets deeper than 32; every query stops at --timeout.
 """
+
+#: Longest query text ``semkg sparql --kb`` accepts, in bytes.
+_MAX_QUERY_BYTES = 16 * 1024 * 1024
+#: Stack of the thread that runs the query: the engines recurse on the query.
+_QUERY_STACK_BYTES = 256 * 1024 * 1024
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -71,6 +82,19 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         choices=["auto", "rdflib", "oxigraph"],
         default="auto",
         help="local engine for --kb (default: auto, Oxigraph for large files)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="stop the query after S seconds (default: 60)",
+    )
+    parser.add_argument(
+        "--allow-service",
+        action="store_true",
+        help="with --kb: let the query use SERVICE to fetch from other endpoints "
+        "(refused by default)",
     )
     parser.add_argument("--list", action="store_true", help="list the shipped queries and exit")
     add_trust_option(parser)
@@ -129,6 +153,42 @@ def _list() -> int:
     return 0
 
 
+def run_limited(backend: Backend, text: str, timeout: float) -> QueryResult:
+    """``backend.select(text)``, or :class:`QueryError` after *timeout* seconds.
+
+    The query runs on a daemon thread with a large stack; both engines let
+    other threads run meanwhile (Oxigraph releases the GIL), so the limit is
+    kept even while the engine is inside native code.
+    """
+    if not timeout > 0:
+        raise QueryError(f"--timeout must be positive, found {timeout!r}")
+    outcome: list[QueryResult | BaseException] = []
+
+    def work() -> None:
+        try:
+            outcome.append(backend.select(text))
+        except BaseException as err:  # noqa: BLE001 - handed to the caller's thread
+            outcome.append(err)
+
+    previous = threading.stack_size(_QUERY_STACK_BYTES)
+    try:
+        worker = threading.Thread(target=work, name="semkg-sparql-query", daemon=True)
+    finally:
+        threading.stack_size(previous)
+    worker.start()
+    worker.join(timeout)
+    if worker.is_alive() or not outcome:
+        raise QueryError(f"the query ran longer than the time limit of {timeout:g} s (--timeout)")
+    result = outcome[0]
+    if isinstance(result, BaseException):
+        if isinstance(result, RecursionError):
+            raise QueryError(
+                f"the {backend.name} engine cannot read a query nested this deep"
+            ) from result
+        raise result
+    return result
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the ``sparql`` command."""
     if args.list:
@@ -141,15 +201,19 @@ def run(args: argparse.Namespace) -> int:
     text = query.bind(**params)
     backend: Backend
     if args.endpoint:
-        backend = EndpointBackend(args.endpoint, default_graph=args.graph)
+        backend = EndpointBackend(args.endpoint, default_graph=args.graph, timeout=args.timeout)
     elif args.kb:
+        # Judge the query before anything is loaded, and run the text judged.
+        text = guard_query(
+            text, allow_service=args.allow_service, max_bytes=_MAX_QUERY_BYTES
+        ).text
         if not args.trust:
             read_kb(args.kb)  # queries return stored values: refuse a KB its counts contradict
         backend = open_kb(args.kb, engine=args.engine)
     else:
         sys.stderr.write("semkg sparql: error: give --kb FILE or --endpoint URL\n")
         return 2
-    result = backend.select(text)
+    result = run_limited(backend, text, args.timeout)
     fmt = OutputFormat(args.format)
     if fmt is OutputFormat.JSON:
         emit_json({"query": query.name, "backend": result.backend, **result.to_dict()})

@@ -26,20 +26,24 @@ from starlette.routing import Route
 
 from semkg.errors import ParameterError, SemkgError, UnknownNameError
 from semkg.graph import relation
+from semkg.involvement_types import parse_observed
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import PREFIXES
 from semkg.serve._load import Snapshot, file_stamp, load_snapshot
 from semkg.serve._openapi import openapi_document
-from semkg.serve._protocol import QueryForm, Refusal, inspect_query, negotiate
+from semkg.serve._protocol import QueryForm, Refusal, negotiate, negotiate_kinds
 from semkg.serve._workers import (
+    NotAcceptable,
     PoolBusy,
     QueryFailed,
     QueryPool,
+    QuerySyntaxError,
     QueryTimeout,
     ResultTooLarge,
     WorkerLost,
 )
+from semkg.sparql.guard import DEFAULT_MAX_QUERY_BYTES, QueryRefused
 
 __all__ = ["create_app"]
 
@@ -73,6 +77,7 @@ class _State:
     path: Path
     workers: int
     max_result_bytes: int
+    max_query_bytes: int = DEFAULT_MAX_QUERY_BYTES
     current: _Generation | None = None
     failed_stamp: tuple[int, int] | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -85,6 +90,7 @@ class _State:
             workers=self.workers,
             max_result_bytes=self.max_result_bytes,
             prefixes={**PREFIXES, "kb": DEFAULT_KB_BASE},
+            max_query_bytes=self.max_query_bytes,
         )
         try:
             pool.start()
@@ -173,9 +179,9 @@ def _objects(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
 
 
 def _actions(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
-    return kb.actions_for(
-        _names(request, "objects"), closed_world=_flag(request, "closed_world")
-    ).to_dict()
+    # "knife:110" gives an involvement type, as on the command line.
+    observed = parse_observed(_names(request, "objects"))
+    return kb.actions_for(observed, closed_world=_flag(request, "closed_world")).to_dict()
 
 
 def _relation(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
@@ -185,9 +191,13 @@ def _relation(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
     return relation(kb, names[0], names[1]).to_dict()
 
 
-@functools.lru_cache(maxsize=512)
-def _inspect(text: str) -> QueryForm:
-    return inspect_query(text)
+def _check_length(text: str, limit: int) -> None:
+    """413 for a query over *limit* bytes, before any worker sees it."""
+    size = len(text) if text.isascii() else len(text.encode("utf-8", "surrogatepass"))
+    if size > limit:
+        raise Refusal(
+            413, f"the query is {size} bytes long, more than the limit of {limit} bytes"
+        )
 
 
 async def _body(request: Request, limit: int) -> bytes:
@@ -243,28 +253,48 @@ async def _query_text(request: Request, max_body: int) -> str:
 
 def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
     async def endpoint(request: Request) -> Response:
+        # The query is judged and run inside a worker, under the time limit:
+        # this process only reads the request and checks the length.
         try:
             text = await _query_text(request, max_body)
-            form = await anyio.to_thread.run_sync(_inspect, text)
-            fmt = negotiate(form, request.headers.get("accept"))
+            _check_length(text, state.max_query_bytes)
+            solutions, triples = negotiate_kinds(request.headers.get("accept"))
+            formats = (
+                solutions.oxigraph if solutions else None,
+                triples.oxigraph if triples else None,
+            )
             with state.using() as generation:
-                content = await anyio.to_thread.run_sync(
-                    functools.partial(
-                        generation.pool.run, text, fmt.oxigraph, graph=fmt.graph, timeout=timeout
-                    )
+                answer = await anyio.to_thread.run_sync(
+                    functools.partial(generation.pool.run, text, formats, timeout=timeout)
                 )
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
+        except QueryRefused as refusal:
+            return _error(refusal.status, refusal.message)
+        except NotAcceptable as err:
+            form = QueryForm.CONSTRUCT if err.graph else QueryForm.SELECT
+            try:
+                negotiate(form, request.headers.get("accept"))
+            except Refusal as refusal:
+                return _error(refusal.status, refusal.message)
+            return _error(406, "no acceptable format for the answer")
         except (QueryTimeout, PoolBusy) as err:
             return _error(503, str(err))
         except ResultTooLarge as err:
             return _error(422, str(err))
         except WorkerLost as err:
             return _error(500, str(err))
+        except QuerySyntaxError as err:
+            return _error(400, f"cannot parse the SPARQL query: {err}")
         except QueryFailed as err:
             return _error(400, f"the query failed: {err}")
+        media = triples if answer.graph else solutions
+        if media is None:  # the worker answers not_acceptable first; this keeps types exact
+            return _error(406, "no acceptable format for the answer")
         return Response(
-            content, media_type=fmt.media_type, headers={GENERATION_HEADER: str(generation.number)}
+            answer.content,
+            media_type=media.media_type,
+            headers={GENERATION_HEADER: str(generation.number)},
         )
 
     return endpoint
@@ -298,6 +328,7 @@ def create_app(
     query_timeout: float = 10.0,
     max_result_bytes: int = 32 * 1024 * 1024,
     max_body: int = 1024 * 1024,
+    max_query_bytes: int = DEFAULT_MAX_QUERY_BYTES,
     cors_origins: Sequence[str] = (),
     reload_kb: bool = False,
     reload_interval: float = 1.0,
@@ -320,6 +351,9 @@ def create_app(
         Largest serialised SPARQL result; larger ones are answered 422.
     max_body
         Largest request body in bytes; larger ones are answered 413.
+    max_query_bytes
+        Longest SPARQL query in UTF-8 bytes (however it arrives); longer
+        ones are answered 413.
     cors_origins
         Origins allowed by CORS (``"*"`` for any); none by default.
     reload_kb
@@ -336,11 +370,17 @@ def create_app(
     for name, number in (
         ("max_result_bytes", max_result_bytes),
         ("max_body", max_body),
+        ("max_query_bytes", max_query_bytes),
         ("workers", workers),
     ):
         if number < 1:
             raise ParameterError(f"{name} must be at least 1, found {number!r}")
-    state = _State(Path(kb_path), workers=workers, max_result_bytes=max_result_bytes)
+    state = _State(
+        Path(kb_path),
+        workers=workers,
+        max_result_bytes=max_result_bytes,
+        max_query_bytes=max_query_bytes,
+    )
     first = load_snapshot(state.path)
 
     @contextlib.asynccontextmanager

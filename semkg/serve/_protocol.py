@@ -1,28 +1,21 @@
 """The read-only rules and content negotiation of the SPARQL endpoint.
 
-A query is parsed (rdflib's SPARQL 1.1 grammar) *before* it reaches
-Oxigraph, and refused when it is an update (``INSERT``, ``DELETE``,
-``LOAD``, ``CLEAR``, ...) or uses ``SERVICE`` anywhere, including inside
-``FILTER EXISTS`` or a sub-query. Inspecting the parse tree rather than the
-text means a keyword in a comment, a string or an IRI fools nothing.
-Oxigraph is built with an HTTP client and would otherwise follow ``SERVICE``
-to any host, so a query the parser cannot read is refused too.
-
-rdflib's parser (pyparsing) keeps state between calls and gives wrong
-answers when two threads parse at once, so parsing holds a lock.
+Whether a query may run is decided by :func:`semkg.sparql.guard.guard_query`,
+which rewrites the query into a canonical text (no comments, no ``\\u``
+escapes, strings and IRIs re-serialised) and judges that text: updates
+(``INSERT``, ``DELETE``, ``LOAD``, ``CLEAR``, ...) and ``SERVICE`` anywhere
+are refused, and the canonical text is what Oxigraph runs. Oxigraph is built
+with an HTTP client and would otherwise follow ``SERVICE`` to any host. The
+endpoint judges inside its time-limited workers (:mod:`._workers`);
+:func:`inspect_query` is the same judgement for callers in this process.
 """
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any
 
-from pyparsing import ParseBaseException
-from rdflib.plugins.sparql.parser import parseQuery, parseUpdate
-from rdflib.plugins.sparql.parserutils import CompValue
+from semkg.sparql.guard import QueryRefused, guard_query
 
 __all__ = [
     "QueryForm",
@@ -30,6 +23,7 @@ __all__ = [
     "ResultFormat",
     "inspect_query",
     "negotiate",
+    "negotiate_kinds",
 ]
 
 
@@ -90,44 +84,6 @@ _ALIASES = {
     "application/x-turtle": "text/turtle",
     "application/json+ld": "application/ld+json",
 }
-_PARSER_LOCK = threading.Lock()
-_UPDATE_NAMES = {
-    "Load": "LOAD",
-    "Clear": "CLEAR",
-    "Drop": "DROP",
-    "Create": "CREATE",
-    "Add": "ADD",
-    "Move": "MOVE",
-    "Copy": "COPY",
-    "InsertData": "INSERT DATA",
-    "DeleteData": "DELETE DATA",
-    "DeleteWhere": "DELETE WHERE",
-    "Modify": "DELETE/INSERT",
-}
-
-
-def _nodes(tree: Any) -> Iterator[CompValue]:
-    """Every parse-tree node under *tree* (depth first, iteratively)."""
-    stack = [tree]
-    while stack:
-        node = stack.pop()
-        if isinstance(node, CompValue):
-            yield node
-            stack.extend(node.values())
-        elif isinstance(node, (list, tuple)) or type(node).__name__ == "ParseResults":
-            stack.extend(node)
-
-
-def _update_kind(text: str) -> str | None:
-    try:
-        with _PARSER_LOCK:
-            tree = parseUpdate(text)
-    except ParseBaseException:
-        return None
-    for node in _nodes(tree):
-        if node.name in _UPDATE_NAMES:
-            return _UPDATE_NAMES[node.name]
-    return "update"
 
 
 def inspect_query(text: str) -> QueryForm:
@@ -143,33 +99,13 @@ def inspect_query(text: str) -> QueryForm:
     ...     print(refusal.status, refusal.message)
     403 SPARQL Update (LOAD) is refused: this endpoint is read-only
     """
-    if not text.strip():
-        raise Refusal(400, "the query is empty")
     try:
-        with _PARSER_LOCK:
-            tree = parseQuery(text)
-    except ParseBaseException as err:
-        kind = _update_kind(text)
-        if kind is not None:
-            raise Refusal(
-                403, f"SPARQL Update ({kind}) is refused: this endpoint is read-only"
-            ) from err
-        raise Refusal(
-            400, f"cannot parse the SPARQL query: {err.msg} (line {err.lineno}, column {err.col})"
-        ) from err
-    form: QueryForm | None = None
-    for node in _nodes(tree):
-        if node.name == "ServiceGraphPattern":
-            raise Refusal(
-                403,
-                "SERVICE (federated query) is refused: this endpoint only "
-                "answers from its own knowledge base",
-            )
-        if form is None and node.name.endswith("Query"):
-            form = QueryForm(node.name[: -len("Query")].upper())
-    if form is None:
+        guarded = guard_query(text)
+    except QueryRefused as refusal:
+        raise Refusal(refusal.status, refusal.message) from None
+    if guarded.form is None:
         raise Refusal(400, "cannot tell the form of the SPARQL query")
-    return form
+    return QueryForm(guarded.form)
 
 
 def _accepted(header: str) -> list[tuple[float, int, str]]:
@@ -225,3 +161,27 @@ def negotiate(form: QueryForm, accept: str | None) -> ResultFormat:
         f"cannot answer a {form.value} query in {accept!r}; available: "
         + ", ".join(f.media_type for f in offers),
     )
+
+
+def negotiate_kinds(accept: str | None) -> tuple[ResultFormat | None, ResultFormat | None]:
+    """The preferred format for solutions and for triples (None: none fits).
+
+    The engine's answer decides which of the two is used, so the format never
+    rests on a guess of the query's form. :class:`Refusal` 406 when the
+    header accepts neither kind.
+
+    Examples
+    --------
+    >>> solutions, triples = negotiate_kinds("text/csv")
+    >>> solutions.media_type, triples
+    ('text/csv', None)
+    """
+    chosen: list[ResultFormat | None] = []
+    for form in (QueryForm.SELECT, QueryForm.CONSTRUCT):
+        try:
+            chosen.append(negotiate(form, accept))
+        except Refusal:
+            chosen.append(None)
+    if chosen[0] is None and chosen[1] is None:
+        negotiate(QueryForm.SELECT, accept)
+    return chosen[0], chosen[1]

@@ -14,6 +14,13 @@ friends, :mod:`semkg.sparql.functions`), so the shipped queries run here.
 Results are serialised inside the worker through a writer that stops at a
 byte limit, so an oversized answer is cut off while it is being produced
 rather than after it filled the memory.
+
+The query text is judged inside the worker too (:func:`semkg.sparql.guard.
+guard_query`), under the same time limit as its evaluation, and the worker
+runs the guard's canonical text, never the text it received: what was judged
+is what runs. Oxigraph parses and evaluates by recursion, so the worker
+answers on a thread with a large stack; the guard's limits on nesting and
+operators keep every accepted query well inside it.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import logging
 import multiprocessing
 import queue
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
@@ -29,9 +37,12 @@ from pathlib import Path
 from typing import IO, Any, cast
 
 __all__ = [
+    "Answer",
+    "NotAcceptable",
     "PoolBusy",
     "QueryFailed",
     "QueryPool",
+    "QuerySyntaxError",
     "QueryTimeout",
     "ResultTooLarge",
     "WorkerLost",
@@ -41,6 +52,11 @@ logger = logging.getLogger(__name__)
 
 _CONTEXT = multiprocessing.get_context("spawn")
 _STARTUP_TIMEOUT = 120.0
+#: Stack of the thread that runs Oxigraph in a worker (reserved, not used,
+#: until a query recurses that deep).
+_ENGINE_STACK_BYTES = 256 * 1024 * 1024
+#: Guard verdicts each worker keeps, keyed on the query text.
+GUARD_CACHE_BYTES = 8 * 1024 * 1024
 
 
 class QueryTimeout(Exception):
@@ -61,6 +77,26 @@ class QueryFailed(Exception):
 
 class WorkerLost(QueryFailed):
     """The worker process died while answering (not the query's fault)."""
+
+
+class QuerySyntaxError(QueryFailed):
+    """Oxigraph cannot parse the (guarded) query."""
+
+
+class NotAcceptable(Exception):
+    """The answer is of a kind (solutions or triples) no offered format suits."""
+
+    def __init__(self, graph: bool) -> None:
+        super().__init__("triples" if graph else "solutions")
+        self.graph = graph
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A serialised answer and whether it is triples (CONSTRUCT/DESCRIBE)."""
+
+    content: bytes
+    graph: bool
 
 
 class _LimitReached(Exception):
@@ -91,40 +127,86 @@ class _BoundedWriter:
 def _answer(
     store: Any,
     query: str,
-    oxigraph_format: str,
-    graph: bool,
+    formats: tuple[str | None, str | None],
     limit: int,
     prefixes: dict[str, str],
     functions: dict[Any, Any],
-) -> tuple[str, Any]:
+    guard: Callable[[str], Any],
+) -> tuple[Any, ...]:
+    """One reply: ``("ok", bytes, graph)`` or a failure tuple for the parent."""
     import pyoxigraph
 
+    from semkg.sparql.guard import QueryRefused
+
     try:
-        result = store.query(query, custom_functions=functions)
-        writer = _BoundedWriter(limit)
-        try:
-            if graph:
-                fmt = getattr(pyoxigraph.RdfFormat, oxigraph_format)
-                pyoxigraph.serialize(result, cast("IO[bytes]", writer), fmt, prefixes=prefixes)
-            else:
-                sink = cast("IO[bytes]", writer)
-                result.serialize(sink, getattr(pyoxigraph.QueryResultsFormat, oxigraph_format))
-        except Exception:
-            if writer.overflow:
-                return ("too_large", limit)
-            raise
-        return ("ok", b"".join(writer.parts))
+        guarded = guard(query)
+    except QueryRefused as refusal:
+        return ("refused", refusal.status, refusal.message)
+    try:
+        result = store.query(guarded.text, custom_functions=functions)
+    except SyntaxError as err:
+        return ("syntax", _first_line(err))
     except Exception as err:  # noqa: BLE001 - any evaluation error is the client's answer
-        return ("error", str(err).strip().splitlines()[0] if str(err).strip() else repr(err))
+        return ("error", _first_line(err))
+    graph = isinstance(result, pyoxigraph.QueryTriples)
+    oxigraph_format = formats[1] if graph else formats[0]
+    if oxigraph_format is None:
+        return ("not_acceptable", graph)
+    writer = _BoundedWriter(limit)
+    try:
+        sink = cast("IO[bytes]", writer)
+        if graph:
+            fmt = getattr(pyoxigraph.RdfFormat, oxigraph_format)
+            pyoxigraph.serialize(result, sink, fmt, prefixes=prefixes)
+        else:
+            result.serialize(sink, getattr(pyoxigraph.QueryResultsFormat, oxigraph_format))
+    except Exception as err:  # noqa: BLE001 - evaluation runs while serialising
+        if writer.overflow:
+            return ("too_large", limit)
+        return ("error", _first_line(err))
+    return ("ok", b"".join(writer.parts), graph)
 
 
-def _serve(conn: Connection, store_dir: str, prefixes: dict[str, str]) -> None:
-    """Worker process body: open the store, answer queries until EOF."""
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def _cached_guard(max_query_bytes: int) -> Callable[[str], Any]:
+    """:func:`guard_query` behind a byte-bounded cache of its verdicts."""
+    from semkg.sparql.cache import ByteBoundedCache
+    from semkg.sparql.guard import guard_query
+
+    cache: ByteBoundedCache[Any] = ByteBoundedCache(GUARD_CACHE_BYTES)
+
+    def guard(text: str) -> Any:
+        verdict = cache.get(text)
+        if verdict is None:
+            verdict = guard_query(text, max_bytes=max_query_bytes)
+            cache.put(text, verdict)
+        return verdict
+
+    return guard
+
+
+def _serve(conn: Connection, store_dir: str, prefixes: dict[str, str], max_query: int) -> None:
+    """Worker process body: answer on a thread whose stack deep queries fit in."""
+    threading.stack_size(_ENGINE_STACK_BYTES)
+    engine = threading.Thread(
+        target=_serve_loop, args=(conn, store_dir, prefixes, max_query), name="semkg-engine"
+    )
+    engine.start()
+    engine.join()
+
+
+def _serve_loop(conn: Connection, store_dir: str, prefixes: dict[str, str], max_query: int) -> None:
+    """Open the store, answer queries until EOF."""
     import pyoxigraph
 
     from semkg.sparql.functions import oxigraph_functions
 
     functions = oxigraph_functions()
+    guard = _cached_guard(max_query)
     try:
         store = pyoxigraph.Store.read_only(store_dir)
     except OSError as err:
@@ -133,10 +215,10 @@ def _serve(conn: Connection, store_dir: str, prefixes: dict[str, str]) -> None:
     conn.send(("ready", None))
     while True:
         try:
-            query, oxigraph_format, graph, limit = conn.recv()
+            query, formats, limit = conn.recv()
         except (EOFError, OSError):
             return
-        conn.send(_answer(store, query, oxigraph_format, graph, limit, prefixes, functions))
+        conn.send(_answer(store, query, formats, limit, prefixes, functions, guard))
 
 
 @dataclass(eq=False)
@@ -164,12 +246,15 @@ class QueryPool:
         Largest serialised result a query may return.
     prefixes
         Prefixes of Turtle (and other) serialisations of CONSTRUCT results.
+    max_query_bytes
+        Longest query text the workers' guard accepts.
     """
 
     store_dir: Path
     workers: int = 2
     max_result_bytes: int = 32 * 1024 * 1024
     prefixes: dict[str, str] = field(default_factory=dict)
+    max_query_bytes: int = 256 * 1024
     _idle: queue.Queue[_Worker] = field(default_factory=queue.Queue, init=False)
     _all: set[_Worker] = field(default_factory=set, init=False)
     _ready: set[_Worker] = field(default_factory=set, init=False)
@@ -188,7 +273,7 @@ class QueryPool:
         parent, child = _CONTEXT.Pipe()
         process = _CONTEXT.Process(
             target=_serve,
-            args=(child, str(self.store_dir), dict(self.prefixes)),
+            args=(child, str(self.store_dir), dict(self.prefixes), self.max_query_bytes),
             daemon=True,
             name="semkg-sparql",
         )
@@ -241,27 +326,50 @@ class QueryPool:
 
         threading.Thread(target=run, name="semkg-sparql-respawn", daemon=True).start()
 
-    def run(self, query: str, oxigraph_format: str, *, graph: bool, timeout: float) -> bytes:
-        """Answer *query* in the named format within *timeout* seconds.
+    def run(
+        self,
+        query: str,
+        formats: tuple[str | None, str | None],
+        *,
+        timeout: float,
+    ) -> Answer:
+        """Judge and answer *query* within *timeout* seconds.
+
+        Parameters
+        ----------
+        query
+            The query text as the client sent it (the worker guards it).
+        formats
+            Names of the ``pyoxigraph.QueryResultsFormat`` for solutions and
+            of the ``pyoxigraph.RdfFormat`` for triples; None where the
+            client accepts no such format.
+        timeout
+            Seconds for judging, evaluating and serialising together.
 
         Raises
         ------
+        QueryRefused
+            The guard refused the query (its status says why).
         PoolBusy
             No worker was free within *timeout*.
         QueryTimeout
             The query did not finish within *timeout* (its worker is killed
             and replaced).
+        NotAcceptable
+            The answer's kind has no format in *formats*.
         ResultTooLarge
             The result exceeded ``max_result_bytes``.
-        QueryFailed
-            Oxigraph refused the query or failed evaluating it.
+        QuerySyntaxError, QueryFailed
+            Oxigraph cannot parse the query or failed evaluating it.
         """
+        from semkg.sparql.guard import QueryRefused
+
         try:
             worker = self._idle.get(timeout=timeout)
         except queue.Empty:
             raise PoolBusy(f"no SPARQL worker became free within {timeout:g} s") from None
         try:
-            worker.conn.send((query, oxigraph_format, graph, self.max_result_bytes))
+            worker.conn.send((query, formats, self.max_result_bytes))
             finished = worker.conn.poll(timeout)
             reply = worker.conn.recv() if finished else None
         except (EOFError, OSError) as err:
@@ -273,14 +381,20 @@ class QueryPool:
             self._replace()
             raise QueryTimeout(f"the query ran longer than the time limit of {timeout:g} s")
         self._idle.put(worker)
-        status, payload = reply
+        status = reply[0]
         if status == "ok":
-            return bytes(payload)
+            return Answer(bytes(reply[1]), bool(reply[2]))
+        if status == "refused":
+            raise QueryRefused(int(reply[1]), str(reply[2]))
+        if status == "not_acceptable":
+            raise NotAcceptable(bool(reply[1]))
         if status == "too_large":
             raise ResultTooLarge(
-                f"the result is larger than the limit of {payload} bytes; add a LIMIT"
+                f"the result is larger than the limit of {reply[1]} bytes; add a LIMIT"
             )
-        raise QueryFailed(str(payload))
+        if status == "syntax":
+            raise QuerySyntaxError(str(reply[1]))
+        raise QueryFailed(str(reply[1]))
 
     def close(self) -> None:
         """Stop every worker (queries still running are cut off)."""
