@@ -159,3 +159,57 @@ def test_state_only_object_is_present() -> None:
 def test_parameters_are_validated(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         DetectionParams(**bad)
+
+
+def _bowl_and_hand(*, held: bool, knocked: bool = True) -> tuple[PoseStream, PoseStream]:
+    """A bowl knocked by a whisk at 4 Hz (peak about 6 mm), 236 Hz, noise-free and float32;
+    one hand 20 cm away that holds it (moves with it) or rests beside it (sways on its own)."""
+    rate = 236.0
+    t = np.arange(0.0, 6.0, 1.0 / rate)
+    rng = np.random.default_rng(7)
+    on = ((t > 1.0) & (t < 5.0))[:, None] * knocked
+    knocks = on * (0.004 * np.sin(2 * np.pi * 4.0 * t)[:, None] * np.array([1.0, 0.6, 0.2]))
+    bowl = np.array([0.0, 0.3, 0.8]) + knocks
+    sway = 0.003 * np.sin(2 * np.pi * 0.3 * t[:, None] + np.array([0.0, 1.0, 2.0]))
+    hand = np.array([-0.12, 0.2, 0.93]) + sway
+    if held:
+        # The grip moves bowl and hand as one: the knocks move the hand, the sway the bowl.
+        hand = hand + knocks
+        bowl = bowl + sway
+    hand = hand + rng.normal(0.0, 0.0002, hand.shape)
+    as_float32 = bowl.astype(np.float32).astype(np.float64)
+    return PoseStream(t, as_float32), PoseStream(t, hand)
+
+
+def test_steadied_bowl_is_in_hand() -> None:
+    bowl, hand = _bowl_and_hand(held=True)
+    assert detect_in_hand(bowl, [hand], PARAMS)
+    assert not detect_moved(bowl, PARAMS)
+
+
+def test_hand_resting_beside_a_knocked_bowl_is_not_holding_it() -> None:
+    bowl, hand = _bowl_and_hand(held=False)
+    assert not detect_in_hand(bowl, [hand], PARAMS)
+
+
+def test_hand_resting_beside_a_still_bowl_is_not_holding_it() -> None:
+    bowl, hand = _bowl_and_hand(held=False, knocked=False)
+    assert np.ptp(bowl.xyz, axis=0).max() == 0.0
+    assert not detect_in_hand(bowl, [hand], PARAMS)
+
+
+def test_steadied_needs_the_contact_distance() -> None:
+    bowl, hand = _bowl_and_hand(held=True)
+    assert not detect_in_hand(bowl, [hand], DetectionParams(contact_distance=0.1))
+
+
+def test_cup_carried_on_a_tray_is_not_in_hand() -> None:
+    tray, hand = _carry()
+    cup = PoseStream(tray.t, tray.xyz + np.array([0.05, -0.04, 0.05]))
+    side = PoseStream(tray.t, tray.xyz + np.array([0.04, 0.0, 0.002]))
+    recording = Recording(Path("x"), {"tray": tray, "cup": cup, "spoon": side}, {"hand": hand})
+    flags = detect_flags(recording, PARAMS)
+    assert flags["tray"].in_hand and flags["tray"].moved
+    assert not flags["cup"].in_hand and flags["cup"].moved
+    # Side by side, level with the tray: held together, not carried on it.
+    assert flags["spoon"].in_hand
