@@ -452,6 +452,21 @@ def _compare(
         problems.append(Problem(names.term(subject), "missing node"))
     keys = [k for k in dict.fromkeys([*expected, *stored]) if k[0] in expected_subjects]
     keys = [k for k in keys if k[0] in stored_subjects]
+    # A property semkg writes that the file never uses at all: the file comes
+    # from another semkg version (or was stripped); one line says so.
+    stored_predicates = {p for _, p in stored}
+    absent = {p for _, p in expected if p not in stored_predicates and p not in _BY_FORM}
+    for predicate in sorted(absent):
+        count = sum(1 for _, p in expected if p == predicate)
+        problems.append(
+            Problem(
+                names.iri(predicate),
+                f"semkg writes {count} value(s) of this property for this KB but the file "
+                "has none (a KB from another semkg version? rebuild it, or read it with "
+                "--trust / trust=True)",
+            )
+        )
+    keys = [k for k in keys if k[1] not in absent]
     for key in keys:
         subject, predicate = key
         want, have = expected.get(key, []), stored.get(key, [])

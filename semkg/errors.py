@@ -14,6 +14,7 @@ __all__ = [
     "IngestError",
     "KBIntegrityError",
     "NotFittedError",
+    "OutputError",
     "ParameterError",
     "QueryError",
     "RDFFormatError",
@@ -74,4 +75,12 @@ class KBIntegrityError(RDFFormatError):
 
     Raised when a KB is read without ``trust``: the message names the first
     inconsistent node and value and how many more problems there are.
+    """
+
+
+class OutputError(SemkgError, OSError):
+    """An output file cannot be written (missing folder, a directory in the
+    way, a read-only or full file system, ...).
+
+    The message names the file and the cause; nothing is left half-written.
     """

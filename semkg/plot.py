@@ -44,6 +44,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from semkg._atomic import atomic_write
 from semkg.display import LABEL_COLOURS
 from semkg.errors import ParameterError
 from semkg.stats import LABELS, BetaPosterior, Label
@@ -89,7 +90,9 @@ def _figure(ax: Axes | None, size: tuple[float, float], dpi: float) -> tuple[Fig
 def save_figure(figure: Figure, path: str | os.PathLike[str]) -> Path:
     """Write *figure* to *path* at its own size and dpi (format from the suffix)."""
     target = Path(path)
-    figure.savefig(target, dpi=figure.dpi)
+    # Through a temporary file: a failed write leaves no half-written image.
+    with atomic_write(target, binary=True) as handle:
+        figure.savefig(handle, dpi=figure.dpi, format=target.suffix.lstrip(".").lower() or "png")
     return target
 
 

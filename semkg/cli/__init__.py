@@ -77,4 +77,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except BrokenPipeError:
         return 0
+    except OSError as err:
+        # A file a command could not read or write: one line, not a traceback.
+        where = f"{err.filename}: " if err.filename else ""
+        sys.stderr.write(f"semkg: error: {where}{err.strerror or err}\n")
+        return 1
     return code
