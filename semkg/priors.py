@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from semkg.errors import EpisodeFormatError, ParameterError
-from semkg.tables import read_rows
+from semkg.tables import MAX_COUNT, decimal_number, read_rows
 
 __all__ = ["Prior", "PseudoCounts", "load_pseudo_counts", "parse_prior"]
 
@@ -99,14 +99,13 @@ def load_pseudo_counts(path: str | os.PathLike[str]) -> PseudoCounts:
     for line_no, row in rows:
         values = []
         for column in ("alpha", "beta"):
-            try:
-                value = float(row[column])
-            except ValueError:
-                value = math.nan
-            if not (math.isfinite(value) and value >= 0):
+            # Plain decimals up to 2^53: larger ones overflow alpha + beta.
+            number = decimal_number(row[column])
+            value = math.nan if number is None else number
+            if not (math.isfinite(value) and 0 <= value <= MAX_COUNT):
                 raise EpisodeFormatError(
-                    f"{file}:{line_no}: column {column!r} must be a non-negative number, "
-                    f"found {row[column]!r}"
+                    f"{file}:{line_no}: column {column!r} must be a number from 0 to 2^53, "
+                    f"found {row[column][:40]!r}"
                 )
             values.append(value)
         key = (row["action"], row["object"])

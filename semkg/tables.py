@@ -18,8 +18,11 @@ value at fault.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
+import re
+import unicodedata
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,6 +35,9 @@ from semkg.errors import EpisodeFormatError
 __all__ = [
     "COUNT_COLUMNS",
     "EPISODE_FLAG_COLUMNS",
+    "MAX_COUNT",
+    "bad_character",
+    "decimal_number",
     "load_counts",
     "load_episodes",
     "load_table",
@@ -58,29 +64,80 @@ def read_rows(path: PathLike) -> tuple[list[str], Iterator[tuple[int, dict[str, 
     JSON Lines is recognised by a first non-blank character ``{``. Values
     are returned as stripped strings (JSON ``true``/``false`` become
     ``"true"``/``"false"``), so both formats share one validation path.
+    Lines end at ``\n``, ``\r\n`` or ``\r`` only: other Unicode line
+    breaks (U+2028, NEL, form feed) are characters of a value, which name
+    checks then refuse. A row's line number is the line it starts on, also
+    after quoted values that span several lines.
 
     Raises
     ------
     EpisodeFormatError
-        For a missing or empty file, or a line that is not a JSON object.
+        For a missing, unreadable or empty file, a malformed CSV record
+        (e.g. a value above :data:`MAX_FIELD` characters), or a line that is
+        not a flat JSON object.
     """
     file = Path(path)
     try:
         text = file.read_text(encoding="utf-8-sig")
     except FileNotFoundError as err:
         raise EpisodeFormatError(f"{file}: no such file") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise EpisodeFormatError(f"{file}: cannot be read as UTF-8 text ({err})") from err
+    except IsADirectoryError as err:
+        raise EpisodeFormatError(f"{file}: is a directory, not a table") from err
+    except UnicodeDecodeError as err:
+        line = text_line(file.read_bytes(), err.start)
+        raise EpisodeFormatError(
+            f"{file}:{line}: not UTF-8 text (byte {err.object[err.start]:#04x}); "
+            "save the table as UTF-8"
+        ) from err
+    except OSError as err:
+        raise EpisodeFormatError(f"{file}: cannot be read ({err.strerror})") from err
     stripped = text.lstrip()
     if not stripped:
         raise EpisodeFormatError(f"{file}: the file is empty")
     if stripped.startswith("{"):
         return _read_jsonl(file, text)
-    reader = csv.reader(text.splitlines())
-    header = [h.strip() for h in next(reader)]
+    return _read_csv(file, text)
+
+
+def text_line(data: bytes, offset: int) -> int:
+    """The 1-based line of byte *offset* in *data*."""
+    return data.count(b"\n", 0, offset) + 1
+
+
+#: Longest value a table cell may hold (the csv module's default limit).
+MAX_FIELD = 131_072
+
+
+def _read_csv(file: Path, text: str) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]]]:
+    # newline="" keeps the csv module in charge of line ends, so quoted
+    # values may span lines and only \n, \r\n and \r end a record.
+    reader = csv.reader(io.StringIO(text, newline=""))
+    last = 0
+
+    def record() -> tuple[int, list[str]] | None:
+        nonlocal last
+        start = last + 1
+        try:
+            values = next(reader)
+        except StopIteration:
+            return None
+        except csv.Error as err:
+            raise EpisodeFormatError(
+                f"{file}:{reader.line_num}: not a valid CSV record ({err})"
+            ) from None
+        last = reader.line_num
+        return start, values
+
+    first = record()
+    while first is not None and not any(v.strip() for v in first[1]):
+        first = record()
+    if first is None:
+        raise EpisodeFormatError(f"{file}: the file is empty")
+    header = [h.strip() for h in first[1]]
 
     def rows() -> Iterator[tuple[int, dict[str, str]]]:
-        for line_no, values in enumerate(reader, start=2):
+        while (item := record()) is not None:
+            line_no, values = item
             if not any(v.strip() for v in values):
                 continue
             if len(values) != len(header):
@@ -92,25 +149,55 @@ def read_rows(path: PathLike) -> tuple[list[str], Iterator[tuple[int, dict[str, 
     return header, rows()
 
 
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    record: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in record:
+            raise _DuplicateKey(key)
+        record[key] = value
+    return record
+
+
+class _DuplicateKey(ValueError):
+    """A JSON object names one key twice."""
+
+
 def _read_jsonl(file: Path, text: str) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]]]:
-    lines = text.splitlines()
+    # JSON Lines ends lines at \n only: U+2028 and friends are valid inside
+    # JSON strings and must not split a record.
     parsed: list[tuple[int, dict[str, Any]]] = []
-    for line_no, line in enumerate(lines, start=1):
+    for line_no, line in enumerate(text.split("\n"), start=1):
         if not line.strip():
             continue
         try:
-            record = json.loads(line)
+            record = json.loads(line, object_pairs_hook=_unique_keys)
         except json.JSONDecodeError as err:
-            raise EpisodeFormatError(f"{file}:{line_no}: not valid JSON ({err.msg})") from err
+            raise EpisodeFormatError(f"{file}:{line_no}: not valid JSON ({err.msg})") from None
+        except _DuplicateKey as err:
+            raise EpisodeFormatError(f"{file}:{line_no}: key {str(err)!r} appears twice") from None
+        except RecursionError:
+            raise EpisodeFormatError(f"{file}:{line_no}: JSON nested too deeply") from None
+        except ValueError as err:  # e.g. an integer of more than 4,300 digits
+            reason = str(err).split(":")[0][:80]
+            raise EpisodeFormatError(f"{file}:{line_no}: not acceptable JSON ({reason})") from None
         if not isinstance(record, dict):
-            raise EpisodeFormatError(f"{file}:{line_no}: expected a JSON object, found {line!r}")
+            raise EpisodeFormatError(
+                f"{file}:{line_no}: expected a JSON object, found {_shown(line)}"
+            )
         parsed.append((line_no, record))
     header = list(parsed[0][1])
 
-    def as_text(value: Any) -> str:
+    def as_text(line_no: int, key: str, value: Any) -> str:
         if isinstance(value, bool):
             return "true" if value else "false"
-        return "" if value is None else str(value).strip()
+        if value is None:
+            return ""
+        if isinstance(value, (dict, list)):
+            raise EpisodeFormatError(
+                f"{file}:{line_no}: key {key!r} must be a string, number or boolean, "
+                f"found {_shown(json.dumps(value))}"
+            )
+        return str(value).strip()
 
     def rows() -> Iterator[tuple[int, dict[str, str]]]:
         for line_no, record in parsed:
@@ -119,9 +206,15 @@ def _read_jsonl(file: Path, text: str) -> tuple[list[str], Iterator[tuple[int, d
                 missing = sorted(set(header) - set(record))
                 what = f"unknown key {extra[0]!r}" if extra else f"missing key {missing[0]!r}"
                 raise EpisodeFormatError(f"{file}:{line_no}: {what}")
-            yield line_no, {k: as_text(v) for k, v in record.items()}
+            yield line_no, {k: as_text(line_no, k, v) for k, v in record.items()}
 
     return header, rows()
+
+
+def _shown(value: str, limit: int = 60) -> str:
+    """*value* as repr, cut to *limit* characters (messages stay one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + "...'"
 
 
 def _check_columns(
@@ -131,16 +224,18 @@ def _check_columns(
     for name in header:
         if name not in known:
             raise EpisodeFormatError(
-                f"{file}:1: unknown column {name!r} (expected {', '.join(required)}"
+                f"{file}:1: unknown column {_shown(name)} (expected {', '.join(required)}"
                 + (f"[, {', '.join(optional)}]" if optional else "")
                 + ")"
             )
     for name in required:
         if name not in header:
             raise EpisodeFormatError(f"{file}:1: missing column {name!r}")
-    duplicates = [h for h in header if list(header).count(h) > 1]
-    if duplicates:
-        raise EpisodeFormatError(f"{file}:1: column {duplicates[0]!r} appears twice")
+    seen: set[str] = set()
+    for name in header:  # one pass: a header of 30,000 columns is refused at once
+        if name in seen:
+            raise EpisodeFormatError(f"{file}:1: column {name!r} appears twice")
+        seen.add(name)
 
 
 def _flag(file: Path, line_no: int, column: str, value: str) -> bool:
@@ -154,23 +249,58 @@ def _flag(file: Path, line_no: int, column: str, value: str) -> bool:
     )
 
 
+#: Largest count a table may hold: 2**53, exact as a double (and far below
+#: the 64-bit integers the counts are summed in).
+MAX_COUNT = 2**53
+_DIGITS = re.compile(r"[0-9]+")
+
+
 def _count(file: Path, line_no: int, column: str, value: str) -> int:
-    try:
-        number = int(value)
-    except ValueError:
+    # ASCII digits only: int() would also take "1_0" and Arabic-Indic digits.
+    if value.startswith("-") and _DIGITS.fullmatch(value[1:]):
         raise EpisodeFormatError(
-            f"{file}:{line_no}: column {column!r} must be a whole number, found {value!r}"
-        ) from None
-    if number < 0:
-        raise EpisodeFormatError(
-            f"{file}:{line_no}: column {column!r} must not be negative, found {value!r}"
+            f"{file}:{line_no}: column {column!r} must not be negative, found {_shown(value)}"
         )
-    return number
+    if not _DIGITS.fullmatch(value):
+        raise EpisodeFormatError(
+            f"{file}:{line_no}: column {column!r} must be a whole number, found {_shown(value)}"
+        )
+    if len(value) > 16 or int(value) > MAX_COUNT:
+        raise EpisodeFormatError(
+            f"{file}:{line_no}: column {column!r} is too large for a count "
+            f"(at most 2^53), found {_shown(value)}"
+        )
+    return int(value)
+
+
+_DECIMAL = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+def decimal_number(text: str) -> float | None:
+    """*text* as a float if it is a plain ASCII decimal (``3``, ``0.5``,
+    ``1e-3``), else ``None`` (so ``1_0``, Arabic-Indic digits, ``nan`` and
+    ``inf`` are not numbers here)."""
+    return float(text) if _DECIMAL.fullmatch(text) else None
+
+
+def bad_character(value: str) -> str | None:
+    """The first character a name must not hold (control characters, line
+    and paragraph separators), or ``None``."""
+    for ch in value:
+        if unicodedata.category(ch) in ("Cc", "Zl", "Zp"):
+            return ch
+    return None
 
 
 def _name(file: Path, line_no: int, column: str, value: str) -> str:
     if not value:
         raise EpisodeFormatError(f"{file}:{line_no}: column {column!r} is empty")
+    ch = bad_character(value)
+    if ch is not None:
+        raise EpisodeFormatError(
+            f"{file}:{line_no}: column {column!r} holds the control character "
+            f"U+{ord(ch):04X} in {_shown(value)}"
+        )
     return value
 
 
@@ -219,6 +349,9 @@ def load_episodes(path: PathLike) -> EpisodeSet:
         obj = _name(file, line_no, "object", row["object"])
         participant = row.get("participant", "")
         scene = row.get("scene", "")
+        for column, value in (("participant", participant), ("scene", scene)):
+            if value:
+                _name(file, line_no, column, value)
         if INVOLVEMENT_TYPE in row:
             code = row[INVOLVEMENT_TYPE]
             if len(code) != 3 or any(ch not in "01" for ch in code):
