@@ -31,15 +31,16 @@ Three rules, one per criterion of the thesis (Sec. 3.3):
     object; the object's spread (RMS deviation from its window mean) is
     above its noise floor (``steady_noise_sigmas`` times its measured noise
     after smoothing, or, for an exactly noise-free stream, the smallest step
-    its values take: the quantisation); and the hand follows the object, the
-    relative position varying much less than the object itself does:
-    ``1 - var(hand - object) / var(object) >= min_follow``, for positions and
-    for velocities (over one window two slow drifts may look alike by
-    chance; quick knocks do not unless hand and object move as one). A hand resting
-    beside an object fails the last test whenever the object moves (the
-    relative position then varies as much as the object), and there is
-    nothing to test while the object is still: that is not a grasp the
-    poses can show.
+    its values take: the quantisation); and the hand follows the object:
+    the correlation of their small motions is at least ``min_follow``, for
+    positions and for velocities (over one window two slow drifts may look
+    alike by chance; quick knocks do not unless hand and object move as
+    one), and the hand moves no more than ``follow_ratio`` times as much as
+    the object nor less than its inverse (a hand on a tilting bowl's rim
+    moves more than the bowl's origin; a hand whisking near the bowl far
+    more). A hand resting beside a knocked object fails (its own sway does
+    not follow the knocks), and there is nothing to test while the object
+    is still: that is not a grasp the poses can show.
 
     Carried on another: an object that sits on another one the same hand
     holds (a cup on a carried tray) moves exactly as if held. Evidence for an
@@ -64,7 +65,7 @@ False
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,7 +137,12 @@ class DetectionParams:
     steady_noise_sigmas
         The object's spread must exceed this many times its smoothed noise (4.0).
     min_follow
-        Smallest share of the object's motion the hand must follow (0.75).
+        Smallest correlation between the object's and the hand's small
+        motions, for positions and for velocities (0.8).
+    follow_ratio
+        Largest ratio between the hand's and the object's motion, either way
+        (3.0): a hand on a tilting bowl's rim moves more than its origin; a
+        hand whisking near it moves far more.
     support_height
         Highest an object's origin may be above a carried object's to count
         as carried on it, in metres (0.30).
@@ -160,7 +166,8 @@ class DetectionParams:
     contact_distance: float = 0.30
     steady_window: float = 1.0
     steady_noise_sigmas: float = 4.0
-    min_follow: float = 0.75
+    min_follow: float = 0.8
+    follow_ratio: float = 3.0
     support_height: float = 0.30
     support_min_height: float = 0.01
     support_radius: float = 0.25
@@ -175,6 +182,8 @@ class DetectionParams:
             )
         if not 0 < self.min_follow <= 1:
             raise ValueError(f"min_follow must be in (0, 1], got {self.min_follow!r}")
+        if self.follow_ratio < 1:
+            raise ValueError(f"follow_ratio must be at least 1, got {self.follow_ratio!r}")
         if self.max_gap <= 0:
             raise ValueError(f"max_gap must be above 0 s, got {self.max_gap!r}")
 
@@ -268,43 +277,58 @@ def _steadied(
     hand_xyz: NDArray[np.float64],
     velocities: tuple[NDArray[np.float64], NDArray[np.float64]],
     ok: NDArray[np.bool_],
-    floor: float,
+    floor: Callable[[], float],
     width: int,
+    smooth_half: int,
     params: DetectionParams,
 ) -> NDArray[np.bool_]:
     """Samples covered by a window in which the hand holds the object in place.
 
     The hand must follow the object's positions and its velocities: over
-    one window two slow drifts look alike by chance, the object's quick
-    knocks and the hand's do not unless they move as one.
+    one window two slow drifts may look alike by chance, the object's quick
+    knocks and the hand's do not unless they move as one. Following is a
+    correlation, not equality, with the hand's motion at most
+    ``follow_ratio`` times the object's or as little as its inverse: a hand
+    on a bowl's rim moves more than the bowl's origin when the bowl tilts.
     """
     n = obj_xyz.shape[0]
     covered = np.zeros(n, dtype=bool)
     if n < width:
         return covered
-    # Centred first, so that sums of squares keep millimetres at any origin.
-    centre = obj_xyz[ok].mean(axis=0) if ok.any() else np.zeros(3)
-    obj = np.where(ok[:, None], obj_xyz - centre, 0.0)
-    rel = np.where(ok[:, None], hand_xyz - obj_xyz, 0.0)
-    near = ok & (np.linalg.norm(rel, axis=1) <= params.contact_distance)
+    near = ok & (np.linalg.norm(hand_xyz - obj_xyz, axis=1) <= params.contact_distance)
     whole = _window_sums(near.astype(np.float64), width) == width
+    # Most pairs never stay close for a window: skip the rest for them.
+    if not whole.any():
+        return covered
+    # Smoothed, then centred, so that sums of squares keep millimetres at any origin.
+    obj_xyz, hand_xyz = _smooth(obj_xyz, smooth_half), _smooth(hand_xyz, smooth_half)
+    centre = obj_xyz[ok].mean(axis=0)
+    obj = np.where(ok[:, None], obj_xyz - centre, 0.0)
+    hand = np.where(ok[:, None], hand_xyz - centre, 0.0)
 
-    def spread(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        sums = _window_sums(x, width)
-        squares = _window_sums(x * x, width)
-        return np.maximum(np.sum(squares - sums * sums / width, axis=1), 0.0)
+    def moments(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per window: the sum over axes of the co-deviation of *x* and *y*."""
+        products = _window_sums(x * y, width) - _window_sums(x, width) * _window_sums(y, width) / width
+        out: NDArray[np.float64] = np.sum(products, axis=1)
+        return out
 
-    def follows(of_obj: NDArray[np.float64], of_rel: NDArray[np.float64]) -> NDArray[np.bool_]:
-        var_obj, var_rel = spread(of_obj), spread(of_rel)
-        ratio = np.divide(var_rel, var_obj, out=np.ones_like(var_obj), where=var_obj > 0)
-        out: NDArray[np.bool_] = 1.0 - ratio >= params.min_follow
+    def follows(of_obj: NDArray[np.float64], of_hand: NDArray[np.float64]) -> NDArray[np.bool_]:
+        var_obj = np.maximum(moments(of_obj, of_obj), 0.0)
+        var_hand = np.maximum(moments(of_hand, of_hand), 0.0)
+        both = np.sqrt(var_obj * var_hand)
+        rho = np.divide(moments(of_obj, of_hand), both, out=np.zeros_like(both), where=both > 0)
+        k2 = params.follow_ratio**2
+        scaled = (var_hand <= k2 * var_obj) & (var_obj <= k2 * var_hand)
+        out: NDArray[np.bool_] = (rho >= params.min_follow) & scaled
         return out
 
     v_obj, v_hand = velocities
     v_obj = np.where(ok[:, None], v_obj, 0.0)
-    v_rel = np.where(ok[:, None], v_hand, 0.0) - v_obj
-    moving = spread(obj) > width * floor * floor
-    starts = np.flatnonzero(whole & moving & follows(obj, rel) & follows(v_obj, v_rel))
+    v_hand = np.where(ok[:, None], v_hand, 0.0)
+    candidate = whole & (np.maximum(moments(obj, obj), 0.0) > width * floor() ** 2)
+    if not candidate.any():
+        return covered
+    starts = np.flatnonzero(candidate & follows(obj, hand) & follows(v_obj, v_hand))
     if starts.size:
         marks = np.zeros(n + 1, dtype=np.int64)
         np.add.at(marks, starts, 1)
@@ -344,12 +368,16 @@ def _evidence(obj: PoseStream, hand: PoseStream, params: DetectionParams) -> _Ev
         & (relative <= params.max_relative_speed)
     )
     width = 2 * half + 1
-    floor = max(params.steady_noise_sigmas * estimate_noise(obj.xyz) / math.sqrt(width),
-                _quantum(obj.xyz))  # fmt: skip
+
+    def floor() -> float:
+        # The smoothed noise, or the quantisation of a noise-free stream.
+        noise = params.steady_noise_sigmas * estimate_noise(obj.xyz) / math.sqrt(width)
+        return max(noise, _quantum(obj.xyz))
+
     steady_width = max(width, round(params.steady_window / step))
     smoothed_ok = obj_vok & hand_vok
-    steadied = _steadied(_smooth(obj_xyz, half), _smooth(hand_xyz, half), (v_obj, v_hand),
-                         smoothed_ok, floor, steady_width, params)  # fmt: skip
+    steadied = _steadied(obj_xyz, hand_xyz, (v_obj, v_hand), smoothed_ok, floor, steady_width,
+                         half, params)  # fmt: skip
     return _Evidence(grid, carried, steadied, obj_xyz)
 
 

@@ -25,8 +25,9 @@ Cases (the ``scene`` column of the ground truth names the case):
     A hand passes a few centimetres from a cup to fetch a bottle behind it;
     the other hand rests beside a plate.
 ``steadied``
-    One hand holds a bowl in place (it moves 1-18 mm, with the hand) while
-    the other whisks in it: the bowl is in hand, not moved.
+    One hand holds a bowl in place (it moves 1-18 mm; the hand with it, by
+    0.6-2 times as much, as a hand on a tilting rim does) while the other
+    whisks in it: the bowl is in hand, not moved.
 ``rest_beside``
     The same, but the first hand rests beside the bowl without holding it:
     the bowl moves with the whisk's knocks only, not with that hand.
@@ -295,14 +296,17 @@ def _whisking(rng: np.random.Generator, *, held: bool) -> HardEpisode:
     if held:
         # The holding hand and the bowl move as one: the knocks move the hand,
         # the hand's sway moves the bowl (faded in and out with the grip), and
-        # the grip slips by a tenth of a millimetre.
+        # the grip slips by a tenth of a millimetre. A hand on the rim of a
+        # tilting bowl moves more than the bowl's origin, one lower down less:
+        # the hand takes 0.6-2 times the bowl's knocks, a little unevenly per axis.
         grip = (case.t >= t_on) & (case.t <= t_off)
         width = int(0.2 * RATE)
         fade = np.convolve(grip.astype(float), np.ones(width) / width, "same")[:, None]
         sway = case.sway[case.left] - case.sway[case.left][np.argmax(grip)]
         b = b + fade * sway
         slip = rng.normal(0.0, 0.0001, left.shape)
-        left = left + fade * (jostle + slip)
+        lever = rng.uniform(0.6, 2.0) * rng.uniform(0.85, 1.15, 3)
+        left = left + fade * (lever * jostle + slip)
     truth = {"Bowl": (held, False), "Whisk": (True, True)}
     return HardEpisode(case.t, {case.left: left, case.right: right}, {"Bowl": b, "Whisk": w},
                        truth, {"Whisk"})  # fmt: skip
