@@ -37,6 +37,7 @@ from rdflib.namespace import OWL, PROV, RDF, RDFS, XSD
 
 from semkg import __version__
 from semkg._atomic import atomic_write
+from semkg._provenance import source_iri
 from semkg.episodes import CountTable
 from semkg.errors import ParameterError, RDFFormatError
 from semkg.kb import KnowledgeBase
@@ -231,8 +232,9 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     yield f"{build} {t['actionPrior']} {_string(str(kb.action_prior))} ."
     yield f"{build} {t['episodeCount']} {_count(kb.n_episodes_)} ."
     yield f"{build} {t['involvedEstimated']} {_boolean(counts.involved_estimated)} ."
+    # File names and content hashes, never paths (semkg._provenance).
     for source in counts.sources:
-        yield f"{build} {t['used']} {_iri(Path(source).resolve().as_uri())} ."
+        yield f"{build} {t['used']} {_iri(source_iri(source))} ."
 
     # Columns as Python lists: indexing them is much cheaper than numpy scalars.
     level_iris = [t["Required"], t["Optional"], t["NotRequired"]]

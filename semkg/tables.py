@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from semkg._provenance import file_record
 from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError
 
@@ -76,27 +77,34 @@ def read_rows(path: PathLike) -> tuple[list[str], Iterator[tuple[int, dict[str, 
         (e.g. a value above :data:`MAX_FIELD` characters), or a line that is
         not a flat JSON object.
     """
-    file = Path(path)
+    header, rows, _ = _read(Path(path))
+    return header, rows
+
+
+def _read(file: Path) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]], str]:
+    """:func:`read_rows` and the file's provenance record (name and SHA-256)."""
     try:
-        text = file.read_text(encoding="utf-8-sig")
+        data = file.read_bytes()
     except FileNotFoundError as err:
         raise EpisodeFormatError(f"{file}: no such file") from err
     except IsADirectoryError as err:
         raise EpisodeFormatError(f"{file}: is a directory, not a table") from err
-    except UnicodeDecodeError as err:
-        line = text_line(file.read_bytes(), err.start)
-        raise EpisodeFormatError(
-            f"{file}:{line}: not UTF-8 text (byte {err.object[err.start]:#04x}); "
-            "save the table as UTF-8"
-        ) from err
     except OSError as err:
         raise EpisodeFormatError(f"{file}: cannot be read ({err.strerror})") from err
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise EpisodeFormatError(
+            f"{file}:{text_line(data, err.start)}: not UTF-8 text (byte "
+            f"{data[err.start]:#04x}); save the table as UTF-8"
+        ) from None
+    record = file_record(file.name, data)
     stripped = text.lstrip()
     if not stripped:
         raise EpisodeFormatError(f"{file}: the file is empty")
     if stripped.startswith("{"):
-        return _read_jsonl(file, text)
-    return _read_csv(file, text)
+        return (*_read_jsonl(file, text), record)
+    return (*_read_csv(file, text), record)
 
 
 def text_line(data: bytes, offset: int) -> int:
@@ -327,7 +335,7 @@ def load_episodes(path: PathLike) -> EpisodeSet:
         scenes), or a file without rows.
     """
     file = Path(path)
-    header, rows = read_rows(file)
+    header, rows, record = _read(file)
     if _table_kind(file, header) != "episodes":
         raise EpisodeFormatError(f"{file}:1: this is a counts table, not an episodes table")
     if INVOLVEMENT_TYPE in header:
@@ -411,7 +419,7 @@ def load_episodes(path: PathLike) -> EpisodeSet:
         scenes=tuple(episodes[e][2] for e in episode_ids),
         present=present,
         flags=flag_array,
-        sources=(str(file),),
+        sources=(record,),
     )
 
 
@@ -432,7 +440,7 @@ def load_counts(path: PathLike) -> CountTable:
         rows.
     """
     file = Path(path)
-    header, rows = read_rows(file)
+    header, rows, record = _read(file)
     if _table_kind(file, header) != "counts":
         raise EpisodeFormatError(f"{file}:1: this is an episodes table, not a counts table")
     _check_columns(file, header, COUNT_COLUMNS, COUNT_OPTIONAL_COLUMNS)
@@ -490,7 +498,7 @@ def load_counts(path: PathLike) -> CountTable:
         state_changed=arrays[3],
         involved=arrays[4],
         involved_estimated=not has_involved,
-        sources=(str(file),),
+        sources=(record,),
     )
 
 
