@@ -10,12 +10,17 @@ Prints, for the same bags and in the same run:
 
 with messages per second and the ratio ingest / baseline (< 1 is faster).
 
-Run: ``python benchmarks/bench_ingest.py [--format ros1|ros2|mcap] [--seed N]``.
+``--hard-cases`` measures instead the recordings of ``semkg simulate
+--hard-cases`` (TF on ``/tf`` at 236 Hz, as a motion-capture rig publishes),
+``--per-case`` of each case.
+
+Run: ``python benchmarks/bench_ingest.py [--format ros1|ros2|mcap] [--seed N] [--hard-cases]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import tempfile
 import time
@@ -25,7 +30,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from semkg.ingest import ingest, load_manifest
-from semkg.simulate import simulate_study
+from semkg.simulate import simulate_hard_cases, simulate_study
 
 
 def _bare(paths: list[Path], *, deserialise: bool) -> tuple[float, int]:
@@ -47,10 +52,17 @@ def main() -> int:
     )
     parser.add_argument("--format", default="ros1", choices=["ros1", "ros2", "mcap"])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--hard-cases", action="store_true", help="236 Hz TF recordings")
+    parser.add_argument("--per-case", type=int, default=10)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="semkg-bench-") as folder:
         start = time.perf_counter()
-        manifest = simulate_study(folder, fmt=args.format, seed=args.seed)
+        if args.hard_cases:
+            manifest = simulate_hard_cases(
+                folder, fmt=args.format, seed=args.seed, per_case=args.per_case
+            )
+        else:
+            manifest = simulate_study(folder, fmt=args.format, seed=args.seed)
         simulate_s = time.perf_counter() - start
         paths = [job.path for job in load_manifest(manifest)]
         # Warm the page cache so that every contender reads from memory.
@@ -66,6 +78,8 @@ def main() -> int:
         )
         for workers in (1, 2):
             start = time.perf_counter()
+            # The zero-stamp case warns once per recording; not what is timed.
+            logging.getLogger("semkg.ingest").setLevel(logging.ERROR)
             result = ingest(manifest, workers=workers)
             took = time.perf_counter() - start
             print(
