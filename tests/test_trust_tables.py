@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from semkg.cli import main
+from semkg.data import thesis_study_path
 from semkg.errors import SemkgError
 from semkg.priors import load_pseudo_counts
 from semkg.tables import load_counts, load_episodes, load_table, load_tables
@@ -193,3 +194,28 @@ def test_fuzz_table_readers_raise_only_semkg_errors(data: bytes) -> None:
             load_tables([path, path])
         except SemkgError:
             pass
+
+
+def test_a_latin1_query_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    query = tmp_path / "q.rq"
+    query.write_bytes('# summary: x\nSELECT * WHERE { ?s ?p "café" }\n'.encode("latin-1"))
+    kb = tmp_path / "kb.ttl"
+    assert main(["build", str(thesis_study_path()), "-o", str(kb)]) == 0
+    capsys.readouterr()
+    assert main(["sparql", str(query), "--kb", str(kb)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "q.rq:2: not UTF-8 text" in err
+
+
+def test_a_latin1_pose_table_is_an_ingest_error(tmp_path: Path) -> None:
+    from semkg.errors import IngestError
+    from semkg.ingest.config import IngestConfig
+    from semkg.ingest.readers import read_recording
+
+    pose = tmp_path / "r1.csv"
+    pose.write_bytes("time,frame,x,y,z\n0.0,knife,0,0,0\n0.1,café,0,0,0\n".encode("latin-1"))
+    # An IngestError (not a UnicodeDecodeError) is what --keep-going skips.
+    with pytest.raises(IngestError, match=r"r1\.csv: line 3: not UTF-8 text \(byte 0xe9\)"):
+        read_recording(pose, IngestConfig())

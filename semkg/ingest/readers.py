@@ -255,10 +255,26 @@ def _read_bag(path: Path, config: IngestConfig) -> Recording:
 
 
 def _csv_rows(path: Path) -> Iterator[tuple[int, list[str]]]:
-    with path.open(newline="", encoding="utf-8-sig") as handle:
-        for number, row in enumerate(csv.reader(handle), start=1):
-            if row:
-                yield number, row
+    number = 0
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            for number, row in enumerate(csv.reader(handle), start=1):
+                if row:
+                    yield number, row
+    except UnicodeDecodeError:  # an IngestError, so --keep-going skips the file
+        raise IngestError(f"{path}: {_not_utf8(path.read_bytes())}") from None
+    except csv.Error as err:
+        raise IngestError(f"{path}: line {number + 1}: not a valid CSV record ({err})") from None
+
+
+def _not_utf8(data: bytes) -> str:
+    """Where *data* stops being UTF-8, as the message of an error."""
+    try:
+        data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        return f"line {line}: not UTF-8 text (byte {data[err.start]:#04x})"
+    return "not UTF-8 text"
 
 
 def _read_csv(path: Path, config: IngestConfig) -> Recording:

@@ -251,6 +251,12 @@ class QueryFile:
             text = file.read_text(encoding="utf-8")
         except OSError as err:
             raise QueryError(f"{file}: cannot read query file ({err.strerror})") from err
+        except UnicodeDecodeError as err:
+            line = file.read_bytes().count(b"\n", 0, err.start) + 1
+            raise QueryError(
+                f"{file}:{line}: not UTF-8 text (byte {err.object[err.start]:#04x}); "
+                "save the query as UTF-8"
+            ) from None
         return cls.parse(text, name=file.stem, path=file)
 
     def parameter(self, name: str) -> Parameter:
