@@ -38,6 +38,7 @@ from typing import IO, Any, cast
 
 __all__ = [
     "Answer",
+    "CachedGuard",
     "NotAcceptable",
     "PoolBusy",
     "QueryFailed",
@@ -172,21 +173,27 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-def _cached_guard(max_query_bytes: int) -> Callable[[str], Any]:
-    """:func:`guard_query` behind a byte-bounded cache of its verdicts."""
-    from semkg.sparql.cache import ByteBoundedCache
-    from semkg.sparql.guard import guard_query
+class CachedGuard:
+    """:func:`~semkg.sparql.guard.guard_query` behind a byte-bounded cache.
 
-    cache: ByteBoundedCache[Any] = ByteBoundedCache(GUARD_CACHE_BYTES)
+    Clients repeat the same queries; the verdicts (canonical texts) are kept
+    up to :data:`GUARD_CACHE_BYTES`, however many distinct texts arrive.
+    """
 
-    def guard(text: str) -> Any:
-        verdict = cache.get(text)
+    def __init__(self, max_query_bytes: int, cache_bytes: int = GUARD_CACHE_BYTES) -> None:
+        from semkg.sparql.cache import ByteBoundedCache
+
+        self.max_query_bytes = max_query_bytes
+        self.cache: ByteBoundedCache[Any] = ByteBoundedCache(cache_bytes)
+
+    def __call__(self, text: str) -> Any:
+        from semkg.sparql.guard import guard_query
+
+        verdict = self.cache.get(text)
         if verdict is None:
-            verdict = guard_query(text, max_bytes=max_query_bytes)
-            cache.put(text, verdict)
+            verdict = guard_query(text, max_bytes=self.max_query_bytes)
+            self.cache.put(text, verdict)
         return verdict
-
-    return guard
 
 
 def _serve(conn: Connection, store_dir: str, prefixes: dict[str, str], max_query: int) -> None:
@@ -206,7 +213,7 @@ def _serve_loop(conn: Connection, store_dir: str, prefixes: dict[str, str], max_
     from semkg.sparql.functions import oxigraph_functions
 
     functions = oxigraph_functions()
-    guard = _cached_guard(max_query)
+    guard = CachedGuard(max_query)
     try:
         store = pyoxigraph.Store.read_only(store_dir)
     except OSError as err:
