@@ -268,31 +268,35 @@ def check_read(
 
     quads = list(quads)
     lines = list(kb_ntriples(kb, base=base))
-    special = {f" <{p}> " for p in _BY_FORM}
-    plain: Counter[str] = Counter()
-    expected_rest: list[str] = []
-    for line in lines:
-        body = line[:-2]  # without " ."
-        if body.startswith("_:") or " _:" in body or any(p in body for p in special):
-            expected_rest.append(line)
-        else:
-            plain[body] += 1
-    stored_rest = []
-    for quad in quads:
-        if (
-            isinstance(quad.subject, pyoxigraph.BlankNode)
-            or isinstance(quad.object, pyoxigraph.BlankNode)
-            or quad.predicate.value in _BY_FORM
-        ):
-            stored_rest.append(quad)
-            continue
-        text = str(quad.triple) if isinstance(quad, pyoxigraph.Quad) else str(quad)
-        if plain[text] <= 0:
-            return check_kb(kb, oxigraph_triples(quads), base=base, where=where, lines=lines)
-        plain[text] -= 1
-    if any(plain.values()):
+    # Oxigraph writes the file's triples back as N-Triples in one native
+    # call, and the two sorted line lists are compared; lines with blank
+    # nodes and the build record's (few) lines are compared term by term.
+    try:
+        stored_text = pyoxigraph.serialize(quads, format=pyoxigraph.RdfFormat.N_TRIPLES)
+    except (ValueError, OSError):
+        stored_text = None
+    if stored_text is None:
         return check_kb(kb, oxigraph_triples(quads), base=base, where=where, lines=lines)
-    return check_kb(kb, oxigraph_triples(stored_rest), base=base, where=where, lines=expected_rest)
+    stored_lines = stored_text.decode("utf-8").split("\n")
+    build_prefix = f"<{build}> "
+
+    def partition(texts: list[str]) -> tuple[list[str], list[str]]:
+        plain: list[str] = []
+        rest: list[str] = []
+        for text in texts:
+            if "_:" in text or text.startswith(build_prefix):
+                rest.append(text)
+            elif text:
+                plain.append(text)
+        plain.sort()
+        return plain, rest
+
+    expected_plain, expected_rest = partition(lines)
+    stored_plain, stored_rest = partition(stored_lines)
+    if expected_plain != stored_plain:
+        return check_kb(kb, oxigraph_triples(quads), base=base, where=where, lines=lines)
+    rest = pyoxigraph.parse("\n".join(stored_rest), format=pyoxigraph.RdfFormat.N_TRIPLES)
+    return check_kb(kb, oxigraph_triples(rest), base=base, where=where, lines=expected_rest)
 
 
 def _in_kb(term: Term, base: str) -> bool:
