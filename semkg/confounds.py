@@ -7,8 +7,10 @@ matter" the involved count of each group, given the table's margins, is
 multivariate hypergeometric; the p-value is the Freeman-Halton exact
 conditional test (Fisher's exact test generalised to 2 x G): the
 probability of all tables at most as likely as the one observed. Small
-tables are enumerated exactly; larger ones are sampled from the null
-(seeded), in batches, until 50 sampled tables are at most as likely as the
+tables are enumerated; larger ones go through the network algorithm of
+Mehta & Patel (also exact), and only those whose network grows past a
+budget are sampled from the null (seeded), in batches, until 50 sampled
+tables are at most as likely as the
 observed one (then ``p = hits / drawn``, Besag & Clifford's sequential
 p-value) or ``n_resamples`` were drawn (then ``(1 + hits) / (1 + n_resamples)``,
 at least ``1 / (1 + n_resamples)``).
@@ -63,6 +65,9 @@ __all__ = [
 
 #: Tables with at most this many configurations are enumerated exactly.
 EXACT_LIMIT = 2_000_000
+#: Larger tables go through the network algorithm while it keeps at most this
+#: many open partial tables (nodes) per stage; beyond it they are sampled.
+NETWORK_BUDGET = 500
 #: Null tables are sampled in batches of this size ...
 _BATCH = 1_000
 #: ... until this many are at most as likely as the observed one.
@@ -84,11 +89,16 @@ class Correction(str, Enum):
     NONE = "none"
 
 
-def _log_table_probability(k: NDArray[np.int64], n: NDArray[np.int64]) -> NDArray[np.float64]:
+def _log_factorials(n: int) -> NDArray[np.float64]:
+    """``log(m!)`` for ``m = 0..n``: a lookup replaces gammaln calls per table."""
+    return np.asarray(special.gammaln(np.arange(n + 1) + 1.0))
+
+
+def _log_table_probability(
+    k: NDArray[np.int64], n: NDArray[np.int64], log_fact: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Log hypergeometric probability (up to the constant) of each row of *k*."""
-    return np.asarray(
-        (special.gammaln(n + 1) - special.gammaln(k + 1) - special.gammaln(n - k + 1)).sum(axis=-1)
-    )
+    return np.asarray((log_fact[n] - log_fact[k] - log_fact[n - k]).sum(axis=-1))
 
 
 def _configurations(n: NDArray[np.int64], total: int) -> float:
@@ -104,12 +114,18 @@ def heterogeneity_p_value(
 ) -> float:
     """Freeman-Halton exact test that the involvement rate is equal in all groups.
 
+    Tables with at most :data:`EXACT_LIMIT` configurations are enumerated;
+    larger ones go through the network algorithm (exact as well) while it
+    stays within :data:`NETWORK_BUDGET` open nodes; only tables beyond both
+    are sampled from the null.
+
     Parameters
     ----------
     involved, episodes
         Per group, the involved episodes ``k_g`` and all episodes ``n_g``.
     n_resamples
-        Null tables sampled when the table is too large to enumerate.
+        Null tables sampled when the table is too large for both exact
+        methods.
     rng
         Generator or seed for that sampling.
 
@@ -133,30 +149,124 @@ def heterogeneity_p_value(
     total = int(k.sum())
     if len(n) < 2 or total == 0 or total == int(n.sum()):
         return 1.0
-    observed = float(_log_table_probability(k, n))
+    log_fact = _log_factorials(int(n.sum()))
+    observed = float(_log_table_probability(k, n, log_fact))
+    # Tables this close to the observed one count as equally likely (rounding).
     tolerance = 1e-7 * max(1.0, abs(observed))
+    log_norm = float(log_fact[n.sum()] - log_fact[total] - log_fact[n.sum() - total])
     if _configurations(n, total) <= EXACT_LIMIT:
         tables = _enumerate(n, total)
-        log_p = _log_table_probability(tables, n)
-        log_norm = float(
-            special.gammaln(n.sum() + 1)
-            - special.gammaln(total + 1)
-            - special.gammaln(n.sum() - total + 1)
-        )
+        log_p = _log_table_probability(tables, n, log_fact)
         probability = np.exp(log_p - log_norm)
         return float(min(1.0, probability[log_p <= observed + tolerance].sum()))
+    exact = _network_p_value(n, total, observed + tolerance, tolerance, log_fact, log_norm)
+    if exact is not None:
+        return exact
+    return _sampled_p_value(n, total, observed + tolerance, log_fact, n_resamples, rng)
+
+
+def _sampled_p_value(
+    n: NDArray[np.int64],
+    total: int,
+    bound: float,
+    log_fact: NDArray[np.float64],
+    n_resamples: int,
+    rng: np.random.Generator | int | None,
+) -> float:
+    """Sequential Monte Carlo p-value: the share of null tables with log
+    probability at most *bound*."""
     generator = np.random.default_rng(rng)
+    # "count" draws the total items one by one: far cheaper than one
+    # hypergeometric draw per group when groups outnumber the involvements.
+    method = "count" if total < len(n) * 8 else "marginals"
     hits = drawn = 0
     while drawn < n_resamples:
         batch = min(_BATCH, n_resamples - drawn)
-        sampled = generator.multivariate_hypergeometric(n, total, size=batch)
-        hits += int((_log_table_probability(sampled, n) <= observed + tolerance).sum())
+        sampled = generator.multivariate_hypergeometric(n, total, size=batch, method=method)
+        hits += int((_log_table_probability(sampled, n, log_fact) <= bound).sum())
         drawn += batch
         if hits >= _ENOUGH_HITS:
             # Besag & Clifford's sequential p-value: a table this ordinary is
             # stopped early, as more samples would not make it significant.
             return hits / drawn
     return (1.0 + hits) / (1.0 + n_resamples)
+
+
+def _network_p_value(
+    n: NDArray[np.int64],
+    total: int,
+    bound: float,
+    tolerance: float,
+    log_fact: NDArray[np.float64],
+    log_norm: float,
+    budget: int | None = None,
+) -> float | None:
+    """Exact p-value by the network algorithm (Mehta & Patel), or ``None``
+    when more than *budget* nodes stay open at some stage.
+
+    Groups are stages; a node is a partial table (the involvements placed
+    so far and their log probability ``past``). For the groups still to
+    place, the largest and smallest achievable log probability ``hi`` and
+    ``lo`` are computed once by dynamic programming. A node whose every
+    completion is at most as likely as the observed table (``past + hi <=
+    bound``) adds the null mass of all its completions at once
+    (Vandermonde: ``C(N_rest, total - s)``); one with none
+    (``past + lo > bound``) is dropped; the others are expanded. Nodes with
+    the same sum and (to well within the tolerance) the same ``past`` are
+    merged, adding their masses.
+    """
+    budget = NETWORK_BUDGET if budget is None else budget
+    if budget <= 0:
+        return None
+    n = np.sort(n)[::-1]
+    stages = len(n)
+    rest = np.concatenate([np.cumsum(n[::-1])[::-1], [0]])  # rest[g] = sum(n[g:])
+    sums = np.arange(total + 1)
+    hi = np.full((stages + 1, total + 1), -np.inf)
+    lo = np.full((stages + 1, total + 1), np.inf)
+    hi[stages, 0] = lo[stages, 0] = 0.0
+    for g in range(stages - 1, -1, -1):
+        choices = np.arange(min(int(n[g]), total) + 1)
+        gain = log_fact[n[g]] - log_fact[choices] - log_fact[n[g] - choices]
+        before = sums[:, None] - choices[None, :]
+        valid = before >= 0
+        before = np.where(valid, before, 0)
+        hi[g] = np.where(valid, gain[None, :] + hi[g + 1][before], -np.inf).max(axis=1)
+        lo[g] = np.where(valid, gain[None, :] + lo[g + 1][before], np.inf).min(axis=1)
+    # Merging moves a node's past by less than one grid step per stage: in
+    # all, below 1 % of the tolerance.
+    grid = tolerance / (100.0 * stages)
+    placed = np.zeros(1, np.int64)
+    past = np.zeros(1)
+    log_mass = np.zeros(1)  # log of the summed weight prod C(n_g, k_g) of merged nodes
+    p_value = 0.0
+    for g in range(stages):
+        choices = np.arange(min(int(n[g]), total) + 1)
+        gain = log_fact[n[g]] - log_fact[choices] - log_fact[n[g] - choices]
+        s = (placed[:, None] + choices[None, :]).ravel()
+        value = (past[:, None] + gain[None, :]).ravel()
+        mass = (log_mass[:, None] + gain[None, :]).ravel()
+        left = total - s
+        feasible = (left >= 0) & (left <= rest[g + 1])
+        s, value, mass, left = s[feasible], value[feasible], mass[feasible], left[feasible]
+        complete = value + hi[g + 1][left] <= bound
+        if complete.any():
+            r = left[complete]
+            log_rest = log_fact[rest[g + 1]] - log_fact[r] - log_fact[rest[g + 1] - r]
+            p_value += float(np.exp(mass[complete] + log_rest - log_norm).sum())
+        open_ = ~complete & (value + lo[g + 1][left] <= bound)
+        if not open_.any():
+            break
+        s, value, mass = s[open_], value[open_], mass[open_]
+        key = np.round(value / grid).astype(np.int64)
+        order = np.lexsort((key, s))
+        s, key, value, mass = s[order], key[order], value[order], mass[order]
+        starts = np.flatnonzero(np.r_[True, (s[1:] != s[:-1]) | (key[1:] != key[:-1])])
+        if starts.size > budget:
+            return None
+        placed, past = s[starts], value[starts]
+        log_mass = np.logaddexp.reduceat(mass, starts)
+    return float(min(1.0, p_value))
 
 
 def _enumerate(n: NDArray[np.int64], total: int) -> NDArray[np.int64]:

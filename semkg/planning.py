@@ -241,6 +241,10 @@ def _candidate_rows(
     steps: list[tuple[str, str, int]] = []
     rows: list[tuple[int, tuple[int, int], float, float, float]] = []
     use_scenes = by_scene and episodes is not None and any(episodes.scenes)
+    if use_scenes and episodes is not None:
+        # Computed once: ``involved`` is a fresh (E, O) reduction on each access.
+        all_involved = episodes.involved
+        scenes = np.asarray(episodes.scenes, dtype=object)
     for i, action in enumerate(kb.actions):
         cols = np.flatnonzero(undecided[i])
         if cols.size == 0:
@@ -259,11 +263,10 @@ def _candidate_rows(
                 )
             continue
         in_action = episodes.action_index == i
-        scenes = np.asarray(episodes.scenes, dtype=object)
         for scene in sorted(set(scenes[in_action].tolist())):
             mask = in_action & (scenes == scene)
             present = episodes.present[mask][:, cols]
-            involved = episodes.involved[mask][:, cols]
+            involved = all_involved[mask][:, cols]
             n = present.sum(axis=0)
             k = involved.sum(axis=0)
             share = n / max(int(mask.sum()), 1)

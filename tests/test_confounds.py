@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
+import math
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -26,7 +30,7 @@ from .crafted import setup_artifact_study
 
 @pytest.fixture(scope="module")
 def thesis_tests():
-    return find_confounds(KnowledgeBase().fit(thesis_episodes()))
+    return find_confounds(KnowledgeBase(prior="uniform").fit(thesis_episodes()))
 
 
 def _test(tests, action, obj, by):
@@ -78,11 +82,74 @@ def test_exact_test_matches_fisher_on_2x2() -> None:
 def test_sampled_p_value_agrees_with_exact(monkeypatch: pytest.MonkeyPatch, k, n) -> None:
     exact = heterogeneity_p_value(k, n)
     monkeypatch.setattr("semkg.confounds.EXACT_LIMIT", 1)
+    monkeypatch.setattr("semkg.confounds.NETWORK_BUDGET", 0)
     sampled = heterogeneity_p_value(k, n, n_resamples=40_000, rng=3)
     # sequential sampling stops at 50 hits: about 15 % relative error, and never
     # below the resolution 1 / (1 + n_resamples)
     assert sampled == pytest.approx(exact, rel=0.45, abs=1 / 40_001)
     assert sampled == heterogeneity_p_value(k, n, n_resamples=40_000, rng=3)
+
+
+def _brute_force_p_value(k: list[int], n: list[int]) -> float:
+    """Reference: every table in integers, summed as exact fractions."""
+    pairs = [(a, b) for a, b in zip(k, n) if b > 0]
+    total, size = sum(a for a, _ in pairs), sum(b for _, b in pairs)
+    if len(pairs) < 2 or total in (0, size):
+        return 1.0
+    observed = math.log(math.prod(math.comb(b, a) for a, b in pairs))
+    bound = observed + 1e-7 * max(1.0, abs(observed))
+    mass = Fraction(0)
+    for table in itertools.product(*(range(b + 1) for _, b in pairs)):
+        if sum(table) == total:
+            weight = math.prod(math.comb(b, t) for t, (_, b) in zip(table, pairs))
+            if math.log(weight) <= bound:
+                mass += weight
+    return float(mass / math.comb(size, total))
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(0, 7), st.integers(0, 7)), min_size=2, max_size=5).map(
+        lambda groups: ([min(a, b) for a, b in groups], [b for _, b in groups])
+    )
+)
+def test_network_algorithm_equals_brute_force(table: tuple[list[int], list[int]]) -> None:
+    k, n = table
+    reference = _brute_force_p_value(k, n)
+    assert heterogeneity_p_value(k, n) == pytest.approx(reference, rel=1e-9, abs=1e-15)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("semkg.confounds.EXACT_LIMIT", 0)  # the network, not the enumeration
+        assert heterogeneity_p_value(k, n) == pytest.approx(reference, rel=1e-9, abs=1e-15)
+
+
+def test_network_algorithm_equals_fisher_and_enumeration(monkeypatch: pytest.MonkeyPatch) -> None:
+    wide = ([5, 0, 1, 7, 2, 0, 3], [9, 8, 10, 12, 7, 9, 6])  # about 1.5 million tables
+    enumerated = heterogeneity_p_value(*wide)
+    monkeypatch.setattr("semkg.confounds.EXACT_LIMIT", 0)
+    assert heterogeneity_p_value(*wide) == pytest.approx(enumerated, rel=1e-9)
+    for k, n in (([2, 7], [10, 10]), ([0, 5], [8, 12]), ([1, 30], [40, 35])):
+        table = [[k[0], n[0] - k[0]], [k[1], n[1] - k[1]]]
+        assert heterogeneity_p_value(k, n) == pytest.approx(stats.fisher_exact(table)[1], rel=1e-9)
+
+
+def test_network_answers_beyond_enumeration_and_sampling_beyond_its_budget(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # 14 groups of 3..8 episodes: about 7 x 10^10 tables, too many to enumerate
+    n = [3 + g % 6 for g in range(14)]
+    k = [min(n[g], 7 * g % 4) for g in range(14)]
+
+    def no_sampling(*args: object, **kwargs: object) -> float:
+        raise AssertionError("the null was sampled")
+
+    with monkeypatch.context() as patch:
+        patch.setattr("semkg.confounds._sampled_p_value", no_sampling)
+        patch.setattr("semkg.confounds.NETWORK_BUDGET", 100_000)
+        exact = heterogeneity_p_value(k, n)
+    monkeypatch.setattr("semkg.confounds.NETWORK_BUDGET", 2)
+    sampled = heterogeneity_p_value(k, n, n_resamples=20_000, rng=1)
+    assert sampled != exact
+    assert sampled == pytest.approx(exact, rel=0.45)
 
 
 def test_degenerate_tables_are_not_evidence() -> None:
