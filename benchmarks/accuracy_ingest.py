@@ -28,7 +28,7 @@ import tempfile
 from pathlib import Path
 
 from semkg.ingest import ingest, write_episodes
-from semkg.ingest.accuracy import FLAGS, read_episodes, score_flags
+from semkg.ingest.accuracy import FLAGS, FlagScore, read_episodes, score_flags
 from semkg.kb import KnowledgeBase
 from semkg.simulate import HARD_CASES, SimulationParams, simulate_hard_cases, simulate_study
 from semkg.tables import load_episodes
@@ -38,24 +38,33 @@ FIG_4_7 = Path(__file__).resolve().parents[1] / "tests" / "data" / "fig4_7_label
 
 def hard_cases(seeds: list[int], per_case: int, fmt: str) -> int:
     """Print precision / recall of in_hand and moved per hard case, all seeds pooled."""
-    detected, truth = [], []
+    # Episode names repeat across seeds: score each seed, then add the counts.
+    counts = {case: {f: [0, 0, 0] for f in ("in_hand", "moved")} for case in HARD_CASES}
     for seed in seeds:
         with tempfile.TemporaryDirectory(prefix="semkg-hard-") as folder:
             manifest = simulate_hard_cases(folder, fmt=fmt, seed=seed, per_case=per_case)
-            detected.extend(ingest(manifest).rows)
-            truth.extend(read_episodes(Path(folder) / "ground_truth.csv"))
+            detected = ingest(manifest).rows
+            truth = read_episodes(Path(folder) / "ground_truth.csv")
+        for case in HARD_CASES:
+            scores = score_flags([r for r in detected if r.scene == case],
+                                 [r for r in truth if r.scene == case])  # fmt: skip
+            for flag, total in counts[case].items():
+                score = scores[flag]
+                total[0] += score.true_positive
+                total[1] += score.false_positive
+                total[2] += score.false_negative
     print(f"{per_case} recordings per case and seed, seeds {seeds}, {fmt}; "
           "precision / recall (true positives + false negatives, false positives)")
     print("| case | in_hand P / R | moved P / R |")
     print("|---|---|---|")
     for case in HARD_CASES:
-        scores = score_flags([r for r in detected if r.scene == case],
-                             [r for r in truth if r.scene == case])  # fmt: skip
-        cells = [
-            f"{scores[f].precision:.3f} / {scores[f].recall:.3f} "
-            f"({scores[f].true_positive}+{scores[f].false_negative}, {scores[f].false_positive} FP)"
-            for f in ("in_hand", "moved")
-        ]
+        cells = []
+        for flag in ("in_hand", "moved"):
+            score = FlagScore(*counts[case][flag])
+            cells.append(
+                f"{score.precision:.3f} / {score.recall:.3f} "
+                f"({score.true_positive}+{score.false_negative}, {score.false_positive} FP)"
+            )
         print(f"| {case} | " + " | ".join(cells) + " |")
     return 0
 
