@@ -25,6 +25,9 @@ import pyoxigraph
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from pyparsing import ParseBaseException
+from rdflib.plugins.sparql.parser import parseQuery
+from rdflib.plugins.sparql.parserutils import CompValue
 
 from semkg.cli import main
 from semkg.data import thesis_episodes
@@ -359,6 +362,24 @@ _FRAGMENTS = [
 ]
 
 
+def _rdflib_sees_service(text: str) -> bool:
+    """True when rdflib (a second, independent parser) finds a SERVICE pattern."""
+    try:
+        tree = parseQuery(text)
+    except (ParseBaseException, RecursionError, ValueError):
+        return False
+    stack: list[object] = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, CompValue):
+            if node.name == "ServiceGraphPattern":
+                return True
+            stack.extend(node.values())
+        elif isinstance(node, (list, tuple)) or type(node).__name__ == "ParseResults":
+            stack.extend(node)  # type: ignore[arg-type]
+    return False
+
+
 def _with_listener(parts: list[str], url: str) -> str:
     return "".join(f"<{url}>" if part == "@ENDPOINT" else part for part in parts)
 
@@ -380,6 +401,7 @@ def test_fuzz_guard_never_lets_service_through(listener: Listener, parts: list[s
     except SemkgError:
         return
     assert not guarded.uses_service
+    assert not _rdflib_sees_service(guarded.text), repr(query)
     try:
         result = _store().query(guarded.text)
         if not isinstance(result, pyoxigraph.QueryBoolean):

@@ -154,10 +154,13 @@ _SPARQL_RESPONSES = {
             )
         },
     },
-    "400": _ERROR,
+    "400": {
+        **_ERROR,
+        "description": "the query cannot be read, nests too deep or has too many operators",
+    },
     "403": {**_ERROR, "description": "SPARQL Update, LOAD or SERVICE (read-only endpoint)"},
     "406": {**_ERROR, "description": "no acceptable result format"},
-    "413": {**_ERROR, "description": "request body over the size limit"},
+    "413": {**_ERROR, "description": "request body or query over the size limit"},
     "415": {**_ERROR, "description": "unsupported request content type"},
     "422": {**_ERROR, "description": "result over the size limit"},
     "503": {**_ERROR, "description": "query time limit exceeded or all workers busy"},
