@@ -482,6 +482,19 @@ def test_a_long_query_is_judged_in_a_worker_while_others_are_served(server: str)
     _await_workers(server, 2)
 
 
+def test_the_answer_kind_picks_the_format(server: str) -> None:
+    """The format follows what the engine answers, not a guess of the form."""
+    construct = "CONSTRUCT WHERE { ?s ?p ?o } LIMIT 1"
+    csv = httpx.get(server + "/sparql", params={"query": construct}, headers={"Accept": "text/csv"})
+    assert csv.status_code == 406
+    assert "cannot answer a CONSTRUCT query" in csv.json()["error"]
+    turtle = httpx.get(
+        server + "/sparql", params={"query": construct}, headers={"Accept": "text/csv, text/turtle"}
+    )
+    assert turtle.status_code == 200
+    assert turtle.headers["content-type"].startswith("text/turtle")
+
+
 # -- nesting (point 3) -------------------------------------------------------------
 _DEEP = {
     "parentheses-40": "SELECT * WHERE { ?s ?p ?o FILTER(" + "(" * 40 + "?o" + ")" * 40 + ") }",

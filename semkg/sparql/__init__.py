@@ -41,6 +41,7 @@ from semkg.sparql.functions import (
     oxigraph_functions,
     register_rdflib_functions,
 )
+from semkg.sparql.guard import GuardedQuery, QueryRefused, guard_query
 from semkg.sparql.queryfile import (
     Parameter,
     ParamValue,
@@ -55,10 +56,12 @@ __all__ = [
     "OXIGRAPH_MIN_BYTES",
     "Backend",
     "EndpointBackend",
+    "GuardedQuery",
     "OxigraphBackend",
     "Parameter",
     "PushResult",
     "QueryFile",
+    "QueryRefused",
     "QueryResult",
     "RdflibBackend",
     "Value",
@@ -68,6 +71,7 @@ __all__ = [
     "beta_sf",
     "find_query",
     "format_term",
+    "guard_query",
     "kb_store",
     "list_queries",
     "load_store",
