@@ -18,25 +18,73 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from semkg.answers import ActionsForObjects, ObjectsForAction, PairSummary
-from semkg.data import thesis_episodes
-from semkg.episodes import CountTable, Criterion, EpisodeSet, write_episodes_csv
-from semkg.errors import (
-    EpisodeFormatError,
-    IngestError,
-    NotFittedError,
-    ParameterError,
-    QueryError,
-    RDFFormatError,
-    SemkgError,
-    UnknownNameError,
-)
-from semkg.kb import KnowledgeBase
-from semkg.priors import Prior, load_pseudo_counts, parse_prior
-from semkg.rdf import graph_to_kb, kb_to_graph, read_kb, write_kb
-from semkg.stats import BetaPosterior, DecisionRule, Label, Thresholds
-from semkg.tables import load_counts, load_episodes, load_table, load_tables
-from semkg.taxonomy import Taxonomy, load_taxonomy
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from semkg.answers import ActionsForObjects, ObjectsForAction, PairSummary
+    from semkg.data import thesis_episodes
+    from semkg.episodes import CountTable, Criterion, EpisodeSet, write_episodes_csv
+    from semkg.errors import (
+        EpisodeFormatError,
+        IngestError,
+        NotFittedError,
+        ParameterError,
+        QueryError,
+        RDFFormatError,
+        SemkgError,
+        UnknownNameError,
+    )
+    from semkg.kb import KnowledgeBase
+    from semkg.priors import Prior, load_pseudo_counts, parse_prior
+    from semkg.rdf import graph_to_kb, kb_to_graph, read_kb, write_kb
+    from semkg.stats import BetaPosterior, DecisionRule, Label, Thresholds
+    from semkg.tables import load_counts, load_episodes, load_table, load_tables
+    from semkg.taxonomy import Taxonomy, load_taxonomy
+
+#: Public name -> the module defining it. The API is imported on first use,
+#: so ``import semkg`` (and the command line's help) does not pay for SciPy,
+#: rdflib and the other heavy libraries.
+_LAZY: dict[str, str] = {
+    **dict.fromkeys(("ActionsForObjects", "ObjectsForAction", "PairSummary"), "semkg.answers"),
+    "thesis_episodes": "semkg.data",
+    **dict.fromkeys(
+        ("CountTable", "Criterion", "EpisodeSet", "write_episodes_csv"), "semkg.episodes"
+    ),
+    **dict.fromkeys(
+        (
+            "EpisodeFormatError",
+            "IngestError",
+            "NotFittedError",
+            "ParameterError",
+            "QueryError",
+            "RDFFormatError",
+            "SemkgError",
+            "UnknownNameError",
+        ),
+        "semkg.errors",
+    ),
+    "KnowledgeBase": "semkg.kb",
+    **dict.fromkeys(("Prior", "load_pseudo_counts", "parse_prior"), "semkg.priors"),
+    **dict.fromkeys(("graph_to_kb", "kb_to_graph", "read_kb", "write_kb"), "semkg.rdf"),
+    **dict.fromkeys(("BetaPosterior", "DecisionRule", "Label", "Thresholds"), "semkg.stats"),
+    **dict.fromkeys(("load_counts", "load_episodes", "load_table", "load_tables"), "semkg.tables"),
+    **dict.fromkeys(("Taxonomy", "load_taxonomy"), "semkg.taxonomy"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'semkg' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "ActionsForObjects",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from semkg.cli._common import (
     OutputFormat,
@@ -12,12 +12,10 @@ from semkg.cli._common import (
     emit_json,
     emit_rows,
 )
-from semkg.datasets import load_dataset
-from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.graph import Relation, relation
-from semkg.kb import KnowledgeBase
-from semkg.rdf import read_kb
+
+if TYPE_CHECKING:
+    from semkg.graph import Relation
 
 __all__ = ["print_relation", "register_relation"]
 
@@ -79,6 +77,13 @@ def print_relation(answer: Relation, fmt: OutputFormat) -> None:
 
 
 def _run_relation(args: argparse.Namespace) -> int:
+    # Imported here: the other questions of ``semkg query`` need no networkx.
+    from semkg.datasets import load_dataset
+    from semkg.episodes import EpisodeSet
+    from semkg.graph import relation
+    from semkg.kb import KnowledgeBase
+    from semkg.rdf import read_kb
+
     kb: KnowledgeBase = read_kb(args.kb, trust=args.trust)
     if args.episodes:
         episodes = load_dataset(args.episodes)
