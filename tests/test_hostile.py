@@ -277,6 +277,34 @@ def test_guard_refuses_or_neutralises_every_spelling(
     assert listener.settle() == before
 
 
+@pytest.mark.parametrize(
+    "query",
+    [
+        "SELECT ?service WHERE { ?service ?p ?o }",
+        "SELECT * WHERE { ?x ?p ?o FILTER(?o=?myService) }",
+        'SELECT * WHERE { ?s ?p "SERVICE <http://x/> { }" }',
+        "SELECT * WHERE { <http://example.org/service> ?p ?o }",
+        "SELECT * WHERE { ?s ?p ?o } # SERVICE <http://x/> { }",
+    ],
+)
+def test_guard_accepts_the_word_in_strings_iris_and_variables(query: str) -> None:
+    assert guard_query(query).form == "SELECT"
+
+
+@pytest.mark.parametrize(
+    "query",
+    [
+        "SELECT * WHERE { ?s <x:p>?service }",  # '?' could be a path modifier
+        "SELECT * WHERE { ?a\\u2070SERVICE ?p ?o }",  # an escape outside strings
+        "SELECT * WHERE { ?a⁰SERVICE ?p ?o }",  # a non-ASCII variable name
+        "PREFIX service: <http://x/> SELECT * WHERE { ?s service:p ?o }",
+    ],
+)
+def test_guard_refuses_what_an_engine_could_read_otherwise(query: str) -> None:
+    with pytest.raises(QueryRefused):
+        guard_query(query)
+
+
 def test_service_is_allowed_on_request(listener: Listener) -> None:
     guarded = guard_query(_spell(CORPUS[0][1], listener), allow_service=True)
     assert guarded.uses_service

@@ -153,8 +153,9 @@ _OPERATOR = re.compile(
 )
 _WORD = re.compile(r"[A-Za-z]+")
 # A variable may hold the word SERVICE only where nothing could read its '?'
-# as a path modifier glued to a keyword.
-_VAR_PRECEDERS = frozenset(" \t\r\n({,")
+# as a path modifier glued to a keyword, and only in an ASCII name.
+_VAR_PRECEDERS = frozenset(" \t\r\n({,=!&|;.")
+_ASCII_NAME = re.compile(r"[A-Za-z0-9_]+")
 
 
 def _decode_escapes(body: str) -> str:
@@ -297,8 +298,9 @@ def guard_query(
         if match is None:
             # Only an unterminated string can stop the scanner.
             raise QueryRefused(
-                400, f"cannot parse the SPARQL query: unterminated string at "
-                f"{_position(text, position)}"
+                400,
+                f"cannot parse the SPARQL query: unterminated string at "
+                f"{_position(text, position)}",
             )
         kind, token = match.lastgroup, match.group(0)
         if kind == "ws":
@@ -317,7 +319,9 @@ def guard_query(
                     400, f"cannot parse the SPARQL query: {err} at {_position(text, position)}"
                 ) from None
         elif kind == "var":
-            if previous not in _VAR_PRECEDERS and _names_service(token) and service_at is None:
+            # Exempt only names whose extent no engine can read differently.
+            exempt = previous in _VAR_PRECEDERS and _ASCII_NAME.fullmatch(token[1:]) is not None
+            if not exempt and service_at is None and _names_service(token):
                 service_at = position
             parts.append(token)
         else:
