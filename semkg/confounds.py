@@ -490,10 +490,9 @@ def _label_without(
     n = int(rows.sum())
     flags = episodes.flags[rows, j]
     k_any = int(flags.any(axis=1).sum())
-    prior = kb.prior_
     posterior = BetaPosterior(
-        np.array([prior.alpha + kb.pseudo_alpha_[i, j] + k_any]),
-        np.array([prior.beta + kb.pseudo_beta_[i, j] + n - k_any]),
+        np.array([kb.prior_alpha_[i, j] + k_any]),
+        np.array([kb.prior_beta_[i, j] + n - k_any]),
     )
     thresholds = kb.thresholds_
     codes, confidence, masses = bayes_decision(posterior, thresholds)

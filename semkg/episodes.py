@@ -22,6 +22,7 @@ import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -183,6 +184,9 @@ class EpisodeSet:
         where the object is absent.
     sources
         The files the episodes came from.
+    splits
+        ``(E,)`` the dataset split of each episode (``"train"``,
+        ``"validation"``, ...) where the source names one; empty when none does.
     """
 
     episode_ids: tuple[str, ...]
@@ -194,13 +198,25 @@ class EpisodeSet:
     present: BoolArray
     flags: BoolArray
     sources: tuple[str, ...] = field(default=())
+    splits: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if self.splits and len(self.splits) != len(self.episode_ids):
+            raise ValueError(
+                f"{len(self.splits)} split labels for {len(self.episode_ids)} episodes"
+            )
+
+    def split_labels(self) -> tuple[str, ...]:
+        """The split of every episode, ``""`` where unknown."""
+        return self.splits or ("",) * len(self)
 
     def __len__(self) -> int:
         return len(self.episode_ids)
 
-    @property
+    @cached_property
     def involved(self) -> BoolArray:
-        """``(E, O)`` whether the object met any criterion in the episode."""
+        """``(E, O)`` whether the object met any criterion in the episode
+        (computed once: the arrays of an episode set are not changed)."""
         return np.asarray(self.flags.any(axis=2))
 
     def counts(self) -> CountTable:
@@ -219,13 +235,7 @@ class EpisodeSet:
         n_actions, n_objects = len(self.actions), len(self.objects)
 
         def per_action(mask: BoolArray) -> IntArray:
-            # Only the true cells are counted (bincount over action x object
-            # cell numbers): O(true cells), fast on wide sparse tables such
-            # as EPIC-KITCHENS, where a dense product would be O(A x E x O).
-            episode, obj = np.nonzero(mask)
-            cells = self.action_index[episode] * n_objects + obj
-            counts = np.bincount(cells, minlength=n_actions * n_objects)
-            return counts.reshape(n_actions, n_objects).astype(np.int64)
+            return self._cell_counts(mask).reshape(n_actions, n_objects)
 
         return CountTable(
             actions=self.actions,
@@ -238,6 +248,49 @@ class EpisodeSet:
             involved_estimated=False,
             sources=self.sources,
         )
+
+    def _cell_counts(
+        self, mask: BoolArray, kinds: NDArray[np.intp] | None = None, n_kinds: int = 1
+    ) -> IntArray:
+        """Per action x object cell (x kind), the number of true cells of *mask*.
+
+        Only the true cells are counted (bincount over cell numbers): O(true
+        cells), fast on wide sparse tables such as EPIC-KITCHENS, where a
+        dense product would be O(A x E x O).
+        """
+        n_objects = len(self.objects)
+        episode, obj = np.nonzero(mask)
+        cells = self.action_index[episode] * n_objects + obj
+        if kinds is not None:
+            cells = cells * n_kinds + kinds[episode, obj]
+        size = len(self.actions) * n_objects * n_kinds
+        return np.bincount(cells, minlength=size).astype(np.int64)
+
+    def type_counts(self) -> IntArray:
+        """``(A, O, 8)`` episodes per pair of each involvement type.
+
+        The type index is ``4 in_hand + 2 moved + state_changed`` (see
+        :mod:`semkg.involvement_types`); type 0 counts the episodes in which
+        the object was present and not involved.
+        """
+        n_actions, n_objects = len(self.actions), len(self.objects)
+        bits = self.flags.astype(np.intp)
+        kinds = bits[:, :, 0] * 4 + bits[:, :, 1] * 2 + bits[:, :, 2]
+        counts = self._cell_counts(self.present, kinds, 8).reshape(n_actions, n_objects, 8)
+        return counts
+
+    def size_counts(self) -> IntArray:
+        """``(A, M + 1)`` episodes of each action by how many objects they involved
+        (``M`` the most any episode involved)."""
+        sizes = self.involved.sum(axis=1)
+        upto = int(sizes.max()) if len(self) else 0
+        counts = np.zeros((len(self.actions), upto + 1), np.int64)
+        np.add.at(counts, (self.action_index, sizes), 1)
+        return counts
+
+    def episodes_per_action(self) -> IntArray:
+        """``(A,)`` number of episodes of each action."""
+        return np.bincount(self.action_index, minlength=len(self.actions)).astype(np.int64)
 
     def select(self, mask: BoolArray | Sequence[bool]) -> EpisodeSet:
         """The episodes where *mask* is True (names are kept)."""
@@ -252,6 +305,7 @@ class EpisodeSet:
             present=self.present[keep],
             flags=self.flags[keep],
             sources=self.sources,
+            splits=tuple(self.splits[i] for i in keep) if self.splits else (),
         )
 
     def reindex(self, actions: Sequence[str], objects: Sequence[str]) -> EpisodeSet:
@@ -273,6 +327,7 @@ class EpisodeSet:
             present=present,
             flags=flags,
             sources=self.sources,
+            splits=self.splits,
         )
 
     def concat(self, other: EpisodeSet) -> EpisodeSet:
@@ -301,6 +356,9 @@ class EpisodeSet:
             present=np.concatenate([left.present, right.present]),
             flags=np.concatenate([left.flags, right.flags]),
             sources=_union(self.sources, other.sources),
+            splits=(
+                left.split_labels() + right.split_labels() if left.splits or right.splits else ()
+            ),
         )
 
     def rows(self) -> Iterable[dict[str, str | int]]:

@@ -1,21 +1,23 @@
 """How well the KB answers on episodes it has not seen: cross-validation.
 
-Episodes are split by group (participant, scene, or any labels): every
-fold's KB is fitted on the other groups' episodes and asked about the
-held-out ones.
+Episodes are split by group (participant, scene, or any labels) or by a
+train/test split column: every fold's KB is a clone of a template
+:class:`~semkg.kb.KnowledgeBase` (same parameters, scikit-learn style),
+fitted on the training episodes and asked about the held-out ones.
 
 Action recognition
-    From the objects a held-out episode involved, rank the actions:
-    ``posterior_open`` and ``posterior_closed`` (the KB's posterior over
-    actions, see :meth:`semkg.kb.KnowledgeBase.actions_for`; closed world
-    multiplies ``1 - p(o | a)`` for the objects *present* in the episode but
-    not involved, as absent objects are unobserved), ``algorithm3`` (the
-    thesis's deterministic Algorithm 3 on thesis-rule labels: most given
-    objects required or optional, then most required) and ``majority`` (the
-    most frequent training action). Top-k accuracy counts ties fairly: an
-    action tied with *t* others for the last places gets the expected credit
-    of a random tie-break. Episodes whose action has no training episode
-    count as misses for every method.
+    From the objects a held-out episode involved, the KB's posterior over
+    actions, computed by the very scorer :meth:`KnowledgeBase.actions_for`
+    uses (:meth:`KnowledgeBase.action_log_posterior`): by object names or
+    with involvement types, open world or closed world (every object not
+    involved counts as not involved). Each reports top-1, top-3, log loss,
+    Brier score and the expected calibration error (ECE) of the top-1
+    probability. Baselines: ``algorithm3`` (the thesis's deterministic
+    Algorithm 3 on thesis-rule labels) and ``majority`` (the most frequent
+    training action). Top-k accuracy counts ties fairly: an action tied
+    with *t* others for the last places gets the expected credit of a
+    random tie-break. Episodes whose action has no training episode count
+    as misses (probability 0 in the log loss is floored at 1e-15).
 Object prediction
     For each held-out episode and each object present, the predictive
     probability ``p(o | a)`` (posterior mean of the involvement rate) that
@@ -26,9 +28,9 @@ Object prediction
 
 Examples
 --------
->>> from semkg import thesis_episodes
->>> result = cross_validate(thesis_episodes(), groups="participant")
->>> result.folds, result.action("posterior_open").top1 > result.action("majority").top1
+>>> from semkg import KnowledgeBase, thesis_episodes
+>>> result = cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
+>>> result.folds, result.action("names_open").top1 > result.action("majority").top1
 (10, True)
 """
 
@@ -42,21 +44,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from semkg.episodes import CRITERIA, EpisodeSet
+from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
-from semkg.stats import Label, thesis_decision
+from semkg.recognition import Observations
+from semkg.stats import Label
 
 __all__ = [
     "GROUPINGS",
+    "POSTERIOR_METHODS",
+    "SPLIT_COLUMNS",
     "ActionScores",
     "Evaluation",
     "Method",
     "ReliabilityBin",
     "RequiredScores",
+    "action_calibration",
     "calibration",
     "cross_validate",
     "fold_labels",
+    "split_labels",
     "top_k_credit",
 ]
 
@@ -66,22 +73,49 @@ FloatArray = NDArray[np.float64]
 class Method(str, Enum):
     """Action recognition methods compared by :func:`cross_validate`."""
 
-    POSTERIOR_OPEN = "posterior_open"
-    POSTERIOR_CLOSED = "posterior_closed"
+    NAMES_OPEN = "names_open"
+    NAMES_CLOSED = "names_closed"
+    TYPES_OPEN = "types_open"
+    TYPES_CLOSED = "types_closed"
     ALGORITHM3 = "algorithm3"
     MAJORITY = "majority"
 
 
+#: The methods that are the KB's posterior: (typed, closed world) of each.
+POSTERIOR_METHODS: dict[Method, tuple[bool, bool]] = {
+    Method.NAMES_OPEN: (False, False),
+    Method.NAMES_CLOSED: (False, True),
+    Method.TYPES_OPEN: (True, False),
+    Method.TYPES_CLOSED: (True, True),
+}
+
+
 @dataclass(frozen=True)
 class ActionScores:
-    """Top-1 and top-3 accuracy of one action recognition method."""
+    """Accuracy and calibration of one action recognition method.
+
+    ``log_loss``, ``brier`` and ``ece`` are ``nan`` for the methods that
+    give a ranking, not probabilities (Algorithm 3).
+    """
 
     method: Method
     top1: float
     top3: float
+    log_loss: float = float("nan")
+    brier: float = float("nan")
+    ece: float = float("nan")
+    reliability: tuple[ReliabilityBin, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {"method": self.method.value, "top1": self.top1, "top3": self.top3}
+        return {
+            "method": self.method.value,
+            "top1": self.top1,
+            "top3": self.top3,
+            "log_loss": self.log_loss,
+            "brier": self.brier,
+            "ece": self.ece,
+            "reliability": [b.to_dict() for b in self.reliability],
+        }
 
 
 @dataclass(frozen=True)
@@ -119,7 +153,11 @@ class ReliabilityBin:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """The result of :func:`cross_validate`."""
+    """The result of :func:`cross_validate`.
+
+    ``episodes`` counts the held-out episodes scored (those involving at
+    least one object).
+    """
 
     episodes: int
     actions: int
@@ -271,100 +309,184 @@ def calibration(
     return brier, float(ece), tuple(table)
 
 
+#: Episode columns a train/test split can be read from (see :func:`split_labels`).
+SPLIT_COLUMNS: tuple[str, ...] = ("split", "participant", "scene")
+
+
+def split_labels(episodes: EpisodeSet, column: str) -> NDArray[np.intp]:
+    """Fold 0 for the episodes whose *column* is ``"train"``, fold 1 for the rest.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown column, or when either side is empty.
+    """
+    values = {
+        "split": episodes.split_labels(),
+        "participant": episodes.participants,
+        "scene": episodes.scenes,
+    }
+    if column not in values:
+        raise ParameterError(
+            f"split column must be one of {', '.join(SPLIT_COLUMNS)}, found {column!r}"
+        )
+    train = np.asarray(values[column], dtype=object) == "train"
+    if train.all() or not train.any():
+        found = sorted(set(values[column]))[:5]
+        raise ParameterError(
+            f"split column {column!r} must mark some episodes 'train' and some not; "
+            f"its values are {found}"
+        )
+    return np.where(train, 0, 1).astype(np.intp)
+
+
+def action_calibration(
+    probabilities: FloatArray, truth: NDArray[np.intp], *, bins: int = 15
+) -> tuple[float, float, float, tuple[ReliabilityBin, ...]]:
+    """Log loss, Brier score, ECE of the top-1 probability, and its reliability table.
+
+    ``truth`` < 0 marks an episode whose action the KB cannot predict (its
+    probability counts as 0).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = np.array([[0.9, 0.1], [0.6, 0.4]])
+    >>> [round(x, 3) for x in action_calibration(p, np.array([0, 1]), bins=2)[:3]]
+    [0.511, 0.37, 0.25]
+    """
+    rows = np.arange(len(truth))
+    correct_p = np.where(truth >= 0, probabilities[rows, np.maximum(truth, 0)], 0.0)
+    log_loss = float(-np.log(np.maximum(correct_p, 1e-15)).mean())
+    onehot = np.zeros_like(probabilities)
+    onehot[rows[truth >= 0], truth[truth >= 0]] = 1.0
+    brier = float(((probabilities - onehot) ** 2).sum(axis=1).mean())
+    top = probabilities.argmax(axis=1)
+    _, ece, table = calibration(probabilities[rows, top], top == truth, bins=bins)
+    return log_loss, brier, ece, table
+
+
 def cross_validate(
+    estimator: KnowledgeBase,
     episodes: EpisodeSet,
     *,
     groups: str | Sequence[str] = "participant",
     folds: int | None = None,
     seed: int = 0,
-    prior: str = "uniform",
-    action_prior: str = "episodes",
-    required: float = 0.9,
-    not_required: float = 0.3,
+    split: str | None = None,
     bins: int = 10,
+    action_bins: int = 15,
 ) -> Evaluation:
-    """Cross-validate the KB's answers by group (see the module docstring).
+    """Cross-validate a KB's answers (see the module docstring).
 
     Parameters
     ----------
+    estimator
+        The template: each fold fits ``KnowledgeBase(**estimator.get_params())``,
+        so every parameter (prior, rule, action prior, ...) reaches the folds.
     episodes
         Per-episode data.
     groups, folds, seed
         How episodes are split (see :func:`fold_labels`).
-    prior, required, not_required
-        Settings of every fold's KB.
-    action_prior
-        ``"episodes"`` (default): the posterior over actions starts from
-        the training share of each action; ``"uniform"``: equal.
-    bins
-        Bins of the reliability table.
+    split
+        Instead of groups: train on the episodes whose column *split* is
+        ``"train"`` (``"split"``, ``"participant"`` or ``"scene"``), test on
+        the rest (see :func:`split_labels`).
+    bins, action_bins
+        Bins of the object reliability table and of the action posterior's.
     """
-    if action_prior not in ("episodes", "uniform"):
+    if not isinstance(estimator, KnowledgeBase) or not isinstance(episodes, EpisodeSet):
         raise ParameterError(
-            f"action_prior must be 'episodes' or 'uniform', found {action_prior!r}"
+            "cross_validate takes a KnowledgeBase template and an EpisodeSet: "
+            "cross_validate(KnowledgeBase(), episodes, groups='participant')"
         )
-    fold = fold_labels(episodes, groups=groups, folds=folds, seed=seed)
-    n_folds = int(fold.max()) + 1
+    params = estimator.get_params()
+    if split is not None:
+        fold = split_labels(episodes, split)
+        test_folds = [1]
+        grouping = f"split:{split}"
+    else:
+        fold = fold_labels(episodes, groups=groups, folds=folds, seed=seed)
+        test_folds = list(range(int(fold.max()) + 1))
+        grouping = groups if isinstance(groups, str) else "labels"
     involved = episodes.involved
     n_a = len(episodes.actions)
+    posterior = {m: np.zeros((len(episodes), n_a)) for m in POSTERIOR_METHODS}
     credits = {m: np.zeros((len(episodes), 2)) for m in Method}
+    scored = np.zeros(len(episodes), bool)
+    truth_all = np.full(len(episodes), -1, np.intp)
     hits = {"bayes": np.zeros(3), "thesis": np.zeros(3)}  # true pos, predicted, actual
     probabilities: list[FloatArray] = []
     outcomes: list[NDArray[np.bool_]] = []
-    unseen = 0
-    for f in range(n_folds):
+    for f in test_folds:
         test = fold == f
         if not test.any():
             continue
-        counts = episodes.select(~test).counts()
-        kb = KnowledgeBase(prior=prior, required=required, not_required=not_required).fit(counts)
-        criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
-        thesis_labels = thesis_decision(counts.episodes, criteria, counts.involved, kb.thresholds_)
-        trained = counts.episodes_per_action() > 0
-        per_action = np.bincount(episodes.action_index[~test], minlength=n_a).astype(np.float64)
-        truth = episodes.action_index[test].astype(np.intp)
+        train = episodes.select(~test)
+        held = episodes.select(test)
+        kb = KnowledgeBase(**params).fit(train)
+        # Algorithm 3 reads thesis-rule labels, which depend on the counts only.
+        thesis_labels = KnowledgeBase(rule="thesis", prior="uniform").fit(kb.counts_).labels_
+        trained = kb.action_episodes_ > 0
+        truth = held.action_index.astype(np.intp)
         truth = np.where(trained[truth], truth, -1)
-        unseen += int((truth < 0).sum())
+        rows = np.flatnonzero(test)
+        truth_all[rows] = truth
+        for typed in (False, True):
+            batch = Observations.from_episodes(held, with_types=typed)
+            has_objects = np.isin(np.arange(len(held)), batch.row)
+            scored[rows] = has_objects
+            for method, (m_typed, closed) in POSTERIOR_METHODS.items():
+                if m_typed is typed:
+                    posterior[method][rows] = np.exp(
+                        kb.action_log_posterior(batch, closed_world=closed)
+                    )
         inv = involved[test].astype(np.float64)
-        absent_inv = (episodes.present[test] & ~involved[test]).astype(np.float64)
-        log_p, log_q = np.log(kb.mean_), np.log1p(-kb.mean_)
-        base = np.zeros(n_a)
-        if action_prior == "episodes":
-            base[trained] = np.log(per_action[trained] / per_action.sum())
-        open_score = inv @ log_p.T + base
+        per_action = kb.action_episodes_.astype(np.float64)
         scores = {
-            Method.POSTERIOR_OPEN: open_score,
-            Method.POSTERIOR_CLOSED: open_score + absent_inv @ log_q.T,
+            **{m: posterior[m][rows] for m in POSTERIOR_METHODS},
             Method.ALGORITHM3: _algorithm3_scores(inv, thesis_labels),
             Method.MAJORITY: np.broadcast_to(per_action, (len(truth), n_a)).copy(),
         }
         for method, score in scores.items():
             score = np.where(trained[None, :], score, -np.inf)
-            credits[method][test, 0] = top_k_credit(score, truth, 1)
-            credits[method][test, 1] = top_k_credit(score, truth, 3)
+            credits[method][rows, 0] = top_k_credit(score, truth, 1)
+            credits[method][rows, 1] = top_k_credit(score, truth, 3)
         known = truth >= 0
-        rows = truth[known]
-        present = episodes.present[test][known]
-        actual = involved[test][known]
-        probabilities.append(kb.mean_[rows][present])
+        action_rows = truth[known]
+        present = held.present[known]
+        actual = held.involved[known]
+        probabilities.append(kb.mean_[action_rows][present])
         outcomes.append(actual[present])
         for rule, labels in (("bayes", kb.labels_), ("thesis", thesis_labels)):
-            predicted = (labels[rows] == Label.REQUIRED.code) & present
+            predicted = (labels[action_rows] == Label.REQUIRED.code) & present
             hits[rule] += [(predicted & actual).sum(), predicted.sum(), actual.sum()]
+    evaluated = np.isin(fold, test_folds) & scored
     brier, ece, table = calibration(
         np.concatenate(probabilities), np.concatenate(outcomes), bins=bins
     )
+    action_scores = []
+    for method in Method:
+        top1, top3 = credits[method][evaluated].mean(axis=0)
+        if method in POSTERIOR_METHODS:
+            log_loss, a_brier, a_ece, reliability = action_calibration(
+                posterior[method][evaluated], truth_all[evaluated], bins=action_bins
+            )
+            action_scores.append(
+                ActionScores(
+                    method, float(top1), float(top3), log_loss, a_brier, a_ece, reliability
+                )
+            )
+        else:
+            action_scores.append(ActionScores(method, float(top1), float(top3)))
     return Evaluation(
-        episodes=len(episodes),
+        episodes=int(evaluated.sum()),
         actions=n_a,
         objects=len(episodes.objects),
-        folds=n_folds,
-        groups=groups if isinstance(groups, str) else "labels",
-        unseen_action_episodes=unseen,
-        action_scores=tuple(
-            ActionScores(m, float(credits[m][:, 0].mean()), float(credits[m][:, 1].mean()))
-            for m in Method
-        ),
+        folds=len(test_folds),
+        groups=grouping,
+        unseen_action_episodes=int((truth_all[evaluated] < 0).sum()),
+        action_scores=tuple(action_scores),
         required=tuple(
             RequiredScores(rule, _ratio(h[0], h[1]), _ratio(h[0], h[2])) for rule, h in hits.items()
         ),

@@ -3,8 +3,9 @@
 ``owl``
     RDF/XML of the TBox (``ontology/semkg.ttl``) and the KB in one OWL 2 DL
     ontology, with the class axioms of the required pairs; loadable by
-    Protégé and owlready2 (HermiT). ``align=True`` adds the DUL alignment,
-    the local minimal DUL excerpt and SOMA classes for objects SOMA has.
+    Protégé and owlready2 (HermiT, Pellet). ``align=True`` adds the DUL
+    alignment and the curated SOMA links; ``imports`` imports DUL or SOMA by
+    IRI with a catalog (see :mod:`semkg.owl`).
 ``problog``
     A ProbLog program: one probabilistic fact per pair (the posterior mean,
     ``0.97::requires(cut_the_apple, knife).``), an annotated disjunction for
@@ -18,23 +19,23 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Sequence
 from enum import Enum
 from pathlib import Path
 
 import numpy as np
-import pyoxigraph
+from numpy.typing import NDArray
+from scipy import special
 
-from semkg import __version__
 from semkg._atomic import atomic_write
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
-from semkg.namespace import DEFAULT_KB_BASE, SEMKG_IRI
-from semkg.rdf import PREFIXES, kb_ntriples, write_kb
-from semkg.resources import ontology_file
+from semkg.namespace import DEFAULT_KB_BASE
+from semkg.owl import owl_triples, write_owl
+from semkg.rdf import write_kb
 from semkg.stats import LABELS
 
 __all__ = [
-    "SOMA_OBJECTS",
     "ExportFormat",
     "export_kb",
     "owl_triples",
@@ -62,97 +63,6 @@ _RDF_FORMATS = {
     ExportFormat.JSONLD: "json-ld",
     ExportFormat.XML: "xml",
 }
-
-_RDF_TYPE = pyoxigraph.NamedNode("http://www.w3.org/1999/02/22-rdf-syntax-ns#type")
-_OWL = "http://www.w3.org/2002/07/owl#"
-_SOMA = "http://www.ease-crc.org/ont/SOMA.owl#"
-
-#: KB object names (lower case) that SOMA has a class for, and that class.
-SOMA_OBJECTS: dict[str, str] = {"knife": _SOMA + "Knife"}
-
-
-def _ontology_triples(name: str) -> list[pyoxigraph.Triple]:
-    """The triples of a shipped Turtle file without its owl:Ontology header."""
-    triples = list(pyoxigraph.parse(path=ontology_file(name), format=pyoxigraph.RdfFormat.TURTLE))
-    headers = {
-        t.subject
-        for t in triples
-        if t.predicate == _RDF_TYPE and t.object == pyoxigraph.NamedNode(_OWL + "Ontology")
-    }
-    return [t for t in triples if t.subject not in headers]
-
-
-def owl_triples(
-    kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE, align: bool = False
-) -> list[pyoxigraph.Triple]:
-    """The triples of the OWL export: one ontology header, TBox, KB.
-
-    Parameters
-    ----------
-    align
-        Also include ``align-dul.ttl``, the local ``dul-minimal.ttl`` and
-        ``rdfs:subClassOf`` links from KB objects to the SOMA classes of
-        :data:`SOMA_OBJECTS`.
-    """
-    ontology = pyoxigraph.NamedNode(base.rstrip("/#"))
-    header = [
-        pyoxigraph.Triple(ontology, _RDF_TYPE, pyoxigraph.NamedNode(_OWL + "Ontology")),
-        pyoxigraph.Triple(
-            ontology, pyoxigraph.NamedNode(_OWL + "versionInfo"), pyoxigraph.Literal(__version__)
-        ),
-        pyoxigraph.Triple(
-            ontology,
-            pyoxigraph.NamedNode("http://www.w3.org/2000/01/rdf-schema#comment"),
-            pyoxigraph.Literal(
-                "semkg knowledge base with the semkg TBox"
-                + (", the DUL alignment and a minimal local DUL excerpt" if align else ""),
-                language="en",
-            ),
-        ),
-    ]
-    triples = header + _ontology_triples("semkg.ttl")
-    if align:
-        triples += _ontology_triples("align-dul.ttl") + _ontology_triples("dul-minimal.ttl")
-    kb_triples = pyoxigraph.parse(
-        "\n".join(kb_ntriples(kb, base=base)), format=pyoxigraph.RdfFormat.N_TRIPLES
-    )
-    triples.extend(kb_triples)
-    if align:
-        label = pyoxigraph.NamedNode("http://www.w3.org/2000/01/rdf-schema#label")
-        sub_class = pyoxigraph.NamedNode("http://www.w3.org/2000/01/rdf-schema#subClassOf")
-        objects = {
-            t.subject
-            for t in triples
-            if t.object == pyoxigraph.NamedNode(SEMKG_IRI + "Object") and t.predicate == sub_class
-        }
-        for t in list(triples):
-            if t.subject in objects and t.predicate == label:
-                soma = SOMA_OBJECTS.get(t.object.value.lower())  # type: ignore[union-attr]
-                if soma:
-                    triples.append(
-                        pyoxigraph.Triple(t.subject, sub_class, pyoxigraph.NamedNode(soma))
-                    )
-    return triples
-
-
-def write_owl(
-    kb: KnowledgeBase,
-    path: str | os.PathLike[str],
-    *,
-    base: str = DEFAULT_KB_BASE,
-    align: bool = False,
-) -> Path:
-    """Write the OWL export (RDF/XML), atomically."""
-    target = Path(path)
-    triples = owl_triples(kb, base=base, align=align)
-    prefixes = {**PREFIXES, "kb": base}
-    if align:
-        prefixes.update(dul="http://www.ontologydesignpatterns.org/ont/dul/DUL.owl#", soma=_SOMA)
-    with atomic_write(target, binary=True) as handle:
-        pyoxigraph.serialize(
-            triples, handle, format=pyoxigraph.RdfFormat.RDF_XML, prefixes=prefixes
-        )
-    return target
 
 
 def _atom(label: str) -> str:
@@ -183,8 +93,8 @@ def problog_atoms(names: tuple[str, ...]) -> list[str]:
 
 
 def _probability(value: float) -> str:
-    text = repr(float(value))
-    return text if "e" not in text else f"{float(value):.20f}".rstrip("0")
+    # ProbLog reads no exponents: the shortest exact digits, written out positionally.
+    return str(np.format_float_positional(float(value), unique=True, trim="0"))
 
 
 def _quote(text: str) -> str:
@@ -195,55 +105,82 @@ def problog_program(kb: KnowledgeBase) -> str:
     """The KB as a ProbLog program.
 
     ``P::requires(A, O).`` holds the posterior mean of the involvement rate
-    (the predictive probability that an episode of A involves O);
-    ``P::action(A)`` the prior over actions; ``observed(O)`` is true when the
-    action that happens involves O. Hence, exactly as in
-    :meth:`KnowledgeBase.actions_for`:
+    (objects for an action: ``query(requires(cut_the_apple, O)).``);
+    ``level(A, O, L)`` the decision labels; ``name(Atom, 'label')`` maps
+    atoms back to the KB's names.
 
-    - objects for an action: ``query(requires(cut_the_apple, O)).``
-    - actions for objects (open world): ``evidence(observed(pen)).``
-      ``evidence(observed(paper)).`` ``query(action(A)).``; for the closed
-      world also ``evidence(observed(o), false).`` for every other object.
+    Actions for objects, exactly as :meth:`KnowledgeBase.actions_for`
+    computes it from names (see :mod:`semkg.recognition`), including its
+    calibrated temperature ``T``: the tempered posterior
+    ``P(a)^(1/T) prod p^(1/T) ...`` is the posterior of a program whose
+    facts carry the tempered probabilities (each object's scaled so that the
+    largest over the actions is 1, which leaves the posterior unchanged),
+    one block per world:
 
-    ``level(A, O, L)`` gives the decision labels and ``name(Atom, 'label')``
-    maps atoms back to the KB's names.
+    - open world: ``evidence(observed_open(pen)).`` ``evidence(observed_open(paper)).``
+      ``query(recognise_open(A)).``
+    - closed world: ``evidence(observed_closed(o)).`` for every given object,
+      ``evidence(untouched_closed(o)).`` for every other, ``evidence(sized_closed(m)).``
+      for their number ``m`` (the size term, when the KB has per-episode
+      data; ``sized_closed_other`` for an ``m`` no episode showed),
+      ``query(recognise_closed(A)).``
+
+    ``action(A)`` and ``observed(O)`` are the untempered generative model
+    (``P(a)``, and ``involves(A, O)``: the probability that an episode of
+    A involves O), for users who want plain ProbLog semantics.
     """
     kb._check_fitted()
     actions = problog_atoms(kb.actions)
     objects = problog_atoms(kb.objects)
-    if kb.action_prior == "episodes":
-        weights = kb.counts_.episodes_per_action().astype(np.float64)
-        prior = weights / weights.sum()
-    else:
-        prior = np.full(len(actions), 1.0 / len(actions))
+    trained = np.isfinite(kb.action_log_prior_)
+    temperatures = kb.temperatures_
     lines = [
         "% semkg knowledge base as a ProbLog program.",
         (
-            f"% rule: {kb.rule_.value}; prior: {kb.prior_.alpha!r},{kb.prior_.beta!r}; "
-            f"episodes: {kb.n_episodes_}; action prior: {kb.action_prior}"
+            f"% rule: {kb.rule_.value}; prior: {kb.prior_name}; "
+            f"episodes: {kb.n_episodes_}; action prior: {kb.action_prior}; "
+            f"temperatures (names): open {temperatures.names_open!r}, "
+            f"closed {temperatures.names_closed!r}"
         ),
         "% requires(A, O): posterior mean of the involvement rate of object O in action A.",
         "% Queries: objects for an action   query(requires(cut_the_apple, O)).",
-        "%          actions for objects      evidence(observed(pen)). query(action(A)).",
+        "%          actions for objects      evidence(observed_open(pen)). "
+        "query(recognise_open(A)).",
         "",
-        "% Prior over actions (exactly one action happens).",
-        (
-            "; ".join(f"{_probability(p)}::action({a})" for a, p in zip(actions, prior.tolist()))
-            + "."
-        ),
-        "",
-        "% The objects the happening action involves.",
-        "observed(O) :- action(A), requires(A, O).",
+        "% Prior over actions (exactly one action happens), and the objects it involves.",
+        _choice("action", actions, kb.action_log_prior_, trained, 1.0),
+        "observed(O) :- action(A), involves(A, O).",
         "required_object(A, O) :- level(A, O, required).",
         "optional_object(A, O) :- level(A, O, optional).",
+        "",
+        "% Calibrated recognition, open and closed world (tempered probabilities).",
+        _choice("recognise_open", actions, kb.action_log_prior_, trained, temperatures.names_open),
+        "observed_open(O) :- recognise_open(A), involves_open(A, O).",
+        _choice(
+            "recognise_closed", actions, kb.action_log_prior_, trained, temperatures.names_closed
+        ),
+        "observed_closed(O) :- recognise_closed(A), involves_closed(A, O).",
+        "untouched_closed(O) :- recognise_closed(A), not_involved_closed(A, O).",
+        *_size_rules(kb, actions, trained),
         "",
     ]
     mean = kb.mean_.tolist()
     labels = kb.labels_.tolist()
-    for i, a in enumerate(actions):
-        for j, o in enumerate(objects):
-            lines.append(f"{_probability(mean[i][j])}::requires({a}, {o}).")
-    lines.append("")
+    log_involved = np.log(kb.involvement_probability_)
+    log_not = np.log1p(-kb.involvement_probability_)
+    tables = (
+        ("requires", np.asarray(mean)),
+        ("involves", kb.involvement_probability_),
+        ("involves_open", _tempered(log_involved, temperatures.names_open, trained)),
+        ("involves_closed", _tempered(log_involved, temperatures.names_closed, trained)),
+        ("not_involved_closed", _tempered(log_not, temperatures.names_closed, trained)),
+    )
+    for predicate, table in tables:
+        values = table.tolist()
+        for i, a in enumerate(actions):
+            for j, o in enumerate(objects):
+                lines.append(f"{_probability(values[i][j])}::{predicate}({a}, {o}).")
+        lines.append("")
     for i, a in enumerate(actions):
         for j, o in enumerate(objects):
             lines.append(f"level({a}, {o}, {LABELS[labels[i][j]].value}).")
@@ -251,6 +188,58 @@ def problog_program(kb: KnowledgeBase) -> str:
     for atom, name in [*zip(actions, kb.actions), *zip(objects, kb.objects)]:
         lines.append(f"name({atom}, {_quote(name)}).")
     return "\n".join(lines) + "\n"
+
+
+def _size_rules(kb: KnowledgeBase, actions: list[str], trained: NDArray[np.bool_]) -> list[str]:
+    """The closed world's size term (see :class:`semkg.recognition.SizeModel`):
+    ``evidence(sized_closed(M)).`` for M given objects, or
+    ``evidence(sized_closed_other).`` when no episode involved that many."""
+    sizes = kb.size_model_
+    if sizes is None:
+        return []
+    temperature = kb.temperatures_.names_closed
+    lines = [
+        "sized_closed(M) :- recognise_closed(A), size_closed(A, M).",
+        "sized_closed_other :- recognise_closed(A), size_other_closed(A).",
+    ]
+    table = _tempered(sizes.correction, temperature, trained).tolist()
+    for i, a in enumerate(actions):
+        for m, value in enumerate(table[i]):
+            lines.append(f"{_probability(value)}::size_closed({a}, {m}).")
+    other = _tempered(sizes.beyond[:, None], temperature, trained)[:, 0].tolist()
+    for a, value in zip(actions, other):
+        lines.append(f"{_probability(value)}::size_other_closed({a}).")
+    return lines
+
+
+def _tempered(
+    log_p: NDArray[np.float64], temperature: float, trained: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """``p^(1/T)`` scaled per object so that its largest value over the actions
+    with episodes is 1: a factor common to all actions cancels from the
+    posterior, and the evidence keeps a probability ProbLog can represent."""
+    tempered = log_p / temperature
+    largest = np.max(np.where(trained[:, None], tempered, -np.inf), axis=0, keepdims=True)
+    return np.asarray(np.exp(tempered - largest), np.float64)
+
+
+def _choice(
+    predicate: str,
+    atoms: list[str],
+    log_prior: NDArray[np.float64],
+    trained: NDArray[np.bool_],
+    temperature: float,
+) -> str:
+    """An annotated disjunction over the actions with probabilities
+    proportional to ``P(a)^(1/T)`` (actions without episodes left out)."""
+    tempered = np.where(trained, log_prior / temperature, -np.inf)
+    probability = np.exp(tempered - special.logsumexp(tempered))
+    choices = [
+        f"{_probability(p)}::{predicate}({a})"
+        for a, p, keep in zip(atoms, probability.tolist(), trained.tolist())
+        if keep
+    ]
+    return "; ".join(choices) + "."
 
 
 def write_problog(kb: KnowledgeBase, path: str | os.PathLike[str]) -> Path:
@@ -268,13 +257,18 @@ def export_kb(
     to: ExportFormat | str,
     base: str = DEFAULT_KB_BASE,
     align: bool = False,
+    imports: Sequence[str] = (),
+    ontology_dir: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Export a KB to one of :class:`ExportFormat`.
+
+    *align*, *imports* and *ontology_dir* are those of
+    :func:`semkg.owl.write_owl` (target ``owl`` only).
 
     Raises
     ------
     ParameterError
-        For an unknown target.
+        For an unknown target or import.
     """
     try:
         target = ExportFormat(to)
@@ -283,7 +277,9 @@ def export_kb(
             f"unknown export target {to!r}; expected one of {', '.join(f.value for f in ExportFormat)}"
         ) from None
     if target is ExportFormat.OWL:
-        return write_owl(kb, path, base=base, align=align)
+        return write_owl(
+            kb, path, base=base, align=align, imports=imports, ontology_dir=ontology_dir
+        )
     if target is ExportFormat.PROBLOG:
         return write_problog(kb, path)
     return write_kb(kb, path, format=_RDF_FORMATS[target], base=base)

@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 from semkg._atomic import atomic_write
 from semkg.errors import UnknownNameError
 from semkg.kb import KnowledgeBase
+from semkg.priors import Prior
 from semkg.stats import LABELS, BetaPosterior, Label
 
 __all__ = [
@@ -98,7 +99,7 @@ def kb_graph(
     networkx.Graph
         Every action and object is a node (also those without edges). Edge
         attributes: ``label``, ``mean`` (also ``weight``), ``lower``,
-        ``upper``, ``confidence``, ``episodes``, ``involved``, and ``cost``
+        ``upper``, ``confidence``, ``undecided``, ``episodes``, ``involved``, and ``cost``
         ``= -log(mean)`` for shortest paths that prefer strong links.
     """
     kb._check_fitted()
@@ -124,6 +125,7 @@ def kb_graph(
             lower=float(kb.lower_[i, j]),
             upper=float(kb.upper_[i, j]),
             confidence=float(kb.confidence_[i, j]),
+            undecided=bool(kb.undecided_[i, j]),
             episodes=int(kb.counts_.episodes[i, j]),
             involved=int(kb.counts_.involved[i, j]),
         )
@@ -292,8 +294,8 @@ def _counted(kb: KnowledgeBase, ja: int, jb: int) -> list[CoInvolvement]:
     n_actions = len(episodes.actions)
     n = np.bincount(episodes.action_index[both_present], minlength=n_actions)
     k = np.bincount(episodes.action_index[both], minlength=n_actions)
-    prior = kb.prior_
-    posterior = BetaPosterior(prior.alpha + k, prior.beta + n - k)
+    alpha, beta = _co_involvement_prior(kb, ja, jb)
+    posterior = BetaPosterior(alpha + k, beta + n - k)
     lower, upper = posterior.interval(kb.thresholds_.credible)
     mean = posterior.mean()
     return [
@@ -306,6 +308,26 @@ def _counted(kb: KnowledgeBase, ja: int, jb: int) -> list[CoInvolvement]:
         )
         for i in np.flatnonzero(k > 0)
     ]
+
+
+def _co_involvement_prior(
+    kb: KnowledgeBase, ja: int, jb: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(A,)`` Beta prior of the rate at which two objects are involved together.
+
+    A flat prior applies as it is; under the hierarchical prior the joint
+    rate's prior mean is the product of the two pairs' prior means, with the
+    fitted concentration (see :mod:`semkg.hierarchy`).
+    """
+    flat = kb.prior_
+    n_actions = len(kb.actions)
+    if flat is not None or kb.hierarchical_prior_ is None:
+        prior = flat if flat is not None else Prior()
+        return np.full(n_actions, prior.alpha), np.full(n_actions, prior.beta)
+    mean = kb.hierarchical_prior_.mean()
+    joint = mean[:, ja] * mean[:, jb]
+    kappa = kb.hierarchical_prior_.concentration
+    return kappa * joint, kappa * (1.0 - joint)
 
 
 def _product(kb: KnowledgeBase, ja: int, jb: int) -> list[CoInvolvement]:
@@ -481,6 +503,10 @@ def write_graphml(
 ) -> Path:
     """Write the bipartite graph as GraphML, atomically.
 
+    Nodes carry ``label`` (the name, which Gephi, Cytoscape and yEd show),
+    ``name`` and ``kind``; edges the attributes of :func:`kb_graph`, among
+    them ``label`` (required / optional) and ``undecided``.
+
     Parameters
     ----------
     labels
@@ -501,7 +527,8 @@ def _graphml_ready(graph: nx.Graph) -> nx.Graph:
     """A copy whose attribute values GraphML can store (no lists)."""
     ready = nx.Graph(name=str(graph.graph.get("name", "")))
     for node, data in graph.nodes(data=True):
-        ready.add_node(node, **{k: _scalar(v) for k, v in data.items()})
+        shown = {"label": str(data.get("name", node))}  # what graph viewers display
+        ready.add_node(node, **shown, **{k: _scalar(v) for k, v in data.items()})
     for u, v, data in graph.edges(data=True):
         ready.add_edge(u, v, **{k: _scalar(v) for k, v in data.items()})
     return ready

@@ -22,11 +22,11 @@ import math
 import os
 import re
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import special
 
 from semkg.answers import (
     ActionScore,
@@ -38,7 +38,19 @@ from semkg.answers import (
 )
 from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, NotFittedError, ParameterError, UnknownNameError
-from semkg.priors import Prior, PseudoCounts, load_pseudo_counts, parse_prior
+from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
+from semkg.involvement_types import TypeModel, base_distribution, fit_type_model, parse_type
+from semkg.priors import HIERARCHICAL, Prior, PseudoCounts, load_pseudo_counts, parse_prior
+from semkg.recognition import (
+    ACTION_PRIORS,
+    ActionScorer,
+    Observations,
+    Temperatures,
+    action_log_prior,
+    fit_size_model,
+    fit_temperatures,
+    involvement_tables,
+)
 from semkg.stats import (
     LABELS,
     BetaPosterior,
@@ -55,8 +67,25 @@ __all__ = ["ActionPrior", "KnowledgeBase"]
 
 Evidence = EpisodeSet | CountTable | str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
 
-_ACTION_PRIORS = ("uniform", "episodes")
 ActionPrior = str
+
+#: What :meth:`KnowledgeBase.actions_for` accepts: object names (each
+#: involved in some way), or ``{object: type}`` with the three-digit
+#: involvement type ``"110"``, a dict of the three flags, or ``None``.
+Observed = Sequence[str] | Mapping[str, "str | Mapping[str, object] | None"]
+
+
+@dataclass(frozen=True)
+class RestoredState:
+    """Learned state a stored KB carries beyond its counts (see :mod:`semkg.rdf`):
+    refitting would give the same values, reading them is exact and fast."""
+
+    hierarchical_prior: HierarchicalPrior | None
+    type_counts: NDArray[np.int64] | None
+    type_concentration: float | None
+    temperatures: Temperatures
+    action_episodes: NDArray[np.int64]
+    size_counts: NDArray[np.int64] | None = None
 
 
 class KnowledgeBase:
@@ -67,7 +96,10 @@ class KnowledgeBase:
     rule : {"bayes", "thesis"}
         Decision rule (see :mod:`semkg.stats`). Default ``"bayes"``.
     prior : str or Prior
-        ``"uniform"`` (default), ``"jeffreys"`` or ``"A,B"``.
+        ``"hierarchical"`` (default): each pair's prior is fitted to the
+        whole KB (see :mod:`semkg.hierarchy`), so pairs with few or no
+        episodes borrow strength from the others; or a flat prior for every
+        pair: ``"uniform"`` (the thesis's), ``"jeffreys"`` or ``"A,B"``.
     pseudo_counts : mapping or path, optional
         Per-pair prior knowledge ``{(action, object): (alpha, beta)}``, or a
         CSV ``action,object,alpha,beta``; added to the prior of that pair's
@@ -78,9 +110,9 @@ class KnowledgeBase:
         Confidence below which a pair is marked undecided (0.8).
     credible : float
         Level of the reported credible intervals (0.95).
-    action_prior : {"uniform", "episodes"}
-        Prior over actions in :meth:`actions_for`: equal, or proportional
-        to each action's number of episodes.
+    action_prior : {"episodes", "uniform"}
+        Prior over actions in :meth:`actions_for`: proportional to each
+        action's number of episodes (default), or equal.
     taxonomy : Taxonomy or path, optional
         Object taxonomy (see :mod:`semkg.taxonomy`): ``fit`` adds every
         parent class as an object, counted per episode (present when a
@@ -100,13 +132,29 @@ class KnowledgeBase:
         episodes that would likely decide each pair.
     lower_, upper_ : ndarray
         ``(A, O)`` credible interval of the involvement rate.
+    prior_alpha_, prior_beta_ : ndarray
+        ``(A, O)`` each pair's prior (global or hierarchical, plus pseudo-counts).
+    hierarchical_prior_ : HierarchicalPrior or None
+        The fitted hyper-parameters under ``prior="hierarchical"``.
+    type_counts_ : ndarray or None
+        ``(A, O, 8)`` episodes of each involvement type (per-episode data only).
+    type_model_ : TypeModel
+        How involved pairs split over the involvement types.
+    size_counts_ : ndarray or None
+        ``(A, M + 1)`` episodes of each action by number of involved objects
+        (per-episode data only; the closed world's size term, see
+        :mod:`semkg.recognition`).
+    temperatures_ : Temperatures
+        The calibrated temperatures of :meth:`actions_for` (see :mod:`semkg.recognition`).
+    action_episodes_ : ndarray
+        ``(A,)`` episodes per action (from counts alone: the largest pair count).
     """
 
     def __init__(
         self,
         *,
         rule: str | DecisionRule = "bayes",
-        prior: str | Prior = "uniform",
+        prior: str | Prior = HIERARCHICAL,
         pseudo_counts: Mapping[tuple[str, str], tuple[float, float]]
         | str
         | os.PathLike[str]
@@ -115,7 +163,7 @@ class KnowledgeBase:
         not_required: float = 0.3,
         decisive: float = 0.8,
         credible: float = 0.95,
-        action_prior: ActionPrior = "uniform",
+        action_prior: ActionPrior = "episodes",
         taxonomy: Taxonomy | str | os.PathLike[str] | None = None,
     ) -> None:
         self.rule = rule
@@ -153,9 +201,16 @@ class KnowledgeBase:
             raise ParameterError(f"rule must be 'bayes' or 'thesis', found {self.rule!r}") from None
 
     @property
-    def prior_(self) -> Prior:
-        """The validated global prior."""
+    def prior_(self) -> Prior | None:
+        """The validated flat prior, or ``None`` under the hierarchical prior
+        (whose per-pair values are :attr:`prior_alpha_` and :attr:`prior_beta_`)."""
         return parse_prior(self.prior)
+
+    @property
+    def prior_name(self) -> str:
+        """``"hierarchical"`` or the flat prior's name (``"uniform"``, ``"2,3"``)."""
+        prior = self.prior_
+        return HIERARCHICAL if prior is None else str(prior)
 
     @property
     def thresholds_(self) -> Thresholds:
@@ -196,6 +251,13 @@ class KnowledgeBase:
         self._learn(counts, episodes)
         return self
 
+    def _fit_restored(self, counts: CountTable, restored: RestoredState) -> KnowledgeBase:
+        """Rebuild a stored KB from its counts and the learned state it records
+        (used by :mod:`semkg.rdf`): the same KB as the fit that wrote it."""
+        self.taxonomy_ = None
+        self._learn(counts, None, restored)
+        return self
+
     def partial_fit(self, data: Evidence) -> KnowledgeBase:
         """Add more episodes; gives exactly the KB that fitting all at once gives.
 
@@ -234,25 +296,41 @@ class KnowledgeBase:
         expanded = expand_episodes(episodes, taxonomy)
         return expanded.counts(), expanded
 
-    def _learn(self, counts: CountTable, episodes: EpisodeSet | None) -> None:
+    def _learn(
+        self,
+        counts: CountTable,
+        episodes: EpisodeSet | None,
+        restored: RestoredState | None = None,
+    ) -> None:
         rule = self.rule_
         prior = self.prior_
         thresholds = self.thresholds_
-        if self.action_prior not in _ACTION_PRIORS:
+        if self.action_prior not in ACTION_PRIORS:
             raise ParameterError(
-                f"action_prior must be one of {', '.join(_ACTION_PRIORS)}, found {self.action_prior!r}"
+                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, found {self.action_prior!r}"
             )
         pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
-        if pseudo_alpha.any() or pseudo_beta.any():
-            n = counts.episodes.astype(np.float64)
-            k = counts.involved.astype(np.float64)
-            posterior = BetaPosterior(
-                prior.alpha + pseudo_alpha + k, prior.beta + pseudo_beta + n - k
+        hierarchical: HierarchicalPrior | None = None
+        if prior is None:
+            hierarchical = (
+                restored.hierarchical_prior
+                if restored is not None and restored.hierarchical_prior is not None
+                else fit_hierarchical_prior(counts.involved, counts.episodes)
             )
+            base_alpha, base_beta = hierarchical.alpha(), hierarchical.beta()
         else:
-            posterior = BetaPosterior.from_counts(
+            base_alpha = np.full(counts.shape, prior.alpha)
+            base_beta = np.full(counts.shape, prior.beta)
+        prior_alpha = base_alpha + pseudo_alpha
+        prior_beta = base_beta + pseudo_beta
+        n = counts.episodes.astype(np.float64)
+        posterior = (
+            BetaPosterior(prior_alpha + counts.involved, prior_beta + n - counts.involved)
+            if prior is None or pseudo_alpha.any() or pseudo_beta.any()
+            else BetaPosterior.from_counts(
                 prior.alpha, prior.beta, counts.involved, counts.episodes
             )
+        )
         summary = summarise(posterior, thresholds)
         labels, confidence = summary.labels, summary.confidence
         if rule is DecisionRule.THESIS:
@@ -263,10 +341,8 @@ class KnowledgeBase:
             # of the criterion that made it so).
             best_criterion = np.max(
                 [
-                    BetaPosterior.from_counts(
-                        prior.alpha, prior.beta, counts.criterion(c), counts.episodes
-                    ).sf(thresholds.required)
-                    for c in CRITERIA
+                    BetaPosterior(base_alpha + k, base_beta + n - k).sf(thresholds.required)
+                    for k in (counts.criterion(c) for c in CRITERIA)
                 ],
                 axis=0,
             )
@@ -282,6 +358,9 @@ class KnowledgeBase:
         self._object_positions = {name: j for j, name in enumerate(counts.objects)}
         self.pseudo_alpha_ = pseudo_alpha
         self.pseudo_beta_ = pseudo_beta
+        self.prior_alpha_ = prior_alpha
+        self.prior_beta_ = prior_beta
+        self.hierarchical_prior_ = hierarchical
         self.posterior_ = posterior
         self.labels_: NDArray[np.int8] = labels
         self.confidence_ = confidence
@@ -293,16 +372,95 @@ class KnowledgeBase:
         self.mean_ = posterior.mean()
         self.lower_ = summary.lower
         self.upper_ = summary.upper
+        self._learn_recognition(counts, episodes, restored)
+
+    def _learn_recognition(
+        self, counts: CountTable, episodes: EpisodeSet | None, restored: RestoredState | None
+    ) -> None:
+        """The involvement-type model, action prior and calibrated exponents."""
+        if restored is not None:
+            type_counts = restored.type_counts
+            gamma = restored.type_concentration
+            base = base_distribution(type_counts) if type_counts is not None else None
+            type_model = (
+                TypeModel(base, float(gamma)) if base is not None and gamma is not None else None
+            )
+            temperatures = restored.temperatures
+            action_episodes = restored.action_episodes
+            size_counts = restored.size_counts
+        else:
+            size_counts = episodes.size_counts() if episodes is not None else None
+            type_counts = episodes.type_counts() if episodes is not None else None
+            type_model = fit_type_model(type_counts) if type_counts is not None else None
+            action_episodes = (
+                episodes.episodes_per_action()
+                if episodes is not None
+                else counts.episodes_per_action()
+            )
+            temperatures = (
+                fit_temperatures(episodes, self._fold_prior, self.action_prior)
+                if episodes is not None
+                else Temperatures()
+            )
+        criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
+        self.type_counts_ = type_counts
+        self.type_model_ = type_model
+        self.action_episodes_ = np.asarray(action_episodes, np.int64)
+        self.action_log_prior_ = action_log_prior(self.action_episodes_, self.action_prior)
+        self.temperatures_ = temperatures
+        self.involvement_probability_, self.type_probability_ = involvement_tables(
+            self.mean_,
+            counts.episodes,
+            counts.involved,
+            self.action_episodes_,
+            type_counts,
+            type_model,
+            criteria,
+        )
+        self.size_counts_ = size_counts
+        sizes = (
+            fit_size_model(self.involvement_probability_, size_counts)
+            if size_counts is not None
+            else None
+        )
+        self.size_model_ = sizes
+        self._scorer = ActionScorer(
+            self.involvement_probability_,
+            self.type_probability_,
+            self.action_log_prior_,
+            temperatures,
+            sizes,
+        )
+
+    def _fold_prior(
+        self, involved: NDArray[np.int64], episodes: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Each pair's prior as this KB would fit it to other counts (the
+        calibration's cross-validation folds)."""
+        flat = self.prior_
+        if flat is not None:
+            base_alpha = np.full(involved.shape, flat.alpha)
+            base_beta = np.full(involved.shape, flat.beta)
+        else:
+            # Calibration needs the fold's prior, not its last digits: a looser stop.
+            fold = fit_hierarchical_prior(
+                involved, episodes, start=self.hierarchical_prior_, tolerance=1e-8
+            )
+            base_alpha, base_beta = fold.alpha(), fold.beta()
+        return base_alpha + self.pseudo_alpha_, base_beta + self.pseudo_beta_
 
     @property
     def criterion_posteriors_(self) -> dict[str, BetaPosterior]:
         """``{criterion name: BetaPosterior}`` of each criterion's rate
-        (global prior only; pseudo-counts concern the involvement rate)."""
+        (each pair's global or hierarchical prior; pseudo-counts concern the
+        involvement rate only)."""
         self._check_fitted()
-        prior = self.prior_
+        base_alpha = self.prior_alpha_ - self.pseudo_alpha_
+        base_beta = self.prior_beta_ - self.pseudo_beta_
+        n = self.counts_.episodes
         return {
-            c.value: BetaPosterior.from_counts(
-                prior.alpha, prior.beta, self.counts_.criterion(c), self.counts_.episodes
+            c.value: BetaPosterior(
+                base_alpha + self.counts_.criterion(c), base_beta + n - self.counts_.criterion(c)
             )
             for c in CRITERIA
         }
@@ -343,9 +501,7 @@ class KnowledgeBase:
         """Number of episodes learned from (per action, the largest pair count
         when only counts were given)."""
         self._check_fitted()
-        if self.episodes_ is not None:
-            return len(self.episodes_)
-        return int(self.counts_.episodes_per_action().sum())
+        return int(self.action_episodes_.sum())
 
     def action_index(self, name: str) -> int:
         """Position of action *name*; raises :class:`UnknownNameError` with
@@ -434,45 +590,47 @@ class KnowledgeBase:
         ]
         return ObjectsForAction(action=self.actions[i], rule=self.rule_.value, objects=tuple(rows))
 
-    def actions_for(
-        self, objects: Sequence[str], *, closed_world: bool = False
-    ) -> ActionsForObjects:
+    def actions_for(self, observed: Observed, *, closed_world: bool = False) -> ActionsForObjects:
         """The posterior over actions given the objects in view.
 
-        Open world: ``P(a | O)`` is proportional to ``P(a)`` times the
-        predictive involvement probability ``p(o | a)`` of every given
-        object. Closed world (the set is all that was involved) also
-        multiplies ``1 - p(o | a)`` for every object not given.
+        Parameters
+        ----------
+        observed
+            Object names, each involved in some way (``["knife", "apple"]``);
+            or a mapping from object to its involvement type, the
+            three-digit code of the episodes table (``{"knife": "110",
+            "apple": "001"}``: in hand, moved, state changed) or a dict of
+            the three booleans; ``None`` as a value means "involved, type
+            not known".
+        closed_world
+            False (default): objects not given are unobserved. True: every
+            other object the KB knows was present and not involved.
+
+        Returns
+        -------
+        ActionsForObjects
+            Every action with its posterior probability, most probable
+            first. The model, its calibration and the action prior are
+            described in :mod:`semkg.recognition`.
 
         Raises
         ------
         UnknownNameError
             For an object the KB does not know.
         ParameterError
-            For an empty object set.
+            For an empty object set or a malformed involvement type.
         """
-        if isinstance(objects, str):
-            objects = [objects]
-        if not objects:
-            raise ParameterError("actions_for needs at least one object")
-        columns = list(dict.fromkeys(self.object_index(o) for o in objects))
-        p = self.mean_
-        log_p = np.log(p[:, columns]).sum(axis=1)
-        if closed_world:
-            others = np.ones(len(self.objects), dtype=bool)
-            others[columns] = False
-            log_p = log_p + np.log1p(-p[:, others]).sum(axis=1)
-        if self.action_prior == "episodes":
-            weights = self.counts_.episodes_per_action().astype(np.float64)
-            log_p = log_p + np.log(weights / weights.sum())
-        probability = np.exp(log_p - special.logsumexp(log_p))
+        batch, columns = self._observations([observed])
+        log_score = self._scorer.log_score(batch, closed_world=closed_world)
+        probability = np.exp(self._scorer.log_posterior(batch, closed_world=closed_world)[0])
+        log_score = log_score[0]
         given = set(columns)
         required_code = Label.REQUIRED.code
         scores = [
             ActionScore(
                 action=self.actions[i],
                 probability=float(probability[i]),
-                log_score=float(log_p[i]),
+                log_score=float(log_score[i]),
                 required_missing=tuple(
                     self.objects[j]
                     for j in np.flatnonzero(self.labels_[i] == required_code)
@@ -487,6 +645,60 @@ class KnowledgeBase:
             closed_world=closed_world,
             actions=tuple(scores),
         )
+
+    def action_log_posterior(
+        self, batch: Observations, *, closed_world: bool = False
+    ) -> NDArray[np.float64]:
+        """``(N, A)`` log posterior over actions of a batch of observations.
+
+        The vectorised form of :meth:`actions_for` (the same scorer), for
+        evaluating many episodes at once; *batch* indexes this KB's objects
+        (see :meth:`semkg.recognition.Observations.from_episodes`).
+        """
+        self._check_fitted()
+        return self._scorer.log_posterior(batch, closed_world=closed_world)
+
+    def _observations(self, observed_list: Sequence[Observed]) -> tuple[Observations, list[int]]:
+        """Observations of this KB's objects; the columns of the last one."""
+        self._check_fitted()
+        rows: list[int] = []
+        objs: list[int] = []
+        kinds: list[int] = []
+        columns: list[int] = []
+        for r, observed in enumerate(observed_list):
+            if isinstance(observed, str):
+                observed = [observed]
+            if not observed:
+                raise ParameterError("actions_for needs at least one object")
+            items = (
+                list(observed.items())
+                if isinstance(observed, Mapping)
+                else [(name, None) for name in observed]
+            )
+            seen: dict[int, int] = {}
+            for name, flags in items:
+                j = self.object_index(str(name))
+                kind = -1 if flags is None else parse_type(flags)
+                if kind == 0:
+                    raise ParameterError(
+                        f"object {name!r} given as not involved (000): leave it out, or use "
+                        "closed_world=True"
+                    )
+                if j in seen and seen[j] != kind:
+                    raise ParameterError(f"object {name!r} given twice with different types")
+                seen[j] = kind
+            columns = list(seen)
+            for j, kind in seen.items():
+                rows.append(r)
+                objs.append(j)
+                kinds.append(kind)
+        batch = Observations(
+            len(observed_list),
+            np.asarray(rows, np.intp),
+            np.asarray(objs, np.intp),
+            np.asarray(kinds, np.intp),
+        )
+        return batch, columns
 
     # -- the thesis's deterministic algorithms ------------------------------
 
@@ -524,6 +736,10 @@ class KnowledgeBase:
             and self.prior_ == other.prior_
             and self.thresholds_ == other.thresholds_
             and self.action_prior == other.action_prior
+            and self.temperatures_ == other.temperatures_
+            and np.array_equal(self.action_episodes_, other.action_episodes_)
+            and _same_optional(self.type_counts_, other.type_counts_)
+            and _same_optional(self.size_counts_, other.size_counts_)
         )
         if not same_settings or not self.counts_.equals(other.counts_):
             return False
@@ -555,6 +771,12 @@ class KnowledgeBase:
         from semkg.display import kb_html
 
         return kb_html(self)
+
+
+def _same_optional(a: NDArray[Any] | None, b: NDArray[Any] | None) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return bool(np.array_equal(a, b))
 
 
 def _taxonomy_links(kb: KnowledgeBase) -> list[tuple[str, str]]:

@@ -38,8 +38,22 @@ class SEMKG(DefinedNamespace):
     object: URIRef
     level: URIRef
     position: URIRef
+    # the OWL export's view of an involvement node (semkg.owl)
+    concernsAction: URIRef
+    concernsObject: URIRef
+    posteriorProbability: URIRef
     totalLogOneMinusMean: URIRef
+    totalLogNotInvolved: URIRef
+    actionEpisodes: URIRef
     logActionPrior: URIRef
+    priorEffect: URIRef
+    sizeCounts: URIRef
+    logSizeCorrectionOther: URIRef
+    # the closed world's size term (semkg.recognition.SizeModel), for SPARQL
+    SizeCorrection: URIRef
+    forAction: URIRef
+    involvedObjects: URIRef
+    logSizeCorrection: URIRef
     # role hints of an involvement node (semkg.roles)
     RoleHint: URIRef
     Instrument: URIRef
@@ -60,6 +74,9 @@ class SEMKG(DefinedNamespace):
     posteriorMean: URIRef
     logMean: URIRef
     logOneMinusMean: URIRef
+    logInvolved: URIRef
+    logNotInvolved: URIRef
+    involvementTypeCounts: URIRef
     credibleLower: URIRef
     credibleUpper: URIRef
     probabilityRequired: URIRef
@@ -80,6 +97,15 @@ class SEMKG(DefinedNamespace):
     credibleLevel: URIRef
     priorAlpha: URIRef
     priorBeta: URIRef
+    priorModel: URIRef
+    priorIntercept: URIRef
+    priorConcentration: URIRef
+    temperatureNamesOpen: URIRef
+    temperatureNamesClosed: URIRef
+    temperatureTypesOpen: URIRef
+    temperatureTypesClosed: URIRef
+    temperatureSource: URIRef
+    typeConcentration: URIRef
     actionPrior: URIRef
     episodeCount: URIRef
     involvedEstimated: URIRef

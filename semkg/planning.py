@@ -236,7 +236,6 @@ def _candidate_rows(
 ) -> tuple[list[tuple[str, str, int]], list[tuple[int, tuple[int, int], float, float, float]]]:
     """Steps (action, scene, undecided count) and one row per affected pair:
     (step, (action, object), presence share, predictive alpha, predictive beta)."""
-    prior = kb.prior_
     episodes = kb.episodes_
     steps: list[tuple[str, str, int]] = []
     rows: list[tuple[int, tuple[int, int], float, float, float]] = []
@@ -279,8 +278,8 @@ def _candidate_rows(
                         len(steps) - 1,
                         (i, int(j)),
                         float(share[x]),
-                        float(prior.alpha + k[x]),
-                        float(prior.beta + n[x] - k[x]),
+                        float(kb.prior_alpha_[i, j] + k[x]),
+                        float(kb.prior_beta_[i, j] + n[x] - k[x]),
                     )
                 )
     return steps, rows

@@ -231,6 +231,7 @@ def posterior(
 def reliability(
     evaluation: Evaluation | None = None,
     *,
+    method: str = "names_closed",
     predicted: ArrayLike | None = None,
     observed: ArrayLike | None = None,
     bins: int = 10,
@@ -240,21 +241,41 @@ def reliability(
 ) -> Figure:
     """Reliability diagram: observed frequency against predicted probability.
 
-    Give a :class:`semkg.evaluation.Evaluation` (its reliability table is
-    drawn) or arrays of *predicted* probabilities and boolean *observed*
-    outcomes (binned with :func:`semkg.evaluation.calibration`). Marker
-    area is proportional to the predictions in each bin.
+    Give a :class:`semkg.evaluation.Evaluation` and a *method*: one of the
+    action posterior's (``"names_open"``, ``"names_closed"`` (default),
+    ``"types_open"``, ``"types_closed"``: the top-1 probability against
+    how often the top action was right) or ``"objects"`` (the predictive
+    involvement probabilities of the objects); or arrays of *predicted*
+    probabilities and boolean *observed* outcomes (binned with
+    :func:`semkg.evaluation.calibration`). Marker area is proportional to
+    the predictions in each bin.
     """
-    from semkg.evaluation import calibration
+    from semkg.evaluation import POSTERIOR_METHODS, Method, calibration
 
+    x_label = "predicted probability of involvement"
     if evaluation is not None:
-        table, brier, ece = evaluation.reliability, evaluation.brier, evaluation.ece
+        if method == "objects":
+            table, brier, ece = evaluation.reliability, evaluation.brier, evaluation.ece
+            title = "objects"
+        else:
+            try:
+                chosen = Method(method)
+            except ValueError:
+                chosen = None
+            if chosen not in POSTERIOR_METHODS:
+                names = ", ".join([m.value for m in POSTERIOR_METHODS] + ["objects"])
+                raise ParameterError(f"method must be one of {names}, found {method!r}")
+            scores = evaluation.action(chosen)
+            table, brier, ece = scores.reliability, scores.brier, scores.ece
+            title = f"action posterior, {chosen.value.replace('_', ' ')}"
+            x_label = "probability of the top action"
     elif predicted is not None and observed is not None:
         p = np.asarray(predicted, dtype=np.float64)
         y = np.asarray(observed, dtype=bool)
         if p.shape != y.shape or p.size == 0:
             raise ParameterError("predicted and observed must be non-empty and of equal shape")
         brier, ece, table = calibration(p, y, bins=bins)
+        title = "reliability"
     else:
         raise ParameterError("reliability() needs an Evaluation, or predicted and observed")
     figure, axes = _figure(ax, size, dpi)
@@ -278,9 +299,9 @@ def reliability(
     axes.set_xlim(0, 1)
     axes.set_ylim(0, 1)
     axes.set_aspect("equal")
-    axes.set_xlabel("predicted probability of involvement")
+    axes.set_xlabel(x_label)
     axes.set_ylabel("observed frequency")
-    axes.set_title(f"reliability (Brier {brier:.3f}, ECE {ece:.3f})")
+    axes.set_title(f"{title} (Brier {brier:.3f}, ECE {ece:.3f})")
     axes.legend(fontsize=8, loc="upper left")
     return figure
 

@@ -16,7 +16,10 @@ from pathlib import Path
 from semkg.errors import EpisodeFormatError, ParameterError
 from semkg.tables import MAX_COUNT, decimal_number, read_rows
 
-__all__ = ["Prior", "PseudoCounts", "load_pseudo_counts", "parse_prior"]
+__all__ = ["HIERARCHICAL", "Prior", "PseudoCounts", "load_pseudo_counts", "parse_prior"]
+
+#: The name of the fitted per-pair prior (see :mod:`semkg.hierarchy`), the default.
+HIERARCHICAL = "hierarchical"
 
 #: ``{(action, object): (alpha, beta)}`` pseudo-counts added to the prior.
 PseudoCounts = dict[tuple[str, str], tuple[float, float]]
@@ -53,8 +56,9 @@ class Prior:
 _NAMED = {"uniform": Prior(1.0, 1.0), "jeffreys": Prior(0.5, 0.5)}
 
 
-def parse_prior(spec: str | Prior | tuple[float, float]) -> Prior:
-    """A :class:`Prior` from ``"uniform"``, ``"jeffreys"`` or ``"A,B"``.
+def parse_prior(spec: str | Prior | tuple[float, float]) -> Prior | None:
+    """A :class:`Prior` from ``"uniform"``, ``"jeffreys"`` or ``"A,B"``;
+    ``None`` for ``"hierarchical"`` (fitted per pair, see :mod:`semkg.hierarchy`).
 
     Raises
     ------
@@ -66,6 +70,8 @@ def parse_prior(spec: str | Prior | tuple[float, float]) -> Prior:
     if isinstance(spec, tuple):
         return Prior(float(spec[0]), float(spec[1]))
     text = spec.strip().lower()
+    if text == HIERARCHICAL:
+        return None
     if text in _NAMED:
         return _NAMED[text]
     parts = text.split(",")
@@ -75,7 +81,8 @@ def parse_prior(spec: str | Prior | tuple[float, float]) -> Prior:
         except ValueError:
             pass
     raise ParameterError(
-        f"prior must be 'uniform', 'jeffreys' or 'A,B' with positive numbers, found {spec!r}"
+        f"prior must be 'hierarchical', 'uniform', 'jeffreys' or 'A,B' with positive numbers, "
+        f"found {spec!r}"
     )
 
 

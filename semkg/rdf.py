@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Iterator
+import weakref
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -32,6 +33,7 @@ from urllib.parse import unquote, urlparse
 
 import numpy as np
 import pyoxigraph
+from numpy.typing import NDArray
 from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS, XSD
 
@@ -40,8 +42,11 @@ from semkg._atomic import atomic_write
 from semkg._provenance import source_iri
 from semkg.episodes import CountTable
 from semkg.errors import ParameterError, RDFFormatError
-from semkg.kb import KnowledgeBase
+from semkg.hierarchy import HierarchicalPrior
+from semkg.involvement_types import TYPE_CODES
+from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
+from semkg.recognition import Temperatures
 from semkg.roles import ROLES, Role, role_hints
 from semkg.stats import Label
 from semkg.taxonomy import Taxonomy
@@ -157,6 +162,19 @@ def _iri(value: str) -> str:
     return f"<{value}>"
 
 
+#: prov:endedAtTime of the KBs read from RDF, valid while a KB holds the counts
+#: read with it: writing such a KB again (an export) keeps its build's time.
+_BUILD_TIMES: weakref.WeakKeyDictionary[KnowledgeBase, tuple[CountTable, str]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def build_time(kb: KnowledgeBase) -> str | None:
+    """When the build of a KB read from RDF ended (None for a KB fitted since)."""
+    entry = _BUILD_TIMES.get(kb)
+    return entry[1] if entry is not None and entry[0] is kb.counts_ else None
+
+
 def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[str]:
     """Every triple of the KB's RDF form as an N-Triples line (no newline).
 
@@ -181,17 +199,10 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     # can score actions for objects as a log-sum, exactly as the core does.
     log_mean = np.log(kb.mean_)
     log_one_minus_mean = np.log1p(-kb.mean_)
-    action_scores: list[list[str]] = [
-        [f"{t['totalLogOneMinusMean']} {_double(total)}"]
-        for total in log_one_minus_mean.sum(axis=1).tolist()
-    ]
-    if kb.action_prior == "episodes":
-        weights = counts.episodes_per_action().astype(np.float64)
-        for scores, log_prior in zip(action_scores, np.log(weights / weights.sum()).tolist()):
-            scores.append(f"{t['logActionPrior']} {_double(log_prior)}")
+    action_scores, object_extras = _class_scores(kb, t, log_one_minus_mean)
     for kind, names, iris, extra in (
         (t["Action"], counts.actions, action_iris, action_scores),
-        (t["Object"], counts.objects, object_iris, [[] for _ in counts.objects]),
+        (t["Object"], counts.objects, object_iris, object_extras),
     ):
         for position, (name, iri) in enumerate(zip(names, iris)):
             s = _iri(iri)
@@ -211,10 +222,9 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
                 yield f"{_iri(by_name[child])} {t['subClassOf']} {_iri(by_name[parent])} ."
 
     thresholds = kb.thresholds_
-    prior = kb.prior_
     record = _iri(base + "knowledgeBase")
     build = _iri(base + "build")
-    ended = datetime.now(timezone.utc).replace(microsecond=0).isoformat()
+    ended = build_time(kb) or datetime.now(timezone.utc).replace(microsecond=0).isoformat()
     yield f"{record} {t['type']} {t['Entity']} ."
     yield f"{record} {t['label']} {_string('semkg knowledge base', 'en')} ."
     yield f"{record} {t['wasGeneratedBy']} {build} ."
@@ -227,8 +237,7 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     yield f"{build} {t['notRequiredThreshold']} {_double(thresholds.not_required)} ."
     yield f"{build} {t['decisiveness']} {_double(thresholds.decisive)} ."
     yield f"{build} {t['credibleLevel']} {_double(thresholds.credible)} ."
-    yield f"{build} {t['priorAlpha']} {_double(prior.alpha)} ."
-    yield f"{build} {t['priorBeta']} {_double(prior.beta)} ."
+    yield from _prior_provenance(kb, build, t)
     yield f"{build} {t['actionPrior']} {_string(str(kb.action_prior))} ."
     yield f"{build} {t['episodeCount']} {_count(kb.n_episodes_)} ."
     yield f"{build} {t['involvedEstimated']} {_boolean(counts.involved_estimated)} ."
@@ -245,6 +254,8 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
         "posteriorMean": kb.mean_,
         "logMean": log_mean,
         "logOneMinusMean": log_one_minus_mean,
+        "logInvolved": np.log(kb.involvement_probability_),
+        "logNotInvolved": np.log1p(-kb.involvement_probability_),
         "credibleLower": kb.lower_,
         "credibleUpper": kb.upper_,
         "probabilityRequired": kb.masses_[..., 0],
@@ -272,7 +283,13 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     no_role = Role.NONE.code
     role_hint, role_hint_confidence = _iri(str(SEMKG.roleHint)), _iri(str(SEMKG.roleConfidence))
     pseudo = (kb.pseudo_alpha_ != 0) | (kb.pseudo_beta_ != 0)
+    type_text = (
+        [[_string(format_type_counts(cell)) for cell in row] for row in kb.type_counts_.tolist()]
+        if kb.type_counts_ is not None
+        else None
+    )
     required = Label.REQUIRED.code
+    yield from _size_corrections(kb, base, t)
     restriction_count = 0
     for i, action_iri in enumerate(action_iris):
         a = _iri(action_iri)
@@ -289,6 +306,8 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
             for name, column in count_text.items():
                 yield f"{node} {t[name]} {column[i][j]} ."
             yield f"{node} {t['undecided']} {_boolean(undecided[i][j])} ."
+            if type_text is not None:
+                yield f"{node} {t['involvementTypeCounts']} {type_text[i][j]} ."
             if role_codes[i][j] != no_role:
                 yield f"{node} {role_hint} {role_iris[role_codes[i][j]]} ."
                 yield f"{node} {role_hint_confidence} {role_confidence[i][j]} ."
@@ -302,6 +321,152 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
                 yield f"{r} {t['type']} {t['Restriction']} ."
                 yield f"{r} {t['onProperty']} {t['requiresObject']} ."
                 yield f"{r} {t['someValuesFrom']} {o} ."
+
+
+def format_type_counts(counts: Sequence[int]) -> str:
+    """``"000=12 110=3"``: the non-zero episode counts of each involvement type.
+
+    Examples
+    --------
+    >>> format_type_counts([5, 0, 0, 0, 0, 0, 2, 0])
+    '000=5 110=2'
+    """
+    return " ".join(f"{TYPE_CODES[t]}={int(c)}" for t, c in enumerate(counts) if c)
+
+
+def parse_type_counts(text: str, where: str) -> list[int]:
+    """The eight counts of :func:`format_type_counts` text.
+
+    Raises
+    ------
+    RDFFormatError
+        For text that is not ``code=count`` items, naming *where*.
+    """
+    counts = [0] * 8
+    for item in text.split():
+        code, sep, number = item.partition("=")
+        if not sep or code not in TYPE_CODES or not number.isascii() or not number.isdigit():
+            raise RDFFormatError(
+                f"{where}: involvement type counts {text!r} are not code=count items"
+            )
+        counts[TYPE_CODES.index(code)] = int(number)
+    return counts
+
+
+def format_size_counts(counts: Sequence[int]) -> str:
+    """``"1=3 2=25"``: the episodes of an action by number of involved objects (non-zero only).
+
+    Examples
+    --------
+    >>> format_size_counts([0, 3, 25])
+    '1=3 2=25'
+    """
+    return " ".join(f"{m}={int(c)}" for m, c in enumerate(counts) if c)
+
+
+def parse_size_counts(text: str, where: str) -> dict[int, int]:
+    """``{involved objects: episodes}`` of :func:`format_size_counts` text.
+
+    Raises
+    ------
+    RDFFormatError
+        For text that is not ``size=count`` items of whole numbers.
+    """
+    counts: dict[int, int] = {}
+    for item in text.split():
+        size, sep, number = item.partition("=")
+        if not (
+            sep and size.isascii() and size.isdigit() and number.isascii() and number.isdigit()
+        ):
+            raise RDFFormatError(f"{where}: size counts {text!r} are not size=count items")
+        if len(size) > 6:
+            raise RDFFormatError(f"{where}: size counts {text!r} name an implausible size")
+        counts[int(size)] = int(number)
+    return counts
+
+
+def _size_corrections(kb: KnowledgeBase, base: str, t: Mapping[str, str]) -> Iterator[str]:
+    """One node per action and observed number of involved objects, holding the
+    closed world's size term (see :class:`semkg.recognition.SizeModel`), for SPARQL."""
+    if kb.size_model_ is None or kb.size_counts_ is None:
+        return
+    minter = IriMinter(base)
+    correction = kb.size_model_.correction.tolist()
+    for i, action in enumerate(kb.actions):
+        action_iri = minter.mint(action)
+        local = action_iri[len(base) :]
+        for m, count in enumerate(kb.size_counts_[i].tolist()):
+            if not count:
+                continue
+            node = _iri(f"{base}SizeCorrection_{local}_{m}")
+            yield f"{node} {t['type']} {t['SizeCorrection']} ."
+            yield f"{node} {t['forAction']} {_iri(action_iri)} ."
+            yield f"{node} {t['involvedObjects']} {_count(m)} ."
+            yield f"{node} {t['logSizeCorrection']} {_double(correction[i][m])} ."
+
+
+def _class_scores(
+    kb: KnowledgeBase, t: Mapping[str, str], log_one_minus_mean: NDArray[np.float64]
+) -> tuple[list[list[str]], list[list[str]]]:
+    """Per action and per object class, the predicate-object texts of its numbers:
+    what a SPARQL query needs to score actions, and the hierarchical prior's effects."""
+    log_not_involved = np.log1p(-kb.involvement_probability_)
+    actions = [
+        [
+            f"{t['totalLogOneMinusMean']} {_double(total)}",
+            f"{t['totalLogNotInvolved']} {_double(total_not)}",
+            f"{t['actionEpisodes']} {_count(episodes)}",
+        ]
+        for total, total_not, episodes in zip(
+            log_one_minus_mean.sum(axis=1).tolist(),
+            log_not_involved.sum(axis=1).tolist(),
+            kb.action_episodes_.tolist(),
+        )
+    ]
+    for scores, log_prior in zip(actions, kb.action_log_prior_.tolist()):
+        if math.isfinite(log_prior):
+            scores.append(f"{t['logActionPrior']} {_double(log_prior)}")
+    if kb.size_model_ is not None and kb.size_counts_ is not None:
+        for scores, counts, beyond in zip(
+            actions, kb.size_counts_.tolist(), kb.size_model_.beyond.tolist()
+        ):
+            scores.append(f"{t['sizeCounts']} {_string(format_size_counts(counts))}")
+            scores.append(f"{t['logSizeCorrectionOther']} {_double(beyond)}")
+    objects: list[list[str]] = [[] for _ in kb.objects]
+    hierarchical = kb.hierarchical_prior_
+    if hierarchical is not None:
+        for extra, effects in (
+            (actions, hierarchical.action_effects),
+            (objects, hierarchical.object_effects),
+        ):
+            for scores, effect in zip(extra, effects.tolist()):
+                scores.append(f"{t['priorEffect']} {_double(effect)}")
+    return actions, objects
+
+
+def _prior_provenance(kb: KnowledgeBase, build: str, t: Mapping[str, str]) -> Iterator[str]:
+    """The build's prior and recognition parameters (see :mod:`semkg.hierarchy`,
+    :mod:`semkg.recognition`)."""
+    yield f"{build} {t['priorModel']} {_string(kb.prior_name)} ."
+    prior = kb.prior_
+    hierarchical = kb.hierarchical_prior_
+    if prior is not None:
+        yield f"{build} {t['priorAlpha']} {_double(prior.alpha)} ."
+        yield f"{build} {t['priorBeta']} {_double(prior.beta)} ."
+    elif hierarchical is not None:
+        yield f"{build} {t['priorIntercept']} {_double(hierarchical.intercept)} ."
+        yield f"{build} {t['priorConcentration']} {_double(hierarchical.concentration)} ."
+    temperatures = kb.temperatures_
+    for name, value in (
+        ("temperatureNamesOpen", temperatures.names_open),
+        ("temperatureNamesClosed", temperatures.names_closed),
+        ("temperatureTypesOpen", temperatures.types_open),
+        ("temperatureTypesClosed", temperatures.types_closed),
+    ):
+        yield f"{build} {t[name]} {_double(value)} ."
+    yield f"{build} {t['temperatureSource']} {_string(temperatures.source)} ."
+    if kb.type_model_ is not None:
+        yield f"{build} {t['typeConcentration']} {_double(kb.type_model_.concentration)} ."
 
 
 _TERMS: dict[str, URIRef] = {
@@ -333,7 +498,28 @@ _TERMS: dict[str, URIRef] = {
             "level",
             "position",
             "totalLogOneMinusMean",
+            "totalLogNotInvolved",
+            "actionEpisodes",
             "logActionPrior",
+            "priorEffect",
+            "logInvolved",
+            "logNotInvolved",
+            "involvementTypeCounts",
+            "priorModel",
+            "priorIntercept",
+            "priorConcentration",
+            "temperatureNamesOpen",
+            "temperatureNamesClosed",
+            "temperatureTypesOpen",
+            "temperatureTypesClosed",
+            "temperatureSource",
+            "typeConcentration",
+            "SizeCorrection",
+            "forAction",
+            "sizeCounts",
+            "logSizeCorrectionOther",
+            "involvedObjects",
+            "logSizeCorrection",
             "requiresObject",
             "confidence",
             "alpha",
@@ -506,7 +692,7 @@ class _TripleIndex:
         """A whole number of episodes: 0 <= n <= 2**53 (exact as a double)."""
         value = self.one(subject, predicate)
         whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-        if isinstance(value, bool) or not whole or not 0 <= value <= _MAX_COUNT:  # type: ignore[operator]
+        if isinstance(value, bool) or not whole or not 0 <= value <= _MAX_COUNT:
             raise RDFFormatError(
                 f"{self.where}: {predicate} of {subject} must be a whole number of episodes "
                 f"between 0 and 2^53, found {_shown(value)}"
@@ -533,6 +719,7 @@ _READ = _INDEXED | {
     for term in (
         RDFS.label,
         PROV.used,
+        PROV.endedAtTime,
         SEMKG.position,
         SEMKG.action,
         SEMKG.object,
@@ -543,6 +730,19 @@ _READ = _INDEXED | {
         SEMKG.involvedEpisodes,
         SEMKG.pseudoAlpha,
         SEMKG.pseudoBeta,
+        SEMKG.involvementTypeCounts,
+        SEMKG.actionEpisodes,
+        SEMKG.priorEffect,
+        SEMKG.priorModel,
+        SEMKG.priorIntercept,
+        SEMKG.priorConcentration,
+        SEMKG.temperatureNamesOpen,
+        SEMKG.temperatureNamesClosed,
+        SEMKG.temperatureTypesOpen,
+        SEMKG.temperatureTypesClosed,
+        SEMKG.temperatureSource,
+        SEMKG.typeConcentration,
+        SEMKG.sizeCounts,
         SEMKG.decisionRule,
         SEMKG.priorAlpha,
         SEMKG.priorBeta,
@@ -636,7 +836,7 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     build = builds[0]
     kb = KnowledgeBase(
         rule=index.text(build, SEMKG.decisionRule),
-        prior=f"{index.number(build, SEMKG.priorAlpha)!r},{index.number(build, SEMKG.priorBeta)!r}",
+        prior=_recorded_prior(index, build),
         required=index.number(build, SEMKG.requiredThreshold),
         not_required=index.number(build, SEMKG.notRequiredThreshold),
         decisive=index.number(build, SEMKG.decisiveness),
@@ -665,6 +865,8 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     arrays = np.zeros((len(predicates),) + shape, np.int64)
     seen = np.zeros(shape, bool)
     pseudo = {}
+    type_counts = np.zeros(shape + (8,), np.int64)
+    typed = np.zeros(shape, bool)
     for node in index.subjects(RDF.type, SEMKG.Involvement):
         action = index.one(node, SEMKG.action)
         obj = index.one(node, SEMKG.object)
@@ -676,6 +878,11 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
         seen[i, j] = True
         for row, predicate in enumerate(predicates):
             arrays[row, i, j] = index.count(node, predicate)
+        if index.has(node, SEMKG.involvementTypeCounts):
+            type_counts[i, j] = parse_type_counts(
+                index.text(node, SEMKG.involvementTypeCounts), f"{where}: {node}"
+            )
+            typed[i, j] = True
         if index.has(node, SEMKG.pseudoAlpha):
             pseudo[(actions[i][1], objects[j][1])] = (
                 index.number(node, SEMKG.pseudoAlpha),
@@ -684,7 +891,8 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     if not seen.all():
         i, j = map(int, np.argwhere(~seen)[0])
         raise RDFFormatError(
-            f"{where}: no involvement node for action {actions[i][1]!r} and object {objects[j][1]!r}"
+            f"{where}: no involvement node for action {actions[i][1]!r} "
+            f"and object {objects[j][1]!r}"
         )
     sources = tuple(_uri_to_path(str(u)) for u in index.all(build, PROV.used))
     counts = CountTable(
@@ -700,7 +908,17 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     )
     if pseudo:
         kb.pseudo_counts = pseudo
-    kb.fit(counts)
+    if typed.any() and not typed.all():
+        raise RDFFormatError(f"{where}: involvement type counts are given for some pairs only")
+    restored = _restored_state(
+        index,
+        build,
+        [iri for iri, _ in actions],
+        [iri for iri, _ in objects],
+        type_counts if typed.all() else None,
+        counts,
+    )
+    kb._fit_restored(counts, restored)
     names = dict(objects)
     links: dict[str, list[str]] = {}
     for child in o_index:
@@ -709,7 +927,75 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
                 links.setdefault(names[child], []).append(names[str(parent)])
     if links:
         kb.taxonomy_ = Taxonomy({c: tuple(sorted(ps)) for c, ps in links.items()}, source=where)
+    ended = index.all(build, PROV.endedAtTime)
+    if len(ended) == 1:
+        _BUILD_TIMES[kb] = (kb.counts_, str(ended[0]))
     return kb
+
+
+def _recorded_prior(index: _TripleIndex, build: str) -> str:
+    """The ``prior`` parameter a build records (``"hierarchical"`` or ``"A,B"``)."""
+    if index.has(build, SEMKG.priorModel) and index.text(build, SEMKG.priorModel) == "hierarchical":
+        return "hierarchical"
+    return f"{index.number(build, SEMKG.priorAlpha)!r},{index.number(build, SEMKG.priorBeta)!r}"
+
+
+def _restored_state(
+    index: _TripleIndex,
+    build: str,
+    action_iris: Sequence[str],
+    object_iris: Sequence[str],
+    type_counts: NDArray[np.int64] | None,
+    counts: CountTable,
+) -> RestoredState:
+    """The learned state beyond counts that the build records (older KBs without
+    it get the values a fit from counts alone gives)."""
+    hierarchical = None
+    if index.has(build, SEMKG.priorIntercept):
+        hierarchical = HierarchicalPrior(
+            index.number(build, SEMKG.priorIntercept),
+            np.array([index.number(a, SEMKG.priorEffect) for a in action_iris], np.float64),
+            np.array([index.number(o, SEMKG.priorEffect) for o in object_iris], np.float64),
+            index.number(build, SEMKG.priorConcentration),
+        )
+    temperatures = Temperatures()
+    if index.has(build, SEMKG.temperatureNamesOpen):
+        temperatures = Temperatures(
+            names_open=index.number(build, SEMKG.temperatureNamesOpen),
+            names_closed=index.number(build, SEMKG.temperatureNamesClosed),
+            types_open=index.number(build, SEMKG.temperatureTypesOpen),
+            types_closed=index.number(build, SEMKG.temperatureTypesClosed),
+            source=index.text(build, SEMKG.temperatureSource),
+        )
+    action_episodes = (
+        np.array([index.count(a, SEMKG.actionEpisodes) for a in action_iris], np.int64)
+        if action_iris and all(index.has(a, SEMKG.actionEpisodes) for a in action_iris)
+        else counts.episodes_per_action()
+    )
+    size_counts = None
+    if action_iris and all(index.has(a, SEMKG.sizeCounts) for a in action_iris):
+        by_action = [
+            parse_size_counts(index.text(a, SEMKG.sizeCounts), f"{index.where}: {a}")
+            for a in action_iris
+        ]
+        upto = max((max(d) for d in by_action if d), default=0)
+        size_counts = np.zeros((len(action_iris), upto + 1), np.int64)
+        for i, sizes in enumerate(by_action):
+            for m, count in sizes.items():
+                size_counts[i, m] = count
+    concentration = (
+        index.number(build, SEMKG.typeConcentration)
+        if index.has(build, SEMKG.typeConcentration)
+        else None
+    )
+    return RestoredState(
+        hierarchical_prior=hierarchical,
+        type_counts=type_counts if concentration is not None else None,
+        type_concentration=concentration,
+        temperatures=temperatures,
+        action_episodes=action_episodes,
+        size_counts=size_counts,
+    )
 
 
 def _uri_to_path(uri: str) -> str:

@@ -29,8 +29,10 @@ def fig4_7() -> Path:
 
 @pytest.fixture(scope="session")
 def thesis_kb() -> KnowledgeBase:
-    """The bayes KB of the embedded thesis study."""
-    return KnowledgeBase().fit(thesis_episodes())
+    """The bayes KB of the embedded thesis study under the thesis's flat
+    prior (the figures the README discusses); the hierarchical default has
+    tests of its own."""
+    return KnowledgeBase(prior="uniform").fit(thesis_episodes())
 
 
 def write(path: Path, text: str) -> Path:

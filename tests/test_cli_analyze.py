@@ -20,7 +20,10 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]
 
 
 def test_analyze_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(capsys, "analyze", str(thesis_study_path()), "--format", "json")
+    # The thesis's flat prior: the jar is optional only with setup 3's episodes.
+    code, out, _ = _run(
+        capsys, "analyze", str(thesis_study_path()), "--prior", "uniform", "--format", "json"
+    )
     assert code == 0
     payload = json.loads(out)
     assert set(payload) == {"confounds", "undecided", "plan"}

@@ -57,9 +57,11 @@ def test_epic_errors(tmp_path: Path) -> None:
 
 
 def test_alfred_flags() -> None:
+    # Heating as an observer sees it: the microwave opened and filled (state
+    # changed), the apple put in and taken out (in hand, moved); the apple's
+    # temperature is not seen, and the subgoal's name is not used.
     flags = subgoal_flags(
-        "HeatObject",
-        ["apple"],
+        "Apple",
         "Apple",
         [
             ("OpenObject", "Microwave", ""),
@@ -67,7 +69,29 @@ def test_alfred_flags() -> None:
             ("PickupObject", "Apple", ""),
         ],
     )
-    assert flags == {"Apple": (True, True, True), "Microwave": (False, False, True)}
+    assert flags == {"Apple": (True, True, False), "Microwave": (False, False, True)}
+    # Picking up leaves the object in hand at the end: held_after alone marks it.
+    assert subgoal_flags("", "Mug", []) == {"Mug": (True, False, False)}
+
+
+def test_alfred_flags_do_not_read_the_label() -> None:
+    """Two subgoals with the same observed interactions get the same flags
+    whatever their high-level action and arguments."""
+    rows = (
+        "split,trial_id,task_type,high_idx,action,args,held_before,held_after,objects_involved,"
+        "low_interactions,high_desc\n"
+        "train,t1,x,1,HeatObject,apple,Apple,Apple,Apple;Microwave,"
+        "OpenObject:Microwave;PutObject:Apple>Microwave;PickupObject:Apple,heat\n"
+        "train,t2,x,1,CoolObject,apple,Apple,Apple,Apple;Microwave,"
+        "OpenObject:Microwave;PutObject:Apple>Microwave;PickupObject:Apple,cool\n"
+    )
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = write(Path(folder) / "subgoals.csv", rows)
+        episodes = read_alfred(path)
+    assert episodes.splits == ("train", "train")
+    np.testing.assert_array_equal(episodes.flags[0], episodes.flags[1])
 
 
 @pytest.mark.parametrize("layout", ["json", "csv"])
@@ -83,7 +107,7 @@ def test_alfred_layouts_agree(layout: str) -> None:
     assert _flags(episodes, "trial_T1:3", "Knife") == (True, False, False)
     assert _flags(episodes, "trial_T1:3", "Apple") == (False, False, True)
     assert _flags(episodes, "trial_T2:1", "Microwave") == (False, False, True)
-    assert _flags(episodes, "trial_T2:1", "Apple") == (True, True, True)
+    assert _flags(episodes, "trial_T2:1", "Apple") == (True, True, False)
     e = episodes.episode_ids.index("trial_T1:3")
     assert episodes.scenes[e] == "FloorPlan1"
     # the microwave was never used in FloorPlan1: absent there, not "not involved"

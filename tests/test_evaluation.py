@@ -6,50 +6,136 @@ import numpy as np
 import pytest
 
 from semkg.data import thesis_episodes
+from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
 from semkg.evaluation import (
+    POSTERIOR_METHODS,
     Method,
+    action_calibration,
     calibration,
     cross_validate,
     fold_labels,
     top_k_credit,
 )
 from semkg.kb import KnowledgeBase
+from semkg.recognition import Observations
 
 from .crafted import substitutes_study
 
 
 @pytest.fixture(scope="module")
 def thesis_result():
-    return cross_validate(thesis_episodes(), groups="participant")
+    return cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
 
 
 def test_thesis_leave_one_participant_out(thesis_result) -> None:
     r = thesis_result
     assert (r.episodes, r.actions, r.objects, r.folds) == (150, 5, 11, 10)
-    open_world = r.action(Method.POSTERIOR_OPEN)
-    assert open_world.top1 > r.action(Method.ALGORITHM3).top1 > r.action(Method.MAJORITY).top1
+    closed_world = r.action(Method.NAMES_CLOSED)
+    assert closed_world.top1 > r.action(Method.ALGORITHM3).top1 > r.action(Method.MAJORITY).top1
     # balanced actions: the majority baseline is chance
     assert r.action(Method.MAJORITY).top1 == pytest.approx(0.2)
     assert r.action(Method.MAJORITY).top3 == pytest.approx(0.6)
     assert r.predictions == 150 * 11
     assert 0.0 <= r.brier < 0.05 and 0.0 <= r.ece < 0.1
     assert sum(b.count for b in r.reliability) == r.predictions
-    assert r.to_dict()["action_recognition"][0]["method"] == "posterior_open"
+    first = r.to_dict()["action_recognition"][0]
+    assert first["method"] == "names_open"
+    assert {"top1", "top3", "log_loss", "brier", "ece"} <= set(first)
+    for method in POSTERIOR_METHODS:
+        scores = r.action(method)
+        assert 0 <= scores.ece <= 1 and scores.log_loss > 0 and 0 <= scores.brier <= 2
+        assert sum(b.count for b in scores.reliability) == r.episodes
 
 
-def test_open_world_scores_match_the_kb() -> None:
-    # one fold by hand: the evaluation's vectorised score ranks like kb.actions_for
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("typed", [False, True])
+def test_cross_validation_is_actions_for(typed: bool, closed: bool) -> None:
+    """Every held-out episode's posterior in cross_validate is what
+    kb.actions_for answers for that episode's objects (to 1e-9)."""
     episodes = substitutes_study()
     train = np.array([i % 4 != 0 for i in range(len(episodes))])
-    kb = KnowledgeBase(action_prior="uniform").fit(episodes.select(train))
-    result = cross_validate(
-        episodes, groups=["train" if t else "test" for t in train], action_prior="uniform"
-    )
+    template = KnowledgeBase(prior="uniform", action_prior="uniform")
+    result = cross_validate(template, episodes, groups=["train" if t else "test" for t in train])
     assert result.folds == 2
-    e = int(np.flatnonzero(~train)[0])
-    given = [episodes.objects[j] for j in np.flatnonzero(episodes.involved[e])]
-    assert kb.actions_for(given).best == episodes.actions[episodes.action_index[e]]
+    # Refit the fold that holds the test episodes out and ask actions_for.
+    method = {
+        (False, False): Method.NAMES_OPEN,
+        (False, True): Method.NAMES_CLOSED,
+        (True, False): Method.TYPES_OPEN,
+        (True, True): Method.TYPES_CLOSED,
+    }[(typed, closed)]
+    kb = KnowledgeBase(**template.get_params()).fit(episodes.select(train))
+    held = episodes.select(~train)
+    batch = Observations.from_episodes(held, with_types=typed)
+    batch_posterior = np.exp(kb.action_log_posterior(batch, closed_world=closed))
+    hits = []
+    for e in range(len(held)):
+        involved = np.flatnonzero(held.involved[e])
+        if typed:
+            observed = {
+                held.objects[j]: "".join("1" if f else "0" for f in held.flags[e, j])
+                for j in involved
+            }
+        else:
+            observed = [held.objects[j] for j in involved]
+        answer = kb.actions_for(observed, closed_world=closed)
+        by_action = {a.action: a.probability for a in answer.actions}
+        np.testing.assert_allclose(
+            [by_action[a] for a in kb.actions], batch_posterior[e], rtol=1e-9, atol=1e-15
+        )
+        hits.append(answer.best == held.actions[held.action_index[e]])
+    # cross_validate's top-1 over the held-out fold is the same as asking actions_for
+    # (ties aside, which the substitutes study does not have).
+    test_scores = cross_validate(
+        template, episodes, split=None, groups=["train" if t else "test" for t in train]
+    )
+    assert test_scores.action(method).top1 == pytest.approx(
+        (
+            np.mean(hits) * (~train).sum()
+            + _train_fold_hits(template, episodes, train, typed, closed)
+        )
+        / len(episodes)
+    )
+
+
+def _train_fold_hits(template, episodes, train, typed: bool, closed: bool) -> float:
+    """Top-1 hits on the other fold (the 'train' group held out), by actions_for."""
+    kb = KnowledgeBase(**template.get_params()).fit(episodes.select(~train))
+    held = episodes.select(train)
+    batch = Observations.from_episodes(held, with_types=typed)
+    posterior = kb.action_log_posterior(batch, closed_world=closed)
+    return float((posterior.argmax(axis=1) == held.action_index).sum())
+
+
+def test_cross_validate_passes_every_parameter_to_the_folds() -> None:
+    episodes = thesis_episodes()
+    flat = cross_validate(KnowledgeBase(prior="uniform", rule="thesis"), episodes, groups="scene")
+    fitted = cross_validate(KnowledgeBase(), episodes, groups="scene")
+    assert flat.action(Method.NAMES_OPEN).log_loss != fitted.action(Method.NAMES_OPEN).log_loss
+    with pytest.raises(ParameterError, match="KnowledgeBase template"):
+        cross_validate(episodes, KnowledgeBase())  # type: ignore[arg-type]
+
+
+def test_split_column() -> None:
+    episodes = substitutes_study()
+    labels = tuple("train" if i % 3 else "test" for i in range(len(episodes)))
+    with_split = EpisodeSet(**{**episodes.__dict__, "splits": labels})
+    result = cross_validate(KnowledgeBase(), with_split, split="split")
+    assert result.folds == 1 and result.groups == "split:split"
+    assert result.episodes == sum(1 for x in labels if x == "test")
+    with pytest.raises(ParameterError, match="'train'"):
+        cross_validate(KnowledgeBase(), episodes, split="split")
+    with pytest.raises(ParameterError, match="split column"):
+        cross_validate(KnowledgeBase(), with_split, split="kitchen")
+
+
+def test_action_calibration_of_known_forecasts() -> None:
+    p = np.array([[0.9, 0.1], [0.6, 0.4], [0.5, 0.5]])
+    log_loss, brier, _, table = action_calibration(p, np.array([0, 1, -1]), bins=2)
+    assert log_loss == pytest.approx(-(np.log(0.9) + np.log(0.4) + np.log(1e-15)) / 3)
+    assert brier == pytest.approx((0.02 + 0.72 + 0.5) / 3)
+    assert sum(b.count for b in table) == 3
 
 
 def test_top_k_credit_splits_ties() -> None:

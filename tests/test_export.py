@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rdflib import Graph, URIRef
 from rdflib.namespace import OWL, RDF, RDFS
@@ -34,7 +35,8 @@ def test_owl_export_is_one_ontology_with_tbox_and_axioms(
         for r in graph.objects(URIRef(KB + "CutTheApple"), RDFS.subClassOf)
         if (r, OWL.onProperty, SEMKG.requiresObject) in graph
     }
-    assert fillers == {URIRef(KB + "Knife"), URIRef(KB + "Apple")}
+    # With align, role-typed fillers (Knife and isClassifiedBy some Instrument) come on top.
+    assert {f for f in fillers if isinstance(f, URIRef)} == {URIRef(KB + "Knife"), URIRef(KB + "Apple")}
     soma_knife = URIRef("http://www.ease-crc.org/ont/SOMA.owl#Knife")
     assert ((URIRef(KB + "Knife"), RDFS.subClassOf, soma_knife) in graph) is align
 
@@ -88,16 +90,34 @@ def test_problog_actions_for_objects_equal_the_api(
     kb = KnowledgeBase(action_prior=action_prior).fit(thesis_episodes())
     atoms = dict(zip(kb.objects, problog_atoms(kb.objects)))
     actions = dict(zip(kb.actions, problog_atoms(kb.actions)))
-    evidence = [f"evidence(observed({atoms[o]}))." for o in objects]
+    world = "closed" if closed else "open"
+    evidence = [f"evidence(observed_{world}({atoms[o]}))." for o in objects]
     if closed:
         evidence += [
-            f"evidence(observed({atoms[o]}), false)." for o in kb.objects if o not in objects
+            f"evidence(untouched_closed({atoms[o]}))." for o in kb.objects if o not in objects
         ]
-    answer = _evaluate(problog_program(kb) + "\n".join(evidence) + "\nquery(action(A)).\n")
+        evidence.append(f"evidence(sized_closed({len(set(objects))})).")
+    query = f"\nquery(recognise_{world}(A)).\n"
+    answer = _evaluate(problog_program(kb) + "\n".join(evidence) + query)
     for score in kb.actions_for(objects, closed_world=closed).actions:
-        assert answer[f"action({actions[score.action]})"] == pytest.approx(
-            score.probability, rel=1e-9, abs=1e-15
+        # ProbLog's knowledge compilation sums in another order: a few 1e-9 relative.
+        assert answer[f"recognise_{world}({actions[score.action]})"] == pytest.approx(
+            score.probability, rel=1e-8, abs=1e-12
         )
+
+
+def test_problog_untempered_model_is_the_generative_one() -> None:
+    kb = KnowledgeBase(prior="uniform").fit(thesis_episodes())
+    atoms = dict(zip(kb.objects, problog_atoms(kb.objects)))
+    actions = dict(zip(kb.actions, problog_atoms(kb.actions)))
+    answer = _evaluate(
+        problog_program(kb) + f"evidence(observed({atoms['pen']})).\nquery(action(A)).\n"
+    )
+    j = kb.object_index("pen")
+    score = kb.action_log_prior_ + np.log(kb.involvement_probability_[:, j])
+    expected = np.exp(score - np.logaddexp.reduce(score))
+    for i, action in enumerate(kb.actions):
+        assert answer[f"action({actions[action]})"] == pytest.approx(expected[i], rel=1e-9)
 
 
 def test_problog_objects_for_action_equal_the_api(thesis_kb: KnowledgeBase) -> None:

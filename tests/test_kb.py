@@ -83,7 +83,13 @@ def test_partial_fit_equals_fit_on_everything() -> None:
         .partial_fit(by_scene[1])
         .partial_fit(by_scene[2].counts())
     )
-    assert counts_only.equals(whole) and counts_only.episodes_ is None
+    assert counts_only.episodes_ is None
+    # The same posteriors and labels; not an equal KB: without episodes it
+    # knows no involvement types and no calibrated temperatures.
+    for name in ("labels_", "confidence_", "mean_", "lower_", "upper_"):
+        np.testing.assert_array_equal(getattr(counts_only, name), getattr(whole, name))
+    assert not counts_only.equals(whole)
+    assert counts_only.type_counts_ is None and counts_only.temperatures_.source == "none"
 
 
 def test_partial_fit_adds_new_actions_and_objects() -> None:
@@ -111,14 +117,45 @@ def test_partial_fit_adds_new_actions_and_objects() -> None:
     assert kb.pair("write", "pen").involved == 5
 
 
-def test_actions_for_is_the_normalised_product_of_predictives(thesis_kb: KnowledgeBase) -> None:
+def _expected_posterior(kb: KnowledgeBase, log_likelihood: np.ndarray, temperature: float) -> dict:
+    """The posterior the module docs of semkg.recognition state, computed by hand."""
+    per_action = np.array(
+        [
+            len([e for e in range(len(kb.episodes_)) if kb.episodes_.action_index[e] == i])
+            for i in range(len(kb.actions))
+        ],
+        float,
+    )
+    score = (np.log(per_action / per_action.sum()) + log_likelihood) / temperature
+    return dict(zip(kb.actions, np.exp(score - np.logaddexp.reduce(score))))
+
+
+def _poisson_binomial(p: np.ndarray) -> np.ndarray:
+    """``(A, O + 1)`` P(m objects involved) under independence, by direct convolution."""
+    dist = np.zeros((p.shape[0], p.shape[1] + 1))
+    dist[:, 0] = 1.0
+    for j in range(p.shape[1]):
+        q = p[:, j : j + 1]
+        moved = np.zeros_like(dist)
+        moved[:, 1:] = dist[:, :-1] * q
+        dist = dist * (1 - q) + moved
+    return dist
+
+
+def _presence(kb: KnowledgeBase) -> np.ndarray:
+    n_a = np.bincount(kb.episodes_.action_index, minlength=len(kb.actions))
+    return (kb.counts_.episodes + 0.5) / (n_a[:, None] + 1.0)
+
+
+def test_actions_for_is_the_tempered_normalised_product(thesis_kb: KnowledgeBase) -> None:
     answer = thesis_kb.actions_for(["pen", "paper"])
     assert answer.best == "write something down"
     assert math.isclose(sum(a.probability for a in answer.actions), 1.0)
-    p = thesis_kb.mean_
+    p = _presence(thesis_kb) * thesis_kb.mean_
     pen, paper = thesis_kb.object_index("pen"), thesis_kb.object_index("paper")
-    raw = p[:, pen] * p[:, paper]
-    expected = dict(zip(thesis_kb.actions, raw / raw.sum()))
+    expected = _expected_posterior(
+        thesis_kb, np.log(p[:, pen] * p[:, paper]), thesis_kb.temperatures_.names_open
+    )
     for score in answer.actions:
         assert math.isclose(score.probability, expected[score.action], rel_tol=1e-12)
     assert thesis_kb.actions_for(["glass", "jar"]).best == "refill the glass"
@@ -130,18 +167,60 @@ def test_closed_world_multiplies_the_absence_of_every_other_object(
     thesis_kb: KnowledgeBase,
 ) -> None:
     closed = thesis_kb.actions_for(["jar"], closed_world=True)
-    p = thesis_kb.mean_
+    p = _presence(thesis_kb) * thesis_kb.mean_
     jar = thesis_kb.object_index("jar")
     others = [j for j in range(len(thesis_kb.objects)) if j != jar]
-    raw = p[:, jar] * np.prod(1 - p[:, others], axis=1)
-    expected = dict(zip(thesis_kb.actions, raw / raw.sum()))
+    log_likelihood = np.log(p[:, jar]) + np.log1p(-p[:, others]).sum(axis=1)
+    # ... and the size term: how often one object alone is involved (semkg.recognition).
+    counts = thesis_kb.size_counts_
+    independent = _poisson_binomial(p)
+    n_a = counts.sum(axis=1)
+    seen = (counts[:, 1] + independent[:, 1]) / (n_a + 1.0)
+    log_likelihood = log_likelihood + np.log(seen) - np.log(independent[:, 1])
+    expected = _expected_posterior(thesis_kb, log_likelihood, thesis_kb.temperatures_.names_closed)
     for score in closed.actions:
         assert math.isclose(score.probability, expected[score.action], rel_tol=1e-9)
-    # The jar alone is all that refilling usually involves besides the glass,
-    # while every other action misses a required object: closed world is surer.
     open_best = thesis_kb.actions_for(["jar"]).actions[0]
     assert closed.best == open_best.action == "refill the glass"
-    assert closed.actions[0].probability > open_best.probability
+
+
+def test_actions_for_with_involvement_types() -> None:
+    kb = KnowledgeBase().fit(thesis_episodes())
+    by_code = kb.actions_for({"knife": "110", "apple": "001"})
+    by_flags = kb.actions_for(
+        {"knife": {"in_hand": True, "moved": True}, "apple": {"state_changed": True}}
+    )
+    assert by_code == by_flags and by_code.best == "cut the apple"
+    # The types are evidence: a knife picked up and carried vs only its name.
+    names = kb.actions_for(["knife"])
+    assert kb.actions_for({"knife": "110"}).actions != names.actions
+    # P(type | a, o) sums to one over the eight types, type 000 is 1 - p.
+    np.testing.assert_allclose(kb.type_probability_.sum(axis=2), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(kb.type_probability_[..., 0], 1 - kb.involvement_probability_)
+    with pytest.raises(ParameterError, match="three digits"):
+        kb.actions_for({"knife": "11"})
+    with pytest.raises(ParameterError, match="not involved"):
+        kb.actions_for({"knife": "000"})
+    with pytest.raises(ParameterError, match="at least one object"):
+        kb.actions_for({})
+
+
+def test_unseen_pairs_borrow_strength_from_the_kb() -> None:
+    """A pair with no episode gets the hierarchical prior's mean, not 0.5."""
+    episodes = thesis_episodes()
+    # Drop every episode of "cut the apple" in which the TV was present:
+    # the TV was then never seen with that action.
+    tv = episodes.objects.index("TV")
+    cut = episodes.actions.index("cut the apple")
+    keep = ~((episodes.action_index == cut) & episodes.present[:, tv])
+    kb = KnowledgeBase().fit(episodes.select(keep))
+    pair = kb.pair("cut the apple", "TV")
+    assert pair.episodes == 0 and pair.mean < 0.2
+    flat = KnowledgeBase(prior="uniform").fit(episodes.select(keep)).pair("cut the apple", "TV")
+    assert flat.mean == 0.5
+    prior = kb.hierarchical_prior_
+    assert prior is not None and prior.concentration > 0
+    assert pair.alpha == pytest.approx(prior.alpha()[cut, kb.object_index("TV")], rel=1e-12)
 
 
 def test_thesis_algorithms_two_and_three(thesis_kb: KnowledgeBase) -> None:
@@ -176,12 +255,18 @@ def test_not_fitted_and_bad_parameters() -> None:
 
 def test_pseudo_counts_move_the_posterior_and_are_overridden(tmp_path: Path) -> None:
     path = write(tmp_path / "prior.csv", "action,object,alpha,beta\nrefill the glass,glass,20,0\n")
-    plain = KnowledgeBase().fit(thesis_episodes())
-    informed = KnowledgeBase(pseudo_counts=path).fit(thesis_episodes())
+    plain = KnowledgeBase(prior="uniform").fit(thesis_episodes())
+    informed = KnowledgeBase(prior="uniform", pseudo_counts=path).fit(thesis_episodes())
     assert plain.label("refill the glass", "glass") is Label.OPTIONAL
     glass = informed.pair("refill the glass", "glass")
     assert glass.alpha == 1 + 20 + 21 and glass.beta == 1 + 9
     assert informed.nonzero_pseudo_counts() == {("refill the glass", "glass"): (20.0, 0.0)}
+    # Under the hierarchical prior the pseudo-counts add to the pair's fitted prior.
+    hierarchical = KnowledgeBase(pseudo_counts=path).fit(thesis_episodes())
+    i, j = hierarchical.action_index("refill the glass"), hierarchical.object_index("glass")
+    assert hierarchical.posterior_.alpha[i, j] == pytest.approx(
+        hierarchical.hierarchical_prior_.alpha()[i, j] + 20 + 21, rel=1e-12
+    )
     with pytest.raises(UnknownNameError, match="pseudo-counts"):
         KnowledgeBase(pseudo_counts={("refill the glas", "glass"): (1.0, 1.0)}).fit(
             thesis_episodes()

@@ -46,7 +46,7 @@ def kbs(draw: st.DrawFn) -> KnowledgeBase:
     table = CountTable(tuple(actions), tuple(objects), n, *criteria, involved)
     kb = KnowledgeBase(
         rule=draw(st.sampled_from(["bayes", "thesis"])),
-        prior=draw(st.sampled_from(["uniform", "jeffreys", "0.7,2.5"])),
+        prior=draw(st.sampled_from(["hierarchical", "uniform", "jeffreys", "0.7,2.5"])),
         action_prior=draw(st.sampled_from(["uniform", "episodes"])),
         required=draw(st.sampled_from([0.9, 0.8])),
         not_required=draw(st.sampled_from([0.3, 0.1])),
@@ -96,11 +96,12 @@ def test_engines_agree_with_the_api_on_random_kbs(kb: KnowledgeBase) -> None:
         ranked = sparql.run(
             backend, "actions_for_objects", objectLabel=[obj], closedWorld=True
         ).rows
-        api = kb.actions_for([obj], closed_world=True).actions
+        # Actions without any episode have probability 0: the query leaves them out.
+        api = [a for a in kb.actions_for([obj], closed_world=True).actions if a.probability > 0]
         np.testing.assert_allclose(
             [r["logScore"] for r in ranked], [a.log_score for a in api], rtol=1e-10, atol=1e-10
         )
-        assert sorted(r["actionLabel"] for r in ranked) == sorted(kb.actions)
+        assert sorted(r["actionLabel"] for r in ranked) == sorted(a.action for a in api)
 
 
 @settings(max_examples=5, deadline=None)

@@ -57,8 +57,8 @@ def _replace(graph: Graph, predicate: URIRef, value: Literal) -> Graph:
     [
         (SEMKG.alpha, Literal(-1.0, datatype=XSD.double), "alpha"),
         (SEMKG.beta, Literal(0.0, datatype=XSD.double), "beta"),
-        (SEMKG.credibleUpper, Literal(0.5, datatype=XSD.double), "mean <= upper"),
-        (SEMKG.credibleLower, Literal(0.99, datatype=XSD.double), "lower <= mean"),
+        (SEMKG.credibleUpper, Literal(0.5, datatype=XSD.double), "lower <= upper"),
+        (SEMKG.credibleLower, Literal(-0.1, datatype=XSD.double), "0 <= lower"),
         (
             SEMKG.involvedEpisodes,
             Literal(99, datatype=XSD.nonNegativeInteger),

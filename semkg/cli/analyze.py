@@ -59,7 +59,9 @@ def register(subparsers: Any) -> None:
         default="bayes",
         help="decision rule (default: bayes)",
     )
-    parser.add_argument("--prior", default="uniform", help="uniform, jeffreys or A,B")
+    parser.add_argument(
+        "--prior", default="hierarchical", help="hierarchical (default), uniform, jeffreys or A,B"
+    )
     parser.add_argument(
         "--by",
         nargs="+",

@@ -32,7 +32,16 @@ def add_kb_parameters(parser: argparse.ArgumentParser) -> None:
         help="decision rule (default: bayes)",
     )
     parser.add_argument(
-        "--prior", default="uniform", help="Beta prior: uniform, jeffreys or A,B (default: uniform)"
+        "--prior",
+        default="hierarchical",
+        help="prior of the involvement rates: hierarchical (fitted to the whole KB, the default), "
+        "or a flat Beta prior for every pair: uniform (the thesis's), jeffreys or A,B",
+    )
+    parser.add_argument(
+        "--action-prior",
+        choices=["episodes", "uniform"],
+        default="episodes",
+        help="prior over actions in actions-for: share of episodes (default) or equal",
     )
     parser.add_argument(
         "--pseudo-counts",
@@ -73,6 +82,7 @@ def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
     params: dict[str, Any] = {
         "rule": args.rule,
         "prior": args.prior,
+        "action_prior": args.action_prior,
         "pseudo_counts": args.pseudo_counts,
         "required": args.required,
         "not_required": args.not_required,

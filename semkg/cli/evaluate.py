@@ -11,7 +11,9 @@ from semkg.cli.analyze import add_dataset_inputs
 from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.evaluation import GROUPINGS, cross_validate
+from semkg.evaluation import GROUPINGS, SPLIT_COLUMNS, cross_validate
+from semkg.kb import KnowledgeBase
+from semkg.recognition import ACTION_PRIORS
 
 __all__ = ["register", "run"]
 
@@ -20,12 +22,16 @@ examples:
   semkg evaluate episodes.csv                       # leave one participant out
   semkg evaluate segments.csv --groups participant  # EPIC-KITCHENS, leave one kitchen out
   semkg evaluate subgoals.csv --groups scene --folds 5 --format json   # ALFRED
-  semkg evaluate episodes.csv --prior jeffreys --action-prior uniform
+  semkg evaluate subgoals.csv --split split          # ALFRED: train -> valid_seen + valid_unseen
+  semkg evaluate episodes.csv --prior uniform --action-prior uniform
 
-Action recognition (from the objects an episode involved): top-1 / top-3 of the
-open- and closed-world posterior, the thesis's Algorithm 3 and the majority class.
+Action recognition (from the objects an episode involved): the KB's posterior over
+actions exactly as `semkg query actions-for` gives it, by object names or with
+involvement types, open or closed world: top-1, top-3, log loss, Brier score and
+expected calibration error (ECE, 15 bins) of the top-1 probability; the thesis's
+Algorithm 3 and the majority class for comparison.
 Object prediction: precision / recall of the required objects, Brier score and
-expected calibration error (ECE) of the predictive probabilities, reliability table.
+ECE of the predictive probabilities, reliability table.
 """
 
 
@@ -49,16 +55,29 @@ def register(subparsers: Any) -> None:
         help="what is held out together (default: participant)",
     )
     parser.add_argument(
+        "--split",
+        metavar="COLUMN",
+        choices=SPLIT_COLUMNS,
+        default=None,
+        help="instead of --groups: train on the episodes whose COLUMN is 'train', test on the "
+        f"rest (COLUMN: {', '.join(SPLIT_COLUMNS)})",
+    )
+    parser.add_argument(
         "--folds",
         type=int,
         default=None,
         help="deal the groups into K folds (default: one fold per group)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
-    parser.add_argument("--prior", default="uniform", help="uniform, jeffreys or A,B")
+    parser.add_argument(
+        "--prior",
+        default="hierarchical",
+        help="hierarchical (default), uniform, jeffreys or A,B",
+    )
+    parser.add_argument("--rule", choices=["bayes", "thesis"], default="bayes")
     parser.add_argument(
         "--action-prior",
-        choices=["episodes", "uniform"],
+        choices=list(ACTION_PRIORS),
         default="episodes",
         help="prior over actions (default: training share of episodes)",
     )
@@ -87,13 +106,14 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(
             "evaluate needs per-episode data; a count table has no episodes to hold out"
         )
+    template = KnowledgeBase(rule=args.rule, prior=args.prior, action_prior=args.action_prior)
     result = cross_validate(
+        template,
         data,
         groups=args.groups,
         folds=args.folds,
         seed=args.seed,
-        prior=args.prior,
-        action_prior=args.action_prior,
+        split=args.split,
         bins=args.bins,
     )
     fmt = OutputFormat(args.format)
@@ -108,7 +128,11 @@ def run(args: argparse.Namespace) -> int:
             _SUMMARY_COLUMNS,
             "evaluation",
         ),
-        (payload["action_recognition"], ("method", "top1", "top3"), "action recognition"),
+        (
+            payload["action_recognition"],
+            ("method", "top1", "top3", "log_loss", "brier", "ece"),
+            "action recognition",
+        ),
         (payload["required_objects"], ("rule", "precision", "recall"), "required objects"),
         (
             payload["reliability"],

@@ -84,6 +84,12 @@ def register(subparsers: Any) -> None:
         help="held out together (--kind reliability)",
     )
     parser.add_argument(
+        "--method",
+        choices=["names_open", "names_closed", "types_open", "types_closed", "objects"],
+        default="names_closed",
+        help="--kind reliability: which action posterior (default: names_closed), or objects",
+    )
+    parser.add_argument(
         "--size",
         type=_size,
         default=None,
@@ -121,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.kind == "graph":
         figure = plot.object_action_graph(kb, dpi=args.dpi, **size)
     else:
-        figure = plot.reliability(_evaluate(args, kb), dpi=args.dpi, **size)
+        figure = plot.reliability(_evaluate(args, kb), method=args.method, dpi=args.dpi, **size)
     path = plot.save_figure(figure, args.output)
     width, height = figure.get_size_inches() * figure.dpi
     note(f"wrote {path} ({round(width)} x {round(height)} px)")
@@ -138,11 +144,7 @@ def _evaluate(args: argparse.Namespace, kb: Any) -> Any:
     data = load_dataset(args.episodes)
     if not isinstance(data, EpisodeSet):
         raise ParameterError("--kind reliability needs per-episode data, not a count table")
+    from semkg.kb import KnowledgeBase
+
     with stderr_console().status(f"cross-validating on {len(data)} episodes"):
-        return cross_validate(
-            data,
-            groups=args.groups,
-            prior=str(kb.prior),
-            required=kb.required,
-            not_required=kb.not_required,
-        )
+        return cross_validate(KnowledgeBase(**kb.get_params()), data, groups=args.groups)

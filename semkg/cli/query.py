@@ -14,6 +14,7 @@ from semkg.cli._common import (
     emit_rows,
 )
 from semkg.cli._relation import register_relation
+from semkg.involvement_types import parse_observed
 from semkg.kb import KnowledgeBase
 from semkg.rdf import read_kb
 
@@ -37,6 +38,7 @@ _ACTIONS_EXAMPLES = """\
 examples:
   semkg query actions-for pen paper --kb kb.ttl
   semkg query actions-for glass jar --kb kb.ttl --closed-world --format json
+  semkg query actions-for knife:110 apple:001 --kb kb.ttl   # with involvement types
   semkg query actions-for glass jar --kb kb.ttl --thesis   # the thesis's Algorithm 3
 """
 
@@ -87,7 +89,13 @@ def register(subparsers: Any) -> None:
         epilog=_ACTIONS_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    actions_for.add_argument("objects", nargs="+", metavar="OBJECT")
+    actions_for.add_argument(
+        "objects",
+        nargs="+",
+        metavar="OBJECT[:TYPE]",
+        help="an object, optionally with its involvement type: three digits for in hand, "
+        "moved, state changed (knife:110)",
+    )
     _add_kb_option(actions_for)
     actions_for.add_argument(
         "--closed-world", action="store_true", help="the given objects are all the objects involved"
@@ -164,5 +172,6 @@ def _run_actions_for(args: argparse.Namespace) -> int:
         matches = kb.thesis_actions_for(args.objects)
         _print_thesis_actions([kb.objects[kb.object_index(o)] for o in args.objects], matches, fmt)
         return 0
-    print_actions(kb.actions_for(args.objects, closed_world=args.closed_world), fmt)
+    observed = parse_observed(args.objects)
+    print_actions(kb.actions_for(observed, closed_world=args.closed_world), fmt)
     return 0

@@ -37,6 +37,7 @@ class Record:
     scene: str
     universe: str
     flags: Mapping[str, tuple[bool, bool, bool]]
+    split: str = ""
 
 
 def build_episodes(records: Iterable[Record], *, source: str) -> EpisodeSet:
@@ -83,4 +84,5 @@ def build_episodes(records: Iterable[Record], *, source: str) -> EpisodeSet:
         present=used[universe_of],
         flags=flags,
         sources=(source,),
+        splits=tuple(r.split for r in rows) if any(r.split for r in rows) else (),
     )

@@ -3,15 +3,20 @@
 The action is the subgoal's high-level action (``PickupObject``,
 ``PutObject``, ``SliceObject``, ``HeatObject``, ``CoolObject``,
 ``CleanObject``, ``ToggleObject``; ``GotoLocation`` and ``NoOp`` are
-dropped). The flags of its objects come from the agent's low-level
-interactions during the subgoal:
+dropped). The flags of its objects are what an observer of the scene
+sees, never the subgoal's own action or arguments (which would give the
+label away):
 
-* the object held when the subgoal starts, and any object picked up: **in hand**;
+* the object held when the subgoal starts or ends (``held_before``,
+  ``held_after``), and any object picked up or put down: **in hand**;
 * an object picked up or put down: **moved**;
 * the target of ``OpenObject``, ``CloseObject``, ``ToggleObjectOn/Off``
-  and ``SliceObject``, the receptacle an object is put into (its contents
-  change), and the target of ``HeatObject``, ``CoolObject`` or
-  ``CleanObject``: **state changed**.
+  and ``SliceObject``, and the receptacle an object is put into (its
+  contents change): **state changed**.
+
+So *heat the apple* is seen as: the microwave opened, closed and switched
+on (state changed), the apple picked up and put down (in hand, moved); the
+apple's temperature is not observed.
 
 Two layouts are read: the original ``traj_data.json`` files (a file, or a
 directory searched recursively) and this project's compact
@@ -41,7 +46,6 @@ __all__ = ["ALFRED_UNIVERSES", "is_alfred_header", "read_alfred", "subgoal_flags
 ALFRED_UNIVERSES = ("scene", "trial", "all")
 _SUBGOAL_COLUMNS = ("trial_id", "high_idx", "action", "held_before", "low_interactions")
 _SKIPPED = {"GotoLocation", "NoOp"}
-_STATE_TARGET = {"HeatObject", "CoolObject", "CleanObject"}
 _STATE_CHANGING = {"OpenObject", "CloseObject", "ToggleObjectOn", "ToggleObjectOff", "SliceObject"}
 
 Interaction = tuple[str, str, str]  # (low-level action, object class, receptacle class or "")
@@ -53,13 +57,21 @@ def is_alfred_header(header: Sequence[str]) -> bool:
 
 
 def subgoal_flags(
-    action: str, args: Sequence[str], held_before: str, interactions: Iterable[Interaction]
+    held_before: str, held_after: str, interactions: Iterable[Interaction]
 ) -> dict[str, tuple[bool, bool, bool]]:
     """The (in hand, moved, state changed) flags of a subgoal's objects.
 
+    Parameters
+    ----------
+    held_before, held_after
+        The object class in the agent's hand when the subgoal starts and
+        ends (``""``: none).
+    interactions
+        The subgoal's low-level interactions ``(action, object, receptacle)``.
+
     Examples
     --------
-    >>> flags = subgoal_flags("SliceObject", ["apple"], "Knife", [("SliceObject", "Apple", "")])
+    >>> flags = subgoal_flags("Knife", "Knife", [("SliceObject", "Apple", "")])
     >>> flags["Knife"], flags["Apple"]
     ((True, False, False), (False, False, True))
     """
@@ -70,20 +82,15 @@ def subgoal_flags(
             hand.setdefault(obj, [False, False, False])[slot] = True
 
     mark(held_before, 0)
+    mark(held_after, 0)
     for low, obj, receptacle in interactions:
-        if low == "PickupObject":
+        if low in ("PickupObject", "PutObject"):
             mark(obj, 0)
             mark(obj, 1)
-        elif low == "PutObject":
-            mark(obj, 1)
-            mark(receptacle, 2)
+            if low == "PutObject":
+                mark(receptacle, 2)
         elif low in _STATE_CHANGING:
             mark(obj, 2)
-    if action in _STATE_TARGET and args:
-        wanted = args[0].lower()
-        for obj in list(hand) or [held_before]:
-            if obj.lower() == wanted:
-                mark(obj, 2)
     return {obj: (f[0], f[1], f[2]) for obj, f in hand.items()}
 
 
@@ -173,7 +180,6 @@ def _csv_records(file: Path, floor: dict[str, str], universe: str) -> Iterator[R
                 for t in row["low_interactions"].split(";")
                 if t
             ]
-            args = [a for a in row.get("args", "").split(";") if a]
             trial = row["trial_id"]
             scene = floor.get(trial, "")
             yield Record(
@@ -182,7 +188,8 @@ def _csv_records(file: Path, floor: dict[str, str], universe: str) -> Iterator[R
                 participant="",
                 scene=scene,
                 universe=_universe_key(universe, scene, trial),
-                flags=subgoal_flags(action, args, row["held_before"], interactions),
+                flags=subgoal_flags(row["held_before"], row.get("held_after") or "", interactions),
+                split=row.get("split") or "",
             )
 
 
@@ -204,6 +211,7 @@ def _json_records(files: Sequence[Path], universe: str) -> Iterator[Record]:
             raise EpisodeFormatError(f"{file}: not an ALFRED traj_data.json ({err!r})") from err
         by_subgoal: dict[int, list[Interaction]] = {}
         held_at_start: dict[int, str] = {}
+        held_at_end: dict[int, str] = {}
         held = ""
         for low in lows:
             index = int(low["high_idx"])
@@ -219,11 +227,13 @@ def _json_records(files: Sequence[Path], universe: str) -> Iterator[Record]:
                 held = obj
             elif name == "PutObject":
                 held = ""
+            held_at_end[index] = held
+        split = _split_of(file)
         for index in sorted(high):
             action = str(high[index].get("action", ""))
             if action in _SKIPPED or not action:
                 continue
-            args = [str(a) for a in high[index].get("args", [])]
+            start = held_at_start.get(index, held)
             yield Record(
                 episode=f"{trial}:{index}",
                 action=action,
@@ -231,6 +241,15 @@ def _json_records(files: Sequence[Path], universe: str) -> Iterator[Record]:
                 scene=scene,
                 universe=_universe_key(universe, scene, trial),
                 flags=subgoal_flags(
-                    action, args, held_at_start.get(index, held), by_subgoal.get(index, [])
+                    start, held_at_end.get(index, start), by_subgoal.get(index, [])
                 ),
+                split=split,
             )
+
+
+def _split_of(file: Path) -> str:
+    """The ALFRED split a ``traj_data.json`` lies in (``.../valid_seen/<task>/<trial>/``)."""
+    for part in reversed(file.parts[:-1]):
+        if part in ("train", "valid_seen", "valid_unseen", "tests_seen", "tests_unseen"):
+            return part
+    return ""

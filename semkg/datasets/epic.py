@@ -169,4 +169,4 @@ def _records(
             used = {k: flags for k in keys if k != _NOTHING}
             key = {"participant": participant, "video": video, "all": ""}[universe]
             episode = row[id_col] if id_col else f"{file.name}:{line_no}"
-            yield Record(episode, verb, participant, video, key, used)
+            yield Record(episode, verb, participant, video, key, used, row.get("split") or "")

@@ -195,9 +195,7 @@ def _check_length(text: str, limit: int) -> None:
     """413 for a query over *limit* bytes, before any worker sees it."""
     size = len(text) if text.isascii() else len(text.encode("utf-8", "surrogatepass"))
     if size > limit:
-        raise Refusal(
-            413, f"the query is {size} bytes long, more than the limit of {limit} bytes"
-        )
+        raise Refusal(413, f"the query is {size} bytes long, more than the limit of {limit} bytes")
 
 
 async def _body(request: Request, limit: int) -> bytes:

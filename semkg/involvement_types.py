@@ -1,0 +1,240 @@
+"""Involvement types: which combination of the three criteria an object met.
+
+An object in an episode has one of eight *involvement types*, the
+three-digit code of the episodes table (in hand, moved, state changed):
+``"000"`` (not involved), ``"100"`` (held only), ``"110"`` (picked up and
+carried), ``"001"`` (its state changed), and so on. A knife when cutting
+is ``"110"`` or ``"100"``, the apple ``"001"``: the types tell actions
+apart where mere involvement does not.
+
+Model
+-----
+Per pair, the probability of each type is the involvement rate's posterior
+predictive ``p`` (see :mod:`semkg.hierarchy`) split over the seven
+involved types by a Dirichlet-multinomial:
+
+.. math::
+
+    P(t \\mid a, o) = p_{ao}\\,\\frac{n_{aot} + \\gamma\\, m_{ao}(t)}{k_{ao} + \\gamma}
+    \\quad (t \\ne 000), \\qquad P(000 \\mid a, o) = 1 - p_{ao},
+
+with ``n_aot`` the episodes of type ``t`` and ``k_ao`` the involved ones. The
+base distribution ``m_ao`` is the average of the action's and the object's
+pooled type distributions (each smoothed towards the whole KB's), so a pair
+with few involved episodes takes the types its action and its object
+usually show. The concentration ``gamma`` is fitted by maximising the
+Dirichlet-multinomial marginal likelihood of the observed type counts.
+
+From a count table (no per-episode data) the joint types are unknown; the
+split then assumes the three criteria independent given involvement, with
+rates ``(k_c + 1/2) / (k_any + 1)``.
+
+Examples
+--------
+>>> type_code((True, True, False)), parse_type("001")
+('110', 1)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import special
+
+from semkg.errors import ParameterError
+
+__all__ = [
+    "TYPE_CODES",
+    "TypeModel",
+    "base_distribution",
+    "fit_type_model",
+    "parse_observed",
+    "parse_type",
+    "type_code",
+    "type_probabilities",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: The eight type codes, in index order: index = 4 in_hand + 2 moved + state_changed.
+TYPE_CODES: tuple[str, ...] = tuple(f"{t:03b}" for t in range(8))
+
+_FLAG_NAMES = ("in_hand", "moved", "state_changed")
+_LOG_GAMMA_BOUNDS = (np.log(1e-2), np.log(1e4))
+
+
+def type_code(flags: tuple[bool, bool, bool]) -> str:
+    """The three-digit code of (in hand, moved, state changed) flags."""
+    return "".join("1" if f else "0" for f in flags)
+
+
+def parse_type(value: str | Mapping[str, object] | tuple[bool, bool, bool]) -> int:
+    """The type index of ``"110"``, ``{"in_hand": True, ...}`` or a flag triple.
+
+    Raises
+    ------
+    ParameterError
+        For anything else, naming the value.
+    """
+    if isinstance(value, str):
+        text = value.strip()
+        if len(text) == 3 and set(text) <= {"0", "1"}:
+            return int(text, 2)
+        raise ParameterError(
+            f"involvement type must be three digits 0/1 (in hand, moved, state changed), "
+            f"found {value!r}"
+        )
+    if isinstance(value, Mapping):
+        unknown = set(value) - set(_FLAG_NAMES)
+        if unknown:
+            raise ParameterError(
+                f"involvement flags take {', '.join(_FLAG_NAMES)}, found {sorted(unknown)!r}"
+            )
+        flags = []
+        for name in _FLAG_NAMES:
+            flag = value.get(name, False)
+            if not isinstance(flag, (bool, np.bool_)) and flag not in (0, 1):
+                raise ParameterError(
+                    f"involvement flag {name} must be true or false, found {flag!r}"
+                )
+            flags.append(bool(flag))
+        return 4 * flags[0] + 2 * flags[1] + flags[2]
+    if isinstance(value, tuple) and len(value) == 3:
+        return 4 * bool(value[0]) + 2 * bool(value[1]) + bool(value[2])
+    raise ParameterError(f"not an involvement type: {value!r}")
+
+
+def parse_observed(items: Sequence[str]) -> list[str] | dict[str, str | None]:
+    """Command-line or URL observations: ``["knife:110", "apple:001", "board"]``.
+
+    A trailing ``:`` and three 0/1 digits gives the involvement type; other
+    items are names (a name may itself contain ``:``). Without any type the
+    names are returned as a list, else a mapping with ``None`` for the
+    untyped ones.
+
+    Examples
+    --------
+    >>> parse_observed(["knife:110", "board"])
+    {'knife': '110', 'board': None}
+    >>> parse_observed(["pen", "paper"])
+    ['pen', 'paper']
+    """
+    typed: dict[str, str | None] = {}
+    for item in items:
+        name, sep, code = item.rpartition(":")
+        if sep and len(code) == 3 and set(code) <= {"0", "1"} and name:
+            typed[name] = code
+        else:
+            typed[item] = None
+    if all(v is None for v in typed.values()):
+        return list(typed)
+    return typed
+
+
+@dataclass(frozen=True, eq=False)
+class TypeModel:
+    """How an involved pair splits over the seven involved types.
+
+    Attributes
+    ----------
+    base
+        ``(A, O, 8)`` base distribution ``m_ao`` (zero at type ``000``).
+    concentration
+        ``gamma``; ``nan`` when the types were not observed jointly (count
+        tables) and the independence split is used instead.
+    """
+
+    base: FloatArray
+    concentration: float
+
+
+def _pooled(type_counts: FloatArray, axis: int, overall: FloatArray) -> FloatArray:
+    """Type distribution of each action (axis=1) or object (axis=0), smoothed
+    towards *overall* with one pseudo-episode."""
+    pooled = type_counts.sum(axis=axis)
+    return (pooled + overall) / (pooled.sum(axis=-1, keepdims=True) + 1.0)
+
+
+def base_distribution(type_counts: NDArray[np.integer] | FloatArray) -> FloatArray:
+    """``(A, O, 8)`` base distribution ``m_ao``: the mean of the action's and
+    the object's pooled type distributions, each smoothed towards the KB's."""
+    counts = np.asarray(type_counts, np.float64).copy()
+    counts[..., 0] = 0.0
+    total = counts.sum(axis=(0, 1))
+    overall = (total + 1.0) / (total.sum() + 7.0)
+    overall[0] = 0.0
+    by_action = _pooled(counts, 1, overall)
+    by_object = _pooled(counts, 0, overall)
+    return np.asarray(0.5 * (by_action[:, None, :] + by_object[None, :, :]), np.float64)
+
+
+def fit_type_model(type_counts: NDArray[np.integer] | FloatArray) -> TypeModel:
+    """Fit the base distributions and concentration to ``(A, O, 8)`` type counts."""
+    counts = np.asarray(type_counts, np.float64).copy()
+    counts[..., 0] = 0.0
+    base = base_distribution(counts)
+    involved = counts.sum(axis=-1)
+    rows, cols = np.nonzero(involved > 0)
+    if rows.size == 0:
+        return TypeModel(base, 1.0)
+    n = counts[rows, cols, 1:]
+    m = base[rows, cols, 1:]
+    k = involved[rows, cols]
+
+    def negative_loglik(log_gamma: float) -> float:
+        g = np.exp(log_gamma)
+        value = special.gammaln(g) - special.gammaln(k + g)
+        value = value + (special.gammaln(n + g * m) - special.gammaln(g * m)).sum(axis=1)
+        return float(-value.sum())
+
+    from scipy import optimize  # only when fitting: keeps it off the query path
+
+    result = optimize.minimize_scalar(
+        negative_loglik, bounds=_LOG_GAMMA_BOUNDS, method="bounded", options={"xatol": 1e-6}
+    )
+    return TypeModel(base, float(np.exp(result.x)))
+
+
+def type_probabilities(
+    involvement: FloatArray,
+    involved: NDArray[np.integer],
+    type_counts: NDArray[np.integer] | None,
+    model: TypeModel | None,
+    criteria: NDArray[np.integer] | None = None,
+) -> FloatArray:
+    """``(A, O, 8)`` predictive probability of each involvement type.
+
+    Parameters
+    ----------
+    involvement
+        ``(A, O)`` predictive involvement probability ``p``.
+    involved
+        ``(A, O)`` involved episodes ``k``.
+    type_counts, model
+        ``(A, O, 8)`` observed type counts and the fitted :class:`TypeModel`;
+        both ``None`` for a count table, which then needs *criteria*.
+    criteria
+        ``(A, O, 3)`` criterion counts, for the independence split.
+    """
+    if type_counts is not None and model is not None:
+        counts = np.asarray(type_counts, np.float64).copy()
+        counts[..., 0] = 0.0
+        gamma = model.concentration
+        split = (counts + gamma * model.base) / (involved[..., None] + gamma)
+    else:
+        if criteria is None:
+            raise ParameterError("type probabilities need type counts or criterion counts")
+        rates = (np.asarray(criteria, np.float64) + 0.5) / (involved[..., None] + 1.0)
+        bits = np.array([[(t >> (2 - c)) & 1 for c in range(3)] for t in range(8)], bool)
+        split = np.ones(involvement.shape + (8,))
+        for c in range(3):
+            r = rates[..., c : c + 1]
+            split = split * np.where(bits[:, c], r, 1.0 - r)
+        split[..., 0] = 0.0
+        split = split / split.sum(axis=-1, keepdims=True)
+    result = involvement[..., None] * split
+    result[..., 0] = 1.0 - involvement
+    return np.asarray(result, np.float64)

@@ -1,0 +1,199 @@
+"""The action posterior: hierarchical prior, involvement types, calibration, one scorer."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from semkg.cli import main
+from semkg.data import thesis_episodes
+from semkg.episodes import EpisodeSet
+from semkg.hierarchy import fit_hierarchical_prior
+from semkg.involvement_types import TYPE_CODES, fit_type_model, parse_observed
+from semkg.kb import KnowledgeBase
+from semkg.rdf import read_kb, write_kb
+from semkg.recognition import action_log_prior, calibration_groups
+
+from .conftest import DATA
+
+
+def test_hierarchical_prior_maximises_the_marginal_likelihood() -> None:
+    """The fit is a maximum: small moves of any hyper-parameter lower the
+    penalised beta-binomial marginal likelihood."""
+    counts = thesis_episodes().counts()
+    k, n = counts.involved.astype(float), counts.episodes.astype(float)
+    prior = fit_hierarchical_prior(k, n)
+
+    def objective(c: float, u: np.ndarray, v: np.ndarray, kappa: float) -> float:
+        mu = special.expit(c + u[:, None] + v[None, :])
+        a, b = kappa * mu, kappa * (1 - mu)
+        value = stats.betabinom.logpmf(k, n, a, b).sum()
+        return float(value - (u @ u + v @ v) / (2 * 2.0**2))
+
+    best = objective(
+        prior.intercept, prior.action_effects, prior.object_effects, prior.concentration
+    )
+    for step in (1e-3, -1e-3):
+        assert (
+            objective(
+                prior.intercept + step,
+                prior.action_effects,
+                prior.object_effects,
+                prior.concentration,
+            )
+            <= best + 1e-9
+        )
+        assert (
+            objective(
+                prior.intercept,
+                prior.action_effects,
+                prior.object_effects,
+                prior.concentration * (1 + step),
+            )
+            <= best + 1e-9
+        )
+        moved = prior.object_effects.copy()
+        moved[3] += step
+        assert (
+            objective(prior.intercept, prior.action_effects, moved, prior.concentration)
+            <= best + 1e-9
+        )
+
+
+def test_fig_4_7_under_both_priors(fig4_6_table: Path, fig4_7_labels: dict) -> None:
+    for prior in ("uniform", "hierarchical"):
+        kb = KnowledgeBase(rule="thesis", prior=prior).fit(fig4_6_table)
+        got = {(a, o): kb.label(a, o).value for a in kb.actions for o in kb.objects}
+        assert got == fig4_7_labels
+
+
+@pytest.fixture
+def fig4_6_table() -> Path:
+    return DATA / "fig4_6_counts.csv"
+
+
+@pytest.fixture
+def fig4_7_labels() -> dict:
+    with (DATA / "fig4_7_labels.csv").open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    return {(r["action"], r["object"]): r["label"] for r in rows}
+
+
+def test_action_prior_counts_episodes_not_pair_counts() -> None:
+    """With objects missing from some scenes, the largest pair count is not
+    the number of episodes; the prior uses the latter."""
+    episodes = thesis_episodes()
+    # Remove every object but the knife from half of the cut-the-apple episodes.
+    cut = episodes.actions.index("cut the apple")
+    rows = np.flatnonzero(episodes.action_index == cut)[::2]
+    present = episodes.present.copy()
+    flags = episodes.flags.copy()
+    knife = episodes.objects.index("knife")
+    keep = np.zeros(len(episodes.objects), bool)
+    keep[knife] = True
+    present[rows] &= keep
+    flags[rows] &= keep[:, None]
+    changed = EpisodeSet(**{**episodes.__dict__, "present": present, "flags": flags})
+    kb = KnowledgeBase().fit(changed)
+    assert kb.action_episodes_.tolist() == [30] * 5
+    np.testing.assert_allclose(kb.action_log_prior_, np.log(np.full(5, 0.2)))
+    assert (
+        KnowledgeBase(action_prior="uniform").fit(changed).action_log_prior_.tolist()
+        == [pytest.approx(np.log(0.2))] * 5
+    )
+
+
+def test_type_model_is_a_distribution_and_learns_the_types() -> None:
+    episodes = thesis_episodes()
+    kb = KnowledgeBase().fit(episodes)
+    types = episodes.type_counts()
+    assert types.sum() == len(episodes) * len(episodes.objects)
+    assert types[..., 0].sum() == (episodes.present & ~episodes.involved).sum()
+    model = fit_type_model(types)
+    np.testing.assert_allclose(model.base[..., 1:].sum(axis=-1), 1.0)
+    i, j = kb.action_index("cut the apple"), kb.object_index("knife")
+    observed = types[i, j, 1:].argmax() + 1
+    assert kb.type_probability_[i, j, 1:].argmax() + 1 == observed
+    assert TYPE_CODES[observed][0] == "1"  # the knife is held
+
+
+def test_typed_queries_survive_a_round_trip(tmp_path: Path) -> None:
+    kb = KnowledgeBase().fit(thesis_episodes())
+    back = read_kb(write_kb(kb, tmp_path / "kb.ttl"))
+    assert back.equals(kb)
+    np.testing.assert_array_equal(back.type_counts_, kb.type_counts_)
+    assert back.temperatures_ == kb.temperatures_
+    assert back.hierarchical_prior_.equals(kb.hierarchical_prior_)
+    for closed in (False, True):
+        query = {"knife": "110", "apple": "001"}
+        assert back.actions_for(query, closed_world=closed) == kb.actions_for(
+            query, closed_world=closed
+        )
+    text = (tmp_path / "kb.ttl").read_text(encoding="utf-8")
+    for term in (
+        "priorIntercept",
+        "priorConcentration",
+        "priorEffect",
+        "temperatureNamesOpen",
+        "involvementTypeCounts",
+        "typeConcentration",
+    ):
+        assert f"semkg:{term}" in text
+
+
+def test_temperatures_are_chosen_on_training_folds_only() -> None:
+    episodes = thesis_episodes()
+    kb = KnowledgeBase().fit(episodes)
+    assert kb.temperatures_.source == "cross-validation"
+    folds = calibration_groups(episodes)
+    # Participants are the groups: each one's episodes stay in one fold.
+    for participant in set(episodes.participants):
+        rows = [e for e, p in enumerate(episodes.participants) if p == participant]
+        assert len(set(folds[rows].tolist())) == 1
+    # Counts alone cannot be cross-validated: temperature 1.
+    assert KnowledgeBase().fit(episodes.counts()).temperatures_.names_open == 1.0
+
+
+def test_action_log_prior_leaves_out_actions_without_episodes() -> None:
+    assert np.isneginf(action_log_prior(np.array([2, 0]), "uniform")[1])
+    assert action_log_prior(np.array([2, 0]), "uniform")[0] == 0.0
+
+
+def test_parse_observed() -> None:
+    assert parse_observed(["knife:110", "apple:001"]) == {"knife": "110", "apple": "001"}
+    assert parse_observed(["a:b", "pen"]) == ["a:b", "pen"]
+
+
+def test_cli_actions_for_with_types(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    kb_file = tmp_path / "kb.ttl"
+    write_kb(KnowledgeBase().fit(thesis_episodes()), kb_file)
+    code = main(
+        ["query", "actions-for", "knife:110", "apple:001", "--kb", str(kb_file), "--format", "json"]
+    )
+    assert code == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["actions"][0]["action"] == "cut the apple"
+    expected = read_kb(kb_file).actions_for({"knife": "110", "apple": "001"})
+    assert answer["actions"][0]["probability"] == pytest.approx(
+        expected.actions[0].probability, rel=1e-12
+    )
+    assert main(["query", "actions-for", "knife:11x", "--kb", str(kb_file)]) == 1
+
+
+def test_evaluate_prints_the_action_posterior_metrics(capsys: pytest.CaptureFixture[str]) -> None:
+    from semkg.data import thesis_study_path
+
+    assert (
+        main(["evaluate", str(thesis_study_path()), "--groups", "scene", "--format", "json"]) == 0
+    )
+    payload = json.loads(capsys.readouterr().out)
+    rows = {r["method"]: r for r in payload["action_recognition"]}
+    for method in ("names_open", "names_closed", "types_open", "types_closed"):
+        assert {"top1", "top3", "log_loss", "brier", "ece"} <= set(rows[method])
+    # Leave one setup out: the closed-world posterior is ahead of Algorithm 3.
+    assert rows["names_closed"]["top1"] > rows["algorithm3"]["top1"]
