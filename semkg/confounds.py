@@ -179,11 +179,17 @@ def _sampled_p_value(
     # "count" draws the total items one by one: far cheaper than one
     # hypergeometric draw per group when groups outnumber the involvements.
     method = "count" if total < len(n) * 8 else "marginals"
+    # Each group's log C(n_g, k) for every k, end to end: one gather per
+    # sampled table, with the same terms (and sum) as _log_table_probability.
+    starts = np.concatenate([[0], np.cumsum(n + 1)[:-1]])
+    ks = np.arange(int((n + 1).sum())) - np.repeat(starts, n + 1)
+    sizes = np.repeat(n, n + 1)
+    terms = log_fact[sizes] - log_fact[ks] - log_fact[sizes - ks]
     hits = drawn = 0
     while drawn < n_resamples:
         batch = min(_BATCH, n_resamples - drawn)
         sampled = generator.multivariate_hypergeometric(n, total, size=batch, method=method)
-        hits += int((_log_table_probability(sampled, n, log_fact) <= bound).sum())
+        hits += int((terms[sampled + starts].sum(axis=-1) <= bound).sum())
         drawn += batch
         if hits >= _ENOUGH_HITS:
             # Besag & Clifford's sequential p-value: a table this ordinary is
@@ -414,21 +420,20 @@ def find_confounds(
     method = Correction(correction)
     rng = np.random.default_rng(seed)
     involved = episodes.involved
+    thesis_rule = kb.rule_ is DecisionRule.THESIS
     rows: list[dict[str, Any]] = []
     for factor in factors:
         names, codes = _group_codes(episodes, factor)
         if len(names) < 2 or (len(names) == 1 and names[0] == ""):
             continue
         n_groups = len(names)
-        for i, action in enumerate(episodes.actions):
+        for i in range(len(episodes.actions)):
             in_action = episodes.action_index == i
             g = codes[in_action]
-            present = episodes.present[in_action]
-            inv = involved[in_action]
-            n_g = np.zeros((len(episodes.objects), n_groups), np.int64)
-            k_g = np.zeros((len(episodes.objects), n_groups), np.int64)
-            np.add.at(n_g.T, g, present.astype(np.int64))
-            np.add.at(k_g.T, g, inv.astype(np.int64))
+            n_g = _group_sums(episodes.present[in_action], g, n_groups).T
+            k_g = _group_sums(involved[in_action], g, n_groups).T
+            # per group and criterion, only the thesis rule's label needs them
+            c_g = _group_sums(episodes.flags[in_action], g, n_groups) if thesis_rule else None
             for j in np.flatnonzero((k_g.sum(axis=1) > 0) & (k_g.sum(axis=1) < n_g.sum(axis=1))):
                 if (n_g[j] > 0).sum() < 2:
                     continue
@@ -436,6 +441,8 @@ def find_confounds(
                 rate = np.divide(k_g[j], n_g[j], out=np.full(n_groups, -1.0), where=n_g[j] > 0)
                 top = np.flatnonzero(rate == rate.max())
                 k_top, n_top = int(k_g[j, top].sum()), int(n_g[j, top].sum())
+                rest = np.ones(n_groups, bool)
+                rest[top] = False
                 rows.append(
                     {
                         "i": i,
@@ -443,19 +450,21 @@ def find_confounds(
                         "factor": factor,
                         "p_raw": p_raw,
                         "group": "+".join(names[t] for t in top),
-                        "mask_group": np.isin(codes, top),
                         "k_top": k_top,
                         "n_top": n_top,
                         "k_rest": int(k_g[j].sum()) - k_top,
                         "n_rest": int(n_g[j].sum()) - n_top,
+                        "criteria_rest": None if c_g is None else c_g[rest, j].sum(axis=0),
                         "groups": int((n_g[j] > 0).sum()),
                     }
                 )
     adjusted = adjust_p_values([r["p_raw"] for r in rows], method)
+    labels_without, confidences_without = _labels_without(kb, rows)
     results = []
-    for row, p_adj in zip(rows, adjusted):
+    for row, p_adj, label_without, confidence_without in zip(
+        rows, adjusted, labels_without, confidences_without
+    ):
         i, j = row["i"], row["j"]
-        label_without, confidence_without = _label_without(kb, i, j, ~row["mask_group"])
         results.append(
             Confound(
                 action=episodes.actions[i],
@@ -471,36 +480,47 @@ def find_confounds(
                 rest_episodes=row["n_rest"],
                 groups=row["groups"],
                 label=LABELS[int(kb.labels_[i, j])],
-                label_without=label_without,
-                confidence_without=confidence_without,
+                label_without=LABELS[int(label_without)],
+                confidence_without=float(confidence_without),
             )
         )
     results.sort(key=lambda c: (c.p_value, c.p_raw, c.action, c.object, c.by.value))
     return tuple(results)
 
 
-def _label_without(
-    kb: KnowledgeBase, i: int, j: int, keep: NDArray[np.bool_]
-) -> tuple[Label, float]:
-    """The pair's label and confidence from the episodes in *keep* only."""
-    episodes = kb.episodes_
-    if episodes is None:
-        raise ParameterError("confound tests need per-episode data")
-    rows = keep & (episodes.action_index == i) & episodes.present[:, j]
-    n = int(rows.sum())
-    flags = episodes.flags[rows, j]
-    k_any = int(flags.any(axis=1).sum())
+def _group_sums(values: NDArray[Any], groups: NDArray[np.intp], n_groups: int) -> NDArray[np.int64]:
+    """Sums of the rows of *values* per group: ``(n_groups, *values.shape[1:])``."""
+    out = np.zeros((n_groups, *values.shape[1:]), np.int64)
+    if len(groups) == 0:
+        return out
+    order = np.argsort(groups, kind="stable")
+    ordered = groups[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    out[ordered[starts]] = np.add.reduceat(values[order].astype(np.int64), starts, axis=0)
+    return out
+
+
+def _labels_without(
+    kb: KnowledgeBase, rows: Sequence[dict[str, Any]]
+) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
+    """Each tested pair's label code and confidence from the episodes outside
+    its top group only (all pairs at once)."""
+    if not rows:
+        return np.zeros(0, np.int8), np.zeros(0)
+    pair = np.array([(r["i"], r["j"]) for r in rows], np.intp)
+    n = np.array([r["n_rest"] for r in rows], np.int64)
+    k_any = np.array([r["k_rest"] for r in rows], np.int64)
     posterior = BetaPosterior(
-        np.array([kb.prior_alpha_[i, j] + k_any]),
-        np.array([kb.prior_beta_[i, j] + n - k_any]),
+        np.asarray(kb.prior_alpha_[pair[:, 0], pair[:, 1]], np.float64) + k_any,
+        np.asarray(kb.prior_beta_[pair[:, 0], pair[:, 1]], np.float64) + n - k_any,
     )
     thresholds = kb.thresholds_
     codes, confidence, masses = bayes_decision(posterior, thresholds)
     if kb.rule_ is DecisionRule.THESIS:
-        criteria = flags.sum(axis=0).astype(np.int64)[None, :]
-        codes = thesis_decision(np.array([n]), criteria, np.array([k_any]), thresholds)
-        confidence = masses[np.arange(1), codes.astype(np.intp)]
-    return LABELS[int(codes[0])], float(confidence[0])
+        criteria = np.array([r["criteria_rest"] for r in rows], np.int64)
+        codes = thesis_decision(n, criteria, k_any, thresholds)
+        confidence = masses[np.arange(len(rows)), codes.astype(np.intp)]
+    return codes, np.asarray(confidence, np.float64)
 
 
 def _one_group_p_values(group_size: int, other_sizes: Sequence[int]) -> NDArray[np.float64]:

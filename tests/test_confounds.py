@@ -69,6 +69,27 @@ def test_planted_setup_artifact() -> None:
     assert all(not c.flagged for c in tests if c.by is Factor.PARTICIPANT)
 
 
+@pytest.mark.parametrize("rule", ["bayes", "thesis"])
+def test_label_without_equals_a_refit_without_the_group(rule: str) -> None:
+    episodes = thesis_episodes()
+    kb = KnowledgeBase(rule=rule, prior="uniform").fit(episodes)
+    tests = find_confounds(kb)
+    compared = 0
+    for test in tests:
+        groups = episodes.scenes if test.by is Factor.SCENE else episodes.participants
+        top = set(test.group.split("+"))
+        rest = episodes.select([g not in top for g in groups])
+        refit = KnowledgeBase(rule=rule, prior="uniform").fit(rest)
+        if test.action not in refit.actions or test.object not in refit.objects:
+            continue
+        pair = refit.pair(test.action, test.object)
+        assert (pair.episodes, pair.involved) == (test.rest_episodes, test.rest_involved)
+        assert test.label_without == pair.label
+        assert test.confidence_without == pytest.approx(pair.confidence, rel=1e-12)
+        compared += 1
+    assert compared >= 10
+
+
 def test_exact_test_matches_fisher_on_2x2() -> None:
     for k, n in (([2, 7], [10, 10]), ([0, 5], [8, 12]), ([3, 3], [6, 9])):
         table = [[k[0], n[0] - k[0]], [k[1], n[1] - k[1]]]
