@@ -56,9 +56,16 @@ def test_numeric_properties_are_functional_datatype_properties(tbox: Graph, name
     assert tbox.value(term, RDFS.range) in {XSD.double, XSD.nonNegativeInteger}
 
 
-@pytest.mark.parametrize("name", ["action", "object", "level", "position"])
+@pytest.mark.parametrize("name", ["action", "object", "position"])
 def test_structure_properties_are_annotation_properties(tbox: Graph, name: str) -> None:
     assert (SEMKG[name], RDF.type, OWL.AnnotationProperty) in tbox
+
+
+@pytest.mark.parametrize("name", ["level", "roleHint", "concernsAction", "concernsObject"])
+def test_what_reasoners_must_see_are_object_properties(tbox: Graph, name: str) -> None:
+    # Values are named individuals (levels, role hints) or the export's class assertions.
+    assert (SEMKG[name], RDF.type, OWL.ObjectProperty) in tbox
+    assert (SEMKG[name], RDF.type, OWL.AnnotationProperty) not in tbox
 
 
 def test_every_object_and_datatype_property_has_domain_and_range(tbox: Graph) -> None:
@@ -91,6 +98,11 @@ def test_alignment_declares_but_does_not_import() -> None:
     assert (SEMKG.Action, RDFS.subClassOf, URIRef(DUL + "Action")) in graph
     assert (SEMKG.Object, RDFS.subClassOf, URIRef(DUL + "PhysicalObject")) in graph
     assert (SEMKG.involvesObject, RDFS.subPropertyOf, URIRef(DUL + "hasParticipant")) in graph
+    # Kept as annotations: as axioms they put KB individuals under DUL's
+    # Situation / Role, where Pellet does not finish (benchmarks/bench_reasoners.py).
+    assert (SEMKG.Involvement, RDFS.subClassOf, URIRef(DUL + "Situation")) not in graph
+    assert (SEMKG.Involvement, RDFS.seeAlso, URIRef(DUL + "Situation")) in graph
+    assert not [t for t in graph.subjects(RDF.type, None) if str(t).startswith(str(SEMKG._NS))]
     used = {o for o in graph.objects() if isinstance(o, URIRef) and str(o).startswith(DUL)}
     for term in used:
         assert graph.value(term, RDF.type) is not None, f"{term} used but not declared"

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
+from semkg.errors import RDFFormatError
+from semkg.rdf import RDF_FORMATS
 from semkg.resources import ontology_file
 from semkg.sparql import push_file
 
@@ -46,13 +49,26 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="store_true",
         help=f"also replace the graph <{ONTOLOGY_GRAPH}> with the semkg TBox",
     )
+    parser.add_argument(
+        "--format",
+        choices=sorted(set(RDF_FORMATS.values())),
+        help="serialisation of KB when its suffix does not tell (.ttl .nt .jsonld .rdf .owl .xml)",
+    )
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds (default 600)")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``push`` command."""
-    result = push_file(args.kb, args.endpoint, graph=args.graph, timeout=args.timeout)
+    fmt = args.format or RDF_FORMATS.get(Path(args.kb).suffix.lower())
+    if fmt is None:
+        # Sending an unknown file as Turtle would only fail at the store, or worse, not fail.
+        raise RDFFormatError(
+            f"{args.kb}: cannot tell the RDF serialisation from the suffix "
+            f"{Path(args.kb).suffix or '(none)'!r}; use .ttl, .nt, .jsonld, .rdf, .owl or .xml, "
+            "or --format"
+        )
+    result = push_file(args.kb, args.endpoint, graph=args.graph, format=fmt, timeout=args.timeout)
     logger.info("pushed %d bytes to %s (HTTP %d)", result.bytes_sent, result.url, result.status)
     if args.with_ontology:
         tbox = push_file(

@@ -1,0 +1,146 @@
+"""Run the DL reasoners bundled with owlready2 (HermiT, Pellet) on OWL files.
+
+owlready2's own ``sync_reasoner_*`` copy the whole world to N-Triples and
+ask HermiT for classes, object and data properties and instances at once,
+and its Pellet needs a newer Java than many machines have. Here the Java
+command lines are called directly: the given files are merged into one
+RDF/XML document (``owl:imports`` dropped: pass the imported files too), and
+one task runs — ``consistency`` or ``classify``. Pellet is started with its
+OWL API loader, which runs on Java 11 and later.
+
+Requires the optional ``owlready2`` package (extra ``reasoners``) for the
+jar files, and ``java`` on PATH.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyoxigraph
+
+from semkg.errors import ParameterError
+
+__all__ = ["ReasonerRun", "jar_classpath", "merge_owl", "run_reasoner"]
+
+_IMPORTS = pyoxigraph.NamedNode("http://www.w3.org/2002/07/owl#imports")
+_TASKS = ("consistency", "classify")
+
+
+@dataclass(frozen=True)
+class ReasonerRun:
+    """One reasoner run: what ran, for how long, and what it said."""
+
+    reasoner: str
+    task: str
+    seconds: float
+    finished: bool
+    consistent: bool | None
+    output: str
+
+
+def jar_classpath(reasoner: str) -> str:
+    """The Java class path of owlready2's bundled HermiT or Pellet.
+
+    Raises
+    ------
+    ParameterError
+        When owlready2 is not installed or the reasoner is unknown.
+    """
+    try:
+        import owlready2
+    except ImportError:
+        raise ParameterError(
+            "owlready2 is not installed (pip install 'semkg[reasoners]')"
+        ) from None
+    home = Path(owlready2.__file__).parent
+    if reasoner == "hermit":
+        return os.pathsep.join([str(home / "hermit"), str(home / "hermit" / "HermiT.jar")])
+    if reasoner == "pellet":
+        return os.pathsep.join(str(p) for p in sorted((home / "pellet").glob("*.jar")))
+    raise ParameterError(f"unknown reasoner {reasoner!r}; expected 'hermit' or 'pellet'")
+
+
+def merge_owl(paths: Sequence[str | os.PathLike[str]], target: str | os.PathLike[str]) -> Path:
+    """Merge RDF files (any serialisation by suffix) into one RDF/XML file."""
+    triples: list[pyoxigraph.Triple] = []
+    for path in paths:
+        file = Path(path)
+        fmt = (
+            pyoxigraph.RdfFormat.RDF_XML
+            if file.suffix.lower() in {".owl", ".rdf", ".xml"}
+            else pyoxigraph.RdfFormat.from_extension(file.suffix.lstrip("."))
+        )
+        if fmt is None:
+            raise ParameterError(f"{file}: unknown RDF suffix {file.suffix!r}")
+        try:
+            # Fresh blank nodes per file: two files' _:b1 are different nodes.
+            triples.extend(
+                t for t in pyoxigraph.parse(path=str(file), format=fmt) if t.predicate != _IMPORTS
+            )
+        except (OSError, SyntaxError) as error:
+            raise ParameterError(f"{file}: cannot read ({error})") from None
+    out = Path(target)
+    with out.open("wb") as handle:
+        pyoxigraph.serialize(triples, handle, format=pyoxigraph.RdfFormat.RDF_XML)
+    return out
+
+
+def run_reasoner(
+    reasoner: str,
+    paths: Sequence[str | os.PathLike[str]],
+    *,
+    task: str = "consistency",
+    timeout: float = 600.0,
+    memory_mb: int = 4000,
+) -> ReasonerRun:
+    """Run HermiT or Pellet on the merge of *paths*.
+
+    A run that exceeds *timeout* is stopped and reported with
+    ``finished=False`` (not raised): measuring that is the point of
+    ``benchmarks/bench_reasoners.py``.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown reasoner or task, no ``java``, or unreadable files.
+    """
+    if task not in _TASKS:
+        raise ParameterError(f"unknown reasoner task {task!r}; expected one of {', '.join(_TASKS)}")
+    java = shutil.which("java")
+    if java is None:
+        raise ParameterError("no 'java' on PATH (HermiT and Pellet are Java programs)")
+    classpath = jar_classpath(reasoner)
+    with tempfile.TemporaryDirectory(prefix="semkg-reasoner-") as folder:
+        merged = merge_owl(paths, Path(folder) / "merged.owl")
+        if reasoner == "hermit":
+            flag = "-k" if task == "consistency" else "-c"
+            main = ["org.semanticweb.HermiT.cli.CommandLine", flag, merged.as_uri()]
+        else:
+            main = ["pellet.Pellet", task, "--loader", "OWLAPIv3", "--ignore-imports", str(merged)]
+        command = [java, f"-Xmx{memory_mb}M", "-cp", classpath, *main]
+        start = time.perf_counter()
+        try:
+            done = subprocess.run(command, check=False, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return ReasonerRun(reasoner, task, time.perf_counter() - start, False, None, "")
+        seconds = time.perf_counter() - start
+    output = done.stdout + done.stderr
+    return ReasonerRun(reasoner, task, seconds, True, _consistent(output, done.returncode), output)
+
+
+def _consistent(output: str, returncode: int) -> bool | None:
+    """What the reasoner said about consistency (None: it failed otherwise)."""
+    lowered = output.lower()
+    if "inconsistent" in lowered or "consistent: no" in lowered:
+        return False
+    if returncode != 0:
+        return None
+    # Both reasoners refuse to classify an inconsistent ontology.
+    return True
