@@ -138,37 +138,44 @@ class NaiveBayes:
         return p / p.sum()
 
 
+Setting = tuple[bool, bool]  # (closed world, with involvement types)
+
+
 def evaluate_split(
     train: EpisodeSet,
     test: EpisodeSet,
-    *,
-    closed_world: bool,
-    typed: bool,
-    into: dict[str, Scores],
+    settings: Sequence[Setting],
+    into: dict[Setting, dict[str, Scores]],
 ) -> None:
-    """Score one train/test split with every method, appending to *into*."""
+    """Score one train/test split with every method and setting, appending to *into*.
+
+    The KB is fitted once per split, as a user would, and asked once per
+    held-out episode and setting.
+    """
     kb = semkg.KnowledgeBase().fit(train)
-    nb = NaiveBayes(train, typed=typed)
     position = {a: i for i, a in enumerate(train.actions)}
     per_action = np.bincount(train.action_index, minlength=len(train.actions)).astype(float)
     majority = per_action / per_action.sum()
-    for e in range(len(test)):
-        observed = involved_objects(test, e)
-        if not observed:
-            continue
-        truth = position[test.actions[test.action_index[e]]]
-        query: dict[str, str | None] | list[str] = dict(observed) if typed else list(observed)
-        answer = kb.actions_for(query, closed_world=closed_world)
-        p_kb = np.zeros(len(train.actions))
-        for score in answer.actions:
-            p_kb[position[score.action]] = score.probability
-        for name, p in (
-            ("majority", majority),
-            ("naive Bayes", nb.predict(observed, closed_world=closed_world)),
-            ("semkg actions_for", p_kb),
-        ):
-            into.setdefault(name, Scores([], [])).probabilities.append(p)
-            into[name].truth.append(truth)
+    for closed_world, typed in settings:
+        nb = NaiveBayes(train, typed=typed)
+        results = into.setdefault((closed_world, typed), {})
+        for e in range(len(test)):
+            observed = involved_objects(test, e)
+            if not observed:
+                continue
+            truth = position[test.actions[test.action_index[e]]]
+            query: dict[str, str | None] | list[str] = dict(observed) if typed else list(observed)
+            answer = kb.actions_for(query, closed_world=closed_world)
+            p_kb = np.zeros(len(train.actions))
+            for score in answer.actions:
+                p_kb[position[score.action]] = score.probability
+            for name, p in (
+                ("majority", majority),
+                ("naive Bayes", nb.predict(observed, closed_world=closed_world)),
+                ("semkg actions_for", p_kb),
+            ):
+                results.setdefault(name, Scores([], [])).probabilities.append(p)
+                results[name].truth.append(truth)
 
 
 def split_by(episodes: EpisodeSet, labels: Sequence[str]) -> list[tuple[EpisodeSet, EpisodeSet]]:
@@ -195,15 +202,19 @@ def report(title: str, results: dict[str, Scores], seconds: float) -> None:
 def run_rows(
     title: str,
     splits: Callable[[], list[tuple[EpisodeSet, EpisodeSet]]],
-    *,
-    closed_world: bool,
-    typed: bool,
-) -> None:
+    settings: Sequence[Setting],
+) -> dict[Setting, dict[str, Scores]]:
+    """Evaluate every split in *settings* and print one table per setting."""
     start = time.perf_counter()
-    results: dict[str, Scores] = {}
+    results: dict[Setting, dict[str, Scores]] = {}
     for train, test in splits():
-        evaluate_split(train, test, closed_world=closed_world, typed=typed, into=results)
-    report(title, results, time.perf_counter() - start)
+        evaluate_split(train, test, settings, results)
+    seconds = time.perf_counter() - start
+    for closed_world, typed in settings:
+        world = "closed" if closed_world else "open"
+        kind = "flags" if typed else "names"
+        report(f"{title}, {world} world, {kind}", results[(closed_world, typed)], seconds)
+    return results
 
 
 def thesis_algorithm3(episodes: EpisodeSet) -> float:
@@ -238,26 +249,21 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     if "thesis" in wanted:
         thesis = semkg.thesis_episodes()
-        for closed in (False, True):
-            run_rows(
-                f"thesis study, leave one setup out, {'closed' if closed else 'open'} world, names",
-                lambda: split_by(thesis, thesis.scenes),
-                closed_world=closed,
-                typed=False,
-            )
+        run_rows(
+            "thesis study, leave one setup out",
+            lambda: split_by(thesis, thesis.scenes),
+            [(False, False), (True, False)],
+        )
         print(f"  {'thesis Algorithm 3':<20} {thesis_algorithm3(thesis):6.3f}")
 
     epic_file = args.data / "epic100" / "segments.csv"
     if "epic" in wanted and epic_file.is_file():
         epic = read_epic(epic_file)
-        for closed in (False, True):
-            run_rows(
-                f"EPIC-KITCHENS-100, leave one participant out, "
-                f"{'closed' if closed else 'open'} world",
-                lambda: split_by(epic, epic.participants),
-                closed_world=closed,
-                typed=False,
-            )
+        run_rows(
+            "EPIC-KITCHENS-100, leave one participant out",
+            lambda: split_by(epic, epic.participants),
+            [(False, False), (True, False)],
+        )
     elif "epic" in wanted:
         print(f"\nEPIC-KITCHENS-100 skipped: {epic_file} not found")
 
@@ -265,18 +271,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     if "alfred" in wanted and alfred_file.is_file():
         alfred = read_alfred(alfred_file)
         split = np.asarray(alfred.splits, dtype=object)
-
-        def alfred_split() -> list[tuple[EpisodeSet, EpisodeSet]]:
-            return [(alfred.select(split == "train"), alfred.select(split != "train"))]
-
-        for typed in (False, True):
-            run_rows(
-                f"ALFRED train -> valid_seen + valid_unseen, closed world, "
-                f"{'flags' if typed else 'names'}",
-                alfred_split,
-                closed_world=True,
-                typed=typed,
-            )
+        run_rows(
+            "ALFRED train -> valid_seen + valid_unseen",
+            lambda: [(alfred.select(split == "train"), alfred.select(split != "train"))],
+            [(True, False), (True, True)],
+        )
     elif "alfred" in wanted:
         print(f"\nALFRED skipped: {alfred_file} not found")
 

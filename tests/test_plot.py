@@ -52,8 +52,15 @@ def test_posterior(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
 
 
 def test_reliability_from_evaluation_and_arrays(tmp_path: Path) -> None:
-    evaluation = cross_validate(thesis_episodes(), groups="participant")
+    evaluation = cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
     _check(plot.save_figure(plot.reliability(evaluation), tmp_path / "a.png"), 550, 550)
+    # The action posterior's diagram (default) and the objects' one differ.
+    actions = plot.reliability(evaluation, method="names_closed")
+    objects = plot.reliability(evaluation, method="objects")
+    assert "action posterior" in actions.axes[0].get_title()
+    assert "objects" in objects.axes[0].get_title()
+    with pytest.raises(ParameterError, match="method must be one of"):
+        plot.reliability(evaluation, method="majority")
     rng = np.random.default_rng(0)
     p = rng.uniform(size=500)
     figure = plot.reliability(predicted=p, observed=rng.uniform(size=500) < p, dpi=40)

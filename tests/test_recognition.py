@@ -197,3 +197,22 @@ def test_evaluate_prints_the_action_posterior_metrics(capsys: pytest.CaptureFixt
         assert {"top1", "top3", "log_loss", "brier", "ece"} <= set(rows[method])
     # Leave one setup out: the closed-world posterior is ahead of Algorithm 3.
     assert rows["names_closed"]["top1"] > rows["algorithm3"]["top1"]
+
+
+def test_evaluate_split_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--split COLUMN: train where the column says 'train', test on the rest."""
+    lines = (DATA / "alfred_subgoals.csv").read_text(encoding="utf-8").splitlines()
+    header, rows = lines[0], lines[1:]
+    # Three copies of the trials for training, one renamed copy held out.
+    out = [header]
+    for copy in range(4):
+        split = "train" if copy < 3 else "valid_seen"
+        out += [f"{split},{r.split(',', 2)[1]}_{copy},{r.split(',', 2)[2]}" for r in rows]
+    path = tmp_path / "subgoals.csv"
+    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    assert main(["evaluate", str(path), "--split", "split", "--format", "json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["folds"] == 1 and payload["episodes"] == len(rows)
+    assert payload["groups"] == "split:split"
+    assert main(["evaluate", str(DATA / "alfred_subgoals.csv"), "--split", "split"]) == 1
+    assert "'train'" in capsys.readouterr().err

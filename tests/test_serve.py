@@ -42,7 +42,8 @@ SUM_ALPHA = PREFIX + "SELECT (SUM(?a) AS ?total) WHERE { ?x semkg:alpha ?a }"
 @pytest.fixture(scope="module")
 def kb_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("serve") / "kb.ttl"
-    write_kb(KnowledgeBase().fit(thesis_episodes()), path)
+    # The same settings as the thesis_kb fixture, which several tests compare with.
+    write_kb(KnowledgeBase(prior="uniform").fit(thesis_episodes()), path)
     return path
 
 
@@ -216,14 +217,23 @@ def test_objects_is_the_cli_json(server: str, thesis_kb: KnowledgeBase) -> None:
     assert answer.json() == json.loads(json.dumps(thesis_kb.objects_for("cut the apple").to_dict()))
 
 
-def test_actions_open_and_closed_world(server: str, thesis_kb: KnowledgeBase) -> None:
+def test_actions_open_and_closed_world(server: str, kb_file: Path) -> None:
+    served = read_kb(kb_file)
     for flag, closed in (("false", False), ("true", True)):
         answer = httpx.get(
             server + "/actions", params={"objects": "pen, paper", "closed_world": flag}
         )
-        expected = thesis_kb.actions_for(["pen", "paper"], closed_world=closed).to_dict()
+        expected = served.actions_for(["pen", "paper"], closed_world=closed).to_dict()
         assert answer.json() == json.loads(json.dumps(expected))
     assert answer.json()["actions"][0]["action"] == "write something down"
+
+
+def test_actions_with_involvement_types(server: str, kb_file: Path) -> None:
+    served = read_kb(kb_file)
+    answer = httpx.get(server + "/actions", params={"objects": "knife:110,apple:001"})
+    expected = served.actions_for({"knife": "110", "apple": "001"}).to_dict()
+    assert answer.json() == json.loads(json.dumps(expected))
+    assert answer.json()["actions"][0]["action"] == "cut the apple"
 
 
 def test_relation(server: str, kb_file: Path) -> None:
