@@ -262,7 +262,21 @@ def test_serve_refuses_a_tampered_kb(lines: list[str], tmp_path: Path) -> None:
         timeout=120,
     )
     assert done.returncode == 1
-    assert "not a consistent semkg KB" in done.stderr and "Traceback" not in done.stderr
+    assert f"{path}: not a consistent semkg KB" in done.stderr
+    assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1
+
+
+def test_serve_trust_serves_a_tampered_kb(lines: list[str], tmp_path: Path) -> None:
+    path = _write(tmp_path, TAMPERED["level flipped"][0](lines))
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    with running(
+        [sys.executable, "-m", "semkg", "serve", str(path), "--port", str(port), "--trust"],
+        lambda: answers(url + "/health"),
+        timeout=90,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    ):
+        assert httpx.get(url + "/objects", params={"action": "cut the apple"}).status_code == 200
 
 
 def test_reload_keeps_the_old_kb_when_the_new_one_is_tampered(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from semkg.cli._common import note, stderr_console
+from semkg.cli._common import add_trust_option, note, stderr_console
 
 __all__ = ["register", "run"]
 
@@ -85,6 +85,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--workers", type=int, default=2, metavar="N", help="SPARQL worker processes (default: 2)"
     )
+    add_trust_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -104,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
             cors_origins=tuple(args.cors),
             reload_kb=args.reload_kb,
             workers=args.workers,
+            trust=args.trust,
         )
     note(f"serving {args.kb} at http://{args.host}:{args.port} (Ctrl-C stops)")
     uvicorn.run(

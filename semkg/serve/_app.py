@@ -80,6 +80,7 @@ class _State:
     max_query_bytes: int = DEFAULT_MAX_QUERY_BYTES
     current: _Generation | None = None
     failed_stamp: tuple[int, int] | None = None
+    trust: bool = False
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _count: int = 0
 
@@ -310,7 +311,9 @@ async def _watch(state: _State, interval: float) -> None:
         if current is None or stamp in (current.snapshot.stamp, state.failed_stamp):
             continue
         try:
-            snapshot = await anyio.to_thread.run_sync(load_snapshot, state.path)
+            snapshot = await anyio.to_thread.run_sync(
+                functools.partial(load_snapshot, state.path, trust=state.trust)
+            )
             generation = await anyio.to_thread.run_sync(state.open, snapshot)
         except (SemkgError, QueryFailed, OSError) as err:
             logger.warning("keeping the loaded KB; cannot reload %s: %s", state.path, err)
@@ -331,6 +334,7 @@ def create_app(
     reload_kb: bool = False,
     reload_interval: float = 1.0,
     workers: int = 2,
+    trust: bool = False,
 ) -> Starlette:
     """The semkg HTTP application (ASGI) serving the KB file at *kb_path*.
 
@@ -361,6 +365,9 @@ def create_app(
         Seconds between two looks at the file.
     workers
         SPARQL worker processes (queries answered in parallel).
+    trust
+        Serve the KB (and every reload) without the consistency check of
+        :func:`semkg.read_kb`.
     """
     for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
         if not value > 0:
@@ -379,7 +386,8 @@ def create_app(
         max_result_bytes=max_result_bytes,
         max_query_bytes=max_query_bytes,
     )
-    first = load_snapshot(state.path)
+    state.trust = trust
+    first = load_snapshot(state.path, trust=trust)
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:

@@ -59,8 +59,8 @@ def file_stamp(path: Path) -> tuple[int, int]:
     return (stat.st_mtime_ns, stat.st_size)
 
 
-def load_snapshot(path: str | os.PathLike[str]) -> Snapshot:
-    """Read the KB file at *path* into a :class:`Snapshot`.
+def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snapshot:
+    """Read the KB file at *path* into a :class:`Snapshot` (checked unless *trust*).
 
     Raises
     ------
@@ -77,7 +77,10 @@ def load_snapshot(path: str | os.PathLike[str]) -> Snapshot:
             raise RDFFormatError(f"{source}: cannot read ({err.strerror})") from err
         copy = work / f"kb{source.suffix}"
         copy.write_bytes(data)
-        kb = read_kb(copy, format=guess_format(source))
+        try:
+            kb = read_kb(copy, format=guess_format(source), trust=trust)
+        except RDFFormatError as err:  # name the user's file, not the private copy
+            raise type(err)(str(err).replace(str(copy), str(source))) from err
         store_dir = work / "store"
         store = pyoxigraph.Store(str(store_dir))
         store.bulk_load(path=str(copy), format=oxigraph_format(source))
