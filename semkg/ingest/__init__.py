@@ -3,11 +3,12 @@
 ``ingest(manifest_or_folder)`` is the entry point; see
 :mod:`semkg.ingest.pipeline` for the map-reduce, :mod:`semkg.ingest.detect`
 for the rules and their thresholds, :mod:`semkg.ingest.config` for topic and
-frame names.
+frame names, :mod:`semkg.ingest.names` for how hands are told by name.
 """
 
 from semkg.ingest.config import THESIS_ACTIONS, IngestConfig, load_config
-from semkg.ingest.detect import DetectionParams, Flags, detect_flags
+from semkg.ingest.detect import DetectionParams, Flags, ObjectReport, detect_flags, detect_report
+from semkg.ingest.names import is_hand_name
 from semkg.ingest.pipeline import (
     EPISODE_COLUMNS,
     EpisodeRow,
@@ -32,13 +33,16 @@ __all__ = [
     "IngestConfig",
     "IngestResult",
     "Job",
+    "ObjectReport",
     "PoseLayout",
     "PoseStream",
     "Recording",
     "StateStream",
     "detect_flags",
+    "detect_report",
     "discover_recordings",
     "ingest",
+    "is_hand_name",
     "load_config",
     "load_manifest",
     "read_recording",

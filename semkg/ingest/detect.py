@@ -308,7 +308,8 @@ def _steadied(
 
     def moments(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
         """Per window: the sum over axes of the co-deviation of *x* and *y*."""
-        products = _window_sums(x * y, width) - _window_sums(x, width) * _window_sums(y, width) / width
+        sums = _window_sums(x, width) * _window_sums(y, width) / width
+        products = _window_sums(x * y, width) - sums
         out: NDArray[np.float64] = np.sum(products, axis=1)
         return out
 

@@ -304,8 +304,10 @@ def _summary(job: Job, recording: Recording, reports: dict[str, ObjectReport]) -
         f = report.flags
         said = [flag for flag, on in (("in_hand", f.in_hand), ("moved", f.moved),
                                       ("state_changed", f.state_changed)) if on]  # fmt: skip
-        held = ", ".join(f"{h.how} by {h.hand} {h.start - recording_start(recording):.2f}-"
-                         f"{h.stop - recording_start(recording):.2f} s" for h in report.held)  # fmt: skip
+        zero = recording_start(recording)
+        held = ", ".join(
+            f"{h.how} by {h.hand} {h.start - zero:.2f}-{h.stop - zero:.2f} s" for h in report.held
+        )
         extra = [held] if held else []
         if report.carried_on:
             extra.append(f"carried on {', '.join(report.carried_on)}")

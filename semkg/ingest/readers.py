@@ -169,16 +169,15 @@ def _wanted(
     wanted: dict[int, tuple[str, str, Any]] = {}
     for conn in reader.connections:
         topic, msgtype = conn.topic, conn.msgtype
-        if topic in pose_topics and msgtype not in _POSES:
-            raise IngestError(
-                f"{path}: topic {topic} has type {msgtype}; a pose topic needs {' or '.join(_POSES)}"
-            )
-        if topic in state_topics and msgtype not in _STATES:
-            raise IngestError(
-                f"{path}: topic {topic} has type {msgtype}; a state topic needs {' or '.join(_STATES)}"
-            )
-        if topic in config.tf_topics and msgtype not in _TFS:
-            raise IngestError(f"{path}: topic {topic} has type {msgtype}; a TF topic needs {_TFS[0]}")
+        for configured, kind, types in (
+            (pose_topics, "pose", _POSES), (state_topics, "state", _STATES),
+            (config.tf_topics, "TF", _TFS),
+        ):  # fmt: skip
+            if topic in configured and msgtype not in types:
+                raise IngestError(
+                    f"{path}: topic {topic} has type {msgtype}; "
+                    f"a {kind} topic needs {' or '.join(types)}"
+                )
         if msgtype in _POSES:
             name = config.name_of_topic(topic)
             if name is not None:

@@ -119,7 +119,8 @@ class _Case:
         # held object shares (it is part of the hand's true path).
         self.sway = {
             hand: rng.uniform(0.001, 0.004, 3)
-            * np.sin(2 * np.pi * rng.uniform(0.2, 0.6, 3) * self.t[:, None] + rng.uniform(0, 6.3, 3))
+            * np.sin(2 * np.pi * rng.uniform(0.2, 0.6, 3) * self.t[:, None]
+                     + rng.uniform(0, 6.3, 3))
             for hand in (self.left, self.right)
         }
 
@@ -149,7 +150,9 @@ class _Case:
     def still(self, hand: str) -> Vector:
         return self.rest[hand] + self.sway[hand]
 
-    def carry(self, start: Vector, dest: Vector, off: Vector, lift: float = 0.1) -> tuple[Vector, Vector, Vector]:  # fmt: skip
+    def carry(
+        self, start: Vector, dest: Vector, off: Vector, lift: float = 0.1
+    ) -> tuple[Vector, Vector, Vector]:
         """Reach, grasp, carry, place, retreat: hand path, object path, key times."""
         k = self.times((0.7, 1.1), (0.2, 0.3), (0.9, 1.4), (0.2, 0.3), (0.6, 0.9))
         mid = (start + dest) / 2 + np.array([0.0, 0.0, lift])
@@ -193,9 +196,9 @@ def _two_in_hand(rng: np.random.Generator) -> HardEpisode:
     side = np.array([np.cos(angle), np.sin(angle), 0.0]) * rng.uniform(0.02, 0.06)
     side[2] = rng.uniform(-0.004, 0.004)
     second = first + side
-    return HardEpisode(case.t, {case.left: case.still(case.left), case.right: hand},
-                       {"Fork": first, "Spoon": second},
-                       {"Fork": (True, True), "Spoon": (True, True)}, {"Fork", "Spoon"})  # fmt: skip
+    hands = {case.left: case.still(case.left), case.right: hand}
+    truth = {"Fork": (True, True), "Spoon": (True, True)}
+    return HardEpisode(case.t, hands, {"Fork": first, "Spoon": second}, truth, {"Fork", "Spoon"})
 
 
 def _hand_over(rng: np.random.Generator) -> HardEpisode:
@@ -208,10 +211,11 @@ def _hand_over(rng: np.random.Generator) -> HardEpisode:
                    (0.2, 0.3), (0.6, 0.9))  # fmt: skip
     rest_l, rest_r = case.rest[case.left], case.rest[case.right]
     left = case.path(case.left, [(0.0, rest_l), (k[1], start + off_l), (k[2], start + off_l),
-                               (k[3], meet + off_l), (k[5], meet + off_l), (k[6], rest_l)])  # fmt: skip
+                                 (k[3], meet + off_l), (k[5], meet + off_l),
+                                 (k[6], rest_l)])  # fmt: skip
     right = case.path(case.right, [(0.0, rest_r), (k[3], rest_r), (k[4], meet + off_r),
-                                (k[5], meet + off_r), (k[6], dest + off_r), (k[7], dest + off_r),
-                                (k[8], rest_r)])  # fmt: skip
+                                   (k[5], meet + off_r), (k[6], dest + off_r), (k[7], dest + off_r),
+                                   (k[8], rest_r)])  # fmt: skip
     obj = np.tile(start, (case.t.size, 1))
     by_left = (case.t >= k[2]) & (case.t < k[5])
     obj[by_left] = left[by_left] - off_l
@@ -232,8 +236,8 @@ def _pass_by(rng: np.random.Generator) -> HardEpisode:
     # The hand's path runs over the cup, a few centimetres from its origin.
     near_cup = cup + np.array([0.0, 0.0, rng.uniform(0.04, 0.10)])
     hand = case.path(case.right, [(0.0, rest), (k[1], near_cup), (k[2], bottle + off),
-                               (k[3], bottle + off), (k[4], dest + off), (k[5], dest + off),
-                               (k[6], rest)])  # fmt: skip
+                                  (k[3], bottle + off), (k[4], dest + off), (k[5], dest + off),
+                                  (k[6], rest)])  # fmt: skip
     obj = np.tile(bottle, (case.t.size, 1))
     held = (case.t >= k[3]) & (case.t <= k[5])
     obj[held] = hand[held] - off
@@ -273,8 +277,9 @@ def _whisking(rng: np.random.Generator, *, held: bool) -> HardEpisode:
     rest_r = case.rest[case.right]
     above = bowl + np.array([0.0, 0.0, 0.12])
     right = case.path(case.right, [(0.0, rest_r), (k[1], whisk + off_w), (k[2], whisk + off_w),
-                                (k[3], above + off_w), (k[4], above + off_w),
-                                (k[5], home + off_w), (k[6], home + off_w), (k[7], rest_r)])  # fmt: skip
+                                   (k[3], above + off_w), (k[4], above + off_w),
+                                   (k[5], home + off_w), (k[6], home + off_w),
+                                   (k[7], rest_r)])  # fmt: skip
     freq = rng.uniform(3.0, 5.0)
     working = (case.t >= k[3]) & (case.t <= k[4])
     stir = np.zeros_like(right)
@@ -371,7 +376,9 @@ def _observe(episode: HardEpisode, rng: np.random.Generator) -> dict[str, PoseSt
     return poses
 
 
-def simulate_hard_case(case: str, rng: np.random.Generator) -> tuple[HardEpisode, dict[str, PoseStream]]:  # fmt: skip
+def simulate_hard_case(
+    case: str, rng: np.random.Generator
+) -> tuple[HardEpisode, dict[str, PoseStream]]:
     """One recording of *case*: its truth and the streams the rig publishes.
 
     Raises
