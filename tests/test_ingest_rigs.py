@@ -115,6 +115,17 @@ def test_no_hand_stream_stops_and_lists_frames(
     assert not any(r.in_hand for r in rows)
 
 
+def test_unlisted_hand_is_neither_hand_nor_object(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    poses, _ = _rig(17)
+    manifest = _write(tmp_path, poses)
+    with caplog.at_level(logging.INFO, logger="semkg.ingest"):
+        result = ingest(manifest, config=IngestConfig(hands=("HandRight",)))
+    assert result.hands == ("HandRight",) and result.objects == ("Bottle",)
+    assert "objects Bottle; not read: HandLeft" in caplog.text
+
+
 def test_hand_frames_are_never_objects_with_no_hands(tmp_path: Path) -> None:
     poses, _ = _rig(5)
     result = ingest(_write(tmp_path, poses), config=IngestConfig(measure_hands=False))

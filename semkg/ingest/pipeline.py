@@ -299,7 +299,9 @@ def _check_max_gap(job: Job, recording: Recording, config: IngestConfig) -> None
 def _summary(job: Job, recording: Recording, reports: dict[str, ObjectReport]) -> str:
     hands = ", ".join(sorted(recording.hands)) or "none"
     objects = ", ".join(sorted(reports)) or "none"
-    lines = [f"{job.path.name}: hands {hands}; objects {objects}"]
+    ignored = sorted(set(recording.names) - set(recording.hands) - set(reports))
+    left_out = f"; not read: {', '.join(ignored)}" if ignored else ""
+    lines = [f"{job.path.name}: hands {hands}; objects {objects}{left_out}"]
     for name, report in sorted(reports.items()):
         f = report.flags
         said = [flag for flag, on in (("in_hand", f.in_hand), ("moved", f.moved),
