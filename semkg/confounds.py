@@ -41,14 +41,7 @@ from scipy import special, stats
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
-from semkg.stats import (
-    LABELS,
-    BetaPosterior,
-    DecisionRule,
-    Label,
-    bayes_decision,
-    thesis_decision,
-)
+from semkg.stats import LABELS, DecisionRule, Label, decide
 
 __all__ = [
     "Confound",
@@ -510,17 +503,25 @@ def _labels_without(
     pair = np.array([(r["i"], r["j"]) for r in rows], np.intp)
     n = np.array([r["n_rest"] for r in rows], np.int64)
     k_any = np.array([r["k_rest"] for r in rows], np.int64)
-    posterior = BetaPosterior(
-        np.asarray(kb.prior_alpha_[pair[:, 0], pair[:, 1]], np.float64) + k_any,
-        np.asarray(kb.prior_beta_[pair[:, 0], pair[:, 1]], np.float64) + n - k_any,
+    i, j = pair[:, 0], pair[:, 1]
+    # The KB's own decision path, on the counts outside the top group.
+    decision = decide(
+        k_any,
+        n,
+        np.array(
+            [(0, 0, 0) if r["criteria_rest"] is None else r["criteria_rest"] for r in rows],
+            np.int64,
+        ).reshape(len(rows), 3),
+        (kb.prior_alpha_[i, j], kb.prior_beta_[i, j]),
+        kb.rule_,
+        kb.thresholds_,
+        criterion_prior=(
+            kb.prior_alpha_[i, j] - kb.pseudo_alpha_[i, j],
+            kb.prior_beta_[i, j] - kb.pseudo_beta_[i, j],
+        ),
+        episodes_needed=False,
     )
-    thresholds = kb.thresholds_
-    codes, confidence, masses = bayes_decision(posterior, thresholds)
-    if kb.rule_ is DecisionRule.THESIS:
-        criteria = np.array([r["criteria_rest"] for r in rows], np.int64)
-        codes = thesis_decision(n, criteria, k_any, thresholds)
-        confidence = masses[np.arange(len(rows)), codes.astype(np.intp)]
-    return codes, np.asarray(confidence, np.float64)
+    return decision.labels, decision.confidence
 
 
 def _one_group_p_values(group_size: int, other_sizes: Sequence[int]) -> NDArray[np.float64]:

@@ -57,8 +57,7 @@ from semkg.stats import (
     DecisionRule,
     Label,
     Thresholds,
-    summarise,
-    thesis_decision,
+    decide,
 )
 from semkg.tables import load_tables
 from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
@@ -323,34 +322,16 @@ class KnowledgeBase:
             base_beta = np.full(counts.shape, prior.beta)
         prior_alpha = base_alpha + pseudo_alpha
         prior_beta = base_beta + pseudo_beta
-        n = counts.episodes.astype(np.float64)
-        posterior = (
-            BetaPosterior(prior_alpha + counts.involved, prior_beta + n - counts.involved)
-            if prior is None or pseudo_alpha.any() or pseudo_beta.any()
-            else BetaPosterior.from_counts(
-                prior.alpha, prior.beta, counts.involved, counts.episodes
-            )
+        decision = decide(
+            counts.involved,
+            counts.episodes,
+            np.stack([counts.criterion(c) for c in CRITERIA], axis=-1),
+            (prior_alpha, prior_beta),
+            rule,
+            thresholds,
+            criterion_prior=(base_alpha, base_beta),
         )
-        summary = summarise(posterior, thresholds)
-        labels, confidence = summary.labels, summary.confidence
-        if rule is DecisionRule.THESIS:
-            criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
-            labels = thesis_decision(counts.episodes, criteria, counts.involved, thresholds)
-            # The thesis rule has no confidence of its own: report the
-            # posterior mass of the region its label names (for "required",
-            # of the criterion that made it so).
-            best_criterion = np.max(
-                [
-                    BetaPosterior(base_alpha + k, base_beta + n - k).sf(thresholds.required)
-                    for k in (counts.criterion(c) for c in CRITERIA)
-                ],
-                axis=0,
-            )
-            confidence = np.choose(
-                labels.astype(np.intp),
-                [best_criterion, summary.masses[..., 1], summary.masses[..., 2]],
-            )
-        undecided = confidence < thresholds.decisive
+        posterior = decision.posterior
 
         self.counts_ = counts
         self.episodes_ = episodes
@@ -362,16 +343,14 @@ class KnowledgeBase:
         self.prior_beta_ = prior_beta
         self.hierarchical_prior_ = hierarchical
         self.posterior_ = posterior
-        self.labels_: NDArray[np.int8] = labels
-        self.confidence_ = confidence
-        self.masses_ = summary.masses
-        self.undecided_ = undecided
-        # Under the thesis rule a pair can be undecided where the bayes
-        # posterior already is decided: one more episode is then the least.
-        self.episodes_needed_ = np.where(undecided, np.maximum(summary.episodes_needed, 1.0), 0.0)
+        self.labels_: NDArray[np.int8] = decision.labels
+        self.confidence_ = decision.confidence
+        self.masses_ = decision.masses
+        self.undecided_ = decision.undecided
+        self.episodes_needed_ = decision.episodes_needed
         self.mean_ = posterior.mean()
-        self.lower_ = summary.lower
-        self.upper_ = summary.upper
+        self.lower_ = decision.lower
+        self.upper_ = decision.upper
         self._learn_recognition(counts, episodes, restored)
 
     def _learn_recognition(

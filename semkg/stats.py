@@ -35,11 +35,13 @@ from semkg.errors import ParameterError
 
 __all__ = [
     "BetaPosterior",
+    "Decision",
     "DecisionRule",
     "Label",
     "PosteriorSummary",
     "Thresholds",
     "bayes_decision",
+    "decide",
     "episodes_to_decide",
     "region_masses",
     "summarise",
@@ -398,6 +400,124 @@ def summarise(posterior: BetaPosterior, thresholds: Thresholds) -> PosteriorSumm
         lower=spread(special.betaincinv(ua, ub, tail)),
         upper=spread(special.betaincinv(ua, ub, 1.0 - tail)),
         episodes_needed=spread(needed),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Decision:
+    """Everything a decision rule says about a set of pairs (see :func:`decide`).
+
+    ``posterior`` is the involvement rate's; the other arrays have its shape
+    (``masses`` one more axis of 3). ``episodes_needed`` is 0 where the pair
+    is decided (all 0 when not asked for).
+    """
+
+    posterior: BetaPosterior
+    labels: NDArray[np.int8]
+    confidence: FloatArray
+    masses: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    undecided: NDArray[np.bool_]
+    episodes_needed: FloatArray
+
+
+def decide(
+    involved: NDArray[np.integer],
+    episodes: NDArray[np.integer],
+    criteria: NDArray[np.integer],
+    prior: tuple[FloatArray, FloatArray],
+    rule: DecisionRule,
+    thresholds: Thresholds,
+    *,
+    criterion_prior: tuple[FloatArray, FloatArray] | None = None,
+    episodes_needed: bool = True,
+) -> Decision:
+    """The one decision path: counts, prior, rule and thresholds to labels and confidence.
+
+    Parameters
+    ----------
+    involved, episodes
+        ``(...)`` counts ``k_any`` and ``n`` per pair.
+    criteria
+        ``(..., 3)`` count per criterion ``k_c``.
+    prior
+        ``(alpha0, beta0)`` of each pair's involvement rate (global or
+        hierarchical prior plus pseudo-counts).
+    criterion_prior
+        The prior of the criterion rates, which the thesis rule's confidence
+        reads (default: *prior*; pseudo-counts concern involvement only).
+    episodes_needed
+        Whether to search how many more episodes would decide each pair.
+
+    Notes
+    -----
+    bayes: the label is the region of largest posterior mass, that mass is
+    the confidence. thesis: the exact integer rule
+    (:func:`thesis_decision`); as it has no confidence of its own, the
+    confidence is the posterior mass of the region its label names, for
+    *required* the mass above the threshold of the criterion that made the
+    pair required. Either way a pair below ``thresholds.decisive`` is
+    undecided; under the thesis rule an undecided pair needs at least one
+    more episode even where the bayes posterior is already decided.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n, k = np.array([30]), np.array([9])
+    >>> d = decide(k, n, np.array([[9, 9, 0]]), (np.ones(1), np.ones(1)),
+    ...            DecisionRule.THESIS, Thresholds())
+    >>> LABELS[int(d.labels[0])].value, bool(d.undecided[0])
+    ('not_required', True)
+    """
+    k = np.asarray(involved, np.float64)
+    n = np.asarray(episodes, np.float64)
+    a0, b0 = np.asarray(prior[0], np.float64), np.asarray(prior[1], np.float64)
+    if a0.size and (a0 == a0.flat[0]).all() and (b0 == b0.flat[0]).all():
+        # One prior for every pair: key the distinct (alpha, beta) from the integers.
+        posterior = BetaPosterior.from_counts(
+            float(a0.flat[0]), float(b0.flat[0]), np.asarray(involved), np.asarray(episodes)
+        )
+    else:
+        posterior = BetaPosterior(a0 + k, b0 + n - k)
+    if episodes_needed:
+        summary = summarise(posterior, thresholds)
+        labels, confidence, masses = summary.labels, summary.confidence, summary.masses
+        lower, upper, needed = summary.lower, summary.upper, summary.episodes_needed
+    else:
+        labels, confidence, masses = bayes_decision(posterior, thresholds)
+        lower, upper = posterior.interval(thresholds.credible)
+        needed = np.zeros(posterior.shape)
+    if rule is DecisionRule.THESIS:
+        counts = np.asarray(criteria, np.int64)
+        labels = thesis_decision(
+            np.asarray(episodes, np.int64), counts, np.asarray(involved, np.int64), thresholds
+        )
+        base = criterion_prior if criterion_prior is not None else prior
+        best_criterion = np.max(
+            [
+                BetaPosterior(base[0] + counts[..., c], base[1] + n - counts[..., c]).sf(
+                    thresholds.required
+                )
+                for c in range(counts.shape[-1])
+            ],
+            axis=0,
+        )
+        confidence = np.choose(
+            labels.astype(np.intp), [best_criterion, masses[..., 1], masses[..., 2]]
+        )
+    undecided = confidence < thresholds.decisive
+    if episodes_needed:
+        needed = np.where(undecided, np.maximum(needed, 1.0), 0.0)
+    return Decision(
+        posterior=posterior,
+        labels=labels,
+        confidence=np.asarray(confidence, np.float64),
+        masses=masses,
+        lower=lower,
+        upper=upper,
+        undecided=undecided,
+        episodes_needed=needed,
     )
 
 

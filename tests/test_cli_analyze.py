@@ -95,8 +95,15 @@ def test_evaluate_json(capsys: pytest.CaptureFixture[str]) -> None:
     payload = json.loads(out)
     assert payload["folds"] == 10 and payload["episodes"] == 150
     methods = {m["method"]: m for m in payload["action_recognition"]}
-    assert set(methods) == {"posterior_open", "posterior_closed", "algorithm3", "majority"}
-    assert methods["posterior_open"]["top1"] > methods["majority"]["top1"]
+    assert set(methods) == {
+        "names_open",
+        "names_closed",
+        "types_open",
+        "types_closed",
+        "algorithm3",
+        "majority",
+    }
+    assert methods["names_open"]["top1"] > methods["majority"]["top1"]
     assert payload["reliability"] and "ece" in payload and "brier" in payload
 
 
