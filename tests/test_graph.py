@@ -28,7 +28,7 @@ from .crafted import substitutes_study
 
 @pytest.fixture(scope="module")
 def kb() -> KnowledgeBase:
-    return KnowledgeBase().fit(substitutes_study())
+    return KnowledgeBase(prior="uniform").fit(substitutes_study())  # numbers below: flat prior
 
 
 def test_graph_is_bipartite_with_posterior_attributes(kb: KnowledgeBase) -> None:
@@ -62,7 +62,7 @@ def test_substitutes_are_never_co_involved(kb: KnowledgeBase) -> None:
 
 
 def test_relation_from_counts_only_says_so(kb: KnowledgeBase) -> None:
-    counts_kb = KnowledgeBase().fit(kb.counts_)
+    counts_kb = KnowledgeBase(prior="uniform").fit(kb.counts_)
     rel = relation(counts_kb, "bread", "board")
     assert rel.method is RelationMethod.PRODUCT_OF_MEANS
     (link,) = rel.actions

@@ -49,7 +49,7 @@ def test_scene_predictive_is_the_scene_s_own() -> None:
     # involved in all 10 episodes of scene a, in 1 of 2 of scene b: 11/12 pooled, undecided
     rows = [("act", "", "a", {"x": "110"}) for _ in range(10)]
     rows += [("act", "", "b", {"x": "110"}), ("act", "", "b", {})]
-    kb = KnowledgeBase().fit(make_episodes(rows, ["x"]))
+    kb = KnowledgeBase(prior="uniform").fit(make_episodes(rows, ["x"]))  # Beta(1, 1)
     assert kb.undecided_[0, 0]
     steps = recording_plan(kb, max_episodes=40)
     # one more episode in b is not involved with b's predictive 1/2 (Beta(2, 2)),
