@@ -641,3 +641,25 @@ def test_cli_stops_a_runaway_query(kb_file: Path, tmp_path: Path) -> None:
     assert done.returncode == 1
     assert done.stderr.strip().endswith("the time limit of 1 s (--timeout)")
     assert done.stdout == ""
+
+
+@pytest.mark.parametrize(
+    "query", ["DESCRIBE <x:o>", "SELECT * WHERE { ?s ?p }"], ids=["describe", "syntax"]
+)
+def test_cli_errors_from_the_query_thread_are_one_line(
+    kb_file: Path, tmp_path: Path, query: str
+) -> None:
+    """An error raised where the query ran reaches the user as one line only
+    (no engine object is left to be dropped, noisily, by another thread)."""
+    path = tmp_path / "q.rq"
+    path.write_text(query)
+    done = subprocess.run(
+        [sys.executable, "-m", "semkg", "sparql", str(path), "--kb", str(kb_file)]
+        + ["--engine", "oxigraph"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 1
+    assert done.stderr.count("\n") == 1 and done.stderr.startswith("semkg: error: "), done.stderr

@@ -153,6 +153,24 @@ def _list() -> int:
     return 0
 
 
+def _detached(err: BaseException) -> BaseException:
+    """*err* without its tracebacks (nor its causes'), freed on this thread.
+
+    The frames would keep engine objects alive that Oxigraph only lets the
+    thread which made them drop.
+    """
+    seen: set[int] = set()
+    stack = [err]
+    while stack:
+        current = stack.pop()
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        current.__traceback__ = None
+        stack.extend(e for e in (current.__cause__, current.__context__) if e is not None)
+    return err
+
+
 def run_limited(backend: Backend, text: str, timeout: float) -> QueryResult:
     """``backend.select(text)``, or :class:`QueryError` after *timeout* seconds.
 
@@ -168,7 +186,7 @@ def run_limited(backend: Backend, text: str, timeout: float) -> QueryResult:
         try:
             outcome.append(backend.select(text))
         except BaseException as err:  # noqa: BLE001 - handed to the caller's thread
-            outcome.append(err)
+            outcome.append(_detached(err))
 
     previous = threading.stack_size(_QUERY_STACK_BYTES)
     try:
@@ -204,9 +222,7 @@ def run(args: argparse.Namespace) -> int:
         backend = EndpointBackend(args.endpoint, default_graph=args.graph, timeout=args.timeout)
     elif args.kb:
         # Judge the query before anything is loaded, and run the text judged.
-        text = guard_query(
-            text, allow_service=args.allow_service, max_bytes=_MAX_QUERY_BYTES
-        ).text
+        text = guard_query(text, allow_service=args.allow_service, max_bytes=_MAX_QUERY_BYTES).text
         if not args.trust:
             read_kb(args.kb)  # queries return stored values: refuse a KB its counts contradict
         backend = open_kb(args.kb, engine=args.engine)
