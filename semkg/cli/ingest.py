@@ -63,7 +63,8 @@ def register(subparsers: Any) -> None:
         "--scheduler", metavar="ADDR", help="dask.distributed scheduler, tcp://HOST:PORT"
     )
     parser.add_argument(
-        "--keep-going", action="store_true", help="skip unreadable recordings with a warning"
+        "--keep-going", action="store_true",
+        help="skip a recording that cannot be ingested (counted as skipped), with a warning",
     )
     parser.add_argument(
         "--no-hands", action="store_true",
