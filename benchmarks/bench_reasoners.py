@@ -34,6 +34,7 @@ from semkg.data import thesis_episodes
 from semkg.kb import KnowledgeBase
 from semkg.namespace import SEMKG_IRI
 from semkg.owl import write_owl
+from semkg.rdf import PREFIXES
 from semkg.reasoners import ReasonerRun, run_reasoner
 
 _SUB_CLASS = pyoxigraph.NamedNode("http://www.w3.org/2000/01/rdf-schema#subClassOf")
@@ -46,7 +47,9 @@ def _variant(
 ) -> Path:
     triples = list(pyoxigraph.parse(path=str(source), format=pyoxigraph.RdfFormat.RDF_XML))
     with target.open("wb") as handle:
-        pyoxigraph.serialize(change(triples), handle, format=pyoxigraph.RdfFormat.RDF_XML)
+        pyoxigraph.serialize(
+            change(triples), handle, format=pyoxigraph.RdfFormat.RDF_XML, prefixes=PREFIXES
+        )
     return target
 
 
