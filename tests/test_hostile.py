@@ -199,6 +199,10 @@ CORPUS: list[tuple[str, str, bool]] = [
         False,
     ),
     ("no-space", "SELECT*WHERE{{SERVICE SILENT<{U}>{{?a ?b ?c}}}}", True),
+    # Not SERVICE, but other ways a query names a remote graph: never fetched.
+    ("from", "SELECT * FROM <{U}> WHERE {{ ?s ?p ?o }} LIMIT 1", False),
+    ("from-named", "SELECT * FROM NAMED <{U}> WHERE {{ GRAPH ?g {{ ?s ?p ?o }} }}", False),
+    ("describe-remote", "DESCRIBE <{U}>", False),
     ("prefixed", "PREFIX s: <{U}#> SELECT * WHERE {{ SERVICE SILENT s:x {{ ?a ?b ?c }} }}", False),
 ]
 _IDS = [name for name, _, _ in CORPUS]
