@@ -387,6 +387,25 @@ def test_hermit_answers_the_cutting_question_as_a_dl_query(
     assert "Involvement_CutTheApple_Knife" in nodes and len(nodes) == len(thesis_kb.objects)
 
 
+def test_cli_refuses_owl_options_for_other_targets(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from semkg.cli import main
+
+    out = tmp_path / "kb.nt"
+    kb = Path(__file__).resolve().parents[1] / "semkg/data/thesis_study.csv"
+    assert main(["build", str(kb), "-o", str(tmp_path / "kb.ttl")]) == 0
+    args = ["export", str(tmp_path / "kb.ttl"), "--to", "nt", "--import", "dul", "-o", str(out)]
+    assert main(args) == 1
+    assert "--import applies to --to owl only, not --to nt" in capsys.readouterr().err
+    assert not out.exists()
+    owl = tmp_path / "out" / "kb.owl"
+    owl.parent.mkdir()
+    args = ["export", str(tmp_path / "kb.ttl"), "--to", "owl", "--import", "dul", "-o", str(owl)]
+    assert main(args) == 0
+    assert (owl.parent / "catalog-v001.xml").is_file()
+
+
 # ---------------------------------------------------------------- point 6: push and GraphML
 
 

@@ -6,6 +6,7 @@ import argparse
 import logging
 
 from semkg.cli._common import add_trust_option
+from semkg.errors import ParameterError
 from semkg.export import ExportFormat, export_kb
 from semkg.graph import write_graphml
 from semkg.namespace import DEFAULT_KB_BASE
@@ -78,6 +79,17 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``export`` command."""
+    owl_only = [
+        flag
+        for flag, given in (
+            ("--align", args.align),
+            ("--import", args.imports),
+            ("--ontology-dir", args.ontology_dir),
+        )
+        if given
+    ]
+    if owl_only and args.to != "owl":
+        raise ParameterError(f"{owl_only[0]} applies to --to owl only, not --to {args.to}")
     kb = read_kb(args.kb, trust=args.trust)
     if args.to == "graphml":
         path = write_graphml(kb, args.output)
