@@ -24,6 +24,8 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
+from semkg.errors import ParameterError
+
 __all__ = ["ByteBoundedCache"]
 
 V = TypeVar("V")
@@ -50,11 +52,9 @@ class ByteBoundedCache(Generic[V]):
         of the key, the value and a dataclass value's fields).
     """
 
-    def __init__(
-        self, max_bytes: int, *, sizeof: Callable[[str, V], int] = _string_bytes
-    ) -> None:
+    def __init__(self, max_bytes: int, *, sizeof: Callable[[str, V], int] = _string_bytes) -> None:
         if max_bytes < 1:
-            raise ValueError(f"max_bytes must be at least 1, found {max_bytes!r}")
+            raise ParameterError(f"max_bytes must be at least 1, found {max_bytes!r}")
         self.max_bytes = max_bytes
         self._sizeof = sizeof
         self._entries: OrderedDict[str, tuple[V, int]] = OrderedDict()
