@@ -1,4 +1,4 @@
-"""The hierarchical (empirical-Bayes) prior on involvement rates.
+r"""The hierarchical (empirical-Bayes) prior on involvement rates.
 
 A pair seen in few or no episodes should borrow strength from the rest of
 the knowledge base instead of sitting at a flat prior's mean of 0.5. The
@@ -7,8 +7,8 @@ whose mean depends on the action and on the object:
 
 .. math::
 
-    \\theta_{ao} \\sim \\mathrm{Beta}(\\kappa\\,\\mu_{ao},\\ \\kappa\\,(1 - \\mu_{ao})),
-    \\qquad \\operatorname{logit} \\mu_{ao} = c + u_a + v_o
+    \theta_{ao} \sim \mathrm{Beta}(\kappa\,\mu_{ao},\ \kappa\,(1 - \mu_{ao})),
+    \qquad \operatorname{logit} \mu_{ao} = c + u_a + v_o
 
 with one intercept ``c``, an effect ``u_a`` per action, an effect ``v_o``
 per object and one concentration ``kappa``. These hyper-parameters are

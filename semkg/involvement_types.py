@@ -1,4 +1,4 @@
-"""Involvement types: which combination of the three criteria an object met.
+r"""Involvement types: which combination of the three criteria an object met.
 
 An object in an episode has one of eight *involvement types*, the
 three-digit code of the episodes table (in hand, moved, state changed):
@@ -15,8 +15,8 @@ involved types by a Dirichlet-multinomial:
 
 .. math::
 
-    P(t \\mid a, o) = p_{ao}\\,\\frac{n_{aot} + \\gamma\\, m_{ao}(t)}{k_{ao} + \\gamma}
-    \\quad (t \\ne 000), \\qquad P(000 \\mid a, o) = 1 - p_{ao},
+    P(t \mid a, o) = p_{ao}\,\frac{n_{aot} + \gamma\, m_{ao}(t)}{k_{ao} + \gamma}
+    \quad (t \ne 000), \qquad P(000 \mid a, o) = 1 - p_{ao},
 
 with ``n_aot`` the episodes of type ``t`` and ``k_ao`` the involved ones. The
 base distribution ``m_ao`` is the average of the action's and the object's

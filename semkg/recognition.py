@@ -1,4 +1,4 @@
-"""Which action for these objects: the one scorer of the posterior over actions.
+r"""Which action for these objects: the one scorer of the posterior over actions.
 
 Every consumer of the action posterior (``KnowledgeBase.actions_for``,
 cross-validation, ``semkg evaluate``, the HTTP ``/actions`` endpoint) goes
@@ -11,8 +11,9 @@ involvement type ``t``, see :mod:`semkg.involvement_types`):
 
 .. math::
 
-    \\log P(a \\mid O) = \\log P(a) + w \\Big[\\sum_{o \\in O} \\log \\ell(a, o)
-        + [\\text{closed}] \\sum_{o \\notin O} \\log (1 - p_{ao})\\Big] + \\text{const}
+    \log P(a \mid O) = \frac{1}{T} \Big[\log P(a) + \sum_{o \in O} \log \ell(a, o)
+        + [\text{closed}] \Big(\sum_{o \notin O} \log (1 - p_{ao}) + \text{size term}\Big)\Big]
+        + \text{const}
 
 with ``l(a, o) = p_ao`` for a name and ``P(t | a, o)`` for a type, and in
 the closed world a *size* term (below). Here
@@ -36,9 +37,9 @@ independent model *conditioned on* ``m``, times the share of episodes of
 
 .. math::
 
-    P(O \\mid a) = P_{\text{indep}}(O \\mid a)\\,
-        \frac{\\hat P(m \\mid a)}{P_{\text{indep}}(m \\mid a)},
-    \\qquad \\hat P(m \\mid a) = \frac{c_{am} + s\\,P_{\text{indep}}(m \\mid a)}{N_a + s}
+    P(O \mid a) = P_{\text{indep}}(O \mid a)\,
+        \frac{\hat P(m \mid a)}{P_{\text{indep}}(m \mid a)},
+    \qquad \hat P(m \mid a) = \frac{c_{am} + s\,P_{\text{indep}}(m \mid a)}{N_a + s}
 
 with ``P_indep(m | a)`` the Poisson-binomial distribution of the number of
 involved objects under independence, ``c_am`` the episodes of ``a`` with

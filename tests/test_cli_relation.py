@@ -24,7 +24,8 @@ def kb_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from semkg.rdf import write_kb
 
     return write_kb(
-        KnowledgeBase().fit(thesis_episodes()), tmp_path_factory.mktemp("kb") / "kb.ttl"
+        KnowledgeBase(prior="uniform").fit(thesis_episodes()),
+        tmp_path_factory.mktemp("kb") / "kb.ttl",
     )
 
 

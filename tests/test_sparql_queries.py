@@ -167,6 +167,7 @@ def test_kb_summary_row(store: sparql.Backend) -> None:
         "notRequired": 45,
         "undecided": 2,
         "rule": "bayes",
+        "priorModel": "uniform",
         "priorAlpha": 1.0,
         "priorBeta": 1.0,
         "episodeCount": 150,
@@ -288,3 +289,10 @@ def test_cli_sparql(
     assert "NAME=VALUE" in capsys.readouterr().err
     assert main(["sparql", "--list"]) == 0
     assert "actions_for_objects" in capsys.readouterr().out
+
+
+def test_kb_summary_of_a_hierarchical_kb() -> None:
+    kb = KnowledgeBase().fit(thesis_episodes())
+    (row,) = sparql.run(sparql.open_kb(kb), "kb_summary").rows
+    assert row["priorModel"] == "hierarchical" and row["pairs"] == 55
+    assert "priorAlpha" not in row or row["priorAlpha"] is None
