@@ -387,7 +387,7 @@ def find_confounds(
     correction
         ``"holm"`` (default), ``"bh"`` or ``"none"``.
     n_resamples, seed
-        Null sampling for tables too large to enumerate.
+        Null sampling for tables too large for both exact methods.
 
     Returns
     -------
