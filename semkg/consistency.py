@@ -264,9 +264,34 @@ def check_read(
         base = kb_base(build)
     except KBIntegrityError as err:
         return ConsistencyReport(source=where, problems=(Problem(build, str(err)),))
+    quads = list(quads)
+    report = _check_quads(kb, quads, base=base, build=build, where=where)
+    tbox = any(
+        isinstance(q.subject, pyoxigraph.NamedNode) and q.subject.value.startswith(SEMKG_IRI)
+        for q in quads
+    )
+    if report.problems and tbox:
+        # An OWL export carries the TBox and axiom annotations semkg's KB
+        # files do not: say so first, it explains the rest.
+        hint = Problem(
+            "the file",
+            "holds the semkg TBox, so it is an OWL export rather than a KB file; read the KB "
+            "it was exported from, or read it with --trust / trust=True",
+        )
+        return ConsistencyReport(source=where, problems=(hint, *report.problems))
+    return report
+
+
+def _check_quads(
+    kb: KnowledgeBase,
+    quads: list[pyoxigraph.Quad | pyoxigraph.Triple],
+    *,
+    base: str,
+    build: str,
+    where: str,
+) -> ConsistencyReport:
     from semkg.rdf import kb_ntriples  # the writer; imported here to avoid a cycle
 
-    quads = list(quads)
     lines = list(kb_ntriples(kb, base=base))
     # Oxigraph writes the file's triples back as N-Triples in one native
     # call, and the two sorted line lists are compared; lines with blank

@@ -303,3 +303,13 @@ def test_reload_keeps_the_old_kb_when_the_new_one_is_tampered(
         )  # fmt: skip
         (row,) = answer.json()["results"]["bindings"]
         assert row["level"]["value"] == S + "Required"
+
+
+def test_an_owl_export_read_as_a_kb_says_what_it_is(tmp_path: Path) -> None:
+    from semkg.data import thesis_episodes
+    from semkg.export import write_owl
+
+    path = write_owl(KnowledgeBase(prior="uniform").fit(thesis_episodes()), tmp_path / "kb.owl")
+    with pytest.raises(KBIntegrityError, match="OWL export rather than a KB file"):
+        read_kb(path)
+    assert read_kb(path, trust=True).actions
