@@ -6,6 +6,13 @@ one-line help of each, so that ``semkg --help`` imports no command module and
 ``semkg COMMAND`` imports only that command's (and with it only the libraries
 it needs). Exit codes: 0 success, 1 a refused input or query (one clear line on stderr,
 no traceback), 2 a usage error (argparse's own convention).
+
+The parser keeps the command's habits: no silent abbreviations (``allow_abbrev=False`` on
+every parser; argparse gives sub-commands the parent's class); a near miss of a command,
+choice or flag gets "did you mean"; ``-v/--verbose`` is accepted before or after the
+sub-command; an unknown flag is reported with the usage of the sub-command it was given
+to. Only :mod:`argparse` is imported for that (:mod:`difflib` on an error), so ``semkg
+--help`` stays fast.
 """
 
 from __future__ import annotations
@@ -14,11 +21,120 @@ import argparse
 import importlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Iterator, Sequence
+from typing import Any, NoReturn
 
 from semkg.errors import SemkgError
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "SemkgParser", "build_parser", "main"]
+
+#: A choice list longer than this is not searched for near misses.
+_MAX_CHOICES = 1000
+
+
+def _suggestion(word: str, candidates: Collection[str]) -> str | None:
+    """The candidate closest to *word*, if one is close enough."""
+    import difflib  # only on an error: keeps the start-up import list short
+
+    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+class SemkgParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` without abbreviations that
+    suggests the closest choice when a value is not one of them."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def _check_value(self, action: argparse.Action, value: Any) -> None:
+        try:
+            super()._check_value(action, value)
+        except argparse.ArgumentError as err:
+            choices = action.choices
+            if (
+                isinstance(value, str)
+                and isinstance(choices, Collection)
+                and len(choices) <= _MAX_CHOICES
+                and all(isinstance(c, str) for c in choices)
+            ):
+                close = _suggestion(value, choices)
+                if close is not None:
+                    raise argparse.ArgumentError(
+                        action, f"{err.message}; did you mean {close!r}?"
+                    ) from None
+            raise
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> argparse._SubParsersAction[Any] | None:
+    return next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+
+
+def _all_parsers(parser: argparse.ArgumentParser) -> Iterator[argparse.ArgumentParser]:
+    """*parser* and every sub-command parser below it, each once (aliases
+    map several names to one parser)."""
+    seen: set[int] = set()
+    stack = [parser]
+    while stack:
+        current = stack.pop()
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        yield current
+        sub = _subparsers(current)
+        if sub is not None:
+            stack.extend(sub.choices.values())
+
+
+def _add_verbose_everywhere(parser: argparse.ArgumentParser) -> None:
+    """Give every sub-command parser below *parser* the top-level
+    ``-v/--verbose`` flag.
+
+    The sub-command's flag has no default (``SUPPRESS``), so ``semkg -v
+    build ...`` is not undone by the sub-command's parse. A command that
+    defines its own ``-v`` (``ingest``: per-recording detail) keeps it.
+    """
+    for current in _all_parsers(parser):
+        if current is parser:
+            continue
+        try:
+            current.add_argument(
+                "-v",
+                "--verbose",
+                action="store_true",
+                default=argparse.SUPPRESS,
+                help="log progress to stderr (also accepted before the command)",
+            )
+        except argparse.ArgumentError:
+            pass  # the command's own -v/--verbose
+
+
+def _chosen_parser(
+    parser: argparse.ArgumentParser, args: argparse.Namespace
+) -> argparse.ArgumentParser:
+    """The deepest sub-command parser that *args* were parsed by."""
+    while True:
+        sub = _subparsers(parser)
+        name = None if sub is None else getattr(args, sub.dest, None)
+        if sub is None or name not in sub.choices:
+            return parser
+        parser = sub.choices[name]
+
+
+def _refuse_unrecognized(parser: argparse.ArgumentParser, extras: list[str]) -> NoReturn:
+    """Exit with *parser*'s usage and the arguments it did not recognise,
+    suggesting the closest flag for a misspelled one."""
+    message = f"unrecognized arguments: {' '.join(extras)}"
+    flags = [s for action in parser._actions for s in action.option_strings]
+    for extra in extras:
+        if extra.startswith("--") or (extra.startswith("-") and len(extra) == 2):
+            close = _suggestion(extra.split("=", 1)[0], flags)
+            if close is not None:
+                message += f"; did you mean {close!r}?"
+                break
+    parser.error(message)
+
 
 #: Sub-command -> (module, one-line help), in the order ``--help`` lists them.
 #: The help is repeated here so the top-level help needs no command module;
@@ -69,7 +185,7 @@ def build_parser(only: str | None = "*") -> argparse.ArgumentParser:
         only; ``None`` registers all of them by name and help only (enough
         for ``semkg --help`` and for argparse's usage errors).
     """
-    parser = argparse.ArgumentParser(
+    parser = SemkgParser(
         prog="semkg",
         description=(
             "Learn which objects an action requires from human demonstrations, "
@@ -93,6 +209,7 @@ def build_parser(only: str | None = "*") -> argparse.ArgumentParser:
             importlib.import_module(module).register(subparsers)
         else:
             subparsers.add_parser(name, help=summary, add_help=False)
+    _add_verbose_everywhere(parser)
     return parser
 
 
@@ -106,7 +223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``semkg`` command; return its exit code."""
     words = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=_command_of(words))
-    args = parser.parse_args(words)
+    args, extras = parser.parse_known_args(words)
+    if extras:
+        _refuse_unrecognized(_chosen_parser(parser, args), extras)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="semkg: %(message)s",
