@@ -1,6 +1,8 @@
 """Build speed: KnowledgeBase.fit on counts vs a plain numpy pass.
 
-Builds KBs of growing size from the synthetic count tables of
+Builds KBs of growing size, under the flat uniform prior and under the
+hierarchical default (which fits its hyper-parameters and gives every pair its
+own Beta parameters), from the synthetic count tables of
 ``benchmarks/synthetic.py`` (20-40 episodes per pair) and prints, for each size, the build time,
 the time of a numpy lower bound over the same arrays (posterior mean and a
 threshold test: the least any build must do), their ratio, and nanoseconds
@@ -43,23 +45,35 @@ def best_of(func: Callable[[], object], repeat: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-pairs", type=int, default=10_000_000)
+    parser.add_argument(
+        "--hierarchical-max-pairs",
+        type=int,
+        default=1_000_000,
+        help="largest KB to build under the (slower) hierarchical default prior",
+    )
     args = parser.parse_args()
     sizes = [
         (a, o) for a, o in ((100, 1_000), (300, 3_000), (1_000, 10_000)) if a * o <= args.max_pairs
     ]
     print(
-        f"{'actions x objects':>20} {'pairs':>11} {'build s':>9} {'numpy s':>9} {'ratio':>7} {'ns/pair':>8}"
+        f"{'prior':>12} {'actions x objects':>20} {'pairs':>11} {'build s':>9} {'numpy s':>9} "
+        f"{'ratio':>7} {'ns/pair':>8}"
     )
     for n_actions, n_objects in sizes:
         counts = synthetic_counts(n_actions, n_objects)
-        repeat = 3
-        build = best_of(partial(KnowledgeBase().fit, counts), repeat)
-        lower = best_of(partial(numpy_lower_bound, counts), repeat)
         pairs = n_actions * n_objects
-        print(
-            f"{n_actions:>8} x {n_objects:<9} {pairs:>11,} {build:9.3f} {lower:9.3f} "
-            f"{build / lower:7.1f} {build / pairs * 1e9:8.1f}"
-        )
+        lower = best_of(partial(numpy_lower_bound, counts), 3)
+        for prior in ("uniform", "hierarchical"):
+            if prior == "hierarchical" and pairs > args.hierarchical_max_pairs:
+                continue
+            # The hierarchical prior makes every pair's (alpha, beta) distinct and
+            # fits its hyper-parameters first: one run is enough to see its cost.
+            repeat = 3 if prior == "uniform" else 1
+            build = best_of(partial(KnowledgeBase(prior=prior).fit, counts), repeat)
+            print(
+                f"{prior:>12} {n_actions:>8} x {n_objects:<9} {pairs:>11,} {build:9.3f} "
+                f"{lower:9.3f} {build / lower:7.1f} {build / pairs * 1e9:8.1f}"
+            )
 
 
 if __name__ == "__main__":

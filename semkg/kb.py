@@ -39,7 +39,13 @@ from semkg.answers import (
 from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, NotFittedError, ParameterError, UnknownNameError
 from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
-from semkg.involvement_types import TypeModel, base_distribution, fit_type_model, parse_type
+from semkg.involvement_types import (
+    TypeModel,
+    base_distribution,
+    fit_type_model,
+    parse_type,
+    type_probabilities,
+)
 from semkg.priors import HIERARCHICAL, Prior, PseudoCounts, load_pseudo_counts, parse_prior
 from semkg.recognition import (
     ACTION_PRIORS,
@@ -49,7 +55,7 @@ from semkg.recognition import (
     action_log_prior,
     fit_size_model,
     fit_temperatures,
-    involvement_tables,
+    involvement_probability,
 )
 from semkg.stats import (
     LABELS,
@@ -387,15 +393,11 @@ class KnowledgeBase:
         self.action_episodes_ = np.asarray(action_episodes, np.int64)
         self.action_log_prior_ = action_log_prior(self.action_episodes_, self.action_prior)
         self.temperatures_ = temperatures
-        self.involvement_probability_, self.type_probability_ = involvement_tables(
-            self.mean_,
-            counts.episodes,
-            counts.involved,
-            self.action_episodes_,
-            type_counts,
-            type_model,
-            criteria,
+        self.involvement_probability_ = involvement_probability(
+            self.mean_, counts.episodes, self.action_episodes_
         )
+        self._type_table: NDArray[np.float64] | None = None
+        self._type_inputs = (counts.involved, type_counts, type_model, criteria)
         self.size_counts_ = size_counts
         sizes = (
             fit_size_model(self.involvement_probability_, size_counts)
@@ -405,11 +407,24 @@ class KnowledgeBase:
         self.size_model_ = sizes
         self._scorer = ActionScorer(
             self.involvement_probability_,
-            self.type_probability_,
+            lambda: self.type_probability_,
             self.action_log_prior_,
             temperatures,
             sizes,
         )
+
+    @property
+    def type_probability_(self) -> NDArray[np.float64]:
+        """``(A, O, 8)`` probability that an episode of each action involves each
+        object with each involvement type (type 0: not involved); see
+        :mod:`semkg.involvement_types`. Computed on first use and kept."""
+        self._check_fitted()
+        if self._type_table is None:
+            involved, type_counts, type_model, criteria = self._type_inputs
+            self._type_table = type_probabilities(
+                self.involvement_probability_, involved, type_counts, type_model, criteria
+            )
+        return self._type_table
 
     def _fold_prior(
         self, involved: NDArray[np.int64], episodes: NDArray[np.int64]

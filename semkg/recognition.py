@@ -82,6 +82,7 @@ __all__ = [
     "action_log_prior",
     "fit_size_model",
     "fit_temperatures",
+    "involvement_probability",
     "involvement_tables",
     "poisson_binomial_log",
 ]
@@ -183,11 +184,20 @@ def involvement_tables(
     type_counts, type_model, criteria
         As :func:`semkg.involvement_types.type_probabilities` takes them.
     """
+    marginal = involvement_probability(rate, episodes, per_action)
+    return marginal, type_probabilities(marginal, involved, type_counts, type_model, criteria)
+
+
+def involvement_probability(
+    rate: FloatArray, episodes: NDArray[np.integer], per_action: NDArray[np.integer]
+) -> FloatArray:
+    """``(A, O)`` probability that an episode of each action involves each object:
+    the share of the action's episodes with the object present,
+    ``(n + 1/2) / (N_a + 1)``, times the involvement *rate* given presence."""
     presence = (np.asarray(episodes, np.float64) + 0.5) / (
         np.asarray(per_action, np.float64)[:, None] + 1.0
     )
-    marginal = np.minimum(presence, 1.0) * rate
-    return marginal, type_probabilities(marginal, involved, type_counts, type_model, criteria)
+    return np.asarray(np.minimum(presence, 1.0) * rate, np.float64)
 
 
 def action_log_prior(per_action: NDArray[np.integer] | FloatArray, kind: str) -> FloatArray:
@@ -289,7 +299,7 @@ class ActionScorer:
     def __init__(
         self,
         involvement: FloatArray,
-        type_probability: FloatArray,
+        type_probability: FloatArray | Callable[[], FloatArray],
         log_prior: FloatArray,
         temperatures: Temperatures,
         sizes: SizeModel | None = None,
@@ -297,22 +307,36 @@ class ActionScorer:
         with np.errstate(divide="ignore"):
             self.log_involved = np.log(involvement)
             self.log_not_involved = np.log1p(-involvement)
-            self.log_type = np.log(type_probability)
+        self._type_probability = type_probability
+        self._log_type: FloatArray | None = None
         self.total_not_involved = self.log_not_involved.sum(axis=1)
         self.log_prior = log_prior
         self.temperatures = temperatures
         self.sizes = sizes
+
+    @property
+    def log_type(self) -> FloatArray:
+        """``(A, O, 8)`` log type probabilities, computed on the first typed query
+        (eight numbers per pair: large KBs asked by names never pay for them)."""
+        if self._log_type is None:
+            table = self._type_probability
+            table = table() if callable(table) else table
+            with np.errstate(divide="ignore"):
+                self._log_type = np.log(table)
+        return self._log_type
 
     def log_likelihood(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` log-likelihood of every observation (untempered)."""
         n_actions = self.log_involved.shape[0]
         typed = batch.kind >= 0
         # One (A, entries) table of each entry's log term, then a sparse sum per row.
-        terms = np.where(
-            typed[None, :],
-            self.log_type.reshape(n_actions, -1)[:, batch.obj * 8 + np.maximum(batch.kind, 0)],
-            self.log_involved[:, batch.obj],
-        )
+        terms = self.log_involved[:, batch.obj]
+        if typed.any():
+            terms = np.where(
+                typed[None, :],
+                self.log_type.reshape(n_actions, -1)[:, batch.obj * 8 + np.maximum(batch.kind, 0)],
+                terms,
+            )
         if closed_world:
             terms = terms - self.log_not_involved[:, batch.obj]
         from scipy import sparse  # on first use: keeps it off the import path
