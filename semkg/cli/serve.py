@@ -14,6 +14,7 @@ examples:
   semkg serve kb.ttl                                  # http://127.0.0.1:8000
   semkg serve kb.ttl --port 9000 --reload-kb          # swap in kb.ttl when it changes
   semkg serve kb.ttl --host 0.0.0.0 --cors '*'        # reachable from the network
+  semkg serve --any-rdf data.trig                     # any RDF dataset, SPARQL only
   curl 'http://127.0.0.1:8000/objects?action=cut%20the%20apple'
   curl 'http://127.0.0.1:8000/actions?objects=pen,paper&closed_world=true'
   curl http://127.0.0.1:8000/sparql -H 'Accept: text/csv' \\
@@ -36,7 +37,18 @@ def register(subparsers: Any) -> None:
         epilog=_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("kb", metavar="KB", help="knowledge base in any RDF serialisation")
+    parser.add_argument(
+        "kb",
+        metavar="KB",
+        help="knowledge base in any RDF serialisation (any RDF file with --any-rdf)",
+    )
+    parser.add_argument(
+        "--any-rdf",
+        action="store_true",
+        help="serve KB as a plain RDF dataset for SPARQL only (.nq, .trig, .nt, .ttl, .rdf, "
+        ".owl, .xml, .jsonld; named graphs kept): not read as a semkg KB, no KB checks, "
+        "no /objects, /actions or /relation",
+    )
     parser.add_argument(
         "--host", default="127.0.0.1", help="interface to bind (default: 127.0.0.1, loopback only)"
     )
@@ -106,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
             reload_kb=args.reload_kb,
             workers=args.workers,
             trust=args.trust,
+            any_rdf=args.any_rdf,
         )
     note(f"serving {args.kb} at http://{args.host}:{args.port} (Ctrl-C stops)")
     uvicorn.run(

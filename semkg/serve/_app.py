@@ -1,4 +1,8 @@
-"""The Starlette application: SPARQL 1.1 Protocol and the JSON questions."""
+"""The Starlette application: SPARQL 1.1 Protocol and the JSON questions.
+
+A KB is served with both; any other RDF dataset (``any_rdf``) with SPARQL
+only, the JSON routes then answering 404 with the reason.
+"""
 
 from __future__ import annotations
 
@@ -13,9 +17,9 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs
 
 import anyio.to_thread
+import pyoxigraph
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
 from starlette.middleware import Middleware
@@ -30,9 +34,16 @@ from semkg.involvement_types import parse_observed
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import PREFIXES
-from semkg.serve._load import Snapshot, file_stamp, load_snapshot
+from semkg.serve._load import Snapshot, file_stamp, load_dataset, load_snapshot
 from semkg.serve._openapi import openapi_document
-from semkg.serve._protocol import QueryForm, Refusal, negotiate, negotiate_kinds
+from semkg.serve._protocol import (
+    QueryForm,
+    QueryRequest,
+    Refusal,
+    negotiate,
+    negotiate_kinds,
+    read_request,
+)
 from semkg.serve._workers import (
     NotAcceptable,
     PoolBusy,
@@ -81,8 +92,15 @@ class _State:
     current: _Generation | None = None
     failed_stamp: tuple[int, int] | None = None
     trust: bool = False
+    any_rdf: bool = False
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _count: int = 0
+
+    def load(self) -> Snapshot:
+        """Read the served file (blocking): a KB, or any RDF with ``any_rdf``."""
+        if self.any_rdf:
+            return load_dataset(self.path)
+        return load_snapshot(self.path, trust=self.trust)
 
     def open(self, snapshot: Snapshot) -> _Generation:
         """Start workers on *snapshot* (blocking)."""
@@ -160,7 +178,14 @@ def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, An
     def endpoint(request: Request) -> Response:
         try:
             with state.using() as generation:
-                payload = ask(request, generation.snapshot.kb)
+                kb = generation.snapshot.kb
+                if kb is None:
+                    raise Refusal(
+                        404,
+                        f"{request.url.path} needs a semkg KB; this server serves an RDF "
+                        "dataset for SPARQL only (--any-rdf)",
+                    )
+                payload = ask(request, kb)
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
         except UnknownNameError as err:
@@ -212,42 +237,28 @@ async def _body(request: Request, limit: int) -> bytes:
     return b"".join(chunks)
 
 
-async def _query_text(request: Request, max_body: int) -> str:
-    """The query of a SPARQL 1.1 Protocol request; Refusal for updates."""
-    if request.method == "GET":
-        params = request.query_params
-        if "update" in params:
-            raise Refusal(403, "SPARQL Update is refused: this endpoint is read-only")
-        text = params.get("query")
-    else:
-        media = request.headers.get("content-type", "").split(";")[0].strip().lower()
-        if media == "application/sparql-update":
-            raise Refusal(403, "SPARQL Update is refused: this endpoint is read-only")
-        body = await _body(request, max_body)
-        try:
-            decoded = body.decode("utf-8")
-        except UnicodeDecodeError as err:
-            raise Refusal(400, "the request body is not UTF-8") from err
-        if media == "application/x-www-form-urlencoded":
-            form = parse_qs(decoded, keep_blank_values=True)
-            if "update" in form:
-                raise Refusal(403, "SPARQL Update is refused: this endpoint is read-only")
-            values = form.get("query")
-            text = values[0] if values else None
-        elif media == "application/sparql-query":
-            text = decoded
-        else:
-            raise Refusal(
-                415,
-                "POST a query as application/x-www-form-urlencoded (query=...) or "
-                f"application/sparql-query, not {media or 'no content type'!r}",
-            )
-    if text is None:
-        raise Refusal(400, "missing the 'query' parameter")
-    for key in ("default-graph-uri", "named-graph-uri"):
-        if key in request.query_params:
-            raise Refusal(400, f"{key} is not supported: the KB is the default graph")
-    return text
+async def _query_request(request: Request, max_body: int) -> QueryRequest:
+    """The query and dataset of a SPARQL 1.1 Protocol request; Refusal for updates."""
+    body = await _body(request, max_body) if request.method == "POST" else b""
+    return read_request(
+        request.method,
+        request.query_params.multi_items(),
+        request.headers.get("content-type"),
+        body,
+    )
+
+
+def _base_iri(request: Request) -> str | None:
+    """The endpoint's own URL, the base of relative IRIs in a query.
+
+    None (relative IRIs stay an error) when the Host header makes it no IRI.
+    """
+    url = str(request.url.replace(query="", fragment=""))
+    try:
+        pyoxigraph.NamedNode(url)
+    except ValueError:
+        return None
+    return url
 
 
 def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
@@ -255,8 +266,14 @@ def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
         # The query is judged and run inside a worker, under the time limit:
         # this process only reads the request and checks the length.
         try:
-            text = await _query_text(request, max_body)
+            asked = await _query_request(request, max_body)
+            text = asked.text
             _check_length(text, state.max_query_bytes)
+            dataset = (
+                None
+                if asked.dataset is None
+                else (asked.dataset.default_graphs, asked.dataset.named_graphs)
+            )
             solutions, triples = negotiate_kinds(request.headers.get("accept"))
             formats = (
                 solutions.oxigraph if solutions else None,
@@ -264,7 +281,14 @@ def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
             )
             with state.using() as generation:
                 answer = await anyio.to_thread.run_sync(
-                    functools.partial(generation.pool.run, text, formats, timeout=timeout)
+                    functools.partial(
+                        generation.pool.run,
+                        text,
+                        formats,
+                        timeout=timeout,
+                        dataset=dataset,
+                        base_iri=_base_iri(request),
+                    )
                 )
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
@@ -311,9 +335,7 @@ async def _watch(state: _State, interval: float) -> None:
         if current is None or stamp in (current.snapshot.stamp, state.failed_stamp):
             continue
         try:
-            snapshot = await anyio.to_thread.run_sync(
-                functools.partial(load_snapshot, state.path, trust=state.trust)
-            )
+            snapshot = await anyio.to_thread.run_sync(state.load)
             generation = await anyio.to_thread.run_sync(state.open, snapshot)
         except (SemkgError, QueryFailed, OSError) as err:
             logger.warning("keeping the loaded KB; cannot reload %s: %s", state.path, err)
@@ -335,6 +357,7 @@ def create_app(
     reload_interval: float = 1.0,
     workers: int = 2,
     trust: bool = False,
+    any_rdf: bool = False,
 ) -> Starlette:
     """The semkg HTTP application (ASGI) serving the KB file at *kb_path*.
 
@@ -345,7 +368,8 @@ def create_app(
     Parameters
     ----------
     kb_path
-        A KB in any RDF serialisation :func:`semkg.write_kb` writes.
+        A KB in any RDF serialisation :func:`semkg.write_kb` writes (any
+        RDF file with *any_rdf*).
     query_timeout
         Seconds a SPARQL query may run (or wait for a worker) before the
         answer is 503; the worker running it is killed.
@@ -368,6 +392,11 @@ def create_app(
     trust
         Serve the KB (and every reload) without the consistency check of
         :func:`semkg.read_kb`.
+    any_rdf
+        Serve *kb_path* as an RDF dataset for SPARQL only: N-Quads, TriG
+        (named graphs kept), N-Triples, Turtle, RDF/XML or JSON-LD, not read
+        as a KB and not checked; ``/objects``, ``/actions`` and
+        ``/relation`` answer 404.
     """
     for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
         if not value > 0:
@@ -387,7 +416,8 @@ def create_app(
         max_query_bytes=max_query_bytes,
     )
     state.trust = trust
-    first = load_snapshot(state.path, trust=trust)
+    state.any_rdf = any_rdf
+    first = state.load()
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette) -> AsyncIterator[None]:
@@ -406,16 +436,20 @@ def create_app(
         try:
             with state.using() as generation:
                 kb = generation.snapshot.kb
-                payload = {
-                    "status": "ok",
-                    "kb": str(state.path),
-                    "actions": len(kb.actions),
-                    "objects": len(kb.objects),
-                    "triples": generation.snapshot.triples,
-                    "sparql_workers": generation.pool.ready,
-                    "generation": generation.number,
-                    "loaded_at": generation.loaded_at,
-                }
+                payload: dict[str, Any] = {"status": "ok"}
+                if kb is None:
+                    payload["dataset"] = str(state.path)
+                    payload["named_graphs"] = generation.snapshot.named_graphs
+                else:
+                    payload["kb"] = str(state.path)
+                    payload["actions"] = len(kb.actions)
+                    payload["objects"] = len(kb.objects)
+                payload.update(
+                    triples=generation.snapshot.triples,
+                    sparql_workers=generation.pool.ready,
+                    generation=generation.number,
+                    loaded_at=generation.loaded_at,
+                )
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
         return JSONResponse(payload, headers={GENERATION_HEADER: str(generation.number)})

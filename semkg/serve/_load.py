@@ -5,6 +5,10 @@ private directory, bulk-loaded into an on-disk Oxigraph store (which the
 SPARQL worker processes open read-only) and read as a
 :class:`~semkg.kb.KnowledgeBase` (for the JSON endpoints). Both views come
 from the same bytes, even when the file is rewritten while it is being read.
+
+:func:`load_dataset` is the other way in (``semkg serve --any-rdf``): any
+RDF file, named graphs included, goes into the store as it is, with no KB
+reading and no KB checks, for SPARQL only.
 """
 
 from __future__ import annotations
@@ -20,9 +24,9 @@ import pyoxigraph
 
 from semkg.errors import RDFFormatError
 from semkg.kb import KnowledgeBase
-from semkg.rdf import guess_format, oxigraph_format, read_kb
+from semkg.rdf import RDF_FORMATS, guess_format, oxigraph_format, read_kb
 
-__all__ = ["Snapshot", "load_snapshot"]
+__all__ = ["Snapshot", "load_dataset", "load_snapshot"]
 
 logger = logging.getLogger(__name__)
 
@@ -34,19 +38,23 @@ class Snapshot:
     Attributes
     ----------
     kb
-        The knowledge base, for the JSON endpoints.
+        The knowledge base, for the JSON endpoints (None for a dataset
+        served with :func:`load_dataset`).
     store_dir
         The Oxigraph store directory the SPARQL workers open read-only.
     triples
-        Number of triples in the store.
+        Number of triples (quads, in every graph) in the store.
     stamp
         ``(mtime_ns, size)`` of the file when it was read.
+    named_graphs
+        Number of named graphs in the store.
     """
 
-    kb: KnowledgeBase
+    kb: KnowledgeBase | None
     store_dir: Path
     triples: int
     stamp: tuple[int, int]
+    named_graphs: int = 0
 
     def discard(self) -> None:
         """Delete the private copy and store (once no worker uses them)."""
@@ -68,13 +76,16 @@ def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snaps
         For a missing file, a syntax error, or RDF that is not a semkg KB.
     """
     source = Path(path)
+    suffix = source.suffix.lower()
+    if suffix and suffix not in RDF_FORMATS:
+        raise RDFFormatError(
+            f"{source}: a semkg KB is Turtle, N-Triples, JSON-LD or RDF/XML "
+            f"({', '.join(sorted(RDF_FORMATS))}), not {suffix!r}; "
+            "serve another RDF file for SPARQL only with --any-rdf"
+        )
     work = Path(tempfile.mkdtemp(prefix="semkg-serve-"))
     try:
-        try:
-            stamp = file_stamp(source)
-            data = source.read_bytes()
-        except OSError as err:
-            raise RDFFormatError(f"{source}: cannot read ({err.strerror})") from err
+        stamp, data = _read(source)
         copy = work / f"kb{source.suffix}"
         copy.write_bytes(data)
         try:
@@ -98,3 +109,65 @@ def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snaps
         len(kb.objects),
     )
     return Snapshot(kb=kb, store_dir=store_dir, triples=triples, stamp=stamp)
+
+
+def _read(source: Path) -> tuple[tuple[int, int], bytes]:
+    """The stamp and bytes of *source*; RDFFormatError naming it otherwise."""
+    try:
+        return file_stamp(source), source.read_bytes()
+    except OSError as err:
+        raise RDFFormatError(f"{source}: cannot read ({err.strerror or err})") from err
+
+
+def dataset_format(path: Path) -> pyoxigraph.RdfFormat:
+    """Oxigraph's format for an RDF file by suffix; RDFFormatError when unknown.
+
+    Examples
+    --------
+    >>> dataset_format(Path("data.trig")).name, dataset_format(Path("kb.owl")).name
+    ('TriG', 'RDF/XML')
+    """
+    suffix = path.suffix.lower().lstrip(".")
+    fmt = pyoxigraph.RdfFormat.from_extension("rdf" if suffix == "owl" else suffix)
+    if fmt is None or fmt == pyoxigraph.RdfFormat.N3:
+        raise RDFFormatError(
+            f"{path}: cannot tell the RDF format from the suffix {path.suffix!r}; expected "
+            ".nq, .trig, .nt, .ttl, .rdf, .owl, .xml or .jsonld"
+        )
+    return fmt
+
+
+def load_dataset(path: str | os.PathLike[str]) -> Snapshot:
+    """Bulk-load any RDF file at *path* into a :class:`Snapshot` with no KB.
+
+    N-Quads and TriG keep their named graphs; the triple formats fill the
+    default graph. Relative IRIs in the file resolve against the file's
+    ``file:`` IRI.
+
+    Raises
+    ------
+    RDFFormatError
+        For a missing file, an unknown suffix or a syntax error (naming the
+        file and the line).
+    """
+    source = Path(path)
+    fmt = dataset_format(source)
+    work = Path(tempfile.mkdtemp(prefix="semkg-serve-"))
+    try:
+        stamp, data = _read(source)
+        store_dir = work / "store"
+        store = pyoxigraph.Store(str(store_dir))
+        try:
+            store.bulk_load(data, fmt, base_iri=source.resolve().as_uri())
+        except (SyntaxError, ValueError) as err:
+            detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise RDFFormatError(f"{source}: cannot parse as {fmt.name} ({detail})") from err
+        triples = len(store)
+        graphs = sum(1 for _ in store.named_graphs())
+        store.flush()
+        del store
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    logger.info("loaded %s: %d quads in %d named graphs", source, triples, graphs)
+    return Snapshot(kb=None, store_dir=store_dir, triples=triples, stamp=stamp, named_graphs=graphs)

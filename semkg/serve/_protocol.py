@@ -1,4 +1,4 @@
-"""The read-only rules and content negotiation of the SPARQL endpoint.
+"""The read-only rules, request reading and content negotiation of the SPARQL endpoint.
 
 Whether a query may run is decided by :func:`semkg.sparql.guard.guard_query`,
 which rewrites the query into a canonical text (no comments, no ``\\u``
@@ -8,22 +8,35 @@ are refused, and the canonical text is what Oxigraph runs. Oxigraph is built
 with an HTTP client and would otherwise follow ``SERVICE`` to any host. The
 endpoint judges inside its time-limited workers (:mod:`._workers`);
 :func:`inspect_query` is the same judgement for callers in this process.
+
+:func:`read_request` reads a SPARQL 1.1 Protocol query request (GET, HEAD,
+POST form, POST ``application/sparql-query``) into the query text and the
+dataset the client asked for with ``default-graph-uri`` and
+``named-graph-uri``. Those IRIs only name graphs of the served store: a name
+the store does not hold is an empty graph, and nothing is ever fetched.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
+from urllib.parse import parse_qsl
+
+import pyoxigraph
 
 from semkg.sparql.guard import QueryRefused, guard_query
 
 __all__ = [
+    "Dataset",
     "QueryForm",
+    "QueryRequest",
     "Refusal",
     "ResultFormat",
     "inspect_query",
     "negotiate",
     "negotiate_kinds",
+    "read_request",
 ]
 
 
@@ -185,3 +198,140 @@ def negotiate_kinds(accept: str | None) -> tuple[ResultFormat | None, ResultForm
     if chosen[0] is None and chosen[1] is None:
         negotiate(QueryForm.SELECT, accept)
     return chosen[0], chosen[1]
+
+
+_FORM = "application/x-www-form-urlencoded"
+_DIRECT = "application/sparql-query"
+_UPDATE = "application/sparql-update"
+_READ_ONLY = "SPARQL Update is refused: this endpoint is read-only"
+_DATASET_KEYS = ("default-graph-uri", "named-graph-uri")
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """The RDF dataset a request names with the protocol's parameters.
+
+    When a request names one, it replaces any ``FROM`` / ``FROM NAMED`` of
+    the query, as the SPARQL 1.1 Protocol says; the graphs it does not name
+    are not part of the query's dataset (an empty tuple is an empty set).
+    """
+
+    default_graphs: tuple[str, ...]
+    named_graphs: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class QueryRequest:
+    """A query request: the text and the protocol dataset (None: the store's)."""
+
+    text: str
+    dataset: Dataset | None
+
+
+def _media(content_type: str | None) -> tuple[str, str | None]:
+    """``(media type, charset)`` of a Content-Type header, lower case."""
+    if not content_type:
+        return "", None
+    media, *params = (part.strip() for part in content_type.split(";"))
+    charset = None
+    for param in params:
+        key, _, value = param.partition("=")
+        if key.strip().lower() == "charset":
+            charset = value.strip().strip('"').lower()
+    return media.lower(), charset
+
+
+def _utf8(body: bytes, charset: str | None) -> str:
+    if charset not in (None, "utf-8", "utf8"):
+        raise Refusal(415, f"the request body must be UTF-8, not charset={charset}")
+    try:
+        return body.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise Refusal(400, "the request body is not UTF-8") from err
+
+
+def _graph_names(params: Sequence[tuple[str, str]], key: str) -> tuple[str, ...]:
+    names = []
+    for name, value in params:
+        if name != key:
+            continue
+        try:
+            pyoxigraph.NamedNode(value)
+        except ValueError:
+            raise Refusal(400, f"{key} must be an absolute IRI, found {value!r}") from None
+        names.append(value)
+    return tuple(names)
+
+
+def read_request(
+    method: str,
+    url_params: Sequence[tuple[str, str]],
+    content_type: str | None,
+    body: bytes,
+) -> QueryRequest:
+    """The query and dataset of a SPARQL 1.1 Protocol query request.
+
+    Parameters
+    ----------
+    method
+        ``GET`` and ``HEAD`` read the URL's parameters; ``POST`` reads a
+        form body (with the URL's parameters) or a query body
+        (``application/sparql-query``, dataset in the URL).
+    url_params
+        The URL's parameters in order, repeats kept.
+    content_type
+        The ``Content-Type`` header of a POST.
+    body
+        The request body of a POST.
+
+    Raises
+    ------
+    Refusal
+        403 for any update, 415 for another content type or charset, 400 for
+        a missing or repeated query or a graph name that is not an IRI.
+
+    Examples
+    --------
+    >>> read_request("GET", [("query", "ASK {}"), ("named-graph-uri", "http://e/g")], None, b"")
+    QueryRequest(text='ASK {}', dataset=Dataset(default_graphs=(), named_graphs=('http://e/g',)))
+    >>> try:
+    ...     read_request("GET", [("query", "ASK {}"), ("query", "ASK {}")], None, b"")
+    ... except Refusal as refusal:
+    ...     print(refusal.status, refusal.message)
+    400 the request holds 2 'query' parameters; send exactly one
+    """
+    params = list(url_params)
+    texts = [value for name, value in params if name == "query"]
+    if method == "POST":
+        media, charset = _media(content_type)
+        if media == _UPDATE:
+            raise Refusal(403, _READ_ONLY)
+        if media == _FORM:
+            try:
+                form = parse_qsl(_utf8(body, charset), keep_blank_values=True, errors="strict")
+            except UnicodeDecodeError as err:
+                raise Refusal(400, "the form holds a value that is not UTF-8") from err
+            params += form
+            texts += [value for name, value in form if name == "query"]
+        elif media == _DIRECT:
+            if texts:
+                raise Refusal(400, "a query in the body and a 'query' parameter; send one")
+            texts = [_utf8(body, charset)]
+        else:
+            raise Refusal(
+                415,
+                f"POST a query as {_FORM} (query=...) or {_DIRECT}, "
+                f"not {media or 'no content type'!r}",
+            )
+    elif method not in ("GET", "HEAD"):
+        raise Refusal(405, f"a SPARQL query is sent by GET or POST, not {method}")
+    if any(name == "update" for name, _ in params):
+        raise Refusal(403, _READ_ONLY)
+    if not texts:
+        raise Refusal(400, "missing the 'query' parameter")
+    if len(texts) > 1:
+        raise Refusal(400, f"the request holds {len(texts)} 'query' parameters; send exactly one")
+    dataset = None
+    if any(name in _DATASET_KEYS for name, _ in params):
+        dataset = Dataset(*(_graph_names(params, key) for key in _DATASET_KEYS))
+    return QueryRequest(texts[0], dataset)

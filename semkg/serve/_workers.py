@@ -133,8 +133,14 @@ def _answer(
     prefixes: dict[str, str],
     functions: dict[Any, Any],
     guard: Callable[[str], Any],
+    dataset: tuple[tuple[str, ...], tuple[str, ...]] | None = None,
+    base_iri: str | None = None,
 ) -> tuple[Any, ...]:
-    """One reply: ``("ok", bytes, graph)`` or a failure tuple for the parent."""
+    """One reply: ``("ok", bytes, graph)`` or a failure tuple for the parent.
+
+    *dataset* is ``(default graphs, named graphs)`` named by the request
+    (replacing the query's ``FROM``); *base_iri* resolves relative IRIs.
+    """
     import pyoxigraph
 
     from semkg.sparql.guard import QueryRefused
@@ -143,8 +149,12 @@ def _answer(
         guarded = guard(query)
     except QueryRefused as refusal:
         return ("refused", refusal.status, refusal.message)
+    graphs: dict[str, Any] = {}
+    if dataset is not None:
+        graphs["default_graph"] = [pyoxigraph.NamedNode(iri) for iri in dataset[0]]
+        graphs["named_graphs"] = [pyoxigraph.NamedNode(iri) for iri in dataset[1]]
     try:
-        result = store.query(guarded.text, custom_functions=functions)
+        result = store.query(guarded.text, custom_functions=functions, base_iri=base_iri, **graphs)
     except SyntaxError as err:
         return ("syntax", _first_line(err))
     except Exception as err:  # noqa: BLE001 - any evaluation error is the client's answer
@@ -222,10 +232,12 @@ def _serve_loop(conn: Connection, store_dir: str, prefixes: dict[str, str], max_
     conn.send(("ready", None))
     while True:
         try:
-            query, formats, limit = conn.recv()
+            query, formats, limit, dataset, base_iri = conn.recv()
         except (EOFError, OSError):
             return
-        conn.send(_answer(store, query, formats, limit, prefixes, functions, guard))
+        conn.send(
+            _answer(store, query, formats, limit, prefixes, functions, guard, dataset, base_iri)
+        )
 
 
 @dataclass(eq=False)
@@ -339,6 +351,8 @@ class QueryPool:
         formats: tuple[str | None, str | None],
         *,
         timeout: float,
+        dataset: tuple[tuple[str, ...], tuple[str, ...]] | None = None,
+        base_iri: str | None = None,
     ) -> Answer:
         """Judge and answer *query* within *timeout* seconds.
 
@@ -352,6 +366,11 @@ class QueryPool:
             client accepts no such format.
         timeout
             Seconds for judging, evaluating and serialising together.
+        dataset
+            ``(default graphs, named graphs)`` IRIs replacing the query's
+            dataset (None: the query's ``FROM`` or the store's graphs).
+        base_iri
+            Base IRI of the query's relative IRIs.
 
         Raises
         ------
@@ -376,7 +395,7 @@ class QueryPool:
         except queue.Empty:
             raise PoolBusy(f"no SPARQL worker became free within {timeout:g} s") from None
         try:
-            worker.conn.send((query, formats, self.max_result_bytes))
+            worker.conn.send((query, formats, self.max_result_bytes, dataset, base_iri))
             finished = worker.conn.poll(timeout)
             reply = worker.conn.recv() if finished else None
         except (EOFError, OSError) as err:
