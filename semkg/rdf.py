@@ -814,16 +814,31 @@ def _index_file(file: Path, fmt: str, keep: list[pyoxigraph.Quad] | None = None)
     return index
 
 
-def graph_to_kb(graph: Graph, *, where: str = "graph") -> KnowledgeBase:
+def graph_to_kb(graph: Graph, *, where: str = "graph", trust: bool = False) -> KnowledgeBase:
     """Rebuild the KnowledgeBase an rdflib graph of :func:`kb_to_graph` describes.
+
+    Unless *trust* is true the graph is checked as :func:`read_kb` checks a
+    file (:mod:`semkg.consistency`): every stored node and number must be
+    what semkg writes for the counts and parameters it records.
 
     Raises
     ------
     RDFFormatError
         When the graph lacks the build record or an involvement node is
         incomplete; the message names the node.
+    KBIntegrityError
+        For a graph whose stored values do not follow from its counts.
     """
-    return _index_to_kb(_index_graph(graph, where))
+    index = _index_graph(graph, where)
+    kb = _index_to_kb(index)
+    if not trust:
+        from semkg.consistency import check_read  # imported late: it uses this module's writer
+
+        text = graph.serialize(format="nt", encoding="utf-8")
+        quads = list(pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES))
+        build = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)[0]
+        check_read(kb, quads, build=build, where=where).raise_for_problems()
+    return kb
 
 
 def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:

@@ -99,7 +99,7 @@ TAMPERED = {
     ),
     "second node for a pair": (_twin, "Involvement_Twin"),
     "foreign node with semkg terms": (
-        lambda lines: [*lines, f'<http://example.org/x> <{S}alpha> {_double("3.0")} .'],
+        lambda lines: [*lines, f"<http://example.org/x> <{S}alpha> {_double('3.0')} ."],
         "<http://example.org/x>",
     ),
     "build time missing": (
@@ -313,3 +313,24 @@ def test_an_owl_export_read_as_a_kb_says_what_it_is(tmp_path: Path) -> None:
     with pytest.raises(KBIntegrityError, match="OWL export rather than a KB file"):
         read_kb(path)
     assert read_kb(path, trust=True).actions
+
+
+def test_graph_to_kb_checks_the_graph_too() -> None:
+    """The rdflib-graph reader believes a graph only after the same check as read_kb."""
+    from rdflib import Literal, URIRef
+    from rdflib.namespace import XSD
+
+    from semkg.data import thesis_episodes
+    from semkg.errors import KBIntegrityError
+    from semkg.kb import KnowledgeBase
+    from semkg.namespace import SEMKG
+    from semkg.rdf import graph_to_kb, kb_to_graph
+
+    kb = KnowledgeBase().fit(thesis_episodes())
+    graph = kb_to_graph(kb)
+    assert graph_to_kb(graph).equals(kb)
+    node = URIRef("https://w3id.org/semkg/kb/Involvement_CutTheApple_Knife")
+    graph.set((node, SEMKG.confidence, Literal(0.01, datatype=XSD.double)))
+    with pytest.raises(KBIntegrityError):
+        graph_to_kb(graph)
+    assert graph_to_kb(graph, trust=True).equals(kb)
