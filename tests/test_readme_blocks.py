@@ -1,4 +1,4 @@
-"""The README's and the docs' code blocks work as pasted.
+"""The code blocks of the README, CONTRIBUTING and the docs work as pasted.
 
 Conventions for writing them (CONTRIBUTING.md repeats these):
 
@@ -39,7 +39,7 @@ import pytest
 from semkg.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PAGES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 _FENCE = re.compile(r"^```([\w-]*)[^\n]*\n(.*?)^```[ \t]*$", re.DOTALL | re.MULTILINE)
 _SKIP = re.compile(r"<!--\s*readme-test:\s*skip\b\s*(.*?)\s*-->")
