@@ -4,14 +4,18 @@
 uvicorn (what ``semkg serve`` does). Routes:
 
 ``/sparql``
-    SPARQL 1.1 Protocol (GET ``?query=``, POST form, POST
-    ``application/sparql-query``), answered by Oxigraph in worker processes
-    with a time limit; results by ``Accept``. SPARQL Update, ``LOAD`` and
-    ``SERVICE`` are refused (403).
+    SPARQL 1.1 Protocol (GET or HEAD ``?query=``, POST form, POST
+    ``application/sparql-query``; ``default-graph-uri`` and
+    ``named-graph-uri`` choose among the graphs held, never fetched),
+    answered by Oxigraph in worker processes with a time limit; results by
+    ``Accept``. SPARQL Update, ``LOAD`` and ``SERVICE`` are refused (403).
 ``/objects?action=``, ``/actions?objects=a,b[&closed_world=true]``, ``/relation?objects=a,b``
     the same JSON as ``semkg query ... --format json``.
 ``/health``, ``/openapi.json``
     liveness and the OpenAPI 3.1 description.
+
+``create_app(path, any_rdf=True)`` serves any RDF file (N-Quads and TriG
+with their named graphs) for SPARQL only, without reading it as a KB.
 
 Examples
 --------

@@ -91,7 +91,10 @@ def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snaps
         try:
             kb = read_kb(copy, format=guess_format(source), trust=trust)
         except RDFFormatError as err:  # name the user's file, not the private copy
-            raise type(err)(str(err).replace(str(copy), str(source))) from err
+            message = str(err).replace(str(copy), str(source))
+            if "no semkg KB found" in message:
+                message += "; serve other RDF for SPARQL only with --any-rdf"
+            raise type(err)(message) from err
         store_dir = work / "store"
         store = pyoxigraph.Store(str(store_dir))
         store.bulk_load(path=str(copy), format=oxigraph_format(source))

@@ -113,21 +113,16 @@ _SCHEMAS: dict[str, Any] = {
     },
     "Health": {
         "type": "object",
-        "required": [
-            "status",
-            "kb",
-            "actions",
-            "objects",
-            "triples",
-            "sparql_workers",
-            "generation",
-            "loaded_at",
-        ],
+        "description": "kb, actions and objects for a KB; dataset and named_graphs for a "
+        "dataset served with --any-rdf",
+        "required": ["status", "triples", "sparql_workers", "generation", "loaded_at"],
         "properties": {
             "status": {"type": "string", "enum": ["ok"]},
             "kb": {"type": "string"},
             "actions": {"type": "integer"},
             "objects": {"type": "integer"},
+            "dataset": {"type": "string"},
+            "named_graphs": {"type": "integer"},
             "triples": {"type": "integer"},
             "sparql_workers": {"type": "integer", "description": "SPARQL workers ready"},
             "generation": {"type": "integer"},
@@ -156,15 +151,31 @@ _SPARQL_RESPONSES = {
     },
     "400": {
         **_ERROR,
-        "description": "the query cannot be read, nests too deep or has too many operators",
+        "description": "the query is missing, repeated or cannot be read, nests too deep or has "
+        "too many operators, or a graph name is not an IRI",
     },
     "403": {**_ERROR, "description": "SPARQL Update, LOAD or SERVICE (read-only endpoint)"},
     "406": {**_ERROR, "description": "no acceptable result format"},
     "413": {**_ERROR, "description": "request body or query over the size limit"},
-    "415": {**_ERROR, "description": "unsupported request content type"},
+    "415": {**_ERROR, "description": "unsupported request content type or charset"},
     "422": {**_ERROR, "description": "result over the size limit"},
     "503": {**_ERROR, "description": "query time limit exceeded or all workers busy"},
 }
+
+
+#: SPARQL 1.1 Protocol dataset selection (graphs the server holds; never fetched).
+_DATASET_PARAMETERS = [
+    {
+        "name": name,
+        "in": "query",
+        "required": False,
+        "schema": {"type": "array", "items": {"type": "string", "format": "iri"}},
+        "style": "form",
+        "explode": True,
+        "description": "a graph the server holds, by name; replaces the query's FROM",
+    }
+    for name in ("default-graph-uri", "named-graph-uri")
+]
 
 
 def openapi_document() -> dict[str, Any]:
@@ -224,7 +235,13 @@ def openapi_document() -> dict[str, Any]:
                 "summary": "SPARQL 1.1 Protocol query (read-only)",
                 "operationId": "sparqlGet",
                 "parameters": [
-                    {"name": "query", "in": "query", "required": True, "schema": {"type": "string"}}
+                    {
+                        "name": "query",
+                        "in": "query",
+                        "required": True,
+                        "schema": {"type": "string"},
+                    },
+                    *_DATASET_PARAMETERS,
                 ],
                 "responses": _SPARQL_RESPONSES,
             },
