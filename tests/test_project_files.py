@@ -13,8 +13,8 @@ import semkg
 
 if sys.version_info >= (3, 11):
     import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+else:  # Python 3.10: the same parser, released as tomli
+    import tomli as tomllib  # type: ignore[import-not-found,unused-ignore]
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ROOT.parent / "shared" / "seed" / "thesis-semantic-inter-object-relations.txt"
@@ -26,7 +26,8 @@ pytestmark = pytest.mark.skipif(
 
 def _pyproject() -> dict[str, object]:
     with (ROOT / "pyproject.toml").open("rb") as file:
-        return tomllib.load(file)
+        loaded: dict[str, object] = tomllib.load(file)
+    return loaded
 
 
 def test_version_is_written_once_and_the_metadata_reads_it() -> None:
