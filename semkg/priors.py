@@ -100,7 +100,8 @@ def load_pseudo_counts(path: str | os.PathLike[str]) -> PseudoCounts:
     expected = ["action", "object", "alpha", "beta"]
     if sorted(header) != sorted(expected):
         raise EpisodeFormatError(
-            f"{file}:1: pseudo-count columns must be {','.join(expected)}, found {','.join(header)}"
+            f"{file}:1: pseudo-count columns must be {','.join(expected)}, "
+            f"found {','.join(header)!r}"
         )
     counts: PseudoCounts = {}
     for line_no, row in rows:
