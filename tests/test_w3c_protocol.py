@@ -285,6 +285,9 @@ def test_protocol(servers: _Servers, test: ProtocolTest, mode: str) -> None:
         status, _, content = _send(address, test.steps[0])
         assert status == 403, content[:300]
         assert b"read-only" in content
+        for step in test.steps[1:]:  # the check that follows finds nothing written
+            status, media, content = _send(address, step)
+            assert status == 200 and _boolean(media, content) is False, content[:300]
         return
     for step in test.steps:
         _check(step, *_send(address, step))
