@@ -33,6 +33,7 @@ from semkg._atomic import atomic_write
 __all__ = [
     "CRITERIA",
     "EPISODE_COLUMNS",
+    "UNMEASURED_COLUMN",
     "CountTable",
     "Criterion",
     "EpisodeSet",
@@ -75,6 +76,10 @@ class CountTable:
         column); that is a lower bound of the true value.
     sources
         The files the counts came from.
+    unmeasured
+        The criteria that were not observed in some of the episodes (for
+        example ``("in_hand",)`` when recordings had no hand stream): their
+        counts are zeros for want of measurement, not evidence.
     """
 
     actions: tuple[str, ...]
@@ -86,6 +91,7 @@ class CountTable:
     involved: IntArray
     involved_estimated: bool = False
     sources: tuple[str, ...] = ()
+    unmeasured: tuple[str, ...] = ()
 
     def criterion(self, criterion: Criterion) -> IntArray:
         """The ``(A, O)`` count array of one criterion."""
@@ -127,6 +133,7 @@ class CountTable:
             involved=spread(self.involved),
             involved_estimated=self.involved_estimated,
             sources=self.sources,
+            unmeasured=self.unmeasured,
         )
 
     def __add__(self, other: CountTable) -> CountTable:
@@ -145,6 +152,7 @@ class CountTable:
             involved=left.involved + right.involved,
             involved_estimated=self.involved_estimated or other.involved_estimated,
             sources=_union(self.sources, other.sources),
+            unmeasured=tuple(sorted(set(self.unmeasured) | set(other.unmeasured))),
         )
 
     def equals(self, other: CountTable) -> bool:
@@ -187,6 +195,8 @@ class EpisodeSet:
     splits
         ``(E,)`` the dataset split of each episode (``"train"``,
         ``"validation"``, ...) where the source names one; empty when none does.
+    unmeasured
+        The criteria not observed in some episodes (see :class:`CountTable`).
     """
 
     episode_ids: tuple[str, ...]
@@ -199,6 +209,7 @@ class EpisodeSet:
     flags: BoolArray
     sources: tuple[str, ...] = field(default=())
     splits: tuple[str, ...] = field(default=())
+    unmeasured: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if self.splits and len(self.splits) != len(self.episode_ids):
@@ -247,6 +258,7 @@ class EpisodeSet:
             involved=per_action(self.involved),
             involved_estimated=False,
             sources=self.sources,
+            unmeasured=self.unmeasured,
         )
 
     def _cell_counts(
@@ -306,6 +318,7 @@ class EpisodeSet:
             flags=self.flags[keep],
             sources=self.sources,
             splits=tuple(self.splits[i] for i in keep) if self.splits else (),
+            unmeasured=self.unmeasured,
         )
 
     def reindex(self, actions: Sequence[str], objects: Sequence[str]) -> EpisodeSet:
@@ -328,6 +341,7 @@ class EpisodeSet:
             flags=flags,
             sources=self.sources,
             splits=self.splits,
+            unmeasured=self.unmeasured,
         )
 
     def concat(self, other: EpisodeSet) -> EpisodeSet:
@@ -359,6 +373,7 @@ class EpisodeSet:
             splits=(
                 left.split_labels() + right.split_labels() if left.splits or right.splits else ()
             ),
+            unmeasured=tuple(sorted(set(self.unmeasured) | set(other.unmeasured))),
         )
 
     def rows(self) -> Iterable[dict[str, str | int]]:
@@ -376,6 +391,7 @@ class EpisodeSet:
                     "state_changed": int(flags[2]),
                     "participant": self.participants[e],
                     "scene": self.scenes[e],
+                    UNMEASURED_COLUMN: ";".join(self.unmeasured),
                 }
 
 
@@ -391,14 +407,23 @@ EPISODE_COLUMNS: tuple[str, ...] = (
 )
 
 
+#: Optional episodes column: the criteria (``;``-joined) not measured in that episode.
+UNMEASURED_COLUMN = "unmeasured"
+
+
 def write_episodes_csv(episodes: EpisodeSet, path: str | os.PathLike[str]) -> Path:
     """Write *episodes* as a long-form CSV table, atomically.
 
-    The file appears complete or not at all (see :func:`semkg._atomic.atomic_write`).
+    The ``unmeasured`` column is written only when some criterion was not
+    measured. The file appears complete or not at all (see
+    :func:`semkg._atomic.atomic_write`).
     """
     target = Path(path)
+    columns = EPISODE_COLUMNS + ((UNMEASURED_COLUMN,) if episodes.unmeasured else ())
     with atomic_write(target) as handle:
-        writer = csv.DictWriter(handle, fieldnames=EPISODE_COLUMNS, lineterminator="\n")
+        writer = csv.DictWriter(
+            handle, fieldnames=columns, lineterminator="\n", extrasaction="ignore"
+        )
         writer.writeheader()
         writer.writerows(episodes.rows())
     return target

@@ -737,6 +737,8 @@ class KnowledgeBase:
         )
         if not same_settings or not self.counts_.equals(other.counts_):
             return False
+        if self.counts_.unmeasured != other.counts_.unmeasured:
+            return False
         return self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts() and _taxonomy_links(
             self
         ) == _taxonomy_links(other)

@@ -109,3 +109,4 @@ class SEMKG(DefinedNamespace):
     actionPrior: URIRef
     episodeCount: URIRef
     involvedEstimated: URIRef
+    unmeasuredCriterion: URIRef

@@ -40,7 +40,7 @@ from rdflib.namespace import OWL, PROV, RDF, RDFS, XSD
 from semkg import __version__
 from semkg._atomic import atomic_write
 from semkg._provenance import source_iri
-from semkg.episodes import CountTable
+from semkg.episodes import CRITERIA, CountTable
 from semkg.errors import ParameterError, RDFFormatError
 from semkg.hierarchy import HierarchicalPrior
 from semkg.involvement_types import TYPE_CODES
@@ -241,6 +241,8 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     yield f"{build} {t['actionPrior']} {_string(str(kb.action_prior))} ."
     yield f"{build} {t['episodeCount']} {_count(kb.n_episodes_)} ."
     yield f"{build} {t['involvedEstimated']} {_boolean(counts.involved_estimated)} ."
+    for criterion in counts.unmeasured:
+        yield f"{build} {t['unmeasuredCriterion']} {_string(criterion)} ."
     # File names and content hashes, never paths (semkg._provenance).
     for source in counts.sources:
         yield f"{build} {t['used']} {_iri(source_iri(source))} ."
@@ -514,6 +516,7 @@ _TERMS: dict[str, URIRef] = {
             "temperatureTypesClosed",
             "temperatureSource",
             "typeConcentration",
+            "unmeasuredCriterion",
             "SizeCorrection",
             "forAction",
             "sizeCounts",
@@ -743,6 +746,7 @@ _READ = _INDEXED | {
         SEMKG.temperatureSource,
         SEMKG.typeConcentration,
         SEMKG.sizeCounts,
+        SEMKG.unmeasuredCriterion,
         SEMKG.decisionRule,
         SEMKG.priorAlpha,
         SEMKG.priorBeta,
@@ -920,6 +924,7 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
         involved=arrays[4],
         involved_estimated=estimated,
         sources=sources,
+        unmeasured=_recorded_unmeasured(index, build),
     )
     if pseudo:
         kb.pseudo_counts = pseudo
@@ -946,6 +951,17 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     if len(ended) == 1:
         _BUILD_TIMES[kb] = (kb.counts_, str(ended[0]))
     return kb
+
+
+def _recorded_unmeasured(index: _TripleIndex, build: str) -> tuple[str, ...]:
+    """The criteria the build says were not measured, in criterion order."""
+    names = {str(value) for value in index.all(build, SEMKG.unmeasuredCriterion)}
+    unknown = names - {c.value for c in CRITERIA}
+    if unknown:
+        raise RDFFormatError(
+            f"{index.where}: semkg:unmeasuredCriterion names no criterion: {sorted(unknown)!r}"
+        )
+    return tuple(c.value for c in CRITERIA if c.value in names)
 
 
 def _recorded_prior(index: _TripleIndex, build: str) -> str:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from semkg._provenance import file_record
-from semkg.episodes import CRITERIA, CountTable, EpisodeSet
+from semkg.episodes import CRITERIA, UNMEASURED_COLUMN, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError
 
 __all__ = [
@@ -50,7 +50,7 @@ PathLike = str | os.PathLike[str]
 
 EPISODE_KEY_COLUMNS = ("episode", "action", "object")
 EPISODE_FLAG_COLUMNS = tuple(c.value for c in CRITERIA)
-EPISODE_OPTIONAL_COLUMNS = ("participant", "scene")
+EPISODE_OPTIONAL_COLUMNS = ("participant", "scene", UNMEASURED_COLUMN)
 INVOLVEMENT_TYPE = "involvement_type"
 COUNT_COLUMNS = ("action", "object", "episodes", "in_hand", "moved", "state_changed")
 COUNT_OPTIONAL_COLUMNS = ("involved",)
@@ -351,6 +351,7 @@ def load_episodes(path: PathLike) -> EpisodeSet:
     objects: dict[str, None] = {}
     actions: dict[str, None] = {}
     cells: dict[tuple[str, str], tuple[bool, bool, bool]] = {}
+    unmeasured: set[str] = set()
     for line_no, row in rows:
         episode = _name(file, line_no, "episode", row["episode"])
         action = _name(file, line_no, "action", row["action"])
@@ -374,6 +375,8 @@ def load_episodes(path: PathLike) -> EpisodeSet:
                 _flag(file, line_no, "moved", row["moved"]),
                 _flag(file, line_no, "state_changed", row["state_changed"]),
             )
+        missing = _unmeasured(file, line_no, row.get(UNMEASURED_COLUMN, ""), flags)
+        unmeasured.update(missing)
         known = episodes.get(episode)
         if known is None:
             episodes[episode] = (action, participant, scene, line_no)
@@ -420,7 +423,25 @@ def load_episodes(path: PathLike) -> EpisodeSet:
         present=present,
         flags=flag_array,
         sources=(record,),
+        unmeasured=tuple(c for c in EPISODE_FLAG_COLUMNS if c in unmeasured),
     )
+
+
+def _unmeasured(file: Path, line_no: int, text: str, flags: tuple[bool, bool, bool]) -> list[str]:
+    """The criteria an ``unmeasured`` cell names (``in_hand;moved``); a criterion
+    not measured cannot have been observed true."""
+    names = [part.strip() for part in text.split(";") if part.strip()]
+    for name in names:
+        if name not in EPISODE_FLAG_COLUMNS:
+            raise EpisodeFormatError(
+                f"{file}:{line_no}: column 'unmeasured' names criteria "
+                f"({', '.join(EPISODE_FLAG_COLUMNS)}), found {name!r}"
+            )
+        if flags[EPISODE_FLAG_COLUMNS.index(name)]:
+            raise EpisodeFormatError(
+                f"{file}:{line_no}: {name} is 1 but the row says it was not measured"
+            )
+    return names
 
 
 def load_counts(path: PathLike) -> CountTable:

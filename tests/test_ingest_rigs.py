@@ -14,6 +14,7 @@ from semkg.errors import IngestError
 from semkg.ingest import BagFormat, IngestConfig, PoseLayout, PoseStream, ingest, write_recording
 from semkg.ingest.accuracy import read_episodes, score_flags
 from semkg.ingest.names import is_hand_name, words
+from semkg.rdf import read_kb
 from semkg.simulate.hard import HARD_CASES, simulate_hard_case, simulate_hard_cases
 
 HANDS = ["HandLeft", "HandRight", "left_hand", "r_hand", "hand_r", "l_wrist", "RightHand",
@@ -113,6 +114,12 @@ def test_no_hand_stream_stops_and_lists_frames(
     rows = read_episodes(out)
     assert {r.object for r in rows} == {"Bottle", "Glove_A", "Glove_B"}
     assert not any(r.in_hand for r in rows)
+    # ... and the KB built from that table says in_hand was not measured.
+    kb_file = tmp_path / "kb.ttl"
+    assert main(["build", str(out), "-o", str(kb_file)]) == 0
+    kb = read_kb(kb_file)
+    assert kb.counts_.unmeasured == ("in_hand",)
+    assert 'semkg:unmeasuredCriterion "in_hand"' in kb_file.read_text(encoding="utf-8")
 
 
 def test_unlisted_hand_is_neither_hand_nor_object(

@@ -212,3 +212,39 @@ def test_counts_equal_a_plain_loop_over_episodes() -> None:
         expected[4, a] += flags[e].any(axis=1)
     got = [counts.episodes, counts.in_hand, counts.moved, counts.state_changed, counts.involved]
     np.testing.assert_array_equal(np.stack(got), expected)
+
+
+def test_unmeasured_criteria_column(tmp_path: Path) -> None:
+    """An ``unmeasured`` column says which criteria were not observed; the KB keeps it."""
+    from semkg.episodes import write_episodes_csv
+    from semkg.kb import KnowledgeBase
+    from semkg.rdf import read_kb, write_kb
+    from semkg.tables import load_episodes
+
+    path = tmp_path / "e.csv"
+    path.write_text(
+        "episode,action,object,in_hand,moved,state_changed,unmeasured\n"
+        "e1,cut,knife,0,1,0,in_hand\ne2,cut,knife,0,0,1,\n",
+        encoding="utf-8",
+    )
+    episodes = load_episodes(path)
+    assert episodes.unmeasured == ("in_hand",)
+    assert episodes.counts().unmeasured == ("in_hand",)
+    again = load_episodes(write_episodes_csv(episodes, tmp_path / "again.csv"))
+    assert again.unmeasured == ("in_hand",)
+    kb = KnowledgeBase().fit(episodes)
+    back = read_kb(write_kb(kb, tmp_path / "kb.ttl"))
+    assert back.counts_.unmeasured == ("in_hand",) and back.equals(kb)
+    bad = tmp_path / "bad.csv"
+    bad.write_text(
+        "episode,action,object,in_hand,moved,state_changed,unmeasured\ne1,cut,knife,1,1,0,in_hand\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(EpisodeFormatError, match=r"bad.csv:2: in_hand is 1 but"):
+        load_episodes(bad)
+    bad.write_text(
+        "episode,action,object,in_hand,moved,state_changed,unmeasured\ne1,cut,knife,0,1,0,grip\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(EpisodeFormatError, match=r"bad.csv:2: column 'unmeasured'.*'grip'"):
+        load_episodes(bad)

@@ -63,7 +63,8 @@ def register(subparsers: Any) -> None:
         "--scheduler", metavar="ADDR", help="dask.distributed scheduler, tcp://HOST:PORT"
     )
     parser.add_argument(
-        "--keep-going", action="store_true",
+        "--keep-going",
+        action="store_true",
         help="skip a recording that cannot be ingested (counted as skipped), with a warning",
     )
     parser.add_argument(
@@ -109,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
         ingest_logger.setLevel(level)
     if not result.rows:
         raise IngestError(f"{args.source}: no recording could be ingested")
-    write_episodes(args.output, result.rows)
+    # Without hand streams in_hand was not observed: the table (and so the KB) says so.
+    write_episodes(
+        args.output, result.rows, unmeasured=() if config.measure_hands else ("in_hand",)
+    )
     skipped = f", {len(result.failures)} skipped" if result.failures else ""
     note(
         f"{result.recordings} recordings ingested{skipped}, {result.messages} messages -> "

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from semkg._atomic import atomic_write
+from semkg.episodes import UNMEASURED_COLUMN
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
 from semkg.ingest.detect import ObjectReport, detect_report
@@ -538,11 +539,20 @@ def ingest(
     return IngestResult(tuple(rows), tuple(failures), len(done), messages, hands, objects)
 
 
-def write_episodes(path: str | Path, rows: Iterable[EpisodeRow]) -> Path:
-    """Write the episodes table atomically (a temporary file, then ``os.replace``)."""
+def write_episodes(
+    path: str | Path, rows: Iterable[EpisodeRow], *, unmeasured: Sequence[str] = ()
+) -> Path:
+    """Write the episodes table atomically (a temporary file, then ``os.replace``).
+
+    *unmeasured* names the criteria the recordings could not observe (``in_hand``
+    under ``--no-hands``): every row then says so in an ``unmeasured`` column,
+    which ``build`` carries into the KB.
+    """
     path = Path(path)
+    marker = ";".join(unmeasured)
     with atomic_write(path) as handle:
         writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(EPISODE_COLUMNS)
-        writer.writerows(row.as_csv() for row in rows)
+        writer.writerow(EPISODE_COLUMNS + ((UNMEASURED_COLUMN,) if marker else ()))
+        for row in rows:
+            writer.writerow(row.as_csv() + ((marker,) if marker else ()))
     return path
