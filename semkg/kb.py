@@ -362,7 +362,7 @@ class KnowledgeBase:
     def _learn_recognition(
         self, counts: CountTable, episodes: EpisodeSet | None, restored: RestoredState | None
     ) -> None:
-        """The involvement-type model, action prior and calibrated exponents."""
+        """The involvement-type model, action prior, size term and calibrated temperatures."""
         if restored is not None:
             type_counts = restored.type_counts
             gamma = restored.type_concentration
