@@ -143,8 +143,8 @@ class TypeModel:
     base
         ``(A, O, 8)`` base distribution ``m_ao`` (zero at type ``000``).
     concentration
-        ``gamma``; ``nan`` when the types were not observed jointly (count
-        tables) and the independence split is used instead.
+        ``gamma``. (From count tables, where the types were not observed
+        jointly, there is no model and the independence split is used.)
     """
 
     base: FloatArray

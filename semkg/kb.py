@@ -56,6 +56,7 @@ from semkg.recognition import (
     fit_size_model,
     fit_temperatures,
     involvement_probability,
+    normalise_log_scores,
 )
 from semkg.stats import (
     LABELS,
@@ -615,9 +616,9 @@ class KnowledgeBase:
             For an empty object set or a malformed involvement type.
         """
         batch, columns = self._observations([observed])
-        log_score = self._scorer.log_score(batch, closed_world=closed_world)
-        probability = np.exp(self._scorer.log_posterior(batch, closed_world=closed_world)[0])
-        log_score = log_score[0]
+        scores_row = self._scorer.log_score(batch, closed_world=closed_world)
+        probability = np.exp(normalise_log_scores(scores_row)[0])
+        log_score = scores_row[0]
         given = set(columns)
         required_code = Label.REQUIRED.code
         scores = [

@@ -84,6 +84,7 @@ __all__ = [
     "fit_temperatures",
     "involvement_probability",
     "involvement_tables",
+    "normalise_log_scores",
     "poisson_binomial_log",
 ]
 
@@ -365,10 +366,10 @@ class ActionScorer:
 
     def log_posterior(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` normalised log posterior over actions."""
-        return _normalise(self.log_score(batch, closed_world=closed_world))
+        return normalise_log_scores(self.log_score(batch, closed_world=closed_world))
 
 
-def _normalise(log_score: FloatArray) -> FloatArray:
+def normalise_log_scores(log_score: FloatArray) -> FloatArray:
     """Rows of log scores as log probabilities (``-inf`` stays ``-inf``)."""
     with np.errstate(invalid="ignore"):
         return np.asarray(log_score - special.logsumexp(log_score, axis=1, keepdims=True))
@@ -416,23 +417,20 @@ def fit_temperatures(
     n_folds = int(fold.max()) + 1 if fold.size else 0
     if n_folds < 2:
         return Temperatures()
-    total = episodes.counts()
+    # The type counts hold n (all types) and k (types 1-7): no separate count pass.
     total_types = episodes.type_counts()
     total_sizes = episodes.size_counts()
-    per_action_total = np.bincount(episodes.action_index, minlength=len(episodes.actions))
+    per_action_total = episodes.episodes_per_action()
     collected: dict[
         tuple[bool, bool], list[tuple[FloatArray, FloatArray, IntArray, NDArray[np.str_]]]
     ] = {(typed, closed): [] for typed in (False, True) for closed in (False, True)}
     for f in range(n_folds):
         test = fold == f
         held = episodes.select(test)
-        held_counts = held.counts()
-        n = total.episodes - held_counts.episodes
-        k = total.involved - held_counts.involved
         types = total_types - held.type_counts()
-        per_action = per_action_total - np.bincount(
-            held.action_index, minlength=len(episodes.actions)
-        )
+        n = types.sum(axis=-1)
+        k = types[..., 1:].sum(axis=-1)
+        per_action = per_action_total - held.episodes_per_action()
         held_sizes = held.size_counts()
         sizes = total_sizes.copy()
         sizes[:, : held_sizes.shape[1]] -= held_sizes
