@@ -53,8 +53,10 @@ def hard_cases(seeds: list[int], per_case: int, fmt: str) -> int:
                 total[0] += score.true_positive
                 total[1] += score.false_positive
                 total[2] += score.false_negative
-    print(f"{per_case} recordings per case and seed, seeds {seeds}, {fmt}; "
-          "precision / recall (true positives + false negatives, false positives)")
+    print(
+        f"{per_case} recordings per case and seed, seeds {seeds}, {fmt}; "
+        "precision / recall (true positives + false negatives, false positives)"
+    )
     print("| case | in_hand P / R | moved P / R |")
     print("|---|---|---|")
     for case in HARD_CASES:

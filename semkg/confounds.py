@@ -455,7 +455,7 @@ def find_confounds(
     labels_without, confidences_without = _labels_without(kb, rows)
     results = []
     for row, p_adj, label_without, confidence_without in zip(
-        rows, adjusted, labels_without, confidences_without
+        rows, adjusted, labels_without, confidences_without, strict=False
     ):
         i, j = row["i"], row["j"]
         results.append(

@@ -140,7 +140,7 @@ def _table(
     head = "".join(f"<th>{_e(c)}</th>" for c in columns)
     body = "".join(
         f'<tr class="{cls}">' + "".join(f"<td>{cell}</td>" for cell in row) + "</tr>"
-        for row, cls in zip(rows, classes)
+        for row, cls in zip(rows, classes, strict=False)
     )
     return (
         (_STYLE % _label_css())

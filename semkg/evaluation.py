@@ -223,7 +223,11 @@ def fold_labels(
     """
     if isinstance(groups, str):
         by_name: dict[str, Sequence[str]] = dict(
-            zip(GROUPINGS, (episodes.participants, episodes.scenes, episodes.episode_ids))
+            zip(
+                GROUPINGS,
+                (episodes.participants, episodes.scenes, episodes.episode_ids),
+                strict=False,
+            )
         )
         if groups not in by_name:
             raise ParameterError(

@@ -185,7 +185,10 @@ def problog_program(kb: KnowledgeBase) -> str:
         for j, o in enumerate(objects):
             lines.append(f"level({a}, {o}, {LABELS[labels[i][j]].value}).")
     lines.append("")
-    for atom, name in [*zip(actions, kb.actions), *zip(objects, kb.objects)]:
+    for atom, name in [
+        *zip(actions, kb.actions, strict=False),
+        *zip(objects, kb.objects, strict=False),
+    ]:
         lines.append(f"name({atom}, {_quote(name)}).")
     return "\n".join(lines) + "\n"
 
@@ -207,7 +210,7 @@ def _size_rules(kb: KnowledgeBase, actions: list[str], trained: NDArray[np.bool_
         for m, value in enumerate(table[i]):
             lines.append(f"{_probability(value)}::size_closed({a}, {m}).")
     other = _tempered(sizes.beyond[:, None], temperature, trained)[:, 0].tolist()
-    for a, value in zip(actions, other):
+    for a, value in zip(actions, other, strict=False):
         lines.append(f"{_probability(value)}::size_other_closed({a}).")
     return lines
 
@@ -236,7 +239,7 @@ def _choice(
     probability = np.exp(tempered - special.logsumexp(tempered))
     choices = [
         f"{_probability(p)}::{predicate}({a})"
-        for a, p, keep in zip(atoms, probability.tolist(), trained.tolist())
+        for a, p, keep in zip(atoms, probability.tolist(), trained.tolist(), strict=False)
         if keep
     ]
     return "; ".join(choices) + "."

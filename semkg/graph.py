@@ -113,7 +113,7 @@ def kb_graph(
     else:
         codes = [Label(label).code for label in labels]
         keep = np.isin(kb.labels_, codes)
-    for i, j in zip(*np.nonzero(keep)):
+    for i, j in zip(*np.nonzero(keep), strict=False):
         mean = float(kb.mean_[i, j])
         graph.add_edge(
             action_node(kb.actions[i]),

@@ -748,7 +748,9 @@ class KnowledgeBase:
         """The per-pair pseudo-counts in effect (pairs with any)."""
         self._check_fitted()
         result: PseudoCounts = {}
-        for i, j in zip(*np.nonzero((self.pseudo_alpha_ != 0) | (self.pseudo_beta_ != 0))):
+        for i, j in zip(
+            *np.nonzero((self.pseudo_alpha_ != 0) | (self.pseudo_beta_ != 0)), strict=False
+        ):
             result[(self.actions[i], self.objects[j])] = (
                 float(self.pseudo_alpha_[i, j]),
                 float(self.pseudo_beta_[i, j]),

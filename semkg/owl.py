@@ -292,11 +292,11 @@ def _soma_view(b: _Builder, kb: KnowledgeBase, base: str) -> None:
             b.add(_n(iri), _RDF + "type", _CLASS)
         return _n(iri)
 
-    for name, iri in zip(kb.counts_.objects, objects):
+    for name, iri in zip(kb.counts_.objects, objects, strict=False):
         soma = links.object_class(name)
         if soma:
             b.add(_n(iri), _RDFS + "subClassOf", declare(soma))
-    for name, iri in zip(kb.counts_.actions, actions):
+    for name, iri in zip(kb.counts_.actions, actions, strict=False):
         task = links.task(name)
         if task:
             b.add(_n(iri), _RDFS + "subClassOf", b.some(DUL + "executesTask", declare(task)))

@@ -105,7 +105,7 @@ def undecided_pairs(kb: KnowledgeBase) -> tuple[UndecidedPair, ...]:
             confidence=float(kb.confidence_[i, j]),
             episodes_needed=float(kb.episodes_needed_[i, j]),
         )
-        for i, j in zip(*np.nonzero(kb.undecided_))
+        for i, j in zip(*np.nonzero(kb.undecided_), strict=False)
     ]
     rows.sort(key=lambda r: (r.episodes_needed, r.action, r.object))
     return tuple(rows)

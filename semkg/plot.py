@@ -190,7 +190,7 @@ def posterior(
     theta = np.linspace(0.0, 1.0, 501)
     thresholds = kb.thresholds_
     colours = [f"C{k % 10}" for k in range(len(pairs))]
-    for (action, obj), colour in zip(pairs, colours):
+    for (action, obj), colour in zip(pairs, colours, strict=False):
         i, j = kb.action_index(action), kb.object_index(obj)
         single = BetaPosterior(kb.posterior_.alpha[i, j], kb.posterior_.beta[i, j])
         density = np.nan_to_num(np.asarray(single.pdf(theta), dtype=float), posinf=0.0)
@@ -315,14 +315,16 @@ def _layered_positions(graph: Any) -> dict[str, tuple[float, float]]:
     def heights(count: int) -> np.ndarray:
         return np.linspace(1.0, -1.0, count) if count > 1 else np.zeros(count)
 
-    positions = {n: (-1.0, float(y)) for n, y in zip(actions, heights(len(actions)))}
+    positions = {n: (-1.0, float(y)) for n, y in zip(actions, heights(len(actions)), strict=False)}
 
     def barycentre(node: str) -> float:
         ys = [positions[a][1] for a in graph.neighbors(node)]
         return -float(np.mean(ys)) if ys else 2.0
 
     ordered = sorted(objects, key=lambda n: (barycentre(n), objects.index(n)))
-    positions.update({n: (1.0, float(y)) for n, y in zip(ordered, heights(len(ordered)))})
+    positions.update(
+        {n: (1.0, float(y)) for n, y in zip(ordered, heights(len(ordered)), strict=False)}
+    )
     return positions
 
 

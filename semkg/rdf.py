@@ -204,7 +204,7 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
         (t["Action"], counts.actions, action_iris, action_scores),
         (t["Object"], counts.objects, object_iris, object_extras),
     ):
-        for position, (name, iri) in enumerate(zip(names, iris)):
+        for position, (name, iri) in enumerate(zip(names, iris, strict=False)):
             s = _iri(iri)
             yield f"{s} {t['type']} {t['Class']} ."
             yield f"{s} {t['subClassOf']} {kind} ."
@@ -216,7 +216,7 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     # Taxonomy parents are object classes of their own; the links make the
     # children their subclasses (queries can ask at either level).
     if kb.taxonomy_ is not None:
-        by_name = dict(zip(counts.objects, object_iris))
+        by_name = dict(zip(counts.objects, object_iris, strict=False))
         for child, parent in kb.taxonomy_.links():
             if child in by_name and parent in by_name:
                 yield f"{_iri(by_name[child])} {t['subClassOf']} {_iri(by_name[parent])} ."
@@ -423,14 +423,15 @@ def _class_scores(
             log_one_minus_mean.sum(axis=1).tolist(),
             log_not_involved.sum(axis=1).tolist(),
             kb.action_episodes_.tolist(),
+            strict=False,
         )
     ]
-    for scores, log_prior in zip(actions, kb.action_log_prior_.tolist()):
+    for scores, log_prior in zip(actions, kb.action_log_prior_.tolist(), strict=False):
         if math.isfinite(log_prior):
             scores.append(f"{t['logActionPrior']} {_double(log_prior)}")
     if kb.size_model_ is not None and kb.size_counts_ is not None:
         for scores, counts, beyond in zip(
-            actions, kb.size_counts_.tolist(), kb.size_model_.beyond.tolist()
+            actions, kb.size_counts_.tolist(), kb.size_model_.beyond.tolist(), strict=False
         ):
             scores.append(f"{t['sizeCounts']} {_string(format_size_counts(counts))}")
             scores.append(f"{t['logSizeCorrectionOther']} {_double(beyond)}")
@@ -441,7 +442,7 @@ def _class_scores(
             (actions, hierarchical.action_effects),
             (objects, hierarchical.object_effects),
         ):
-            for scores, effect in zip(extra, effects.tolist()):
+            for scores, effect in zip(extra, effects.tolist(), strict=False):
                 scores.append(f"{t['priorEffect']} {_double(effect)}")
     return actions, objects
 

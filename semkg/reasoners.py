@@ -127,7 +127,9 @@ def run_reasoner(
         command = [java, f"-Xmx{memory_mb}M", "-cp", classpath, *main]
         start = time.perf_counter()
         try:
-            done = subprocess.run(command, check=False, capture_output=True, text=True, timeout=timeout)
+            done = subprocess.run(
+                command, check=False, capture_output=True, text=True, timeout=timeout
+            )
         except subprocess.TimeoutExpired:
             return ReasonerRun(reasoner, task, time.perf_counter() - start, False, None, "")
         seconds = time.perf_counter() - start

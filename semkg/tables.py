@@ -152,7 +152,7 @@ def _read_csv(file: Path, text: str) -> tuple[list[str], Iterator[tuple[int, dic
                 raise EpisodeFormatError(
                     f"{file}:{line_no}: expected {len(header)} values, found {len(values)}"
                 )
-            yield line_no, {h: v.strip() for h, v in zip(header, values)}
+            yield line_no, {h: v.strip() for h, v in zip(header, values, strict=False)}
 
     return header, rows()
 
@@ -473,7 +473,7 @@ def load_counts(path: PathLike) -> CountTable:
         obj = _name(file, line_no, "object", row["object"])
         n = _count(file, line_no, "episodes", row["episodes"])
         ks = [_count(file, line_no, c, row[c]) for c in EPISODE_FLAG_COLUMNS]
-        for column, k in zip(EPISODE_FLAG_COLUMNS, ks):
+        for column, k in zip(EPISODE_FLAG_COLUMNS, ks, strict=False):
             if k > n:
                 raise EpisodeFormatError(
                     f"{file}:{line_no}: column {column!r} is {k}, above the {n} episodes"
@@ -550,7 +550,7 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
     episode_sets = [t for t in tables if isinstance(t, EpisodeSet)]
     if len(episode_sets) == len(tables):
         merged = episode_sets[0]
-        for path, more in zip(paths[1:], episode_sets[1:]):
+        for path, more in zip(paths[1:], episode_sets[1:], strict=False):
             try:
                 merged = merged.concat(more)
             except ValueError as err:

@@ -86,7 +86,7 @@ def test_analyze_with_taxonomy(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_analyze_refuses_counts(capsys: pytest.CaptureFixture[str], fig4_6: Path) -> None:
     code, _, err = _run(capsys, "analyze", str(fig4_6))
-    assert code == 1 and "per-episode" in err and "\n" == err[-1] and err.count("\n") == 1
+    assert code == 1 and "per-episode" in err and err[-1] == "\n" and err.count("\n") == 1
 
 
 def test_evaluate_json(capsys: pytest.CaptureFixture[str]) -> None:

@@ -113,7 +113,7 @@ def test_sampled_p_value_agrees_with_exact(monkeypatch: pytest.MonkeyPatch, k, n
 
 def _brute_force_p_value(k: list[int], n: list[int]) -> float:
     """Reference: every table in integers, summed as exact fractions."""
-    pairs = [(a, b) for a, b in zip(k, n) if b > 0]
+    pairs = [(a, b) for a, b in zip(k, n, strict=False) if b > 0]
     total, size = sum(a for a, _ in pairs), sum(b for _, b in pairs)
     if len(pairs) < 2 or total in (0, size):
         return 1.0
@@ -122,7 +122,7 @@ def _brute_force_p_value(k: list[int], n: list[int]) -> float:
     mass = Fraction(0)
     for table in itertools.product(*(range(b + 1) for _, b in pairs)):
         if sum(table) == total:
-            weight = math.prod(math.comb(b, t) for t, (_, b) in zip(table, pairs))
+            weight = math.prod(math.comb(b, t) for t, (_, b) in zip(table, pairs, strict=False))
             if math.log(weight) <= bound:
                 mass += weight
     return float(mass / math.comb(size, total))

@@ -26,7 +26,7 @@ def test_design_of_the_study() -> None:
     assert len(episodes) == 150
     assert episodes.actions == THESIS_ACTIONS and episodes.objects == THESIS_OBJECTS
     assert episodes.present.all()
-    cells = Counter(zip(episodes.participants, episodes.scenes))
+    cells = Counter(zip(episodes.participants, episodes.scenes, strict=False))
     assert len(cells) == 30 and set(cells.values()) == {5}
 
 

@@ -162,7 +162,7 @@ def test_shared_epic55_extract() -> None:
 def test_shared_alfred_extract() -> None:
     episodes = read_alfred(_shared("alfred/subgoals.csv"))
     assert (len(episodes), len(episodes.actions), len(episodes.objects)) == (24492, 7, 85)
-    counts = dict(zip(episodes.actions, np.bincount(episodes.action_index).tolist()))
+    counts = dict(zip(episodes.actions, np.bincount(episodes.action_index).tolist(), strict=False))
     assert counts["PickupObject"] == 10286 and counts["SliceObject"] == 1001
     assert all(episodes.scenes)
 

@@ -36,7 +36,10 @@ def test_owl_export_is_one_ontology_with_tbox_and_axioms(
         if (r, OWL.onProperty, SEMKG.requiresObject) in graph
     }
     # With align, role-typed fillers (Knife and isClassifiedBy some Instrument) come on top.
-    assert {f for f in fillers if isinstance(f, URIRef)} == {URIRef(KB + "Knife"), URIRef(KB + "Apple")}
+    assert {f for f in fillers if isinstance(f, URIRef)} == {
+        URIRef(KB + "Knife"),
+        URIRef(KB + "Apple"),
+    }
     soma_knife = URIRef("http://www.ease-crc.org/ont/SOMA.owl#Knife")
     assert ((URIRef(KB + "Knife"), RDFS.subClassOf, soma_knife) in graph) is align
 
@@ -88,8 +91,8 @@ def test_problog_actions_for_objects_equal_the_api(
     objects: list[str], closed: bool, action_prior: str
 ) -> None:
     kb = KnowledgeBase(action_prior=action_prior).fit(thesis_episodes())
-    atoms = dict(zip(kb.objects, problog_atoms(kb.objects)))
-    actions = dict(zip(kb.actions, problog_atoms(kb.actions)))
+    atoms = dict(zip(kb.objects, problog_atoms(kb.objects), strict=False))
+    actions = dict(zip(kb.actions, problog_atoms(kb.actions), strict=False))
     world = "closed" if closed else "open"
     evidence = [f"evidence(observed_{world}({atoms[o]}))." for o in objects]
     if closed:
@@ -108,8 +111,8 @@ def test_problog_actions_for_objects_equal_the_api(
 
 def test_problog_untempered_model_is_the_generative_one() -> None:
     kb = KnowledgeBase(prior="uniform").fit(thesis_episodes())
-    atoms = dict(zip(kb.objects, problog_atoms(kb.objects)))
-    actions = dict(zip(kb.actions, problog_atoms(kb.actions)))
+    atoms = dict(zip(kb.objects, problog_atoms(kb.objects), strict=False))
+    actions = dict(zip(kb.actions, problog_atoms(kb.actions), strict=False))
     answer = _evaluate(
         problog_program(kb) + f"evidence(observed({atoms['pen']})).\nquery(action(A)).\n"
     )
@@ -125,7 +128,7 @@ def test_problog_objects_for_action_equal_the_api(thesis_kb: KnowledgeBase) -> N
         problog_program(thesis_kb) + "query(requires(cut_the_apple, O)).\n"
         "query(required_object(cut_the_apple, O)).\n"
     )
-    atoms = dict(zip(thesis_kb.objects, problog_atoms(thesis_kb.objects)))
+    atoms = dict(zip(thesis_kb.objects, problog_atoms(thesis_kb.objects), strict=False))
     for obj in thesis_kb.objects_for("cut the apple").objects:
         assert answer[f"requires(cut_the_apple,{atoms[obj.object]})"] == pytest.approx(
             obj.mean, rel=1e-12

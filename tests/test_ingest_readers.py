@@ -249,7 +249,7 @@ def test_ros1_index_payloads_equal_iterated_messages(tmp_path: Path) -> None:
             expected = [(t, raw) for c, t, raw in reader.messages([conn])]
             assert [t for t, _ in expected] == times.tolist()
             assert [raw for _, raw in expected] == [
-                buf[s:e].tobytes() for s, e in zip(starts, ends)
+                buf[s:e].tobytes() for s, e in zip(starts, ends, strict=False)
             ]
 
 

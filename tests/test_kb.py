@@ -127,7 +127,7 @@ def _expected_posterior(kb: KnowledgeBase, log_likelihood: np.ndarray, temperatu
         float,
     )
     score = (np.log(per_action / per_action.sum()) + log_likelihood) / temperature
-    return dict(zip(kb.actions, np.exp(score - np.logaddexp.reduce(score))))
+    return dict(zip(kb.actions, np.exp(score - np.logaddexp.reduce(score)), strict=False))
 
 
 def _poisson_binomial(p: np.ndarray) -> np.ndarray:

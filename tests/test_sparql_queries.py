@@ -55,7 +55,7 @@ def test_objects_for_action_equals_the_api(
     rows = sparql.run(store, "objects_for_action", actionLabel=action).rows
     api = thesis_kb.objects_for(action).objects
     assert [r["objectLabel"] for r in rows] == [o.object for o in api]
-    for row, obj in zip(rows, api):
+    for row, obj in zip(rows, api, strict=False):
         assert (
             row["level"]
             == SEMKG_IRI
@@ -136,7 +136,7 @@ def test_undecided_pairs_rows(store: sparql.Backend, thesis_kb: KnowledgeBase) -
     rows = sparql.run(store, "undecided_pairs").rows
     expected = sorted(
         (float(thesis_kb.confidence_[i, j]), thesis_kb.actions[i], thesis_kb.objects[j])
-        for i, j in zip(*np.nonzero(thesis_kb.undecided_))
+        for i, j in zip(*np.nonzero(thesis_kb.undecided_), strict=False)
     )
     assert [(r["confidence"], r["actionLabel"], r["objectLabel"]) for r in rows] == expected
     assert [(r["actionLabel"], r["objectLabel"]) for r in rows] == [

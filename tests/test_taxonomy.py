@@ -119,7 +119,10 @@ def test_counts_give_only_bounds() -> None:
 def test_parent_counts_are_bounded_by_the_children(rows) -> None:
     objects = ["knife", "butter knife", "bread"]
     episodes = make_episodes(
-        [("slice", "", "", {o: "110" for o, used in zip(objects, row) if used}) for row in rows],
+        [
+            ("slice", "", "", {o: "110" for o, used in zip(objects, row, strict=False) if used})
+            for row in rows
+        ],
         objects,
     )
     expanded = expand_episodes(episodes, TAXONOMY).counts()

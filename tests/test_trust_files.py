@@ -114,9 +114,8 @@ def test_a_killed_write_leaves_a_named_temporary_that_the_next_write_removes(
 )
 def test_impossible_targets_are_one_line_errors(tmp_path: Path, where: str, words: str) -> None:
     target = where if where in ("", "/proc/semkg-kb.ttl") else str(tmp_path / where)
-    with pytest.raises(OutputError, match=words) as caught:
-        with atomic_write(target) as handle:
-            handle.write("x")
+    with pytest.raises(OutputError, match=words) as caught, atomic_write(target) as handle:
+        handle.write("x")
     assert "\n" not in str(caught.value)
     assert _leftovers(tmp_path) == []
 
@@ -134,17 +133,18 @@ def test_full_or_read_only_disks_keep_the_old_file(
         raise OSError(code, os.strerror(code))
 
     monkeypatch.setattr(os, "fsync", fail)
-    with pytest.raises(OutputError, match=f"kb.ttl: cannot be written \\({words}"):
-        with atomic_write(target) as handle:
-            handle.write("new")
+    with (
+        pytest.raises(OutputError, match=f"kb.ttl: cannot be written \\({words}"),
+        atomic_write(target) as handle,
+    ):
+        handle.write("new")
     assert target.read_text(encoding="utf-8") == "old" and _leftovers(tmp_path) == []
 
 
 def test_an_error_of_the_block_is_not_relabelled(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError):
-        with atomic_write(tmp_path / "out.txt") as handle:
-            handle.write("x")
-            open(tmp_path / "absent.txt", encoding="utf-8").close()
+    with pytest.raises(FileNotFoundError), atomic_write(tmp_path / "out.txt") as handle:
+        handle.write("x")
+        open(tmp_path / "absent.txt", encoding="utf-8").close()
     assert _leftovers(tmp_path) == [] and not (tmp_path / "out.txt").exists()
 
 

@@ -3,6 +3,7 @@ and a fuzz test: nothing but semkg's own errors ever comes out of them."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import tempfile
 from pathlib import Path
@@ -26,13 +27,17 @@ ROW = {"episode": "e1", "action": "cut", "object": "knife", "in_hand": 1, "moved
 
 REFUSED = {
     "a CSV value over 131,072 characters": (
-        COUNTS + "a," + "x" * 140_000 + ",3,1,1,0\n", ":2:", "field larger than field limit"
+        COUNTS + "a," + "x" * 140_000 + ",3,1,1,0\n",
+        ":2:",
+        "field larger than field limit",
     ),
     "a count at 2^63": (COUNTS + f"a,o,{2**63},1,1,0\n", ":2:", "too large for a count"),
     "a count of 4,400 digits": (COUNTS + "a,o," + "9" * 4400 + ",1,1,0\n", ":2:", "too large"),
     "1_0 as a count": (COUNTS + "a,o,1_0,1,1,0\n", ":2:", "whole number, found '1_0'"),
     "Arabic-Indic digits as a count": (
-        COUNTS + "a,o,\u0661\u0660,1,1,0\n", ":2:", "must be a whole number"
+        COUNTS + "a,o,\u0661\u0660,1,1,0\n",
+        ":2:",
+        "must be a whole number",
     ),
     "a NUL byte in a name": (COUNTS + "a,o\x00x,3,1,1,0\n", ":2:", "U+0000"),
     "U+2028 inside a quoted name": (EPISODES + 'e1,cut,"kn\u2028ife",1,0,0\n', ":2:", "U+2028"),
@@ -46,15 +51,24 @@ REFUSED = {
         "U+0007",
     ),
     "30,000 duplicate columns": (
-        EPISODES.strip() + ",episode" * 30_000 + "\n", ":1:", "'episode' appears twice"
+        EPISODES.strip() + ",episode" * 30_000 + "\n",
+        ":1:",
+        "'episode' appears twice",
     ),
     "a JSON object as a name": (
-        json.dumps({**ROW, "object": {"name": "knife"}}) + "\n", ":1:", "must be a string"
+        json.dumps({**ROW, "object": {"name": "knife"}}) + "\n",
+        ":1:",
+        "must be a string",
     ),
-    "JSON nested 200,000 deep": ('{"episode": ' + "[" * 200_000 + "]" * 200_000 + "}\n", ":1:",
-                                 "nested too deeply"),  # fmt: skip
+    "JSON nested 200,000 deep": (
+        '{"episode": ' + "[" * 200_000 + "]" * 200_000 + "}\n",
+        ":1:",
+        "nested too deeply",
+    ),  # fmt: skip
     "a JSON integer of 4,400 digits": (
-        json.dumps(ROW).replace('"e1"', "9" * 4400) + "\n", ":1:", "not acceptable JSON"
+        json.dumps(ROW).replace('"e1"', "9" * 4400) + "\n",
+        ":1:",
+        "not acceptable JSON",
     ),
     "a JSON key twice": ('{"episode": "e1", ' + json.dumps(ROW)[1:] + "\n", ":1:", "twice"),
 }
@@ -88,7 +102,7 @@ def test_line_separators_inside_json_strings_do_not_split_records(tmp_path: Path
 
 
 def test_unicode_names_and_windows_line_ends_are_read(tmp_path: Path) -> None:
-    text = (EPISODES + "e1,schneiden,Messer ü,1,0,0\ne1,schneiden,\"Brett, groß\",0,1,0\n")
+    text = EPISODES + 'e1,schneiden,Messer ü,1,0,0\ne1,schneiden,"Brett, groß",0,1,0\n'
     episodes = load_episodes(write(tmp_path / "t.csv", text.replace("\n", "\r\n")))
     assert episodes.objects == ("Messer ü", "Brett, groß")
 
@@ -158,8 +172,9 @@ def _csv_texts(draw: st.DrawFn) -> bytes:
 
 _JSON_VALUES = st.recursive(
     st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.sampled_from(_ODD)),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=3), inner,
-                                                                 max_size=3),  # fmt: skip
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=3), inner, max_size=3)
+    ),  # fmt: skip
     max_leaves=6,
 )
 
@@ -190,10 +205,8 @@ def test_fuzz_table_readers_raise_only_semkg_errors(data: bytes) -> None:
                 reader(path)
             except SemkgError as err:
                 assert "\n" not in str(err)
-        try:
+        with contextlib.suppress(SemkgError):
             load_tables([path, path])
-        except SemkgError:
-            pass
 
 
 def test_a_latin1_query_file_is_one_line(

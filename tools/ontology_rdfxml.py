@@ -26,7 +26,9 @@ def rdfxml(turtle: Path) -> str:
     graph.serialize(out, format="xml", encoding="utf-8")
     text = out.getvalue().decode("utf-8")
     declaration, _, body = text.partition("\n")
-    note = f"<!-- Generated from {turtle.name} by tools/ontology_rdfxml.py: edit the Turtle file. -->"
+    note = (
+        f"<!-- Generated from {turtle.name} by tools/ontology_rdfxml.py: edit the Turtle file. -->"
+    )
     return f"{declaration}\n{note}\n{body}"
 
 

@@ -18,6 +18,7 @@ to. Only :mod:`argparse` is imported for that (:mod:`difflib` on an error), so `
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import sys
@@ -98,7 +99,8 @@ def _add_verbose_everywhere(parser: argparse.ArgumentParser) -> None:
     for current in _all_parsers(parser):
         if current is parser:
             continue
-        try:
+        # A command with its own -v/--verbose keeps it.
+        with contextlib.suppress(argparse.ArgumentError):
             current.add_argument(
                 "-v",
                 "--verbose",
@@ -106,8 +108,6 @@ def _add_verbose_everywhere(parser: argparse.ArgumentParser) -> None:
                 default=argparse.SUPPRESS,
                 help="log progress to stderr (also accepted before the command)",
             )
-        except argparse.ArgumentError:
-            pass  # the command's own -v/--verbose
 
 
 def _chosen_parser(

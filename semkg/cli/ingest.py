@@ -90,7 +90,7 @@ def _logs_through(stream: object) -> Iterator[None]:
     try:
         yield
     finally:
-        for handler, old in zip(moved, previous):
+        for handler, old in zip(moved, previous, strict=False):
             if old is not None:
                 handler.setStream(old)
 

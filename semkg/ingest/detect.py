@@ -468,7 +468,7 @@ def _runs(
     starts = grid[np.flatnonzero(edges == 1)]
     stops = grid[np.flatnonzero(edges == -1) - 1]
     merged: list[tuple[float, float]] = []
-    for a, b in zip(starts.tolist(), stops.tolist()):
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=False):
         if merged and a - merged[-1][1] <= join:
             merged[-1] = (merged[-1][0], b)
         else:
@@ -498,9 +498,7 @@ def _gaps_bridged(stream: PoseStream, max_gap: float) -> int:
     return int(np.count_nonzero((dt > 2.0 * step) & (dt <= max_gap)))
 
 
-def detect_report(
-    recording: Recording, params: DetectionParams
-) -> Mapping[str, ObjectReport]:
+def detect_report(recording: Recording, params: DetectionParams) -> Mapping[str, ObjectReport]:
     """Flags of every object present in *recording* with their evidence, by object name."""
     evidence: dict[tuple[str, str], _Evidence] = {}
     for name, pose in recording.objects.items():
@@ -523,8 +521,12 @@ def detect_report(
                 if other_hand != hand_name or other == name:
                     continue
                 # The other object's evidence and position on this pair's grid.
-                theirs_held = np.interp(mine.grid, theirs.grid,
-                                        (theirs.carried | theirs.steadied).astype(float)) > 0.5
+                theirs_held = (
+                    np.interp(
+                        mine.grid, theirs.grid, (theirs.carried | theirs.steadied).astype(float)
+                    )
+                    > 0.5
+                )
                 below = np.column_stack([np.interp(mine.grid, theirs.grid, theirs.positions[:, k])
                                          for k in range(3)])  # fmt: skip
                 # Grown by a window: a window that saw the support for part of

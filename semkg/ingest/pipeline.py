@@ -197,7 +197,7 @@ def load_manifest(path: str | Path) -> list[Job]:
             raise IngestError(
                 f"{path}: line {number}: expected {len(header)} fields, got {len(row)}"
             )
-        cells = dict(zip(header, (c.strip() for c in row)))
+        cells = dict(zip(header, (c.strip() for c in row), strict=False))
         for column in _MANIFEST_REQUIRED:
             if not cells[column]:
                 raise IngestError(f"{path}: line {number}: empty {column}")
@@ -521,7 +521,7 @@ def ingest(
     rows: list[EpisodeRow] = []
     messages = 0
     done: list[MapResult] = []
-    for job, result in zip(usable, mapped):
+    for job, result in zip(usable, mapped, strict=False):
         if result.error is not None:
             if not keep_going:
                 raise IngestError(result.error)

@@ -223,7 +223,9 @@ def _read_bag(path: Path, config: IngestConfig) -> Recording:
                 t, xyz = decode_pose_stamped_at(buf, starts, ends, cdr=cdr)
                 found.pose(where, name, _stamped_or_logged(t, log_times, conn.topic, found), xyz)
                 continue
-            raws = [buf[s:e].tobytes() for s, e in zip(starts.tolist(), ends.tolist())]
+            raws = [
+                buf[s:e].tobytes() for s, e in zip(starts.tolist(), ends.tolist(), strict=False)
+            ]
             if kind == "tf":
                 frames = decode_tf_indexed(raws, cdr=cdr)
                 found.frames.update(f.lstrip("/") for f in frames)

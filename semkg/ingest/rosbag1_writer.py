@@ -112,7 +112,7 @@ def write_ros1(path: Path, topics: Sequence[Ros1Topic], typestore: Typestore) ->
         -1, _PREFIX.itemsize
     )
     offset = 0
-    for cid, topic in enumerate(topics):
+    for topic in topics:
         mine = slice(offset, offset + topic.times.size)
         offset += topic.times.size
         data_at = starts[mine] + _PREFIX.itemsize
@@ -120,7 +120,7 @@ def write_ros1(path: Path, topics: Sequence[Ros1Topic], typestore: Typestore) ->
             matrix = np.frombuffer(topic.payloads, np.uint8).reshape(-1, topic.size)
             chunk[data_at[:, None] + np.arange(topic.size)] = matrix
         else:
-            for at, payload in zip(data_at.tolist(), topic.payloads):
+            for at, payload in zip(data_at.tolist(), topic.payloads, strict=False):
                 chunk[at : at + len(payload)] = np.frombuffer(payload, np.uint8)
     with path.open("xb") as out:
         out.write(b"#ROSBAG V2.0\n")

@@ -238,7 +238,7 @@ def write_recording(
     with Writer2(path, version=9, storage_plugin=plugin) as writer:
         conns = [writer.add_connection(t[0], t[1], typestore=typestore) for t in topics]
         for k, i, stamp in zip(
-            which[order].tolist(), index[order].tolist(), log_times[order].tolist()
+            which[order].tolist(), index[order].tolist(), log_times[order].tolist(), strict=False
         ):
             writer.write(conns[k], stamp, payload_lists[k][i])
     return total

@@ -81,7 +81,7 @@ def _min_jerk(u: Vector) -> Vector:
 def _keyframes(t: Vector, keys: Sequence[tuple[float, Vector]]) -> Vector:
     """A path through ``(time, position)`` keys, minimum-jerk between them."""
     out = np.tile(keys[0][1], (t.size, 1)).astype(np.float64)
-    for (t0, p0), (t1, p1) in zip(keys[:-1], keys[1:]):
+    for (t0, p0), (t1, p1) in zip(keys[:-1], keys[1:], strict=False):
         inside = t >= t0
         if t1 > t0:
             s = _min_jerk((t[inside] - t0) / (t1 - t0))
@@ -119,8 +119,9 @@ class _Case:
         # held object shares (it is part of the hand's true path).
         self.sway = {
             hand: rng.uniform(0.001, 0.004, 3)
-            * np.sin(2 * np.pi * rng.uniform(0.2, 0.6, 3) * self.t[:, None]
-                     + rng.uniform(0, 6.3, 3))
+            * np.sin(
+                2 * np.pi * rng.uniform(0.2, 0.6, 3) * self.t[:, None] + rng.uniform(0, 6.3, 3)
+            )
             for hand in (self.left, self.right)
         }
 

@@ -312,7 +312,7 @@ def rows_equal(
     """True when two row lists agree, numbers up to a relative tolerance."""
     if len(left) != len(right):
         return False
-    for a, b in zip(left, right):
+    for a, b in zip(left, right, strict=False):
         if a.keys() != b.keys():
             return False
         for key in a:

@@ -313,7 +313,7 @@ def _bind_values(text: str, bound: Mapping[str, list[str]], name: str) -> str:
     tokens = _structure(text)
     edits: list[tuple[int, int, str]] = []
     placed: set[str] = set()
-    for index, (offset, token) in enumerate(tokens):
+    for index, (_offset, token) in enumerate(tokens):
         if token.upper() != "VALUES" or index + 2 >= len(tokens):
             continue
         variable, brace = tokens[index + 1], tokens[index + 2]
