@@ -35,7 +35,7 @@ if TYPE_CHECKING:
         SemkgError,
         UnknownNameError,
     )
-    from semkg.kb import KnowledgeBase
+    from semkg.kb import KnowledgeBase, check_is_fitted
     from semkg.priors import Prior, load_pseudo_counts, parse_prior
     from semkg.rdf import graph_to_kb, kb_to_graph, read_kb, write_kb
     from semkg.stats import BetaPosterior, DecisionRule, Label, Thresholds
@@ -64,7 +64,7 @@ _LAZY: dict[str, str] = {
         ),
         "semkg.errors",
     ),
-    "KnowledgeBase": "semkg.kb",
+    **dict.fromkeys(("KnowledgeBase", "check_is_fitted"), "semkg.kb"),
     **dict.fromkeys(("Prior", "load_pseudo_counts", "parse_prior"), "semkg.priors"),
     **dict.fromkeys(("graph_to_kb", "kb_to_graph", "read_kb", "write_kb"), "semkg.rdf"),
     **dict.fromkeys(("BetaPosterior", "DecisionRule", "Label", "Thresholds"), "semkg.stats"),
@@ -109,6 +109,7 @@ __all__ = [
     "Thresholds",
     "UnknownNameError",
     "__version__",
+    "check_is_fitted",
     "graph_to_kb",
     "kb_to_graph",
     "load_counts",

@@ -40,7 +40,7 @@ from scipy import special, stats
 
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.kb import KnowledgeBase
+from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.stats import LABELS, DecisionRule, Label, decide
 
 __all__ = [
@@ -400,7 +400,7 @@ def find_confounds(
         When the KB has no per-episode data (counts cannot show where the
         involvement came from), or for a bad *alpha*.
     """
-    kb._check_fitted()
+    check_is_fitted(kb)
     episodes = kb.episodes_
     if episodes is None:
         raise ParameterError(

@@ -29,7 +29,7 @@ from scipy import special
 
 from semkg._atomic import atomic_write
 from semkg.errors import ParameterError
-from semkg.kb import KnowledgeBase
+from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.owl import owl_triples, write_owl
 from semkg.rdf import write_kb
@@ -129,7 +129,7 @@ def problog_program(kb: KnowledgeBase) -> str:
     (``P(a)``, and ``involves(A, O)``: the probability that an episode of
     A involves O), for users who want plain ProbLog semantics.
     """
-    kb._check_fitted()
+    check_is_fitted(kb)
     actions = problog_atoms(kb.actions)
     objects = problog_atoms(kb.objects)
     trained = np.isfinite(kb.action_log_prior_)

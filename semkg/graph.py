@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 
 from semkg._atomic import atomic_write
 from semkg.errors import UnknownNameError
-from semkg.kb import KnowledgeBase
+from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.priors import Prior
 from semkg.stats import LABELS, BetaPosterior, Label
 
@@ -102,7 +102,7 @@ def kb_graph(
         ``upper``, ``confidence``, ``undecided``, ``episodes``, ``involved``, and ``cost``
         ``= -log(mean)`` for shortest paths that prefer strong links.
     """
-    kb._check_fitted()
+    check_is_fitted(kb)
     graph = nx.Graph(name="semkg knowledge base")
     for a in kb.actions:
         graph.add_node(action_node(a), name=a, kind="action", bipartite=0)

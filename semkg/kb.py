@@ -69,7 +69,7 @@ from semkg.stats import (
 from semkg.tables import load_tables
 from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
 
-__all__ = ["ActionPrior", "KnowledgeBase"]
+__all__ = ["ActionPrior", "KnowledgeBase", "check_is_fitted"]
 
 Evidence = EpisodeSet | CountTable | str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
 
@@ -476,8 +476,7 @@ class KnowledgeBase:
     # -- fitted state -------------------------------------------------------
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "counts_"):
-            raise NotFittedError("this KnowledgeBase is not fitted yet: call fit(episodes) first")
+        check_is_fitted(self)
 
     @property
     def actions(self) -> tuple[str, ...]:
@@ -770,6 +769,35 @@ class KnowledgeBase:
         from semkg.display import kb_html
 
         return kb_html(self)
+
+
+def check_is_fitted(kb: KnowledgeBase) -> None:
+    """Raise :class:`~semkg.errors.NotFittedError` unless ``kb`` has been fitted.
+
+    Every consumer of a KB (writers, exports, plots, queries) calls this first,
+    so an unfitted KB fails with one message rather than an ``AttributeError``.
+
+    Parameters
+    ----------
+    kb : KnowledgeBase
+        The knowledge base to check.
+
+    Raises
+    ------
+    NotFittedError
+        If ``kb.fit`` (or a reader such as :func:`semkg.read_kb`) has not run.
+
+    Examples
+    --------
+    >>> from semkg import KnowledgeBase, NotFittedError
+    >>> try:
+    ...     check_is_fitted(KnowledgeBase())
+    ... except NotFittedError as error:
+    ...     print(error)
+    this KnowledgeBase is not fitted yet: call fit(episodes) first
+    """
+    if not hasattr(kb, "counts_"):
+        raise NotFittedError("this KnowledgeBase is not fitted yet: call fit(episodes) first")
 
 
 def _same_optional(a: NDArray[Any] | None, b: NDArray[Any] | None) -> bool:

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from scipy import special
 
 from semkg.errors import ParameterError
-from semkg.kb import KnowledgeBase
+from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.stats import LABELS, BetaPosterior, Label, Thresholds, region_masses
 
 __all__ = [
@@ -96,7 +96,7 @@ class PlanStep:
 
 def undecided_pairs(kb: KnowledgeBase) -> tuple[UndecidedPair, ...]:
     """The KB's undecided pairs, fewest episodes needed first."""
-    kb._check_fitted()
+    check_is_fitted(kb)
     rows = [
         UndecidedPair(
             action=kb.actions[i],
@@ -181,7 +181,7 @@ def recording_plan(
         Steps with a positive expected gain, by decreasing gain per
         episode; ``episodes`` is the batch size that maximises it.
     """
-    kb._check_fitted()
+    check_is_fitted(kb)
     if max_episodes < 1:
         raise ParameterError(f"max_episodes must be at least 1, found {max_episodes!r}")
     thresholds = kb.thresholds_

@@ -116,7 +116,9 @@ def heatmap(
         Write the label letter (R, O) and the value in each cell; by default
         when the KB has at most 400 pairs.
     """
-    kb._check_fitted()
+    from semkg.kb import check_is_fitted
+
+    check_is_fitted(kb)
     kind = HeatmapValue(value)
     values = {
         HeatmapValue.P_REQUIRED: kb.masses_[..., 0],
@@ -183,7 +185,9 @@ def posterior(
     Each pair's credible interval (the KB's level) is shaded; dashed lines
     mark the not-required and required thresholds.
     """
-    kb._check_fitted()
+    from semkg.kb import check_is_fitted
+
+    check_is_fitted(kb)
     if not pairs:
         raise ParameterError("posterior() needs at least one (action, object) pair")
     figure, axes = _figure(ax, size, dpi)

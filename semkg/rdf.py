@@ -44,7 +44,7 @@ from semkg.episodes import CRITERIA, CountTable
 from semkg.errors import ParameterError, RDFFormatError
 from semkg.hierarchy import HierarchicalPrior
 from semkg.involvement_types import TYPE_CODES
-from semkg.kb import KnowledgeBase, RestoredState
+from semkg.kb import KnowledgeBase, RestoredState, check_is_fitted
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
 from semkg.recognition import Temperatures
 from semkg.roles import ROLES, Role, role_hints
@@ -188,7 +188,7 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     base
         Namespace of the KB's own IRIs (classes, involvement nodes).
     """
-    kb._check_fitted()
+    check_is_fitted(kb)
     _check_base(base)
     minter = IriMinter(base)
     counts = kb.counts_

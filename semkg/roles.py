@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semkg.episodes import CRITERIA
-from semkg.kb import KnowledgeBase
+from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.stats import BetaPosterior, Label
 
 __all__ = ["ROLES", "Role", "RoleHints", "role_hints"]
@@ -117,7 +117,7 @@ class RoleHints:
 
 def role_hints(kb: KnowledgeBase) -> RoleHints:
     """Role hints of every pair of a fitted KB (see the module docstring)."""
-    kb._check_fitted()
+    check_is_fitted(kb)
     counts = kb.counts_
     k_any = counts.involved.astype(np.float64)
     conditional = [
