@@ -51,7 +51,8 @@ _STYLE = """<style>
 .semkg-table {border-collapse: collapse; font-size: 0.85em; font-family: sans-serif}
 .semkg-table th, .semkg-table td {padding: 2px 6px; border: 1px solid #ccc; text-align: center}
 .semkg-table th.semkg-row {text-align: left; white-space: nowrap}
-.semkg-table th.semkg-col {writing-mode: vertical-rl; transform: rotate(180deg); white-space: nowrap}
+.semkg-table th.semkg-col {writing-mode: vertical-rl; transform: rotate(180deg);
+  white-space: nowrap}
 .semkg-table td.semkg-undecided {outline: 2px dashed #b2182b; outline-offset: -3px}
 .semkg-caption {caption-side: top; text-align: left; font-weight: bold; padding: 4px 0}
 %s
@@ -214,14 +215,14 @@ def records_frame(
     ImportError
         When pandas is not installed (the message says how to install it).
     """
-    pandas = _pandas()
+    pd = _pandas()
     flat = []
     for record in records:
         row = dict(record)
         if "interval" in row:
             row["lower"], row["upper"] = row.pop("interval")
         flat.append(row)
-    frame = pandas.DataFrame(flat, columns=list(columns))
+    frame: pandas.DataFrame = pd.DataFrame(flat, columns=list(columns))
     return frame.set_index(index) if index else frame
 
 
@@ -232,4 +233,5 @@ def kb_frame(kb: KnowledgeBase) -> pandas.DataFrame:
     if "lower" in columns:
         columns.insert(columns.index("lower") + 1, "upper")
     frame = records_frame(records, columns)
-    return frame.set_index(["action", "object"])
+    indexed: pandas.DataFrame = frame.set_index(["action", "object"])
+    return indexed

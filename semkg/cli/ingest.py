@@ -86,7 +86,7 @@ def _logs_through(stream: object) -> Iterator[None]:
         h for h in logging.getLogger().handlers
         if isinstance(h, logging.StreamHandler) and h.stream in (sys.__stderr__, sys.stderr)
     ]  # fmt: skip
-    previous = [h.setStream(stream) for h in moved]  # type: ignore[arg-type]
+    previous = [h.setStream(stream) for h in moved]
     try:
         yield
     finally:
@@ -131,13 +131,13 @@ def _ingest(args: argparse.Namespace, config: IngestConfig) -> IngestResult:
         "keep_going": args.keep_going,
     }  # fmt: skip
     if args.no_progress:
-        return ingest(args.source, **options)  # type: ignore[arg-type]
+        return ingest(args.source, **options)
     if not console.is_terminal:
         # No bar to redraw: one plain line per finished recording.
         def line(done: int, total: int) -> None:
             sys.stderr.write(f"semkg: ingest {done}/{total}\n")
 
-        return ingest(args.source, progress=line, **options)  # type: ignore[arg-type]
+        return ingest(args.source, progress=line, **options)
     columns = (
         TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
     )  # fmt: skip
@@ -148,4 +148,4 @@ def _ingest(args: argparse.Namespace, config: IngestConfig) -> IngestResult:
             bar.update(task, completed=done, total=total)
 
         with _logs_through(sys.stderr):
-            return ingest(args.source, progress=progress, **options)  # type: ignore[arg-type]
+            return ingest(args.source, progress=progress, **options)
