@@ -38,9 +38,9 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Any, TypeAlias
+from typing import Any, TypeAlias, cast
 
-import networkx as nx  # type: ignore[import-untyped]
+import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
@@ -68,7 +68,7 @@ __all__ = [
 ]
 
 #: A fitted knowledge base or a graph made by :func:`kb_graph`.
-KBOrGraph: TypeAlias = "KnowledgeBase | nx.Graph"
+KBOrGraph: TypeAlias = "KnowledgeBase | nx.Graph[str]"
 
 
 def action_node(name: str) -> str:
@@ -83,7 +83,7 @@ def object_node(name: str) -> str:
 
 def kb_graph(
     kb: KnowledgeBase, *, labels: Collection[Label | str] | None = (Label.REQUIRED, Label.OPTIONAL)
-) -> nx.Graph:
+) -> nx.Graph[str]:
     """The KB as a bipartite graph of actions and objects.
 
     Parameters
@@ -103,7 +103,7 @@ def kb_graph(
         ``= -log(mean)`` for shortest paths that prefer strong links.
     """
     check_is_fitted(kb)
-    graph = nx.Graph(name="semkg knowledge base")
+    graph: nx.Graph[str] = nx.Graph(name="semkg knowledge base")
     for a in kb.actions:
         graph.add_node(action_node(a), name=a, kind="action", bipartite=0)
     for o in kb.objects:
@@ -132,17 +132,17 @@ def kb_graph(
     return graph
 
 
-def _as_graph(kb_or_graph: KBOrGraph) -> nx.Graph:
+def _as_graph(kb_or_graph: KBOrGraph) -> nx.Graph[str]:
     if isinstance(kb_or_graph, KnowledgeBase):
         return kb_graph(kb_or_graph)
     return kb_or_graph
 
 
-def _nodes_of_kind(graph: nx.Graph, kind: str) -> list[str]:
+def _nodes_of_kind(graph: nx.Graph[str], kind: str) -> list[str]:
     return [n for n, d in graph.nodes(data=True) if d.get("kind") == kind]
 
 
-def object_projection(kb_or_graph: KBOrGraph) -> nx.Graph:
+def object_projection(kb_or_graph: KBOrGraph) -> nx.Graph[str]:
     """Objects linked when an action uses both.
 
     The weight of an edge is the sum over shared actions of the product of
@@ -153,14 +153,14 @@ def object_projection(kb_or_graph: KBOrGraph) -> nx.Graph:
     return _projection(_as_graph(kb_or_graph), keep="object", through="action")
 
 
-def action_projection(kb_or_graph: KBOrGraph) -> nx.Graph:
+def action_projection(kb_or_graph: KBOrGraph) -> nx.Graph[str]:
     """Actions linked when they use a common object; weights as in
     :func:`object_projection`, ``via`` lists the shared objects."""
     return _projection(_as_graph(kb_or_graph), keep="action", through="object")
 
 
-def _projection(graph: nx.Graph, *, keep: str, through: str) -> nx.Graph:
-    projection = nx.Graph()
+def _projection(graph: nx.Graph[str], *, keep: str, through: str) -> nx.Graph[str]:
+    projection: nx.Graph[str] = nx.Graph()
     projection.add_nodes_from((n, graph.nodes[n]) for n in _nodes_of_kind(graph, keep))
     for hub in _nodes_of_kind(graph, through):
         linked = sorted(graph[hub])
@@ -238,7 +238,7 @@ class Relation:
         }
 
 
-def _explanation_path(graph: nx.Graph, a: str, b: str) -> tuple[str, ...]:
+def _explanation_path(graph: nx.Graph[str], a: str, b: str) -> tuple[str, ...]:
     try:
         nodes = nx.shortest_path(graph, object_node(a), object_node(b), weight="cost")
     except nx.NetworkXNoPath:
@@ -347,7 +347,7 @@ def _product(kb: KnowledgeBase, ja: int, jb: int) -> list[CoInvolvement]:
     ]
 
 
-def _product_from_graph(graph: nx.Graph, a: str, b: str) -> list[CoInvolvement]:
+def _product_from_graph(graph: nx.Graph[str], a: str, b: str) -> list[CoInvolvement]:
     u, v = object_node(a), object_node(b)
     rows = []
     for action in sorted(set(graph[u]) & set(graph[v])):
@@ -458,7 +458,10 @@ def similar_objects(
         similarity = np.divide(both, either, out=np.zeros(either.shape), where=either > 0)
     else:
         graph = kb_graph(kb, labels=None)
-        scores = nx.simrank_similarity(graph, source=object_node(kb.objects[j]))
+        # One source node gives a dict of scores (a float only for a source and a target).
+        scores = cast(
+            "dict[str, float]", nx.simrank_similarity(graph, source=object_node(kb.objects[j]))
+        )
         similarity = np.array([float(scores.get(object_node(o), 0.0)) for o in kb.objects])
     together = _together(kb, j)
     rows = [
@@ -523,9 +526,9 @@ def write_graphml(
     return target
 
 
-def _graphml_ready(graph: nx.Graph) -> nx.Graph:
+def _graphml_ready(graph: nx.Graph[str]) -> nx.Graph[str]:
     """A copy whose attribute values GraphML can store (no lists)."""
-    ready = nx.Graph(name=str(graph.graph.get("name", "")))
+    ready: nx.Graph[str] = nx.Graph(name=str(graph.graph.get("name", "")))
     for node, data in graph.nodes(data=True):
         shown = {"label": str(data.get("name", node))}  # what graph viewers display
         ready.add_node(node, **shown, **{k: _scalar(v) for k, v in data.items()})
