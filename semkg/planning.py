@@ -1,7 +1,9 @@
 """What to record next: the expected value of information of more episodes.
 
-A pair is *decided* when the largest posterior region mass of its
-involvement rate reaches the decisiveness level (``decisive``, 0.8). If
+The pairs to decide are those the KB marks undecided (``kb.undecided_``,
+under either rule). A pair becomes *decided* when the largest posterior
+region mass of its involvement rate reaches the decisiveness level
+(``decisive``, 0.8; :func:`semkg.stats.decided_probability`). If
 ``m`` more episodes of action *a* are recorded in scene *s*, the number
 ``x`` of them that involve object *o* follows the beta-binomial predictive
 ``BetaBin(m, alpha_s, beta_s)`` of that scene, where ``Beta(alpha_s,
@@ -33,11 +35,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import special
 
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase, check_is_fitted
-from semkg.stats import LABELS, BetaPosterior, Label, Thresholds, region_masses
+from semkg.stats import LABELS, Label, decided_probability
 
 __all__ = [
     "PlanStep",
@@ -46,8 +47,6 @@ __all__ = [
     "recording_plan",
     "undecided_pairs",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -111,41 +110,6 @@ def undecided_pairs(kb: KnowledgeBase) -> tuple[UndecidedPair, ...]:
     return tuple(rows)
 
 
-def decided_probability(
-    alpha: FloatArray,
-    beta: FloatArray,
-    predictive_alpha: FloatArray,
-    predictive_beta: FloatArray,
-    m: NDArray[np.int64],
-    thresholds: Thresholds,
-) -> FloatArray:
-    """P(decided after ``m[i]`` more episodes) for each pair *i*.
-
-    ``x ~ BetaBin(m, predictive_alpha, predictive_beta)`` new involvements
-    turn the posterior ``Beta(alpha, beta)`` into ``Beta(alpha + x,
-    beta + m - x)``; the pair is decided when its largest region mass
-    reaches ``thresholds.decisive``.
-    """
-    m = np.asarray(m, np.int64)
-    top = int(m.max()) if m.size else 0
-    x = np.arange(top + 1, dtype=np.float64)[None, :]
-    mm = m.astype(np.float64)[:, None]
-    valid = x <= mm
-    xx = np.where(valid, x, 0.0)
-    pa, pb = predictive_alpha[:, None], predictive_beta[:, None]
-    log_pmf = (
-        special.gammaln(mm + 1.0)
-        - special.gammaln(xx + 1.0)
-        - special.gammaln(mm - xx + 1.0)
-        + special.betaln(pa + xx, pb + mm - xx)
-        - special.betaln(pa, pb)
-    )
-    pmf = np.where(valid, np.exp(log_pmf), 0.0)
-    posterior = BetaPosterior(alpha[:, None] + xx, beta[:, None] + mm - xx)
-    decided = region_masses(posterior, thresholds).max(axis=-1) >= thresholds.decisive
-    return np.asarray((pmf * decided).sum(axis=1))
-
-
 def recording_plan(
     kb: KnowledgeBase,
     *,
@@ -185,8 +149,10 @@ def recording_plan(
     if max_episodes < 1:
         raise ParameterError(f"max_episodes must be at least 1, found {max_episodes!r}")
     thresholds = kb.thresholds_
-    undecided = region_masses(kb.posterior_, thresholds).max(axis=-1) < thresholds.decisive
-    steps, rows = _candidate_rows(kb, undecided, by_scene=by_scene, exclude=set(exclude))
+    # The pairs the KB itself reports undecided (under either rule): a pair the
+    # thesis rule leaves undecided but whose posterior is decisive is counted
+    # as decided by one more episode, as kb.episodes_needed_ says.
+    steps, rows = _candidate_rows(kb, kb.undecided_, by_scene=by_scene, exclude=set(exclude))
     if not steps:
         return ()
     step_of = np.array([r[0] for r in rows], np.intp)

@@ -42,6 +42,7 @@ __all__ = [
     "Thresholds",
     "bayes_decision",
     "decide",
+    "decided_probability",
     "episodes_to_decide",
     "region_masses",
     "summarise",
@@ -550,25 +551,65 @@ def episodes_to_decide(
     return need[inverse].reshape(posterior.shape)
 
 
-def _decided_probability(
-    a: FloatArray, b: FloatArray, m: NDArray[np.int64], thresholds: Thresholds
+def decided_probability(
+    alpha: FloatArray,
+    beta: FloatArray,
+    predictive_alpha: FloatArray,
+    predictive_beta: FloatArray,
+    m: NDArray[np.int64],
+    thresholds: Thresholds,
 ) -> FloatArray:
-    """P(decided after m[i] more episodes) for each parameter pair i."""
-    top = int(m.max())
-    k = np.arange(top + 1, dtype=np.float64)[None, :]
+    """P(decided after ``m[i]`` more episodes) for each pair *i*.
+
+    ``x ~ BetaBin(m, predictive_alpha, predictive_beta)`` new involvements
+    turn the posterior ``Beta(alpha, beta)`` into ``Beta(alpha + x,
+    beta + m - x)``; the pair is decided when its largest region mass
+    reaches ``thresholds.decisive``. The predictive is the posterior itself
+    for pooled episodes (:func:`episodes_needed`), or the posterior of one
+    scene when recording there (:func:`semkg.planning.recording_plan`).
+
+    Parameters
+    ----------
+    alpha, beta
+        ``(N,)`` the pairs' posteriors.
+    predictive_alpha, predictive_beta
+        ``(N,)`` the Beta-binomial predictive of the new episodes.
+    m
+        ``(N,)`` number of further episodes per pair (0 allowed).
+    thresholds
+        The region bounds and the decisiveness level.
+
+    Returns
+    -------
+    ndarray
+        ``(N,)`` probabilities.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> one = np.array([1.0])
+    >>> p = decided_probability(one, one, one, one, np.array([0]), Thresholds())
+    >>> float(p[0])  # Beta(1, 1) with no more episodes stays undecided
+    0.0
+    """
+    m = np.asarray(m, np.int64)
+    top = int(m.max()) if m.size else 0
+    x = np.arange(top + 1, dtype=np.float64)[None, :]
     mm = m.astype(np.float64)[:, None]
-    valid = k <= mm
-    kk = np.where(valid, k, 0.0)
+    valid = x <= mm
+    xx = np.where(valid, x, 0.0)
+    pa = np.asarray(predictive_alpha, np.float64)[:, None]
+    pb = np.asarray(predictive_beta, np.float64)[:, None]
     log_pmf = (
         special.gammaln(mm + 1.0)
-        - special.gammaln(kk + 1.0)
-        - special.gammaln(mm - kk + 1.0)
-        + special.betaln(a[:, None] + kk, b[:, None] + mm - kk)
-        - special.betaln(a, b)[:, None]
+        - special.gammaln(xx + 1.0)
+        - special.gammaln(mm - xx + 1.0)
+        + special.betaln(pa + xx, pb + mm - xx)
+        - special.betaln(pa, pb)
     )
     pmf = np.where(valid, np.exp(log_pmf), 0.0)
-    new_a = a[:, None] + kk
-    new_b = b[:, None] + mm - kk
+    new_a = np.asarray(alpha, np.float64)[:, None] + xx
+    new_b = np.asarray(beta, np.float64)[:, None] + mm - xx
     masses = _masses_flat(new_a.ravel(), new_b.ravel(), thresholds).reshape(new_a.shape + (3,))
     decided = masses.max(axis=-1) >= thresholds.decisive
     return np.asarray((pmf * decided).sum(axis=1))
@@ -583,7 +624,8 @@ def _search_episodes(
         active = ~found & (high <= horizon)
         if not active.any():
             break
-        ok = _decided_probability(a[active], b[active], high[active], thresholds) >= likely
+        pa, pb = a[active], b[active]
+        ok = decided_probability(pa, pb, pa, pb, high[active], thresholds) >= likely
         idx = np.flatnonzero(active)
         found[idx[ok]] = True
         high[idx[~ok]] *= 2
@@ -598,7 +640,8 @@ def _search_episodes(
                 break
             sel = np.flatnonzero(gap)
             mid = (low[sel] + hi[sel]) // 2
-            ok = _decided_probability(a[hit[sel]], b[hit[sel]], mid, thresholds) >= likely
+            pa, pb = a[hit[sel]], b[hit[sel]]
+            ok = decided_probability(pa, pb, pa, pb, mid, thresholds) >= likely
             hi[sel[ok]] = mid[ok]
             low[sel[~ok]] = mid[~ok]
         result[hit] = hi
