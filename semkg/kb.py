@@ -260,7 +260,7 @@ class KnowledgeBase:
     def _fit_restored(self, counts: CountTable, restored: RestoredState) -> KnowledgeBase:
         """Rebuild a stored KB from its counts and the learned state it records
         (used by :mod:`semkg.rdf`): the same KB as the fit that wrote it."""
-        self.taxonomy_ = None
+        self.taxonomy_: Taxonomy | None = None
         self._learn(counts, None, restored)
         return self
 
@@ -288,7 +288,7 @@ class KnowledgeBase:
         """The evidence of *data*, with the taxonomy's parent classes added."""
         counts, episodes = _as_evidence(data)
         if self.taxonomy is None:
-            self.taxonomy_: Taxonomy | None = None
+            self.taxonomy_ = None
             return counts, episodes
         taxonomy = (
             self.taxonomy if isinstance(self.taxonomy, Taxonomy) else load_taxonomy(self.taxonomy)
@@ -355,7 +355,7 @@ class KnowledgeBase:
         self.masses_ = decision.masses
         self.undecided_ = decision.undecided
         self.episodes_needed_ = decision.episodes_needed
-        self.mean_ = posterior.mean()
+        self.mean_ = np.asarray(posterior.mean(), np.float64)
         self.lower_ = decision.lower
         self.upper_ = decision.upper
         self._learn_recognition(counts, episodes, restored)
