@@ -413,7 +413,7 @@ def find_confounds(
     method = Correction(correction)
     rng = np.random.default_rng(seed)
     involved = episodes.involved
-    thesis_rule = kb.rule_ is DecisionRule.THESIS
+    thesis_rule = kb.decision_rule is DecisionRule.THESIS
     rows: list[dict[str, Any]] = []
     for factor in factors:
         names, codes = _group_codes(episodes, factor)
@@ -513,8 +513,8 @@ def _labels_without(
             np.int64,
         ).reshape(len(rows), 3),
         (kb.prior_alpha_[i, j], kb.prior_beta_[i, j]),
-        kb.rule_,
-        kb.thresholds_,
+        kb.decision_rule,
+        kb.thresholds,
         criterion_prior=(
             kb.prior_alpha_[i, j] - kb.pseudo_alpha_[i, j],
             kb.prior_beta_[i, j] - kb.pseudo_beta_[i, j],

@@ -124,7 +124,7 @@ def kb_html(kb: KnowledgeBase, *, max_actions: int = 40, max_objects: int = 40) 
         more.append(f"{len(objects) - n_o} more objects")
     caption = (
         f"semkg knowledge base: {len(actions)} actions × {len(objects)} objects, "
-        f"rule {kb.rule_.value}, {kb.n_episodes_} episodes"
+        f"rule {kb.decision_rule.value}, {kb.n_episodes_} episodes"
         + (f" (showing the first; {', '.join(more)})" if more else "")
     )
     return (

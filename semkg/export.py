@@ -137,7 +137,7 @@ def problog_program(kb: KnowledgeBase) -> str:
     lines = [
         "% semkg knowledge base as a ProbLog program.",
         (
-            f"% rule: {kb.rule_.value}; prior: {kb.prior_name}; "
+            f"% rule: {kb.decision_rule.value}; prior: {kb.prior_name}; "
             f"episodes: {kb.n_episodes_}; action prior: {kb.action_prior}; "
             f"temperatures (names): open {temperatures.names_open!r}, "
             f"closed {temperatures.names_closed!r}"

@@ -296,7 +296,7 @@ def _counted(kb: KnowledgeBase, ja: int, jb: int) -> list[CoInvolvement]:
     k = np.bincount(episodes.action_index[both], minlength=n_actions)
     alpha, beta = _co_involvement_prior(kb, ja, jb)
     posterior = BetaPosterior(alpha + k, beta + n - k)
-    lower, upper = posterior.interval(kb.thresholds_.credible)
+    lower, upper = posterior.interval(kb.thresholds.credible)
     mean = posterior.mean()
     return [
         CoInvolvement(
@@ -319,7 +319,7 @@ def _co_involvement_prior(
     rate's prior mean is the product of the two pairs' prior means, with the
     fitted concentration (see :mod:`semkg.hierarchy`).
     """
-    flat = kb.prior_
+    flat = kb.flat_prior
     n_actions = len(kb.actions)
     if flat is not None or kb.hierarchical_prior_ is None:
         prior = flat if flat is not None else Prior()

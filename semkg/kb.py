@@ -21,6 +21,7 @@ import difflib
 import math
 import os
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -198,16 +199,20 @@ class KnowledgeBase:
             "taxonomy": self.taxonomy,
         }
 
+    # Validated views of the constructor's parameters. They are settings, not
+    # learned state (scikit-learn keeps the trailing underscore for what fit
+    # learns), so they carry no underscore and work before fit.
+
     @property
-    def rule_(self) -> DecisionRule:
-        """The validated decision rule."""
+    def decision_rule(self) -> DecisionRule:
+        """The validated decision rule (:attr:`rule` as a :class:`DecisionRule`)."""
         try:
             return DecisionRule(self.rule)
         except ValueError:
             raise ParameterError(f"rule must be 'bayes' or 'thesis', found {self.rule!r}") from None
 
     @property
-    def prior_(self) -> Prior | None:
+    def flat_prior(self) -> Prior | None:
         """The validated flat prior, or ``None`` under the hierarchical prior
         (whose per-pair values are :attr:`prior_alpha_` and :attr:`prior_beta_`)."""
         return parse_prior(self.prior)
@@ -215,18 +220,37 @@ class KnowledgeBase:
     @property
     def prior_name(self) -> str:
         """``"hierarchical"`` or the flat prior's name (``"uniform"``, ``"2,3"``)."""
-        prior = self.prior_
+        prior = self.flat_prior
         return HIERARCHICAL if prior is None else str(prior)
 
     @property
-    def thresholds_(self) -> Thresholds:
-        """The validated thresholds."""
+    def thresholds(self) -> Thresholds:
+        """The validated thresholds (:attr:`required`, :attr:`not_required`,
+        :attr:`decisive`, :attr:`credible`)."""
         return Thresholds(
             required=float(self.required),
             not_required=float(self.not_required),
             decisive=float(self.decisive),
             credible=float(self.credible),
         )
+
+    @property
+    def rule_(self) -> DecisionRule:
+        """Deprecated alias of :attr:`decision_rule` (removed in 0.3)."""
+        _deprecated("rule_", "decision_rule")
+        return self.decision_rule
+
+    @property
+    def prior_(self) -> Prior | None:
+        """Deprecated alias of :attr:`flat_prior` (removed in 0.3)."""
+        _deprecated("prior_", "flat_prior")
+        return self.flat_prior
+
+    @property
+    def thresholds_(self) -> Thresholds:
+        """Deprecated alias of :attr:`thresholds` (removed in 0.3)."""
+        _deprecated("thresholds_", "thresholds")
+        return self.thresholds
 
     def _pseudo_counts(self) -> PseudoCounts:
         if self.pseudo_counts is None:
@@ -308,12 +332,13 @@ class KnowledgeBase:
         episodes: EpisodeSet | None,
         restored: RestoredState | None = None,
     ) -> None:
-        rule = self.rule_
-        prior = self.prior_
-        thresholds = self.thresholds_
+        rule = self.decision_rule
+        prior = self.flat_prior
+        thresholds = self.thresholds
         if self.action_prior not in ACTION_PRIORS:
             raise ParameterError(
-                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, found {self.action_prior!r}"
+                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, "
+                f"found {self.action_prior!r}"
             )
         pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
         hierarchical: HierarchicalPrior | None = None
@@ -432,7 +457,7 @@ class KnowledgeBase:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Each pair's prior as this KB would fit it to other counts (the
         calibration's cross-validation folds)."""
-        flat = self.prior_
+        flat = self.flat_prior
         if flat is not None:
             base_alpha = np.full(involved.shape, flat.alpha)
             base_beta = np.full(involved.shape, flat.beta)
@@ -582,7 +607,9 @@ class KnowledgeBase:
             )
             for r, j in enumerate(order.tolist())
         ]
-        return ObjectsForAction(action=self.actions[i], rule=self.rule_.value, objects=tuple(rows))
+        return ObjectsForAction(
+            action=self.actions[i], rule=self.decision_rule.value, objects=tuple(rows)
+        )
 
     def actions_for(self, observed: Observed, *, closed_world: bool = False) -> ActionsForObjects:
         """The posterior over actions given the objects in view.
@@ -726,9 +753,9 @@ class KnowledgeBase:
         self._check_fitted()
         other._check_fitted()
         same_settings = (
-            self.rule_ == other.rule_
-            and self.prior_ == other.prior_
-            and self.thresholds_ == other.thresholds_
+            self.decision_rule == other.decision_rule
+            and self.flat_prior == other.flat_prior
+            and self.thresholds == other.thresholds
             and self.action_prior == other.action_prior
             and self.temperatures_ == other.temperatures_
             and np.array_equal(self.action_episodes_, other.action_episodes_)
@@ -798,6 +825,15 @@ def check_is_fitted(kb: KnowledgeBase) -> None:
     """
     if not hasattr(kb, "counts_"):
         raise NotFittedError("this KnowledgeBase is not fitted yet: call fit(episodes) first")
+
+
+def _deprecated(old: str, new: str) -> None:
+    warnings.warn(
+        f"KnowledgeBase.{old} is deprecated and will be removed in semkg 0.3; use "
+        f"KnowledgeBase.{new} (a parameter, not learned state)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
 
 
 def _same_optional(a: NDArray[Any] | None, b: NDArray[Any] | None) -> bool:

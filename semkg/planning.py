@@ -148,7 +148,7 @@ def recording_plan(
     check_is_fitted(kb)
     if max_episodes < 1:
         raise ParameterError(f"max_episodes must be at least 1, found {max_episodes!r}")
-    thresholds = kb.thresholds_
+    thresholds = kb.thresholds
     # The pairs the KB itself reports undecided (under either rule): a pair the
     # thesis rule leaves undecided but whose posterior is decisive is counted
     # as decided by one more episode, as kb.episodes_needed_ says.

@@ -192,7 +192,7 @@ def posterior(
         raise ParameterError("posterior() needs at least one (action, object) pair")
     figure, axes = _figure(ax, size, dpi)
     theta = np.linspace(0.0, 1.0, 501)
-    thresholds = kb.thresholds_
+    thresholds = kb.thresholds
     colours = [f"C{k % 10}" for k in range(len(pairs))]
     for (action, obj), colour in zip(pairs, colours, strict=False):
         i, j = kb.action_index(action), kb.object_index(obj)

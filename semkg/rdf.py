@@ -221,7 +221,7 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
             if child in by_name and parent in by_name:
                 yield f"{_iri(by_name[child])} {t['subClassOf']} {_iri(by_name[parent])} ."
 
-    thresholds = kb.thresholds_
+    thresholds = kb.thresholds
     record = _iri(base + "knowledgeBase")
     build = _iri(base + "build")
     ended = build_time(kb) or datetime.now(timezone.utc).replace(microsecond=0).isoformat()
@@ -232,7 +232,7 @@ def kb_ntriples(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Iterator[s
     yield f"{build} {t['type']} {t['KnowledgeBaseBuild']} ."
     yield f'{build} {t["endedAtTime"]} "{ended}"^^<{_XSD}dateTime> .'
     yield f"{build} {t['wasAssociatedWith']} <https://w3id.org/semkg/software/{__version__}> ."
-    yield f"{build} {t['decisionRule']} {_string(kb.rule_.value)} ."
+    yield f"{build} {t['decisionRule']} {_string(kb.decision_rule.value)} ."
     yield f"{build} {t['requiredThreshold']} {_double(thresholds.required)} ."
     yield f"{build} {t['notRequiredThreshold']} {_double(thresholds.not_required)} ."
     yield f"{build} {t['decisiveness']} {_double(thresholds.decisive)} ."
@@ -451,7 +451,7 @@ def _prior_provenance(kb: KnowledgeBase, build: str, t: Mapping[str, str]) -> It
     """The build's prior and recognition parameters (see :mod:`semkg.hierarchy`,
     :mod:`semkg.recognition`)."""
     yield f"{build} {t['priorModel']} {_string(kb.prior_name)} ."
-    prior = kb.prior_
+    prior = kb.flat_prior
     hierarchical = kb.hierarchical_prior_
     if prior is not None:
         yield f"{build} {t['priorAlpha']} {_double(prior.alpha)} ."

@@ -137,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
     path = write_kb(kb, args.output, base=args.base)
     note(
         f"built {len(kb.actions)} actions x {len(kb.objects)} objects from {kb.n_episodes_} "
-        f"episodes (rule {kb.rule_.value}, {int(kb.undecided_.sum())} undecided pairs) -> {path}"
+        f"episodes (rule {kb.decision_rule.value}, {int(kb.undecided_.sum())} undecided pairs) "
+        f"-> {path}"
     )
     return 0
