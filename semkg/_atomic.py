@@ -150,7 +150,7 @@ def _alive(pid: int) -> bool:
 def remove_stale(target: Path) -> list[Path]:
     """Delete the temporary files of earlier, dead writes to *target*."""
     pattern = re.compile(re.escape(f".{target.name}{TEMP_MARK}") + r"(\d+)-[0-9a-f]{8}$")
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(target.parent))
     except OSError:

@@ -155,7 +155,8 @@ def _pooled(type_counts: FloatArray, axis: int, overall: FloatArray) -> FloatArr
     """Type distribution of each action (axis=1) or object (axis=0), smoothed
     towards *overall* with one pseudo-episode."""
     pooled = type_counts.sum(axis=axis)
-    return (pooled + overall) / (pooled.sum(axis=-1, keepdims=True) + 1.0)
+    smoothed: FloatArray = (pooled + overall) / (pooled.sum(axis=-1, keepdims=True) + 1.0)
+    return smoothed
 
 
 def base_distribution(type_counts: NDArray[np.integer] | FloatArray) -> FloatArray:

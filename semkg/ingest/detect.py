@@ -248,7 +248,7 @@ def _window_sums(values: NDArray[np.float64], width: int) -> NDArray[np.float64]
 
 def _smooth(xyz: NDArray[np.float64], half: int) -> NDArray[np.float64]:
     """Moving average over ``2 * half + 1`` samples (borders keep their values)."""
-    out = xyz.copy()
+    out: NDArray[np.float64] = xyz.copy()
     width = 2 * half + 1
     if xyz.shape[0] > width:
         out[half:-half] = _window_sums(xyz, width) / width
@@ -508,7 +508,7 @@ def detect_report(recording: Recording, params: DetectionParams) -> Mapping[str,
                 evidence[(name, hand_name)] = found
     reports: dict[str, ObjectReport] = {}
     for name in recording.object_names:
-        pose = recording.objects.get(name)
+        track = recording.objects.get(name)
         state = recording.states.get(name)
         held: list[Interval] = []
         carried_on: set[str] = set()
@@ -548,14 +548,14 @@ def detect_report(recording: Recording, params: DetectionParams) -> Mapping[str,
                 held.extend(Interval(hand_name, a, b, how) for a, b in _runs(mask, mine.grid, join))
         flags = Flags(
             in_hand=in_hand,
-            moved=pose is not None and detect_moved(pose, params),
+            moved=track is not None and detect_moved(track, params),
             state_changed=state is not None and detect_state_changed(state),
         )
         reports[name] = ObjectReport(
             flags,
             tuple(sorted(held, key=lambda h: h.start)),
             tuple(sorted(carried_on)),
-            _gaps_bridged(pose, params.max_gap) if pose is not None else 0,
+            _gaps_bridged(track, params.max_gap) if track is not None else 0,
         )
     return reports
 

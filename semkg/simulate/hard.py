@@ -130,7 +130,8 @@ class _Case:
         return _keyframes(self.t, keys) + self.sway[hand]
 
     def spot(self, x: float, y: float, z: float = _TABLE) -> Vector:
-        return np.array([x, y, z]) + np.r_[self.rng.normal(0.0, 0.02, 2), 0.0]
+        spot: Vector = np.array([x, y, z]) + np.r_[self.rng.normal(0.0, 0.02, 2), 0.0]
+        return spot
 
     def offset(self, low: float = 0.11, high: float = 0.26) -> Vector:
         """Hand rigid body relative to a grasped object's origin: above and behind."""
