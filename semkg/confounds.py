@@ -32,7 +32,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -171,7 +171,7 @@ def _sampled_p_value(
     generator = np.random.default_rng(rng)
     # "count" draws the total items one by one: far cheaper than one
     # hypergeometric draw per group when groups outnumber the involvements.
-    method = "count" if total < len(n) * 8 else "marginals"
+    method: Literal["count", "marginals"] = "count" if total < len(n) * 8 else "marginals"
     # Each group's log C(n_g, k) for every k, end to end: one gather per
     # sampled table, with the same terms (and sum) as _log_table_probability.
     starts = np.concatenate([[0], np.cumsum(n + 1)[:-1]])
@@ -521,7 +521,7 @@ def _labels_without(
         ),
         episodes_needed=False,
     )
-    return decision.labels, decision.confidence
+    return decision.labels, np.asarray(decision.confidence, np.float64)
 
 
 def _one_group_p_values(group_size: int, other_sizes: Sequence[int]) -> NDArray[np.float64]:

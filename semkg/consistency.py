@@ -31,6 +31,7 @@ import re
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pyoxigraph
@@ -297,7 +298,9 @@ def _check_quads(
     # call, and the two sorted line lists are compared; lines with blank
     # nodes and the build record's (few) lines are compared term by term.
     try:
-        stored_text = pyoxigraph.serialize(quads, format=pyoxigraph.RdfFormat.N_TRIPLES)
+        # A list mixing quads and triples serialises too; the stub wants one kind.
+        mixed = cast("list[pyoxigraph.Quad]", quads)
+        stored_text = pyoxigraph.serialize(mixed, format=pyoxigraph.RdfFormat.N_TRIPLES)
     except (ValueError, OSError):
         stored_text = None
     if stored_text is None:

@@ -270,7 +270,7 @@ def _involvement_view(
     p_required = kb.masses_[..., 0]
     for t in kb_triples:
         if t.predicate == _SUB_CLASS and t.object in filler:
-            i, j = index_a[t.subject.value], index_o[filler[t.object].value]  # type: ignore[union-attr]
+            i, j = index_a[t.subject.value], index_o[filler[t.object].value]  # type: ignore[union-attr, index]
             b.annotate(
                 t.subject,  # type: ignore[arg-type]
                 _RDFS + "subClassOf",
@@ -324,7 +324,8 @@ def catalog_xml(mapping: dict[str, str]) -> str:
     ]
     for number, (iri, uri) in enumerate(mapping.items(), start=1):
         lines.append(
-            f"    <uri id={quoteattr(f'semkg import {number}')} name={quoteattr(iri)} uri={quoteattr(uri)}/>"
+            f"    <uri id={quoteattr(f'semkg import {number}')} name={quoteattr(iri)}"
+            f" uri={quoteattr(uri)}/>"
         )
     lines.append("</catalog>")
     return "\n".join(lines) + "\n"

@@ -695,13 +695,17 @@ class _TripleIndex:
     def count(self, subject: str, predicate: URIRef) -> int:
         """A whole number of episodes: 0 <= n <= 2**53 (exact as a double)."""
         value = self.one(subject, predicate)
-        whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-        if isinstance(value, bool) or not whole or not 0 <= value <= _MAX_COUNT:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or (isinstance(value, float) and not value.is_integer())
+            or not 0 <= value <= _MAX_COUNT
+        ):
             raise RDFFormatError(
                 f"{self.where}: {predicate} of {subject} must be a whole number of episodes "
                 f"between 0 and 2^53, found {_shown(value)}"
             )
-        return int(value)  # type: ignore[arg-type]
+        return int(value)
 
     def text(self, subject: str, predicate: URIRef) -> str:
         return str(self.one(subject, predicate))
