@@ -6,10 +6,10 @@ when it is involved at all:
 ============================================  =================
 when involved, the object was mostly ...      role hint
 ============================================  =================
-grasped, its state unchanged                  ``instrument``
-grasped (or moved) and its state changed      ``patient``
-moved but not grasped, state unchanged        ``incidental``
-neither grasped nor moved, state changed      ``device``
+in hand, its state unchanged                  ``instrument``
+in hand (or moved) and its state changed      ``patient``
+moved but not in hand, state unchanged        ``incidental``
+neither in hand nor moved, state changed      ``device``
 ============================================  =================
 
 "Mostly" compares the posterior mean of each criterion's rate *among the
@@ -18,7 +18,7 @@ confidence is the posterior probability that the deciding rates lie on the
 side of 1/2 that the hint assumes (product over the deciding criteria).
 Pairs labelled *not required*, or never involved, get ``none``.
 
-These are hints, not facts: a jar grasped only to be put out of the way
+These are hints, not facts: a jar taken in hand only to be put out of the way
 looks like an instrument in the flags (see :mod:`semkg.confounds`).
 
 Examples
@@ -31,6 +31,7 @@ Examples
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -76,18 +77,30 @@ class RoleHints:
         ``(A, O)`` role codes (positions in :data:`ROLES`).
     confidence
         ``(A, O)`` posterior probability of the hint (1.0 for ``none``).
-    grasped, moved, state_changed
+    in_hand, moved, state_changed
         ``(A, O)`` posterior mean of each criterion's rate among the
-        episodes that involved the object.
+        episodes that involved the object (the criteria's names, as in
+        :data:`semkg.episodes.CRITERIA`).
     """
 
     actions: tuple[str, ...]
     objects: tuple[str, ...]
     codes: NDArray[np.int8]
     confidence: NDArray[np.float64]
-    grasped: NDArray[np.float64]
+    in_hand: NDArray[np.float64]
     moved: NDArray[np.float64]
     state_changed: NDArray[np.float64]
+
+    @property
+    def grasped(self) -> NDArray[np.float64]:
+        """Deprecated alias of :attr:`in_hand` (removed in semkg 0.3)."""
+        warnings.warn(
+            "RoleHints.grasped is deprecated and will be removed in semkg 0.3; use "
+            "RoleHints.in_hand (the criterion's name everywhere else)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.in_hand
 
     def role(self, action: str, obj: str) -> Role:
         """The hint of one pair (names as the KB spells them)."""
@@ -107,7 +120,7 @@ class RoleHints:
                         "object": o,
                         "role": role.value,
                         "confidence": float(self.confidence[i, j]),
-                        "grasped": float(self.grasped[i, j]),
+                        "in_hand": float(self.in_hand[i, j]),
                         "moved": float(self.moved[i, j]),
                         "state_changed": float(self.state_changed[i, j]),
                     }
@@ -124,22 +137,22 @@ def role_hints(kb: KnowledgeBase) -> RoleHints:
         BetaPosterior(1.0 + counts.criterion(c), 1.0 + k_any - counts.criterion(c))
         for c in CRITERIA
     ]
-    grasp, move, state = (np.asarray(p.mean(), np.float64) for p in conditional)
-    p_grasp, p_move, p_state = (p.sf(0.5) for p in conditional)
-    touched = (grasp > 0.5) | (move > 0.5)
-    p_touched = np.maximum(p_grasp, p_move)
+    hand, move, state = (np.asarray(p.mean(), np.float64) for p in conditional)
+    p_hand, p_move, p_state = (p.sf(0.5) for p in conditional)
+    touched = (hand > 0.5) | (move > 0.5)
+    p_touched = np.maximum(p_hand, p_move)
     changed = state > 0.5
 
     codes = np.full(counts.shape, Role.NONE.code, dtype=np.int8)
     confidence = np.ones(counts.shape)
     rules = (
         (touched & changed, Role.PATIENT, p_touched * p_state),
-        (~touched & changed, Role.DEVICE, (1.0 - p_grasp) * (1.0 - p_move) * p_state),
-        ((grasp > 0.5) & ~changed, Role.INSTRUMENT, p_grasp * (1.0 - p_state)),
+        (~touched & changed, Role.DEVICE, (1.0 - p_hand) * (1.0 - p_move) * p_state),
+        ((hand > 0.5) & ~changed, Role.INSTRUMENT, p_hand * (1.0 - p_state)),
         (
-            (grasp <= 0.5) & (move > 0.5) & ~changed,
+            (hand <= 0.5) & (move > 0.5) & ~changed,
             Role.INCIDENTAL,
-            (1.0 - p_grasp) * p_move * (1.0 - p_state),
+            (1.0 - p_hand) * p_move * (1.0 - p_state),
         ),
     )
     for mask, role, conf in rules:
@@ -153,7 +166,7 @@ def role_hints(kb: KnowledgeBase) -> RoleHints:
         objects=counts.objects,
         codes=codes,
         confidence=confidence,
-        grasped=grasp,
+        in_hand=hand,
         moved=move,
         state_changed=state,
     )

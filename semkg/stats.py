@@ -21,6 +21,7 @@ Decision rules
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
@@ -43,6 +44,7 @@ __all__ = [
     "bayes_decision",
     "decide",
     "decided_probability",
+    "episodes_needed",
     "episodes_to_decide",
     "region_masses",
     "summarise",
@@ -365,7 +367,7 @@ class PosteriorSummary:
 
     Every array has the posterior's shape (``masses`` one more axis of 3, in
     :data:`LABELS` order). ``episodes_needed`` is 0 where the label is
-    decided; see :func:`episodes_to_decide`.
+    decided; see :func:`episodes_needed`.
     """
 
     labels: NDArray[np.int8]
@@ -522,7 +524,7 @@ def decide(
     )
 
 
-def episodes_to_decide(
+def episodes_needed(
     posterior: BetaPosterior,
     thresholds: Thresholds,
     *,
@@ -549,6 +551,23 @@ def episodes_to_decide(
     if todo.size:
         need[todo] = _search_episodes(ua[todo], ub[todo], thresholds, likely, horizon)
     return need[inverse].reshape(posterior.shape)
+
+
+def episodes_to_decide(
+    posterior: BetaPosterior,
+    thresholds: Thresholds,
+    *,
+    likely: float = 0.5,
+    horizon: int = 1024,
+) -> FloatArray:
+    """Deprecated alias of :func:`episodes_needed` (removed in semkg 0.3)."""
+    warnings.warn(
+        "semkg.stats.episodes_to_decide is deprecated and will be removed in semkg 0.3; "
+        "use semkg.stats.episodes_needed (the name of KnowledgeBase.episodes_needed_)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return episodes_needed(posterior, thresholds, likely=likely, horizon=horizon)
 
 
 def decided_probability(

@@ -14,7 +14,8 @@ from semkg.data import thesis_episodes
 from semkg.episodes import CountTable
 from semkg.errors import NotFittedError, ParameterError, UnknownNameError
 from semkg.kb import KnowledgeBase
-from semkg.stats import Label
+from semkg.priors import parse_prior
+from semkg.stats import DecisionRule, Label, Thresholds
 
 from .conftest import write
 
@@ -281,3 +282,21 @@ def test_jeffreys_prior_and_records(thesis_kb: KnowledgeBase) -> None:
     assert {"action", "object", "label", "confidence", "alpha", "beta", "interval"} <= set(
         records[0]
     )
+
+
+def test_settings_are_parameters_and_old_names_warn() -> None:
+    kb = KnowledgeBase(rule="thesis", prior="jeffreys", required=0.85, decisive=0.7)
+    # usable before fit: they read the constructor's arguments, not learned state
+    assert kb.decision_rule is DecisionRule.THESIS
+    assert kb.flat_prior == parse_prior("jeffreys") and kb.prior_name == "jeffreys"
+    assert kb.thresholds == Thresholds(required=0.85, not_required=0.3, decisive=0.7)
+    assert KnowledgeBase().flat_prior is None  # the hierarchical prior
+    with pytest.raises(ParameterError, match="rule must be"):
+        _ = KnowledgeBase(rule="bayesian").decision_rule
+    for old, new in (
+        ("rule_", "decision_rule"),
+        ("prior_", "flat_prior"),
+        ("thresholds_", "thresholds"),
+    ):
+        with pytest.warns(DeprecationWarning, match=f"KnowledgeBase.{new}"):
+            assert getattr(kb, old) == getattr(kb, new)

@@ -10,11 +10,16 @@ from scipy import stats
 
 from semkg.errors import ParameterError
 from semkg.stats import (
+    LABELS,
     BetaPosterior,
+    DecisionRule,
     Label,
     Thresholds,
     _unique_pairs,
     bayes_decision,
+    decide,
+    decided_probability,
+    episodes_needed,
     episodes_to_decide,
     region_masses,
     thesis_decision,
@@ -126,10 +131,10 @@ def test_bayes_label_moves_monotonically_with_the_counts(
     assert np.all(np.array([RANK[int(c)] for c in fewer]) <= ranks)
 
 
-def test_episodes_to_decide_is_the_smallest_likely_number() -> None:
+def test_episodes_needed_is_the_smallest_likely_number() -> None:
     th = Thresholds()
     post = BetaPosterior([10.0, 31.0, 1.0], [22.0, 1.0, 1.0])
-    need = episodes_to_decide(post, th)
+    need = episodes_needed(post, th)
     assert need[1] == 0  # already decided
     for i in (0, 2):
         m = int(need[i])
@@ -142,10 +147,52 @@ def test_episodes_to_decide_is_the_smallest_likely_number() -> None:
             return float(pmf[masses.max(axis=1) >= th.decisive].sum())
 
         assert p_decided(m) >= 0.5
-        assert p_decided(m - 1) < 0.5 if m > 1 else True
+        # m - 1 is not enough (for m = 1: no more episodes leave it undecided)
+        assert p_decided(m - 1) < 0.5
 
 
-def test_episodes_to_decide_is_infinite_on_a_boundary_within_the_horizon() -> None:
+def test_episodes_needed_is_infinite_on_a_boundary_within_the_horizon() -> None:
     # A rate right on the 0.9 bound: hundreds more episodes keep it near 50/50.
     post = BetaPosterior([9000.0], [1000.0])
-    assert np.isinf(episodes_to_decide(post, Thresholds(), horizon=64)[0])
+    assert np.isinf(episodes_needed(post, Thresholds(), horizon=64)[0])
+
+
+def test_episodes_to_decide_is_a_deprecated_alias_of_episodes_needed() -> None:
+    post = BetaPosterior([10.0, 31.0], [22.0, 1.0])
+    with pytest.warns(DeprecationWarning, match="episodes_needed"):
+        old = episodes_to_decide(post, Thresholds())
+    np.testing.assert_array_equal(old, episodes_needed(post, Thresholds()))
+
+
+def test_decided_probability_with_a_predictive_of_its_own() -> None:
+    # Beta(5, 4) updated by m = 12 episodes whose involvements follow BetaBin(12, 2, 7).
+    th = Thresholds()
+    a, b, pa, pb, m = 5.0, 4.0, 2.0, 7.0, 12
+    xs = np.arange(m + 1)
+    decided = region_masses(BetaPosterior(a + xs, b + m - xs), th).max(axis=1) >= th.decisive
+    expected = float(stats.betabinom(m, pa, pb).pmf(xs)[decided].sum())
+    assert 0.0 < expected < 1.0  # the case is not trivial
+    got = decided_probability(
+        np.array([a, 1.0]), np.array([b, 1.0]), np.array([pa, 1.0]), np.array([pb, 1.0]),
+        np.array([m, 0]), th,
+    )  # fmt: skip
+    assert got[0] == pytest.approx(expected, rel=1e-12)
+    assert got[1] == 0.0  # no further episodes: Beta(1, 1) stays undecided
+
+
+def test_decide_thesis_confidence_of_required_reads_the_criterion() -> None:
+    # 27 of 30 in hand makes the pair required under the thesis rule; its
+    # confidence is P(in-hand rate >= 0.9) under Beta(1 + 27, 1 + 3), even
+    # though the involvement posterior is the same as for 27 involvements.
+    th = Thresholds()
+    flat = (np.ones(1), np.ones(1))
+    counts = (np.array([28]), np.array([30]), np.array([[27, 5, 0]]))
+    d = decide(*counts, flat, DecisionRule.THESIS, th)
+    assert LABELS[int(d.labels[0])] is Label.REQUIRED
+    assert d.confidence[0] == pytest.approx(stats.beta(28, 4).sf(0.9), rel=1e-10)
+    ref = stats.beta(29, 3)  # the involvement rate: Beta(1 + 28, 1 + 2)
+    regions = [ref.sf(0.9), ref.cdf(0.9) - ref.cdf(0.3), ref.cdf(0.3)]
+    bayes = decide(*counts, flat, DecisionRule.BAYES, th)
+    assert int(bayes.labels[0]) == int(np.argmax(regions))
+    assert bayes.confidence[0] == pytest.approx(max(regions), rel=1e-10)
+    assert d.confidence[0] != pytest.approx(bayes.confidence[0])  # a different quantity
