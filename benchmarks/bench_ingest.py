@@ -70,7 +70,8 @@ def main() -> int:
         raw_s, count = _bare(paths, deserialise=False)
         base_s, _ = _bare(paths, deserialise=True)
         print(
-            f"study: {len(paths)} {args.format} recordings, {count} messages (simulated in {simulate_s:.1f} s)"
+            f"study: {len(paths)} {args.format} recordings, {count} messages"
+            f" (simulated in {simulate_s:.1f} s)"
         )
         print(f"rosbags raw iteration        {raw_s:6.2f} s  {count / raw_s:9.0f} msg/s")
         print(

@@ -277,7 +277,8 @@ def export_kb(
         target = ExportFormat(to)
     except ValueError:
         raise ParameterError(
-            f"unknown export target {to!r}; expected one of {', '.join(f.value for f in ExportFormat)}"
+            f"unknown export target {to!r}; "
+            f"expected one of {', '.join(f.value for f in ExportFormat)}"
         ) from None
     if target is ExportFormat.OWL:
         return write_owl(

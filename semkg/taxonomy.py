@@ -148,7 +148,8 @@ def load_taxonomy(path: str | os.PathLike[str]) -> Taxonomy:
         header = [h.strip() for h in reader.fieldnames or []]
         if header[:2] != ["object", "parent"] and set(header) != {"object", "parent"}:
             raise EpisodeFormatError(
-                f"{file}:1: a taxonomy CSV needs the columns object,parent, found {','.join(header)!r}"
+                f"{file}:1: a taxonomy CSV needs the columns object,parent, "
+                f"found {','.join(header)!r}"
             )
         parents: dict[str, list[str]] = {}
         for line_no, row in enumerate(reader, start=2):

@@ -321,8 +321,8 @@ def test_csv_pose_table_with_rig_names(tmp_path: Path) -> None:
     poses, _ = _rig(16)
     lines = ["\ufefftime,frame,x,y,z"]
     for name, stream in poses.items():
-        lines += [f"{t!r},{name},{x!r},{y!r},{z!r}"
-                  for t, (x, y, z) in zip(stream.t.tolist(), stream.xyz.tolist(), strict=False)]  # fmt: skip
+        samples = zip(stream.t.tolist(), stream.xyz.tolist(), strict=False)
+        lines += [f"{t!r},{name},{x!r},{y!r},{z!r}" for t, (x, y, z) in samples]
     (tmp_path / "take.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (tmp_path / "m.csv").write_text("path,action\ntake.csv,a\n", encoding="utf-8")
     result = ingest(tmp_path / "m.csv")

@@ -226,7 +226,7 @@ def test_export_has_its_own_activity_and_keeps_the_build_time(tmp_path: Path) ->
     assert build_time(kb) is None  # a KB learned further is a new build
 
 
-# ---------------------------------------------------------------- point 4: imports, catalog, RDF/XML
+# ------------------------------------------------------- point 4: imports, catalog, RDF/XML
 
 
 def test_imports_replace_the_local_excerpt_and_write_a_catalog(

@@ -130,7 +130,9 @@ def _readme_matches(value, expected):
 
 def _readme_check(value, expected, where):
     if not _readme_matches(value, expected):
-        raise AssertionError(f"{{where}}: the comment says {{expected!r}}, the code gives {{value!r}}")
+        raise AssertionError(
+            f"{{where}}: the comment says {{expected!r}}, the code gives {{value!r}}"
+        )
     return value
 """
 

@@ -44,8 +44,9 @@ def test_study_layout(full_study: Path) -> None:
 
 def test_behaviour_rates_like_fig_4_6(full_study: Path) -> None:
     counts = _truth_counts(full_study)
-    for pair in (("cut the apple", "knife"), ("cut the apple", "apple"), ("light the candle", "lighter"),
-                 ("refill the glass", "jar"), ("turn on the TV", "remote"), ("write something down", "pen")):  # fmt: skip
+    for pair in (("cut the apple", "knife"), ("cut the apple", "apple"),
+                 ("light the candle", "lighter"), ("refill the glass", "jar"),
+                 ("turn on the TV", "remote"), ("write something down", "pen")):  # fmt: skip
         assert counts[(*pair, "in_hand")] == 30
     # Behaviours are dealt as quotas, so the full study shows Fig. 4.6's numbers.
     assert counts[("cut the apple", "board", "in_hand")] == 12

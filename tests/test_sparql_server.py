@@ -139,7 +139,8 @@ def test_push_replaces_the_graph(server: str, tmp_path: Path) -> None:
     count = remote.select("SELECT (COUNT(*) AS ?n) WHERE { ?s ?p ?o }").rows[0]["n"]
     assert count == len(sparql.load_store(small))
     (build_count,) = remote.select(
-        "SELECT (COUNT(?b) AS ?n) WHERE { ?b a <https://w3id.org/semkg/ontology#KnowledgeBaseBuild> }"
+        "SELECT (COUNT(?b) AS ?n) "
+        "WHERE { ?b a <https://w3id.org/semkg/ontology#KnowledgeBaseBuild> }"
     ).rows
     assert build_count["n"] == 1
 

@@ -122,7 +122,8 @@ BAD_EPISODES = [
     ("   \n\n", "", "empty"),
     (
         (
-            '{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
+            '{"episode": "e1", "action": "a", "object": "o", '
+            '"in_hand": 1, "moved": 0, "state_changed": 0}\n'
             '{"episode": "e2", "action": "a", "object": "o", "in_hand": 1}\n'
         ),
         ":2:",
@@ -130,7 +131,8 @@ BAD_EPISODES = [
     ),
     (
         (
-            '{"episode": "e1", "action": "a", "object": "o", "in_hand": 1, "moved": 0, "state_changed": 0}\n'
+            '{"episode": "e1", "action": "a", "object": "o", '
+            '"in_hand": 1, "moved": 0, "state_changed": 0}\n'
             "{not json\n"
         ),
         ":2:",

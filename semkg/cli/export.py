@@ -22,7 +22,7 @@ examples:
   semkg export kb.ttl --to owl -o kb.owl            # Protégé, owlready2 + HermiT
   semkg export kb.ttl --to owl --align -o kb.owl    # DUL/SOMA alignment, local DUL excerpt
   semkg export kb.ttl --to owl --import soma --ontology-dir ~/soma/owl -o out/kb.owl
-                                                    # imports SOMA by IRI, writes out/catalog-v001.xml
+                              # imports SOMA by IRI, writes out/catalog-v001.xml
   semkg export kb.ttl --to problog -o kb.pl         # problog kb.pl (after adding queries)
   semkg export kb.ttl --to jsonld -o kb.jsonld
   semkg export kb.jsonld --to nt -o kb.nt

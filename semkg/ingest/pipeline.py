@@ -184,7 +184,8 @@ def load_manifest(path: str | Path) -> list[Job]:
     for column in header:
         if column not in _MANIFEST_REQUIRED + _MANIFEST_OPTIONAL:
             raise IngestError(
-                f"{path}: line 1: unknown column {column!r}; expected path,action[,participant,scene]"
+                f"{path}: line 1: unknown column {column!r}; "
+                "expected path,action[,participant,scene]"
             )
     for column in _MANIFEST_REQUIRED:
         if column not in header:
@@ -238,7 +239,8 @@ def discover_recordings(folder: str | Path, config: IngestConfig | None = None) 
             if child.suffix == ".csv":
                 continue
             raise IngestError(
-                f"{child}: file name does not follow <participant>_<scene>_<action_with_underscores>"
+                f"{child}: file name does not follow "
+                "<participant>_<scene>_<action_with_underscores>"
             )
         action = by_name.get(parts[2])
         if action is None:

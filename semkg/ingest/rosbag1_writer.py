@@ -154,8 +154,8 @@ def write_ros1(path: Path, topics: Sequence[Ros1Topic], typestore: Typestore) ->
             )
             entries["offset"] = starts[mine]
             out.write(
-                _header([("op", bytes([_OP_IDXDATA])), ("ver", _U32.pack(1)), ("conn", _U32.pack(cid)),
-                         ("count", _U32.pack(topic.times.size))])
+                _header([("op", bytes([_OP_IDXDATA])), ("ver", _U32.pack(1)),
+                         ("conn", _U32.pack(cid)), ("count", _U32.pack(topic.times.size))])
             )  # fmt: skip
             out.write(_U32.pack(entries.nbytes))
             out.write(entries.tobytes())
@@ -165,8 +165,9 @@ def write_ros1(path: Path, topics: Sequence[Ros1Topic], typestore: Typestore) ->
         start = int(times.min()) if times.size else 0
         stop = int(times.max()) if times.size else 0
         out.write(
-            _header([("op", bytes([_OP_CHUNK_INFO])), ("ver", _U32.pack(1)), ("chunk_pos", struct.pack("<Q", chunk_pos)),
-                     ("start_time", _time(start)), ("end_time", _time(stop)), ("count", _U32.pack(len(present)))])
+            _header([("op", bytes([_OP_CHUNK_INFO])), ("ver", _U32.pack(1)),
+                     ("chunk_pos", struct.pack("<Q", chunk_pos)), ("start_time", _time(start)),
+                     ("end_time", _time(stop)), ("count", _U32.pack(len(present)))])
         )  # fmt: skip
         out.write(_U32.pack(8 * len(present)))
         out.write(b"".join(_U32.pack(cid) + _U32.pack(n) for cid, n in present))

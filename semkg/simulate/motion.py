@@ -69,16 +69,18 @@ _TABLE = 0.75
 # Object origins on the table per setup (x right, y away from the participant).
 _LAYOUTS: dict[int, dict[str, tuple[float, float]]] = {
     # Setup 3: the jar stands in front of the lighter and hides it.
-    3: {"knife": (0.35, 0.10), "apple": (0.10, 0.15), "board": (0.05, 0.32), "lighter": (-0.25, 0.44),
-        "jar": (-0.25, 0.28), "candle": (-0.48, 0.30), "glass": (-0.05, 0.48), "remote": (0.45, 0.35),
-        "pen": (0.30, 0.50), "paper": (0.25, 0.28), "TV": (0.0, 1.0)},
+    3: {"knife": (0.35, 0.10), "apple": (0.10, 0.15), "board": (0.05, 0.32),
+        "lighter": (-0.25, 0.44), "jar": (-0.25, 0.28), "candle": (-0.48, 0.30),
+        "glass": (-0.05, 0.48), "remote": (0.45, 0.35), "pen": (0.30, 0.50),
+        "paper": (0.25, 0.28), "TV": (0.0, 1.0)},
     # Setup 2: the pen lies right next to the knife.
     2: {"knife": (-0.30, 0.12), "pen": (-0.26, 0.15), "apple": (0.15, 0.30), "board": (0.35, 0.15),
         "lighter": (0.42, 0.40), "candle": (0.20, 0.50), "glass": (-0.10, 0.36), "jar": (0.0, 0.20),
         "remote": (-0.45, 0.40), "paper": (-0.05, 0.52), "TV": (0.3, 1.0)},
-    1: {"knife": (0.05, 0.42), "apple": (-0.35, 0.15), "board": (-0.15, 0.33), "lighter": (0.30, 0.12),
-        "candle": (0.46, 0.30), "glass": (0.22, 0.42), "jar": (-0.42, 0.42), "remote": (0.02, 0.15),
-        "pen": (0.42, 0.50), "paper": (0.25, 0.25), "TV": (-0.3, 1.0)},
+    1: {"knife": (0.05, 0.42), "apple": (-0.35, 0.15), "board": (-0.15, 0.33),
+        "lighter": (0.30, 0.12), "candle": (0.46, 0.30), "glass": (0.22, 0.42),
+        "jar": (-0.42, 0.42), "remote": (0.02, 0.15), "pen": (0.42, 0.50),
+        "paper": (0.25, 0.25), "TV": (-0.3, 1.0)},
 }  # fmt: skip
 _HEIGHT = {"TV": 1.10}
 _REST = {"hand_left": np.array([-0.25, -0.20, 0.95]), "hand_right": np.array([0.25, -0.20, 0.95])}
@@ -262,7 +264,8 @@ class EpisodeBuilder:
     # -- actions ----------------------------------------------------------
 
     def perform(self, action: str, behaviours: Collection[Behaviour] = ()) -> float | None:
-        """Perform *action* with *behaviours*; return when (s) the TV/candle switches, if it does."""
+        """Perform *action* with *behaviours*; return when (s) the TV/candle switches, if it
+        does."""
         right, left = "hand_right", "hand_left"
         does = set(behaviours)
         switch: float | None = None
@@ -308,8 +311,12 @@ class EpisodeBuilder:
             self._pick(right, "jar")
             self._carry(right, self._obj_at["glass"] + np.array([0.08, 0.0, 0.15]))
             tilt = np.array([0.0, 1.0, 0.0])
-            self._move(right, self._hand_at[right] + np.array([0.0, 0.0, 0.01]), self._steps(1.2, 2.0),
-                       turn=(tilt, -self._rng.uniform(0.8, 1.4), True))  # fmt: skip
+            self._move(
+                right,
+                self._hand_at[right] + np.array([0.0, 0.0, 0.01]),
+                self._steps(1.2, 2.0),
+                turn=(tilt, -self._rng.uniform(0.8, 1.4), True),
+            )
             self._carry(right, home + np.r_[self._rng.normal(0.0, 0.03, 2), 0.0])
             self._release(right)
             if left in self._held:

@@ -21,9 +21,9 @@ Examples
 >>> query = QueryFile.parse('''# summary: labels
 ... # param ?name: string
 ... # returns: ?s
-... SELECT ?s WHERE { ?s <http://www.w3.org/2000/01/rdf-schema#label> ?name }''')
+... SELECT ?s WHERE { ?s <http://example.org/label> ?name }''')
 >>> print(query.bind(name='say "}" # hi').splitlines()[-1])
-SELECT ?s WHERE { VALUES ?name { "say \\"}\\" # hi" } ?s <http://www.w3.org/2000/01/rdf-schema#label> ?name }
+SELECT ?s WHERE { VALUES ?name { "say \\"}\\" # hi" } ?s <http://example.org/label> ?name }
 """
 
 from __future__ import annotations
