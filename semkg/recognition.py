@@ -62,8 +62,10 @@ Without per-episode data ``T = 1``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import zlib
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -375,91 +377,281 @@ def normalise_log_scores(log_score: FloatArray) -> FloatArray:
         return np.asarray(log_score - special.logsumexp(log_score, axis=1, keepdims=True))
 
 
-def calibration_groups(episodes: EpisodeSet) -> NDArray[np.intp]:
-    """The calibration fold of every episode.
+#: The group columns calibration tries, in order (the episode id is the last resort).
+CALIBRATION_KEYS: tuple[str, ...] = ("participant", "scene", "episode")
 
-    Episodes are grouped by participant when at least two are named, else by
-    scene, else each episode is its own group; groups are dealt into
-    :data:`CALIBRATION_FOLDS` folds in a fixed shuffled order, so refitting
-    the same episodes gives the same folds.
+
+def group_fold(label: str) -> int:
+    """The calibration fold of one group label: a fixed hash of its UTF-8 text.
+
+    A function of the label alone, so any part of the episodes (one file,
+    one worker's partition) assigns its groups the folds a fit on all of
+    them would.
+
+    Examples
+    --------
+    >>> group_fold("P01") == group_fold("P01")
+    True
     """
-    labels: Sequence[str] = episodes.episode_ids
-    for candidate in (episodes.participants, episodes.scenes):
-        if len({c for c in candidate if c}) >= 2:
-            labels = candidate
-            break
+    return zlib.crc32(label.encode("utf-8", "surrogatepass")) % CALIBRATION_FOLDS
+
+
+def _label_folds(labels: Sequence[str]) -> NDArray[np.intp]:
+    """:func:`group_fold` of every label (hashed once per distinct label)."""
+    if not len(labels):
+        return np.zeros(0, np.intp)
     names, codes = np.unique(np.asarray(labels, dtype=object).astype(str), return_inverse=True)
-    folds = min(CALIBRATION_FOLDS, len(names))
-    order = np.random.default_rng(0).permutation(len(names))
-    deal = np.empty(len(names), np.intp)
-    deal[order] = np.arange(len(names)) % max(folds, 1)
+    deal = np.fromiter((group_fold(str(n)) for n in names), np.intp, len(names))
     return deal[codes.ravel()]
+
+
+def _key_labels(episodes: EpisodeSet, key: str) -> Sequence[str]:
+    return {
+        "participant": episodes.participants,
+        "scene": episodes.scenes,
+        "episode": episodes.episode_ids,
+    }[key]
+
+
+def choose_calibration_key(participants: Iterable[str], scenes: Iterable[str]) -> str:
+    """The column calibration groups episodes by.
+
+    Parameters
+    ----------
+    participants, scenes
+        The distinct participant and scene labels of all episodes (``""``
+        for unknown).
+
+    Returns
+    -------
+    str
+        ``"participant"`` when at least two participants are named and
+        their groups fall into two folds or more; else ``"scene"`` on the
+        same terms; else ``"episode"`` (each episode its own group).
+    """
+    for key, labels in (("participant", set(participants)), ("scene", set(scenes))):
+        named = {label for label in labels if label}
+        if len(named) >= 2 and len({group_fold(label) for label in labels}) >= 2:
+            return key
+    return "episode"
+
+
+def calibration_groups(episodes: EpisodeSet, key: str | None = None) -> NDArray[np.intp]:
+    """The calibration fold (0 to :data:`CALIBRATION_FOLDS` - 1) of every episode.
+
+    Episodes are grouped by *key* (default: :func:`choose_calibration_key`
+    of these episodes) and every group goes to the fold :func:`group_fold`
+    of its label: the same episodes give the same folds in any order and
+    in any partition.
+    """
+    if key is None:
+        key = choose_calibration_key(set(episodes.participants), set(episodes.scenes))
+    return _label_folds(_key_labels(episodes, key))
+
+
+@dataclass(frozen=True, eq=False)
+class FoldStatistics:
+    """What the calibration folds need of a set of episodes, per fold.
+
+    Sums over episodes, so the statistics of partitions add up to those of
+    all episodes (:meth:`__add__`). Fold ``f`` of the calibration is fitted
+    on the total minus fold ``f``.
+
+    Attributes
+    ----------
+    type_counts
+        ``(F, A, O, 8)`` episodes per pair and involvement type
+        (:meth:`EpisodeSet.type_counts`) of each fold.
+    size_counts
+        ``(F, A, M + 1)`` episodes per action by number of involved objects.
+    per_action
+        ``(F, A)`` episodes per action.
+    """
+
+    type_counts: NDArray[np.int64]
+    size_counts: NDArray[np.int64]
+    per_action: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, episodes: EpisodeSet, fold: NDArray[np.intp]) -> FoldStatistics:
+        """The statistics of *episodes* split by *fold* (one fold id per episode)."""
+        n_actions, n_objects = len(episodes.actions), len(episodes.objects)
+        present = episodes.present
+        sizes = episodes.involved.sum(axis=1)
+        upto = int(sizes.max()) if len(episodes) else 0
+        episode, obj = np.nonzero(present)
+        bits = episodes.flags[episode, obj].astype(np.intp)
+        kinds = bits[:, 0] * 4 + bits[:, 1] * 2 + bits[:, 2]
+        cells = (fold[episode] * n_actions + episodes.action_index[episode]) * n_objects + obj
+        size = CALIBRATION_FOLDS * n_actions * n_objects * 8
+        types = np.bincount(cells * 8 + kinds, minlength=size).astype(np.int64)
+        by_action = fold * n_actions + episodes.action_index
+        size_cells = by_action * (upto + 1) + sizes
+        size_counts = np.bincount(
+            size_cells, minlength=CALIBRATION_FOLDS * n_actions * (upto + 1)
+        ).astype(np.int64)
+        per_action = np.bincount(by_action, minlength=CALIBRATION_FOLDS * n_actions)
+        return cls(
+            types.reshape(CALIBRATION_FOLDS, n_actions, n_objects, 8),
+            size_counts.reshape(CALIBRATION_FOLDS, n_actions, upto + 1),
+            per_action.astype(np.int64).reshape(CALIBRATION_FOLDS, n_actions),
+        )
+
+    def __add__(self, other: FoldStatistics) -> FoldStatistics:
+        """The statistics of both sets of episodes (on the same names)."""
+        width = max(self.size_counts.shape[2], other.size_counts.shape[2])
+        return FoldStatistics(
+            self.type_counts + other.type_counts,
+            _widen(self.size_counts, width) + _widen(other.size_counts, width),
+            self.per_action + other.per_action,
+        )
+
+    @property
+    def folds(self) -> tuple[int, ...]:
+        """The folds holding at least one episode."""
+        return tuple(int(f) for f in np.flatnonzero(self.per_action.sum(axis=1)))
+
+    def total_types(self) -> NDArray[np.int64]:
+        """``(A, O, 8)`` type counts of all episodes."""
+        return np.asarray(self.type_counts.sum(axis=0), np.int64)
+
+    def total_sizes(self) -> NDArray[np.int64]:
+        """``(A, M + 1)`` size counts of all episodes."""
+        return np.asarray(self.size_counts.sum(axis=0), np.int64)
+
+    def total_per_action(self) -> NDArray[np.int64]:
+        """``(A,)`` episodes per action of all episodes."""
+        return np.asarray(self.per_action.sum(axis=0), np.int64)
+
+
+def _widen(sizes: NDArray[np.int64], width: int) -> NDArray[np.int64]:
+    """*sizes* with zero columns appended up to *width* on its last axis."""
+    missing = width - sizes.shape[-1]
+    if missing <= 0:
+        return sizes
+    pad = [(0, 0)] * (sizes.ndim - 1) + [(0, missing)]
+    return np.pad(sizes, pad)
 
 
 #: Fits a fold's per-pair prior ``(alpha0, beta0)`` from its ``(k, n)`` counts.
 FoldPrior = Callable[[NDArray[np.int64], NDArray[np.int64]], tuple[FloatArray, FloatArray]]
 
 
-def fit_temperatures(
-    episodes: EpisodeSet,
-    fold_prior: FoldPrior,
-    action_prior: str,
-) -> Temperatures:
-    """Choose the four temperatures by grouped cross-validation on *episodes*.
+def fold_scorers(
+    stats: FoldStatistics, fold_prior: FoldPrior, action_prior: str
+) -> dict[int, ActionScorer]:
+    """The untempered scorer of every calibration fold, fitted on the other folds.
 
-    Each fold is fitted as the KB is, on the other folds only: its per-pair
-    prior (*fold_prior*, e.g. the hierarchical prior refitted), type model,
-    sizes and action prior. The temperature of each query kind minimises
-    the mean held-out negative log probability of the true action. With
-    fewer than two folds, all 1.
+    Each is fitted as the KB is: per-pair prior (*fold_prior*, e.g. the
+    hierarchical prior refitted), posterior mean, type model, sizes and
+    action prior; the type counts hold ``n`` (all types) and ``k`` (types
+    1-7), so no separate count pass is needed.
     """
-    fold = calibration_groups(episodes)
-    n_folds = int(fold.max()) + 1 if fold.size else 0
-    if n_folds < 2:
-        return Temperatures()
-    # The type counts hold n (all types) and k (types 1-7): no separate count pass.
-    total_types = episodes.type_counts()
-    total_sizes = episodes.size_counts()
-    per_action_total = episodes.episodes_per_action()
-    collected: dict[
-        tuple[bool, bool], list[tuple[FloatArray, FloatArray, IntArray, NDArray[np.str_]]]
-    ] = {(typed, closed): [] for typed in (False, True) for closed in (False, True)}
-    for f in range(n_folds):
-        test = fold == f
-        held = episodes.select(test)
-        types = total_types - held.type_counts()
+    total_types = stats.total_types()
+    total_sizes = stats.total_sizes()
+    total_per_action = stats.total_per_action()
+    scorers: dict[int, ActionScorer] = {}
+    for f in stats.folds:
+        types = total_types - stats.type_counts[f]
         n = types.sum(axis=-1)
         k = types[..., 1:].sum(axis=-1)
-        per_action = per_action_total - held.episodes_per_action()
-        held_sizes = held.size_counts()
-        sizes = total_sizes.copy()
-        sizes[:, : held_sizes.shape[1]] -= held_sizes
+        per_action = total_per_action - stats.per_action[f]
+        sizes = total_sizes - _widen(stats.size_counts[f], total_sizes.shape[1])
         prior_alpha, prior_beta = fold_prior(k, n)
         rate = (prior_alpha + k) / (prior_alpha + prior_beta + n)
         marginal, probability = involvement_tables(
             rate, n, k, per_action, types, fit_type_model(types)
         )
-        log_prior = action_log_prior(per_action, action_prior)
-        scorer = ActionScorer(
-            marginal, probability, log_prior, Temperatures(), fit_size_model(marginal, sizes)
+        scorers[f] = ActionScorer(
+            marginal,
+            probability,
+            action_log_prior(per_action, action_prior),
+            Temperatures(),
+            fit_size_model(marginal, sizes),
         )
-        truth = held.action_index.astype(np.intp)
-        known = np.isfinite(log_prior[truth])
-        ids = np.asarray(held.episode_ids, dtype=str)
-        for typed in (False, True):
-            batch = Observations.from_episodes(held, with_types=typed)
-            scored = known & np.isin(np.arange(len(held)), batch.row)
-            for closed in (False, True):
-                loglik = scorer.log_likelihood(batch, closed_world=closed)
-                collected[(typed, closed)].append(
-                    (
-                        loglik[scored],
-                        np.broadcast_to(log_prior, loglik.shape)[scored],
-                        truth[scored],
-                        ids[scored],
-                    )
-                )
-    best = {key: _best_temperature(parts) for key, parts in collected.items()}
+    return scorers
+
+
+#: The four query kinds (typed, closed world) whose temperatures are calibrated.
+QUERY_KINDS: tuple[tuple[bool, bool], ...] = (
+    (False, False),
+    (False, True),
+    (True, False),
+    (True, True),
+)
+
+#: Episodes scored at a time: bounds the ``(A, entries)`` tables of the scorer.
+SCORE_BLOCK = 16_384
+
+
+@dataclass(frozen=True, eq=False)
+class HeldOutScores:
+    """Per held-out episode, the untempered log score of every action.
+
+    ``totals[kind]`` is ``(N, A)`` ``log P(a) + log-likelihood`` of the
+    episodes scored for that query kind, ``truth[kind]`` their true action
+    and ``ids[kind]`` their episode ids; rows of different partitions can
+    be pooled in any order (:func:`temperatures_from_scores` sorts by id).
+    """
+
+    totals: dict[tuple[bool, bool], FloatArray]
+    truth: dict[tuple[bool, bool], IntArray]
+    ids: dict[tuple[bool, bool], NDArray[np.str_]]
+
+
+def held_out_scores(
+    episodes: EpisodeSet, fold: NDArray[np.intp], scorers: dict[int, ActionScorer]
+) -> HeldOutScores:
+    """Score every episode with the scorer of its fold (fitted without it).
+
+    Episodes whose action has no training episode in their fold, or that
+    involve no object, are left out. Each row depends on its episode and
+    its fold's scorer only, so any partition of the episodes gives the same
+    rows.
+    """
+    parts: dict[tuple[bool, bool], list[tuple[FloatArray, IntArray, NDArray[np.str_]]]] = {
+        kind: [] for kind in QUERY_KINDS
+    }
+    ids_all = np.asarray(episodes.episode_ids, dtype=str)
+    for f, scorer in scorers.items():
+        rows = np.flatnonzero(fold == f)
+        for begin in range(0, rows.size, SCORE_BLOCK):
+            chunk = rows[begin : begin + SCORE_BLOCK]
+            mask = np.zeros(len(episodes), bool)
+            mask[chunk] = True
+            held = episodes.select(mask)
+            truth = held.action_index.astype(np.intp)
+            known = np.isfinite(scorer.log_prior[truth])
+            ids = ids_all[chunk]
+            for typed in (False, True):
+                batch = Observations.from_episodes(held, with_types=typed)
+                scored = known & np.isin(np.arange(len(held)), batch.row)
+                for closed in (False, True):
+                    loglik = scorer.log_likelihood(batch, closed_world=closed)
+                    total = scorer.log_prior[None, :] + loglik
+                    parts[(typed, closed)].append((total[scored], truth[scored], ids[scored]))
+    n_actions = len(episodes.actions)
+    return HeldOutScores(
+        totals={k: _stack([p[0] for p in v], (0, n_actions), np.float64) for k, v in parts.items()},
+        truth={k: _stack([p[1] for p in v], (0,), np.intp) for k, v in parts.items()},
+        ids={k: _stack([p[2] for p in v], (0,), str) for k, v in parts.items()},
+    )
+
+
+def _stack(arrays: list[NDArray[Any]], empty: tuple[int, ...], dtype: Any) -> NDArray[Any]:
+    return np.concatenate(arrays) if arrays else np.zeros(empty, dtype)
+
+
+def temperatures_from_scores(scores: Sequence[HeldOutScores]) -> Temperatures:
+    """The four temperatures minimising the held-out log loss of the pooled *scores*."""
+    best = {
+        kind: _best_temperature(
+            np.concatenate([s.totals[kind] for s in scores]),
+            np.concatenate([s.truth[kind] for s in scores]),
+            np.concatenate([s.ids[kind] for s in scores]),
+        )
+        for kind in QUERY_KINDS
+    }
     return Temperatures(
         names_open=best[(False, False)],
         names_closed=best[(False, True)],
@@ -469,18 +661,38 @@ def fit_temperatures(
     )
 
 
-def _best_temperature(
-    parts: list[tuple[FloatArray, FloatArray, IntArray, NDArray[np.str_]]],
-) -> float:
+def fit_temperatures(
+    episodes: EpisodeSet,
+    fold_prior: FoldPrior,
+    action_prior: str,
+) -> Temperatures:
+    """Choose the four temperatures by grouped cross-validation on *episodes*.
+
+    The folds are :func:`calibration_groups`; each fold's scorer is fitted
+    on the other folds (:func:`fold_scorers`) and scores the fold's
+    episodes (:func:`held_out_scores`). The temperature of each query kind
+    minimises the mean held-out negative log probability of the true
+    action. With fewer than two folds, all 1. :mod:`semkg.partitioned`
+    runs the same three steps over partitions of the episodes.
+    """
+    fold = calibration_groups(episodes)
+    stats = FoldStatistics.of(episodes, fold)
+    if len(stats.folds) < 2:
+        return Temperatures()
+    scorers = fold_scorers(stats, fold_prior, action_prior)
+    return temperatures_from_scores([held_out_scores(episodes, fold, scorers)])
+
+
+def _best_temperature(total: FloatArray, truth: IntArray, ids: NDArray[np.str_]) -> float:
     """The temperature minimising the mean negative log probability of the truth.
 
     Rows are put in episode-id order first, so that the same episodes given
-    in another order (``partial_fit``) give exactly the same temperature.
+    in another order (``partial_fit``, partitions) give exactly the same
+    temperature.
     """
-    order = np.argsort(np.concatenate([p[3] for p in parts]), kind="stable")
-    loglik = np.concatenate([p[0] for p in parts])[order]
-    log_prior = np.concatenate([p[1] for p in parts])[order]
-    truth = np.concatenate([p[2] for p in parts])[order]
+    order = np.argsort(ids, kind="stable")
+    total = total[order]
+    truth = truth[order]
     if truth.size == 0:
         return 1.0
     rows = np.arange(truth.size)
@@ -488,7 +700,6 @@ def _best_temperature(
     # Actions without training episodes have a -inf prior: probability 0 at
     # any temperature (exp(-inf) = 0). Shifting each row by its maximum
     # leaves the posterior unchanged and keeps exp() in range.
-    total = log_prior + loglik
     total = total - total.max(axis=1, keepdims=True)
     true_score = total[rows, truth]
 
