@@ -1,4 +1,4 @@
-"""The shipped ontology files: headers, declarations, axioms of DESIGN.md."""
+"""The shipped ontology files: headers, declarations, axioms of docs/design.md."""
 
 from __future__ import annotations
 
