@@ -1,4 +1,4 @@
-"""Reading episodes and count tables from CSV or JSON Lines files.
+"""Reading episodes and count tables from CSV, JSON Lines or Parquet files.
 
 The kind of table is told by its header (the keys of the first JSON line):
 
@@ -12,12 +12,14 @@ The kind of table is told by its header (the keys of the first JSON line):
 
 Bad input is refused with :class:`~semkg.errors.EpisodeFormatError`, whose
 one-line message names the file, the line (the header is line 1) and the
-value at fault.
+value at fault. Parquet files (:mod:`semkg._parquet`, the ``parquet``
+extra) have the same columns and rules; their rows are named by position.
 """
 
 from __future__ import annotations
 
 import csv
+import glob
 import io
 import json
 import os
@@ -29,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from semkg._parquet import is_parquet, parquet_columns, read_parquet, read_parquet_episodes
 from semkg._provenance import file_record
 from semkg.episodes import CRITERIA, UNMEASURED_COLUMN, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError
@@ -39,6 +42,7 @@ __all__ = [
     "MAX_COUNT",
     "bad_character",
     "decimal_number",
+    "expand_inputs",
     "load_counts",
     "load_episodes",
     "load_table",
@@ -81,16 +85,26 @@ def read_rows(path: PathLike) -> tuple[list[str], Iterator[tuple[int, dict[str, 
     return header, rows
 
 
-def _read(file: Path) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]], str]:
-    """:func:`read_rows` and the file's provenance record (name and SHA-256)."""
+def _bytes(file: Path) -> bytes:
+    """The content of *file*; a missing or unreadable file is one line naming it."""
     try:
-        data = file.read_bytes()
+        return file.read_bytes()
     except FileNotFoundError as err:
         raise EpisodeFormatError(f"{file}: no such file") from err
     except IsADirectoryError as err:
         raise EpisodeFormatError(f"{file}: is a directory, not a table") from err
     except OSError as err:
         raise EpisodeFormatError(f"{file}: cannot be read ({err.strerror})") from err
+
+
+def _read(
+    file: Path, data: bytes | None = None
+) -> tuple[list[str], Iterator[tuple[int, dict[str, str]]], str]:
+    """:func:`read_rows` and the file's provenance record (name and SHA-256)."""
+    if data is None:
+        data = _bytes(file)
+    if is_parquet(data):
+        return (*read_parquet(file, data), file_record(file.name, data))
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
@@ -335,7 +349,10 @@ def load_episodes(path: PathLike) -> EpisodeSet:
         scenes), or a file without rows.
     """
     file = Path(path)
-    header, rows, record = _read(file)
+    data = _bytes(file)
+    if is_parquet(data):
+        return read_parquet_episodes(file, data)
+    header, rows, record = _read(file, data)
     if _table_kind(file, header) != "episodes":
         raise EpisodeFormatError(f"{file}:1: this is a counts table, not an episodes table")
     if INVOLVEMENT_TYPE in header:
@@ -524,12 +541,56 @@ def load_counts(path: PathLike) -> CountTable:
 
 
 def load_table(path: PathLike) -> EpisodeSet | CountTable:
-    """Read an episodes or a counts table, whichever its header says."""
+    """Read an episodes or a counts table, whichever its header (or Parquet schema) says."""
     file = Path(path)
+    data = _bytes(file)
+    if is_parquet(data):
+        header = parquet_columns(file, data)
+        if _table_kind(file, header) == "episodes":
+            return read_parquet_episodes(file, data)
+        return load_counts(file)
     header, _ = read_rows(file)
     if _table_kind(file, header) == "episodes":
         return load_episodes(file)
     return load_counts(file)
+
+
+#: The suffixes of the tables a folder given as input contributes.
+TABLE_SUFFIXES: tuple[str, ...] = (".csv", ".jsonl", ".parquet")
+
+_GLOB_CHARACTERS = frozenset("*?[")
+
+
+def expand_inputs(paths: Sequence[PathLike]) -> list[Path]:
+    """The table files *paths* name: files as given, folders as their
+    ``.csv``, ``.jsonl`` and ``.parquet`` files (by name, not recursive),
+    and patterns such as ``data/day*.parquet`` as the files they match (by name).
+
+    Raises
+    ------
+    EpisodeFormatError
+        For a folder holding no table, or a pattern matching no file.
+    """
+    files: list[Path] = []
+    for path in paths:
+        item = Path(path)
+        if item.is_dir():
+            found = sorted(
+                p for p in item.iterdir() if p.is_file() and p.suffix.lower() in TABLE_SUFFIXES
+            )
+            if not found:
+                raise EpisodeFormatError(
+                    f"{item}: the folder holds no {', '.join(TABLE_SUFFIXES)} table"
+                )
+            files.extend(found)
+        elif not item.exists() and _GLOB_CHARACTERS & set(str(path)):
+            matched = sorted(Path(p) for p in glob.glob(str(path)) if Path(p).is_file())
+            if not matched:
+                raise EpisodeFormatError(f"{path}: no file matches this pattern")
+            files.extend(matched)
+        else:
+            files.append(item)
+    return files
 
 
 def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
@@ -539,6 +600,8 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
     per-episode analyses stay possible); as soon as one input is a count
     table, everything is pooled into a :class:`CountTable`.
 
+    *paths* may name folders and patterns (see :func:`expand_inputs`).
+
     Raises
     ------
     EpisodeFormatError
@@ -546,6 +609,7 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
     """
     if not paths:
         raise EpisodeFormatError("no input table given")
+    paths = expand_inputs(paths)
     tables = [load_table(p) for p in paths]
     episode_sets = [t for t in tables if isinstance(t, EpisodeSet)]
     if len(episode_sets) == len(tables):
