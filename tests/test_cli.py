@@ -12,6 +12,7 @@ import pytest
 
 from semkg.cli import main
 from semkg.data import thesis_study_path
+from semkg.rdf import read_kb
 
 from .conftest import write
 
@@ -48,7 +49,8 @@ def test_objects_for_json_shape(tmp_path: Path, capsys: pytest.CaptureFixture[st
     code, out, _ = _run(
         capsys, "query", "objects-for", "cut the apple", "--kb", str(kb), "--format", "json"
     )
-    first = json.loads(out)["objects"][0]
+    payload = json.loads(out)
+    first = payload["objects"][0]
     assert set(first) == {
         "object",
         "label",
@@ -60,15 +62,21 @@ def test_objects_for_json_shape(tmp_path: Path, capsys: pytest.CaptureFixture[st
         "undecided",
     }
     assert first["object"] == "knife" and first["label"] == "required" and first["episodes"] == 30
+    # every number is the KB's (JSON floats read back as the same doubles)
+    built = read_kb(kb)
+    assert payload == json.loads(json.dumps(built.objects_for("cut the apple").to_dict()))
     code, out, _ = _run(
         capsys, "query", "actions-for", "pen", "paper", "--kb", str(kb), "--format", "json"
     )
     payload = json.loads(out)
     assert payload["objects"] == ["pen", "paper"]
     assert payload["actions"][0]["action"] == "write something down"
-    assert [a["probability"] for a in payload["actions"]] == sorted(
-        (a["probability"] for a in payload["actions"]), reverse=True
-    )
+    expected = built.actions_for(["pen", "paper"]).actions
+    assert [a["action"] for a in payload["actions"]] == [a.action for a in expected]
+    assert [a["probability"] for a in payload["actions"]] == [a.probability for a in expected]
+    assert [a["required_missing"] for a in payload["actions"]] == [
+        list(a.required_missing) for a in expected
+    ]
     code, out, _ = _run(
         capsys,
         "query",
@@ -83,6 +91,10 @@ def test_objects_for_json_shape(tmp_path: Path, capsys: pytest.CaptureFixture[st
     )
     rows = list(csv.DictReader(out.splitlines()))
     assert code == 0 and rows[0]["action"] == "refill the glass"
+    closed = built.actions_for(["glass", "jar"], closed_world=True).actions
+    assert [(r["action"], float(r["probability"])) for r in rows] == [
+        (a.action, a.probability) for a in closed
+    ]
     code, out, _ = _run(
         capsys,
         "query",
