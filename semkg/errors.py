@@ -13,6 +13,7 @@ __all__ = [
     "EpisodeFormatError",
     "IngestError",
     "KBIntegrityError",
+    "MissingExtraError",
     "NotFittedError",
     "OutputError",
     "ParameterError",
@@ -84,3 +85,20 @@ class OutputError(SemkgError, OSError):
 
     The message names the file and the cause; nothing is left half-written.
     """
+
+
+class MissingExtraError(SemkgError, ImportError):
+    """A feature needs an optional dependency group ("extra") that is not installed.
+
+    The message names the extra and the command that installs it, e.g.
+    ``semkg.serve needs the 'serve' extra: python -m pip install 'semkg[serve]'``;
+    :attr:`extra` is its name and :attr:`feature` what needed it.
+    """
+
+    def __init__(self, feature: str, extra: str, module: str) -> None:
+        super().__init__(
+            f"{feature} needs the {extra!r} extra: python -m pip install 'semkg[{extra}]'",
+            name=module,
+        )
+        self.feature = feature
+        self.extra = extra

@@ -25,10 +25,16 @@ from functools import lru_cache
 from pathlib import Path
 
 import pyoxigraph
-from pyshacl import validate as shacl_validate
 from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import RDF, SH
 from rdflib.term import Node
+
+from semkg._extras import raise_missing
+
+try:
+    from pyshacl import validate as shacl_validate
+except ImportError as err:
+    raise_missing(err, "semkg.validate (SHACL shapes)", "shacl")
 
 from semkg.consistency import check_read
 from semkg.errors import RDFFormatError, ValidationError

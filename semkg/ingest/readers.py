@@ -21,14 +21,11 @@ import sqlite3
 import struct
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rosbags.rosbag1 import Reader as Reader1
-from rosbags.rosbag1 import ReaderError as Reader1Error
-from rosbags.rosbag2 import Reader as Reader2
-from rosbags.rosbag2 import ReaderError as Reader2Error
 
+from semkg._extras import raise_missing
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
 from semkg.ingest.decode import (
@@ -39,6 +36,10 @@ from semkg.ingest.decode import (
 )
 from semkg.ingest.rosbag1 import PayloadTable, payload_tables
 from semkg.ingest.streams import PoseStream, Recording, StateStream
+
+if TYPE_CHECKING:  # rosbags is the 'ros' extra: imported when a bag is read
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag2 import Reader as Reader2
 
 __all__ = ["MAX_COORDINATE", "is_recording", "read_recording"]
 
@@ -52,9 +53,7 @@ MAX_COORDINATE = 1.0e6
 _STATES = ("std_msgs/msg/Bool", "std_msgs/msg/String")
 _CSV_COLUMNS = ("time", "frame", "x", "y", "z")
 _CSV_OPTIONAL = ("qx", "qy", "qz", "qw")
-_BAG_ERRORS = (
-    Reader1Error,
-    Reader2Error,
+_BAG_ERRORS = (  # with rosbags' two ReaderError classes
     OSError,
     ValueError,
     KeyError,
@@ -200,6 +199,9 @@ def _read_bag(path: Path, config: IngestConfig) -> Recording:
     # The storage readers, not AnyReader: payloads are decoded here, so the
     # typestore AnyReader builds from the bag's message definitions (a
     # parse per bag) and its multi-bag merge would only cost time.
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag2 import Reader as Reader2
+
     cdr = path.suffix != ".bag"
     reader: Reader1 | Reader2 = Reader2(path) if cdr else Reader1(path)
     with reader:
@@ -357,8 +359,13 @@ def read_recording(path: str | Path, config: IngestConfig | None = None) -> Reco
     if not is_recording(path):
         raise IngestError(f"{path}: not a recording (.bag, ROS2 bag folder, .mcap, .db3, .csv)")
     try:
+        from rosbags.rosbag1 import ReaderError as Reader1Error
+        from rosbags.rosbag2 import ReaderError as Reader2Error
+    except ImportError as err:
+        raise_missing(err, "reading ROS bags", "ros")
+    try:
         return _read_bag(path, config)
     except IngestError:
         raise
-    except _BAG_ERRORS as err:
+    except (Reader1Error, Reader2Error, *_BAG_ERRORS) as err:
         raise IngestError(f"{path}: cannot read bag: {err}") from err

@@ -13,10 +13,13 @@ by the caller.
 from __future__ import annotations
 
 import struct
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from rosbags.rosbag1 import Reader
+
+if TYPE_CHECKING:
+    from rosbags.rosbag1 import Reader
 
 __all__ = ["PayloadTable", "payload_tables"]
 

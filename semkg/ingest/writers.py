@@ -14,16 +14,17 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from enum import Enum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from rosbags.rosbag2 import StoragePlugin
-from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
+from semkg._extras import raise_missing
 from semkg.ingest.rosbag1_writer import Ros1Topic, write_ros1
 from semkg.ingest.streams import PoseStream, StateStream
+
+if TYPE_CHECKING:  # rosbags is the 'ros' extra: imported when a bag is written
+    from rosbags.typesys.store import Typestore
 
 __all__ = ["BagFormat", "PoseLayout", "bag_path", "write_recording"]
 
@@ -53,6 +54,10 @@ class PoseLayout(str, Enum):
 
 
 def _typestore(ros1: bool) -> Typestore:
+    try:
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    except ImportError as err:
+        raise_missing(err, "writing ROS bags", "ros")
     if not ros1:
         return get_typestore(Stores.ROS2_HUMBLE)
     typestore = get_typestore(Stores.ROS1_NOETIC)
@@ -234,6 +239,9 @@ def write_recording(
             payload_lists.append([view[i : i + size] for i in range(0, len(chunk), size)])
         else:
             payload_lists.append(chunk)
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
     plugin = StoragePlugin.MCAP if fmt is BagFormat.MCAP else StoragePlugin.SQLITE3
     with Writer2(path, version=9, storage_plugin=plugin) as writer:
         conns = [writer.add_connection(t[0], t[1], typestore=typestore) for t in topics]

@@ -58,7 +58,8 @@ def serve(
         Passed to :func:`create_app` (``query_timeout``, ``reload_kb``,
         ``cors_origins``, ...).
     """
-    import uvicorn
+    from semkg._extras import require
 
+    uvicorn = require("uvicorn", "semkg.serve", "serve")
     app = create_app(kb_path, **options)
     uvicorn.run(app, host=host, port=port, log_level=log_level, lifespan="on")

@@ -18,15 +18,21 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import anyio.to_thread
 import pyoxigraph
-from starlette.applications import Starlette
-from starlette.exceptions import HTTPException
-from starlette.middleware import Middleware
-from starlette.middleware.cors import CORSMiddleware
-from starlette.requests import Request
-from starlette.responses import JSONResponse, Response
-from starlette.routing import Route
+
+from semkg._extras import raise_missing
+
+try:
+    import anyio.to_thread
+    from starlette.applications import Starlette
+    from starlette.exceptions import HTTPException
+    from starlette.middleware import Middleware
+    from starlette.middleware.cors import CORSMiddleware
+    from starlette.requests import Request
+    from starlette.responses import JSONResponse, Response
+    from starlette.routing import Route
+except ImportError as err:  # anyio comes with starlette
+    raise_missing(err, "semkg.serve", "serve")
 
 from semkg.errors import ParameterError, SemkgError, UnknownNameError
 from semkg.graph import relation
