@@ -9,6 +9,7 @@ import matplotlib
 import matplotlib.image
 import numpy as np
 import pytest
+from scipy import stats
 
 from semkg import plot
 from semkg.cli import main
@@ -38,8 +39,21 @@ def _check(path: Path, width: int, height: int) -> None:
 
 
 def test_heatmap(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
-    for value in ("p_required", "mean", "confidence"):
+    expected = {
+        "p_required": thesis_kb.masses_[..., 0],
+        "mean": thesis_kb.mean_,
+        "confidence": thesis_kb.confidence_,
+    }
+    for value, cells in expected.items():
         figure = plot.heatmap(thesis_kb, value=value, size=(6, 4), dpi=50)
+        # the cells drawn are the KB's numbers, actions as rows, objects as columns
+        axes = figure.axes[0]
+        np.testing.assert_array_equal(np.asarray(axes.images[0].get_array()), cells)
+        assert [t.get_text() for t in axes.get_yticklabels()] == list(thesis_kb.actions)
+        assert [t.get_text() for t in axes.get_xticklabels()] == list(thesis_kb.objects)
+        i, j = thesis_kb.action_index("cut the apple"), thesis_kb.object_index("knife")
+        texts = {(round(t.get_position()[1]), round(t.get_position()[0])): t for t in axes.texts}
+        assert texts[(i, j)].get_text() == f"R\n{cells[i, j]:.2f}"
         _check(plot.save_figure(figure, tmp_path / f"{value}.png"), 300, 200)
 
 
@@ -49,6 +63,13 @@ def test_posterior(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
     figure = plot.posterior(thesis_kb, pairs)
     _check(plot.save_figure(figure, tmp_path / "posterior.png"), 800, 450)
     assert len(figure.axes[0].lines) == 2 + 2  # two densities, two thresholds
+    # the density drawn is the pair's Beta posterior; uniform prior: knife 30 of 30
+    knife = figure.axes[0].lines[0]
+    theta, density = knife.get_xdata(), knife.get_ydata()
+    inner = (theta > 0) & (theta < 1)
+    np.testing.assert_allclose(density[inner], stats.beta(31, 1).pdf(theta[inner]), rtol=1e-9)
+    assert knife.get_label() == "cut the apple × knife: required (0.96)"
+    assert [line.get_xdata()[0] for line in figure.axes[0].lines[2:]] == [0.3, 0.9]
 
 
 def test_reliability_from_evaluation_and_arrays(tmp_path: Path) -> None:
