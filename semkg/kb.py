@@ -738,8 +738,9 @@ class KnowledgeBase:
         columns = list(dict.fromkeys(self.object_index(o) for o in objects))
         matches = []
         for i, action in enumerate(self.actions):
-            required = tuple(self.objects[j] for j in columns if self.labels_[i, j] == 0)
-            optional = tuple(self.objects[j] for j in columns if self.labels_[i, j] == 1)
+            codes = self.labels_[i]
+            required = tuple(self.objects[j] for j in columns if codes[j] == Label.REQUIRED.code)
+            optional = tuple(self.objects[j] for j in columns if codes[j] == Label.OPTIONAL.code)
             if required or optional:
                 matches.append(ThesisActionMatch(action, required, optional))
         matches.sort(key=lambda m: (-m.matched, -len(m.required), m.action))
