@@ -11,8 +11,9 @@ The parser keeps the command's habits: no silent abbreviations (``allow_abbrev=F
 every parser; argparse gives sub-commands the parent's class); a near miss of a command,
 choice or flag gets "did you mean"; ``-v/--verbose`` is accepted before or after the
 sub-command; an unknown flag is reported with the usage of the sub-command it was given
-to. Only :mod:`argparse` is imported for that (:mod:`difflib` on an error), so ``semkg
---help`` stays fast.
+to. A command whose optional dependencies are missing says which extra to install, in one
+line, and exits 2. Only :mod:`argparse` is imported for that (:mod:`difflib` on an error),
+so ``semkg --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import sys
 from collections.abc import Collection, Iterator, Sequence
 from typing import Any, NoReturn
 
-from semkg.errors import SemkgError
+from semkg.errors import MissingExtraError, SemkgError
 
 __all__ = ["COMMANDS", "SemkgParser", "build_parser", "main"]
 
@@ -222,6 +223,20 @@ def _command_of(argv: Sequence[str]) -> str | None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``semkg`` command; return its exit code."""
     words = sys.argv[1:] if argv is None else list(argv)
+    try:
+        return _run(words)
+    except MissingExtraError as err:
+        # An optional dependency group is not installed: like a usage error,
+        # the fix is on the user's side, so exit 2 with one line naming it.
+        command = _command_of(words)
+        where = f"semkg {command}" if command in COMMANDS else "semkg"
+        sys.stderr.write(
+            f"{where}: needs the {err.extra!r} extra: python -m pip install 'semkg[{err.extra}]'\n"
+        )
+        return 2
+
+
+def _run(words: list[str]) -> int:
     parser = build_parser(only=_command_of(words))
     args, extras = parser.parse_known_args(words)
     if extras:
@@ -233,6 +248,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         code: int = args.func(args)
+    except MissingExtraError:
+        raise
     except SemkgError as err:
         sys.stderr.write(f"semkg: error: {err}\n")
         return 1
