@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from semkg.data import thesis_episodes
 from semkg.kb import KnowledgeBase
 from semkg.planning import decided_probability, recording_plan, undecided_pairs
 from semkg.stats import BetaPosterior, Thresholds, region_masses
@@ -74,3 +75,38 @@ def test_counts_only_plans_per_action(thesis_kb: KnowledgeBase) -> None:
     plan = recording_plan(kb)
     assert plan and {s.scene for s in plan} == {""}
     assert plan[0].to_dict().keys() >= {"action", "scene", "episodes", "expected_gain"}
+
+
+def test_one_decided_probability() -> None:
+    from semkg import stats as semkg_stats
+
+    assert decided_probability is semkg_stats.decided_probability
+
+
+def test_thesis_rule_plans_for_the_pairs_it_leaves_undecided() -> None:
+    kb = KnowledgeBase(rule="thesis", prior="uniform").fit(thesis_episodes())
+    undecided = {(u.action, u.object) for u in undecided_pairs(kb)}
+    expected = {
+        (kb.actions[i], kb.objects[j]) for i, j in zip(*np.nonzero(kb.undecided_), strict=True)
+    }
+    assert undecided == expected and undecided
+    # The plan's actions are those with undecided pairs under this rule.
+    plan = recording_plan(kb)
+    assert {s.action for s in plan} == {a for a, _ in undecided}
+
+
+def test_thesis_undecided_but_decisive_posterior_needs_one_episode() -> None:
+    # In hand in 27 of 30 episodes, moved in 27, involved in all 30: required by
+    # the thesis rule with confidence P(rate >= 0.9 | 27 of 30) < 0.8, so
+    # undecided; the involvement posterior Beta(31, 1) is decisive already.
+    rows = [("act", "", "", {"x": "110"}) for _ in range(24)]
+    rows += [("act", "", "", {"x": "100"}) for _ in range(3)]
+    rows += [("act", "", "", {"x": "010"}) for _ in range(3)]
+    kb = KnowledgeBase(rule="thesis", prior="uniform").fit(make_episodes(rows, ["x"]))
+    pair = kb.pair("act", "x")
+    assert pair.label.value == "required" and pair.undecided
+    assert max(pair.masses) >= 0.8 and pair.episodes_needed == 1
+    (step,) = recording_plan(kb, max_episodes=5)
+    # one more episode, and the KB's own rule for "decided" after it
+    assert (step.episodes, step.undecided) == (1, 1)
+    assert step.expected_gain == pytest.approx(1.0)
