@@ -34,6 +34,7 @@ Examples
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -177,7 +178,7 @@ def connect(scheduler: str | None = None, workers: int = 2) -> Iterator[Any]:
         reached, or *workers* is below 1.
     """
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError:
         raise ParameterError(
             "partitioned builds need the 'dask' extra: python -m pip install 'semkg[dask]'"
@@ -194,11 +195,27 @@ def connect(scheduler: str | None = None, workers: int = 2) -> Iterator[Any]:
         return
     if workers < 1:
         raise ParameterError(f"workers must be at least 1, found {workers}")
+    # A local cluster's start and stop are no news to the user of a build.
+    chatty = logging.getLogger("distributed")
+    level = chatty.level
+    chatty.setLevel(logging.ERROR)
+    try:
+        with _local(workers) as client:
+            yield client
+    finally:
+        chatty.setLevel(level)
+
+
+@contextmanager
+def _local(workers: int) -> Iterator[Any]:
+    from distributed import Client, LocalCluster
+
     with (
         LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=workers,
             threads_per_worker=1,
             host="127.0.0.1",
+            silence_logs=logging.CRITICAL,
             dashboard_address=None,
         ) as cluster,
         Client(cluster) as client,  # type: ignore[no-untyped-call]
@@ -239,79 +256,98 @@ def fit_partitioned(
     taxonomy = _taxonomy(kb)
     parts = client.map(load_table, [str(f) for f in files], pure=False)
     try:
-        summaries: list[PartitionSummary] = client.gather(client.map(_summary, parts))
-        actions = _union(s.actions for s in summaries)
-        objects = _union(s.objects for s in summaries)
-        if not all(s.is_episodes for s in summaries):
-            if taxonomy is not None:
-                raise ParameterError(
-                    "a taxonomy needs per-episode data: from counts alone it is unknown whether "
-                    "two children were involved in the same episodes "
-                    "(see semkg.taxonomy.count_bounds)"
-                )
-            tables: list[CountTable] = client.gather(client.map(_counts, parts))
-            pooled = tables[0]
-            for table in tables[1:]:
-                pooled = pooled + table
-            return kb.fit(pooled)
-        _refuse_shared_episodes(files, summaries)
-        grouping = choose_calibration_key(
-            set().union(*(s.participants for s in summaries)),
-            set().union(*(s.scenes for s in summaries)),
-        )
-        names = (actions, objects)
-        if taxonomy is not None:
-            objects = _on_names(_empty(actions, objects), actions, objects, taxonomy).objects
-        stats_parts = client.map(
-            _fold_statistics,
-            parts,
-            actions=actions,
-            objects=names[1],
-            taxonomy=taxonomy,
-            grouping=grouping,
-        )
-        stats = _sum(client.gather(stats_parts))
-        sources, unmeasured = _provenance(client.gather(client.map(_origin, parts)))
-        counts = counts_of(stats, (actions, objects), sources, unmeasured)
-        types = stats.total_types()
-        state = RestoredState(
-            hierarchical_prior=None,
-            type_counts=types,
-            type_concentration=fit_type_model(types).concentration,
-            temperatures=Temperatures(),
-            action_episodes=stats.total_per_action(),
-            size_counts=stats.total_sizes(),
-        )
-        kb._fit_restored(counts, state)
-        temperatures = Temperatures()
-        if len(stats.folds) >= 2:
-            scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))
-            shared = client.scatter(scorers, broadcast=True)
-            scores = client.gather(
-                client.map(
-                    _held_out,
-                    parts,
-                    actions=actions,
-                    objects=names[1],
-                    taxonomy=taxonomy,
-                    grouping=grouping,
-                    scorers=shared,
-                )
-            )
-            temperatures = temperatures_from_scores(scores)
-        final = RestoredState(
-            hierarchical_prior=kb.hierarchical_prior_,
-            type_counts=types,
-            type_concentration=state.type_concentration,
-            temperatures=temperatures,
-            action_episodes=state.action_episodes,
-            size_counts=state.size_counts,
-        )
-        kb._fit_restored(counts, final)
-        kb.taxonomy_ = taxonomy
-        return kb
+        _first_error(parts)
+        return _fit(kb, taxonomy, files, parts, client)
     finally:
-        client.cancel(parts)
+        del parts  # releases the partitions the workers hold
+
+
+def _fit(
+    kb: KnowledgeBase, taxonomy: Taxonomy | None, files: list[Path], parts: Any, client: Any
+) -> KnowledgeBase:
+    """The steps of :func:`fit_partitioned` on partitions already submitted."""
+    summaries: list[PartitionSummary] = client.gather(client.map(_summary, parts))
+    actions = _union(s.actions for s in summaries)
+    objects = _union(s.objects for s in summaries)
+    if not all(s.is_episodes for s in summaries):
+        if taxonomy is not None:
+            raise ParameterError(
+                "a taxonomy needs per-episode data: from counts alone it is unknown whether "
+                "two children were involved in the same episodes "
+                "(see semkg.taxonomy.count_bounds)"
+            )
+        tables: list[CountTable] = client.gather(client.map(_counts, parts))
+        pooled = tables[0]
+        for table in tables[1:]:
+            pooled = pooled + table
+        return kb.fit(pooled)
+    _refuse_shared_episodes(files, summaries)
+    grouping = choose_calibration_key(
+        set().union(*(s.participants for s in summaries)),
+        set().union(*(s.scenes for s in summaries)),
+    )
+    names = (actions, objects)
+    if taxonomy is not None:
+        objects = _on_names(_empty(actions, objects), actions, objects, taxonomy).objects
+    stats_parts = client.map(
+        _fold_statistics,
+        parts,
+        actions=actions,
+        objects=names[1],
+        taxonomy=taxonomy,
+        grouping=grouping,
+    )
+    stats = _sum(client.gather(stats_parts))
+    sources, unmeasured = _provenance(client.gather(client.map(_origin, parts)))
+    counts = counts_of(stats, (actions, objects), sources, unmeasured)
+    types = stats.total_types()
+    state = RestoredState(
+        hierarchical_prior=None,
+        type_counts=types,
+        type_concentration=fit_type_model(types).concentration,
+        temperatures=Temperatures(),
+        action_episodes=stats.total_per_action(),
+        size_counts=stats.total_sizes(),
+    )
+    kb._fit_restored(counts, state)
+    temperatures = Temperatures()
+    if len(stats.folds) >= 2:
+        scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))
+        shared = client.scatter(scorers, broadcast=True)
+        scores = client.gather(
+            client.map(
+                _held_out,
+                parts,
+                actions=actions,
+                objects=names[1],
+                taxonomy=taxonomy,
+                grouping=grouping,
+                scorers=shared,
+            )
+        )
+        temperatures = temperatures_from_scores(scores)
+    final = RestoredState(
+        hierarchical_prior=kb.hierarchical_prior_,
+        type_counts=types,
+        type_concentration=state.type_concentration,
+        temperatures=temperatures,
+        action_episodes=state.action_episodes,
+        size_counts=state.size_counts,
+    )
+    kb._fit_restored(counts, final)
+    kb.taxonomy_ = taxonomy
+    return kb
+
+
+def _first_error(futures: list[Any]) -> None:
+    """Wait for every future; raise the error of the first that failed, in
+    input order (the file the single-process reader would stop at)."""
+    from distributed import wait
+
+    wait(futures)
+    for future in futures:
+        if future.status == "error":
+            raise future.exception()
 
 
 def _taxonomy(kb: KnowledgeBase) -> Taxonomy | None:

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from semkg.cli._common import note
+from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import write_kb
@@ -20,6 +21,9 @@ examples:
   semkg build day1.csv day2.jsonl -o kb.nt --prior jeffreys --pseudo-counts prior.csv
   semkg build episodes.csv -o kb.ttl --base https://example.org/lab/kb/
   semkg build episodes.csv -o kb.ttl --taxonomy tools.csv   # e.g. knife -> cutting tool
+  semkg build days/ -o kb.ttl                                 # every .csv, .jsonl, .parquet
+  semkg build 'days/*.parquet' -o kb.ttl --workers 2          # one partition per file
+  semkg build days/ -o kb.ttl --scheduler tcp://127.0.0.1:8786
 """
 
 
@@ -100,14 +104,21 @@ def register(subparsers: Any) -> None:
         description=(
             "Read episodes tables (episode,action,object,in_hand,moved,state_changed"
             "[,participant,scene] or involvement_type) and/or count tables "
-            "(action,object,episodes,in_hand,moved,state_changed[,involved]), as CSV or "
-            "JSON Lines, and write the knowledge base as RDF. Nothing is written if any "
-            "input is refused."
+            "(action,object,episodes,in_hand,moved,state_changed[,involved]), as CSV, "
+            "JSON Lines or Parquet files, folders or patterns of them, and write the "
+            "knowledge base as RDF. With --workers or --scheduler each file is counted on a "
+            "dask worker and the counts are merged: the KB equals the single-process one. "
+            "Nothing is written if any input is refused."
         ),
         epilog=_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("inputs", nargs="+", metavar="INPUT", help="episodes or counts tables")
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="episodes or counts tables (.csv, .jsonl, .parquet), folders of them, or patterns",
+    )
     parser.add_argument(
         "-o",
         "--output",
@@ -121,14 +132,34 @@ def register(subparsers: Any) -> None:
         metavar="IRI",
         help=f"namespace of the KB's IRIs (default: {DEFAULT_KB_BASE})",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="count the files in N local worker processes (dask; default 1: in this process)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="count the files on a dask.distributed cluster, tcp://HOST:PORT",
+    )
     add_kb_parameters(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Build and write the KB; report a summary on stderr."""
-    evidence = load_tables(args.inputs)
-    kb = kb_from_args(args).fit(evidence)
+    template = kb_from_args(args)
+    if args.workers < 1:
+        raise ParameterError(f"--workers must be at least 1, found {args.workers}")
+    if args.scheduler is not None or args.workers > 1:
+        from semkg.partitioned import connect, fit_partitioned  # dask only when asked for
+
+        with connect(args.scheduler, args.workers) as client:
+            kb = fit_partitioned(template, args.inputs, client=client)
+    else:
+        kb = template.fit(load_tables(args.inputs))
     if kb.counts_.involved_estimated:
         note(
             "warning: a count table has no 'involved' column; it is taken as the largest "
