@@ -60,10 +60,24 @@ def test_to_frame(thesis_kb: KnowledgeBase) -> None:
     frame = thesis_kb.objects_for("cut the apple").to_frame()
     assert list(frame.index[:2]) == ["knife", "apple"]
     assert frame.loc["knife", "label"] == "required"
-    assert (frame["lower"] <= frame["mean"]).all() and (frame["mean"] <= frame["upper"]).all()
-    actions = thesis_kb.actions_for(["pen", "paper"]).to_frame()
-    assert actions.index[0] == "write something down"
-    assert actions["probability"].sum() == pytest.approx(1.0)
+    # every row holds the answer's own numbers
+    for o in thesis_kb.objects_for("cut the apple").objects:
+        row = frame.loc[o.object]
+        assert (row["label"], row["confidence"], row["mean"]) == (
+            o.label.value,
+            o.confidence,
+            o.mean,
+        )
+        assert (row["lower"], row["upper"]) == o.interval
+        assert (row["episodes"], row["involved"], row["undecided"]) == (
+            o.episodes,
+            o.involved,
+            o.undecided,
+        )
+    answer = thesis_kb.actions_for(["pen", "paper"])
+    actions = answer.to_frame()
+    assert list(actions.index) == [a.action for a in answer.actions]
+    assert actions["probability"].tolist() == [a.probability for a in answer.actions]
 
 
 def test_kb_frame(thesis_kb: KnowledgeBase) -> None:
@@ -73,6 +87,16 @@ def test_kb_frame(thesis_kb: KnowledgeBase) -> None:
     frame = kb_frame(thesis_kb)
     assert len(frame) == 55
     assert frame.loc[("cut the apple", "knife"), "label"] == "required"
+    # one row per pair, holding the KB's arrays
+    for i, action in enumerate(thesis_kb.actions):
+        for j, obj in enumerate(thesis_kb.objects):
+            row = frame.loc[(action, obj)]
+            assert row["label"] == thesis_kb.label(action, obj).value
+            assert row["confidence"] == thesis_kb.confidence_[i, j]
+            assert row["mean"] == thesis_kb.mean_[i, j]
+            assert (row["lower"], row["upper"]) == (thesis_kb.lower_[i, j], thesis_kb.upper_[i, j])
+            assert row["p_required"] == thesis_kb.masses_[i, j, 0]
+            assert row["episodes"] == thesis_kb.counts_.episodes[i, j]
 
 
 @pytest.mark.parametrize("answer", ["objects", "actions"])
