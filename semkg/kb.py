@@ -155,6 +155,13 @@ class KnowledgeBase:
         The calibrated temperatures of :meth:`actions_for` (see :mod:`semkg.recognition`).
     action_episodes_ : ndarray
         ``(A,)`` episodes per action (from counts alone: the largest pair count).
+
+    Notes
+    -----
+    The parameters are stored as given; :attr:`decision_rule`,
+    :attr:`flat_prior`, :attr:`prior_name` and :attr:`thresholds` are their
+    validated forms. Being settings rather than learned state, they carry no
+    trailing underscore and can be read before ``fit``.
     """
 
     def __init__(
