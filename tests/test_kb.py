@@ -279,9 +279,13 @@ def test_jeffreys_prior_and_records(thesis_kb: KnowledgeBase) -> None:
     assert kb.pair("cut the apple", "knife").alpha == 30.5
     records = thesis_kb.to_records()
     assert len(records) == 55
-    assert {"action", "object", "label", "confidence", "alpha", "beta", "interval"} <= set(
-        records[0]
-    )
+    # actions outer, objects inner, each record the pair's own summary
+    order = [(a, o) for a in thesis_kb.actions for o in thesis_kb.objects]
+    assert [(r["action"], r["object"]) for r in records] == order
+    assert records == [thesis_kb.pair(a, o).to_dict() for a, o in order]
+    board = records[order.index(("cut the apple", "board"))]
+    assert (board["label"], board["alpha"], board["beta"]) == ("optional", 13.0, 19.0)
+    assert board["interval"] == pytest.approx(list(stats.beta(13, 19).interval(0.95)), rel=1e-10)
 
 
 def test_settings_are_parameters_and_old_names_warn() -> None:
