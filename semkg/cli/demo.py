@@ -10,6 +10,7 @@ from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from semkg._extras import require
 from semkg.cli._common import OutputFormat, emit_rows, note, stderr_console
 from semkg.cli.query import LABEL_STYLES, print_actions
 from semkg.data import thesis_episodes
@@ -55,6 +56,7 @@ def register(subparsers: Any) -> None:
 
 def _simulated_episodes(folder: Path, seed: int) -> Path:
     """Simulate the study into *folder* and ingest it; return the episodes table."""
+    require("rosbags", "semkg demo", "ros")
     columns = (
         TextColumn("{task.description:<8}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
     )  # fmt: skip

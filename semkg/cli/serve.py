@@ -103,8 +103,9 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until interrupted (Ctrl-C)."""
-    import uvicorn
+    from semkg._extras import require
 
+    uvicorn = require("uvicorn", "semkg serve", "serve")
     from semkg.serve import create_app
 
     with stderr_console().status(f"loading {args.kb}"):

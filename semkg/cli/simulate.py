@@ -9,6 +9,7 @@ from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+from semkg._extras import require
 from semkg.cli._common import stderr_console
 from semkg.ingest import BagFormat
 from semkg.simulate import simulate_study
@@ -68,6 +69,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``semkg simulate``; return the exit code."""
+    require("rosbags", "semkg simulate", "ros")  # before any bag or folder is made
     if args.participants < 1:
         sys.stderr.write("semkg simulate: error: --participants must be at least 1\n")
         return 2
