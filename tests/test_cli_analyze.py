@@ -8,7 +8,10 @@ from pathlib import Path
 import pytest
 
 from semkg.cli import main
+from semkg.confounds import find_confounds
 from semkg.data import thesis_study_path
+from semkg.kb import KnowledgeBase
+from semkg.planning import recording_plan, undecided_pairs
 
 from .conftest import DATA
 
@@ -47,6 +50,16 @@ def test_analyze_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
     }
     step = payload["plan"][0]
     assert set(step) >= {"action", "scene", "episodes", "expected_gain"}
+    # the numbers are the library's, for the KB the command builds
+    kb = KnowledgeBase(prior="uniform").fit(thesis_study_path())
+    confounds = find_confounds(kb)
+    assert payload["confounds"] == [c.to_dict() for c in confounds if c.flagged]
+    assert payload["undecided"] == [u.to_dict() for u in undecided_pairs(kb)]
+    exclude = [
+        (c.action, c.object, c.group) for c in confounds if c.flagged and c.by.value == "scene"
+    ]
+    assert exclude == [("light the candle", "jar", "setup3")]
+    assert payload["plan"] == [p.to_dict() for p in recording_plan(kb, exclude=exclude)]
     # the confounded setup is not proposed for deciding the jar
     assert ("light the candle", "setup3") not in {
         (s["action"], s["scene"]) for s in payload["plan"]
