@@ -216,3 +216,16 @@ def test_evaluate_split_column(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert payload["groups"] == "split:split"
     assert main(["evaluate", str(DATA / "alfred_subgoals.csv"), "--split", "split"]) == 1
     assert "'train'" in capsys.readouterr().err
+
+
+def test_calibration_fold_is_a_function_of_the_group() -> None:
+    from semkg.recognition import group_fold
+
+    episodes = thesis_episodes()
+    folds = calibration_groups(episodes, "participant")
+    assert folds.tolist() == [group_fold(p) for p in episodes.participants]
+    # Any part of the episodes, in any order, gets the same folds.
+    order = np.random.default_rng(3).permutation(len(episodes))[:40]
+    part = episodes.select(np.isin(np.arange(len(episodes)), order))
+    kept = np.flatnonzero(np.isin(np.arange(len(episodes)), order))
+    assert calibration_groups(part, "participant").tolist() == folds[kept].tolist()
