@@ -451,7 +451,7 @@ class KnowledgeBase:
         """``(A, O, 8)`` probability that an episode of each action involves each
         object with each involvement type (type 0: not involved); see
         :mod:`semkg.involvement_types`. Computed on first use and kept."""
-        self._check_fitted()
+        check_is_fitted(self)
         if self._type_table is None:
             involved, type_counts, type_model, criteria = self._type_inputs
             self._type_table = type_probabilities(
@@ -481,7 +481,7 @@ class KnowledgeBase:
         """``{criterion name: BetaPosterior}`` of each criterion's rate
         (each pair's global or hierarchical prior; pseudo-counts concern the
         involvement rate only)."""
-        self._check_fitted()
+        check_is_fitted(self)
         base_alpha = self.prior_alpha_ - self.pseudo_alpha_
         base_beta = self.prior_beta_ - self.pseudo_beta_
         n = self.counts_.episodes
@@ -507,38 +507,35 @@ class KnowledgeBase:
 
     # -- fitted state -------------------------------------------------------
 
-    def _check_fitted(self) -> None:
-        check_is_fitted(self)
-
     @property
     def actions(self) -> tuple[str, ...]:
         """The known action names."""
-        self._check_fitted()
+        check_is_fitted(self)
         return self.counts_.actions
 
     @property
     def objects(self) -> tuple[str, ...]:
         """The known object names."""
-        self._check_fitted()
+        check_is_fitted(self)
         return self.counts_.objects
 
     @property
     def n_episodes_(self) -> int:
         """Number of episodes learned from (per action, the largest pair count
         when only counts were given)."""
-        self._check_fitted()
+        check_is_fitted(self)
         return int(self.action_episodes_.sum())
 
     def action_index(self, name: str) -> int:
         """Position of action *name*; raises :class:`UnknownNameError` with
         the nearest known names."""
-        self._check_fitted()
+        check_is_fitted(self)
         return _lookup(name, self._action_positions, "action")
 
     def object_index(self, name: str) -> int:
         """Position of object *name*; raises :class:`UnknownNameError` with
         the nearest known names."""
-        self._check_fitted()
+        check_is_fitted(self)
         return _lookup(name, self._object_positions, "object")
 
     def label(self, action: str, obj: str) -> Label:
@@ -577,7 +574,7 @@ class KnowledgeBase:
     def to_records(self) -> list[dict[str, Any]]:
         """One JSON-ready dict per pair, actions outer, objects inner: a
         table view without pandas."""
-        self._check_fitted()
+        check_is_fitted(self)
         return [
             self._summary(i, j).to_dict()
             for i in range(len(self.actions))
@@ -683,12 +680,12 @@ class KnowledgeBase:
         evaluating many episodes at once; *batch* indexes this KB's objects
         (see :meth:`semkg.recognition.Observations.from_episodes`).
         """
-        self._check_fitted()
+        check_is_fitted(self)
         return self._scorer.log_posterior(batch, closed_world=closed_world)
 
     def _observations(self, observed_list: Sequence[Observed]) -> tuple[Observations, list[int]]:
         """Observations of this KB's objects; the columns of the last one."""
-        self._check_fitted()
+        check_is_fitted(self)
         rows: list[int] = []
         objs: list[int] = []
         kinds: list[int] = []
@@ -758,8 +755,8 @@ class KnowledgeBase:
     def equals(self, other: KnowledgeBase) -> bool:
         """True when both KBs have the same settings and the same evidence
         (and therefore the same posteriors and labels)."""
-        self._check_fitted()
-        other._check_fitted()
+        check_is_fitted(self)
+        check_is_fitted(other)
         same_settings = (
             self.decision_rule == other.decision_rule
             and self.flat_prior == other.flat_prior
@@ -780,7 +777,7 @@ class KnowledgeBase:
 
     def nonzero_pseudo_counts(self) -> PseudoCounts:
         """The per-pair pseudo-counts in effect (pairs with any)."""
-        self._check_fitted()
+        check_is_fitted(self)
         result: PseudoCounts = {}
         for i, j in zip(
             *np.nonzero((self.pseudo_alpha_ != 0) | (self.pseudo_beta_ != 0)), strict=False
