@@ -337,6 +337,7 @@ _PARAMS: dict[str, dict[str, object]] = {
     "objects_for_action": {"actionLabel": "cut the apple"},
     "required_objects_for_action": {"actionLabel": "cut the apple"},
     "relation_between_objects": {"objectALabel": "knife", "objectBLabel": "apple"},
+    "relevant_objects_for_action": {"actionLabel": "cut the apple"},
 }
 
 

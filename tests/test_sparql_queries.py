@@ -72,6 +72,26 @@ def test_objects_for_action_equals_the_api(
         )
 
 
+@pytest.mark.parametrize(
+    "action", ["cut the apple", "light the candle", "write something down", "turn on the TV"]
+)
+def test_relevant_objects_are_the_full_answer_without_the_decided_tail(
+    store: sparql.Backend, action: str
+) -> None:
+    everything = sparql.run(store, "objects_for_action", actionLabel=action).rows
+    relevant = sparql.run(store, "relevant_objects_for_action", actionLabel=action).rows
+    kept = [r for r in everything if r["level"] != SEMKG_IRI + "NotRequired" or r["undecided"]]
+    assert relevant == tuple(kept)
+    assert 0 < len(relevant) < len(everything)
+
+
+def test_relevant_objects_keep_undecided_not_required_pairs(store: sparql.Backend) -> None:
+    # "light the candle" x jar is undecided; whatever its label, it is listed.
+    rows = sparql.run(store, "relevant_objects_for_action", actionLabel="light the candle").rows
+    assert "jar" in [r["objectLabel"] for r in rows]
+    assert sparql.run(store, "relevant_objects_for_action", actionLabel="unicorn").rows == ()
+
+
 def _check_ranking(
     rows: tuple[dict, ...], api_kb: KnowledgeBase, objects: list[str], closed: bool
 ) -> None:

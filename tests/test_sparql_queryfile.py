@@ -20,6 +20,7 @@ NAMED = [
     "kb_summary",
     "objects_for_action",
     "relation_between_objects",
+    "relevant_objects_for_action",
     "required_objects_for_action",
     "undecided_pairs",
 ]
