@@ -29,7 +29,7 @@ only.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any, Literal
@@ -372,6 +372,7 @@ def find_confounds(
     correction: Correction | str = Correction.HOLM,
     n_resamples: int = 20_000,
     seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[Confound, ...]:
     """Test every pair for heterogeneity across scenes and participants.
 
@@ -388,6 +389,9 @@ def find_confounds(
         ``"holm"`` (default), ``"bh"`` or ``"none"``.
     n_resamples, seed
         Null sampling for tables too large for both exact methods.
+    progress
+        Called as ``progress(done, total)`` after each action of each factor
+        (the command line draws its progress bar with it).
 
     Returns
     -------
@@ -415,12 +419,15 @@ def find_confounds(
     involved = episodes.involved
     thesis_rule = kb.decision_rule is DecisionRule.THESIS
     rows: list[dict[str, Any]] = []
-    for factor in factors:
+    total = len(factors) * len(episodes.actions)
+    for done_factors, factor in enumerate(factors):
         names, codes = _group_codes(episodes, factor)
         if len(names) < 2 or (len(names) == 1 and names[0] == ""):
             continue
         n_groups = len(names)
         for i in range(len(episodes.actions)):
+            if progress is not None:
+                progress(done_factors * len(episodes.actions) + i, total)
             in_action = episodes.action_index == i
             g = codes[in_action]
             n_g = _group_sums(episodes.present[in_action], g, n_groups).T
@@ -451,6 +458,8 @@ def find_confounds(
                         "groups": int((n_g[j] > 0).sum()),
                     }
                 )
+    if progress is not None:
+        progress(total, total)
     adjusted = adjust_p_values([r["p_raw"] for r in rows], method)
     labels_without, confidences_without = _labels_without(kb, rows)
     results = []

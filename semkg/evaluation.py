@@ -36,7 +36,7 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -380,6 +380,7 @@ def cross_validate(
     split: str | None = None,
     bins: int = 10,
     action_bins: int = 15,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Evaluation:
     """Cross-validate a KB's answers (see the module docstring).
 
@@ -398,6 +399,9 @@ def cross_validate(
         the rest (see :func:`split_labels`).
     bins, action_bins
         Bins of the object reliability table and of the action posterior's.
+    progress
+        Called as ``progress(done, total)`` with the folds fitted so far
+        (the command line draws its progress bar with it).
     """
     if not isinstance(estimator, KnowledgeBase) or not isinstance(episodes, EpisodeSet):
         raise ParameterError(
@@ -422,7 +426,9 @@ def cross_validate(
     hits = {"bayes": np.zeros(3), "thesis": np.zeros(3)}  # true pos, predicted, actual
     probabilities: list[FloatArray] = []
     outcomes: list[NDArray[np.bool_]] = []
-    for f in test_folds:
+    for done, f in enumerate(test_folds):
+        if progress is not None:
+            progress(done, len(test_folds))
         test = fold == f
         if not test.any():
             continue
@@ -465,6 +471,8 @@ def cross_validate(
         for rule, labels in (("bayes", kb.labels_), ("thesis", thesis_labels)):
             predicted = (labels[action_rows] == Label.REQUIRED.code) & present
             hits[rule] += [(predicted & actual).sum(), predicted.sum(), actual.sum()]
+    if progress is not None:
+        progress(len(test_folds), len(test_folds))
     evaluated = np.isin(fold, test_folds) & scored
     brier, ece, table = calibration(
         np.concatenate(probabilities), np.concatenate(outcomes), bins=bins
