@@ -334,7 +334,8 @@ def _fit(
         action_episodes=state.action_episodes,
         size_counts=state.size_counts,
     )
-    kb._fit_restored(counts, final)
+    # Only the recognition state depends on the temperatures: the posteriors stay.
+    kb._learn_recognition(counts, None, final)
     kb.taxonomy_ = taxonomy
     return kb
 
