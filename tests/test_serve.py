@@ -482,6 +482,49 @@ def test_timeout_never_hangs_the_server(server: str) -> None:
         assert again.status_code == 200
 
 
+# -- answer cache ---------------------------------------------------------------
+
+
+def test_repeated_answers_are_kept_within_their_budget(kb_file: Path) -> None:
+    """A repeated request is answered from the kept bytes (same body); many distinct
+    queries keep the cache within its budget; refusals are never kept."""
+    from starlette.testclient import TestClient
+
+    budget = 64 * 1024
+    app = create_app(kb_file, answer_cache_bytes=budget, workers=1)
+    with TestClient(app) as client:
+        first = client.get("/sparql", params={"query": SUM_ALPHA})
+        again = client.get("/sparql", params={"query": SUM_ALPHA})
+        assert first.status_code == again.status_code == 200
+        assert first.content == again.content
+        objects = [client.get("/objects", params={"action": "cut the apple"}) for _ in range(2)]
+        assert objects[0].json() == objects[1].json()
+        assert objects[1].json()["objects"][0]["object"] == "knife"
+        assert objects[1].headers["content-type"] == "application/json"
+        cache = client.get("/health").json()["answer_cache"]
+        assert (cache["entries"], cache["limit"]) == (2, budget)
+        for n in range(300):
+            query = f"SELECT ?n ?pad WHERE {{ BIND ({n} AS ?n) BIND ('{'x' * 400}' AS ?pad) }}"
+            answer = client.get("/sparql", params={"query": query})
+            assert answer.status_code == 200
+            assert answer.json()["results"]["bindings"][0]["n"]["value"] == str(n)
+        cache = client.get("/health").json()["answer_cache"]
+        assert 0 < cache["bytes"] <= budget and cache["entries"] < 300
+        refused = client.get("/sparql", params={"query": "SELECT * WHERE { SERVICE <x:y> {} }"})
+        assert refused.status_code == 403
+        assert client.get("/objects", params={"action": "cut the aple"}).status_code == 404
+        assert client.get("/health").json()["answer_cache"]["entries"] == cache["entries"]
+    with TestClient(create_app(kb_file, answer_cache_bytes=0, workers=1)) as client:
+        assert client.get("/sparql", params={"query": SUM_ALPHA}).content == first.content
+        assert client.get("/health").json()["answer_cache"] == {
+            "entries": 0,
+            "bytes": 0,
+            "limit": 0,
+        }
+    with pytest.raises(ParameterError, match="answer_cache_bytes"):
+        create_app(kb_file, answer_cache_bytes=-1)
+
+
 # -- reload -------------------------------------------------------------------
 
 

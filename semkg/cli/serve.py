@@ -97,6 +97,14 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--workers", type=int, default=2, metavar="N", help="SPARQL worker processes (default: 2)"
     )
+    parser.add_argument(
+        "--answer-cache-bytes",
+        type=int,
+        default=64 * 1024 * 1024,
+        metavar="N",
+        help="answers kept for repeated requests, per loaded KB, in bytes (default: 64 MiB; "
+        "0 keeps none)",
+    )
     add_trust_option(parser)
     parser.set_defaults(func=run)
 
@@ -120,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
             trust=args.trust,
             any_rdf=args.any_rdf,
+            answer_cache_bytes=args.answer_cache_bytes,
         )
     note(f"serving {args.kb} at http://{args.host}:{args.port} (Ctrl-C stops)")
     uvicorn.run(

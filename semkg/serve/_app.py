@@ -51,6 +51,7 @@ from semkg.serve._protocol import (
     read_request,
 )
 from semkg.serve._workers import (
+    Answer,
     NotAcceptable,
     PoolBusy,
     QueryFailed,
@@ -60,6 +61,7 @@ from semkg.serve._workers import (
     ResultTooLarge,
     WorkerLost,
 )
+from semkg.sparql.cache import ByteBoundedCache
 from semkg.sparql.guard import DEFAULT_MAX_QUERY_BYTES, QueryRefused
 
 __all__ = ["create_app"]
@@ -67,6 +69,8 @@ __all__ = ["create_app"]
 logger = logging.getLogger(__name__)
 
 GENERATION_HEADER = "X-Semkg-Generation"
+#: Bytes of serialised answers kept per loaded KB (SPARQL results, JSON bodies).
+DEFAULT_ANSWER_CACHE_BYTES = 64 * 1024 * 1024
 _TRUE = {"true", "1", "yes"}
 _FALSE = {"false", "0", "no", ""}
 
@@ -81,6 +85,9 @@ class _Generation:
     loaded_at: str
     users: int = 0
     retired: bool = False
+    #: Answers of this KB by request; a reload starts a new, empty cache, so
+    #: an answer never outlives the KB it was computed from.
+    answers: ByteBoundedCache[Any] | None = None
 
     def dispose(self) -> None:
         self.pool.close()
@@ -99,6 +106,7 @@ class _State:
     failed_stamp: tuple[int, int] | None = None
     trust: bool = False
     any_rdf: bool = False
+    answer_cache_bytes: int = DEFAULT_ANSWER_CACHE_BYTES
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _count: int = 0
 
@@ -124,7 +132,10 @@ class _State:
             raise
         self._count += 1
         stamp = datetime.now(timezone.utc).replace(microsecond=0).isoformat()
-        return _Generation(self._count, snapshot, pool, stamp)
+        answers = (
+            ByteBoundedCache[Any](self.answer_cache_bytes) if self.answer_cache_bytes else None
+        )
+        return _Generation(self._count, snapshot, pool, stamp, answers=answers)
 
     def swap(self, new: _Generation | None) -> None:
         """Make *new* current in one assignment; retire the old generation."""
@@ -182,8 +193,15 @@ def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, An
     """A JSON endpoint running *ask* on the current KB (in the thread pool)."""
 
     def endpoint(request: Request) -> Response:
+        # The same request on the same KB has the same answer: the encoded
+        # body is kept, errors are not.
+        key = f"{request.url.path}?{request.query_params}"
         try:
             with state.using() as generation:
+                headers = {GENERATION_HEADER: str(generation.number)}
+                body = generation.answers.get(key) if generation.answers is not None else None
+                if body is not None:
+                    return Response(body, media_type="application/json", headers=headers)
                 kb = generation.snapshot.kb
                 if kb is None:
                     raise Refusal(
@@ -191,14 +209,16 @@ def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, An
                         f"{request.url.path} needs a semkg KB; this server serves an RDF "
                         "dataset for SPARQL only (--any-rdf)",
                     )
-                payload = ask(request, kb)
+                response = JSONResponse(ask(request, kb), headers=headers)
+                if generation.answers is not None:
+                    generation.answers.put(key, bytes(response.body))
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
         except UnknownNameError as err:
             return _error(404, str(err))
         except SemkgError as err:
             return _error(400, str(err))
-        return JSONResponse(payload, headers={GENERATION_HEADER: str(generation.number)})
+        return response
 
     return endpoint
 
@@ -285,17 +305,29 @@ def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
                 solutions.oxigraph if solutions else None,
                 triples.oxigraph if triples else None,
             )
+            base_iri = _base_iri(request)
+            # Answers are kept per KB generation, keyed on everything a worker
+            # is given; only answers a worker produced (so the guard accepted
+            # that very text) are kept, refusals and errors never.
+            key = repr((text, formats, dataset, base_iri))
             with state.using() as generation:
-                answer = await anyio.to_thread.run_sync(
-                    functools.partial(
-                        generation.pool.run,
-                        text,
-                        formats,
-                        timeout=timeout,
-                        dataset=dataset,
-                        base_iri=_base_iri(request),
+                cache = generation.answers
+                kept: Answer | None = cache.get(key) if cache is not None else None
+                if kept is not None:
+                    answer = kept
+                else:
+                    answer = await anyio.to_thread.run_sync(
+                        functools.partial(
+                            generation.pool.run,
+                            text,
+                            formats,
+                            timeout=timeout,
+                            dataset=dataset,
+                            base_iri=base_iri,
+                        )
                     )
-                )
+                    if cache is not None:
+                        cache.put(key, answer)
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
         except QueryRefused as refusal:
@@ -364,6 +396,7 @@ def create_app(
     workers: int = 2,
     trust: bool = False,
     any_rdf: bool = False,
+    answer_cache_bytes: int = DEFAULT_ANSWER_CACHE_BYTES,
 ) -> Starlette:
     """The semkg HTTP application (ASGI) serving the KB file at *kb_path*.
 
@@ -403,6 +436,10 @@ def create_app(
         (named graphs kept), N-Triples, Turtle, RDF/XML or JSON-LD, not read
         as a KB and not checked; ``/objects``, ``/actions`` and
         ``/relation`` answer 404.
+    answer_cache_bytes
+        Budget of the answers kept for repeated requests, per loaded KB (the
+        serialised SPARQL results and JSON bodies; an answer larger than a
+        quarter of it is not kept); 0 keeps none.
     """
     for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
         if not value > 0:
@@ -415,6 +452,8 @@ def create_app(
     ):
         if number < 1:
             raise ParameterError(f"{name} must be at least 1, found {number!r}")
+    if answer_cache_bytes < 0:
+        raise ParameterError(f"answer_cache_bytes must be 0 or more, found {answer_cache_bytes!r}")
     state = _State(
         Path(kb_path),
         workers=workers,
@@ -423,6 +462,7 @@ def create_app(
     )
     state.trust = trust
     state.any_rdf = any_rdf
+    state.answer_cache_bytes = answer_cache_bytes
     first = state.load()
 
     @contextlib.asynccontextmanager
@@ -456,6 +496,12 @@ def create_app(
                     generation=generation.number,
                     loaded_at=generation.loaded_at,
                 )
+                cache = generation.answers
+                payload["answer_cache"] = {
+                    "entries": len(cache) if cache is not None else 0,
+                    "bytes": cache.nbytes if cache is not None else 0,
+                    "limit": cache.max_bytes if cache is not None else 0,
+                }
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
         return JSONResponse(payload, headers={GENERATION_HEADER: str(generation.number)})

@@ -127,6 +127,16 @@ _SCHEMAS: dict[str, Any] = {
             "sparql_workers": {"type": "integer", "description": "SPARQL workers ready"},
             "generation": {"type": "integer"},
             "loaded_at": {"type": "string", "format": "date-time"},
+            "answer_cache": {
+                "type": "object",
+                "description": "answers kept for repeated requests to this KB",
+                "required": ["entries", "bytes", "limit"],
+                "properties": {
+                    "entries": {"type": "integer"},
+                    "bytes": {"type": "integer"},
+                    "limit": {"type": "integer"},
+                },
+            },
         },
     },
 }
