@@ -291,7 +291,8 @@ class KnowledgeBase:
     def _fit_restored(self, counts: CountTable, restored: RestoredState) -> KnowledgeBase:
         """Rebuild a stored KB from its counts and the learned state it records
         (used by :mod:`semkg.rdf`): the same KB as the fit that wrote it."""
-        self.taxonomy_: Taxonomy | None = None
+        # The counts hold the taxonomy's classes already: only the parameter is resolved.
+        self.taxonomy_: Taxonomy | None = self._taxonomy()
         self._learn(counts, None, restored)
         return self
 
@@ -318,12 +319,10 @@ class KnowledgeBase:
     def _evidence(self, data: Evidence) -> tuple[CountTable, EpisodeSet | None]:
         """The evidence of *data*, with the taxonomy's parent classes added."""
         counts, episodes = _as_evidence(data)
-        if self.taxonomy is None:
+        taxonomy = self._taxonomy()
+        if taxonomy is None:
             self.taxonomy_ = None
             return counts, episodes
-        taxonomy = (
-            self.taxonomy if isinstance(self.taxonomy, Taxonomy) else load_taxonomy(self.taxonomy)
-        )
         if episodes is None:
             raise ParameterError(
                 "a taxonomy needs per-episode data: from counts alone it is unknown whether "
@@ -332,6 +331,12 @@ class KnowledgeBase:
         self.taxonomy_ = taxonomy
         expanded = expand_episodes(episodes, taxonomy)
         return expanded.counts(), expanded
+
+    def _taxonomy(self) -> Taxonomy | None:
+        """The taxonomy parameter, read when it names a file."""
+        if self.taxonomy is None or isinstance(self.taxonomy, Taxonomy):
+            return self.taxonomy
+        return load_taxonomy(self.taxonomy)
 
     def _learn(
         self,

@@ -36,10 +36,11 @@ try:
 except ImportError as err:
     raise_missing(err, "semkg.validate (SHACL shapes)", "shacl")
 
+from semkg._rdfterms import OXIGRAPH_FORMATS
 from semkg.consistency import check_read
 from semkg.errors import RDFFormatError, ValidationError
 from semkg.namespace import SEMKG_IRI
-from semkg.rdf import _OXIGRAPH_FORMATS, PREFIXES, guess_format, read_kb  # noqa: PLC2701
+from semkg.rdf import PREFIXES, guess_format, read_kb
 from semkg.resources import ontology_file
 
 __all__ = [
@@ -221,7 +222,7 @@ def consistency_violations(
         prefix = f"{file}: "
         message = text[len(prefix) :] if text.startswith(prefix) else text
         return [Violation("", None, None, message, "Violation")]
-    quads = list(pyoxigraph.parse(path=str(file), format=_OXIGRAPH_FORMATS[fmt]))
+    quads = list(pyoxigraph.parse(path=str(file), format=OXIGRAPH_FORMATS[fmt]))
     builds = [
         q.subject.value if isinstance(q.subject, pyoxigraph.NamedNode) else str(q.subject)
         for q in quads

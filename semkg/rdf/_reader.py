@@ -1,0 +1,492 @@
+"""Reading a KB back from RDF: one pass over the triples into an index, then
+the KB built through its constructor parameters and the learned state the
+build records (:class:`semkg.kb.RestoredState`)."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from urllib.parse import unquote, urlparse
+
+import numpy as np
+import pyoxigraph
+from numpy.typing import NDArray
+from rdflib import Graph, Literal, URIRef
+from rdflib.namespace import OWL, PROV, RDF, RDFS
+
+from semkg._rdfterms import OXIGRAPH_FORMATS, guess_format, literal_value
+from semkg.episodes import CRITERIA, CountTable
+from semkg.errors import ParameterError, RDFFormatError
+from semkg.hierarchy import HierarchicalPrior
+from semkg.kb import KnowledgeBase, RestoredState
+from semkg.namespace import SEMKG
+from semkg.rdf._shape import parse_size_counts, parse_type_counts, remember_build_time
+from semkg.recognition import Temperatures
+from semkg.taxonomy import Taxonomy
+
+__all__ = ["graph_to_kb", "read_kb"]
+
+_MAX_COUNT = 2**53
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+class _Iri(str):
+    """An IRI (or ``_:`` blank node) among the values of a :class:`_TripleIndex`;
+    plain ``str`` values are string literals."""
+
+
+class _TripleIndex:
+    """Subject -> predicate -> values, literals as Python values.
+
+    Reading a KB needs a handful of lookups per node; a dictionary built in
+    one pass over the triples serves them from rdflib graphs and from
+    Oxigraph's parser alike (the latter reads millions of triples in
+    seconds, where an rdflib graph takes minutes).
+    """
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.values: dict[str, dict[str, list[object]]] = {}
+        self.typed: dict[tuple[str, str], list[str]] = {}
+
+    def add(self, subject: str, predicate: str, value: object) -> None:
+        """Record one triple (callers skip predicates outside :data:`_READ`)."""
+        self.values.setdefault(subject, {}).setdefault(predicate, []).append(value)
+        if predicate in _INDEXED and isinstance(value, _Iri):
+            self.typed.setdefault((predicate, value), []).append(subject)
+
+    def subjects(self, predicate: URIRef, value: URIRef) -> list[str]:
+        return self.typed.get((str(predicate), str(value)), [])
+
+    def has(self, subject: str, predicate: URIRef) -> bool:
+        return str(predicate) in self.values.get(subject, {})
+
+    def all(self, subject: str, predicate: URIRef) -> list[object]:
+        return self.values.get(subject, {}).get(str(predicate), [])
+
+    def one(self, subject: str, predicate: URIRef) -> object:
+        values = self.all(subject, predicate)
+        if len(values) != 1:
+            raise RDFFormatError(
+                f"{self.where}: {subject} has {len(values)} values of {predicate}, "
+                "expected exactly one"
+            )
+        return values[0]
+
+    def number(self, subject: str, predicate: URIRef) -> float:
+        value = self.one(subject, predicate)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise RDFFormatError(
+                f"{self.where}: {predicate} of {subject} is not a number: {value!r}"
+            )
+        number = float(value) if abs(value) < 2.0**1023 else math.inf
+        if not math.isfinite(number):
+            raise RDFFormatError(
+                f"{self.where}: {predicate} of {subject} is not a finite number: {value!r}"
+            )
+        return number
+
+    def count(self, subject: str, predicate: URIRef) -> int:
+        """A whole number of episodes: 0 <= n <= 2**53 (exact as a double)."""
+        value = self.one(subject, predicate)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or (isinstance(value, float) and not value.is_integer())
+            or not 0 <= value <= _MAX_COUNT
+        ):
+            raise RDFFormatError(
+                f"{self.where}: {predicate} of {subject} must be a whole number of episodes "
+                f"between 0 and 2^53, found {_shown(value)}"
+            )
+        return int(value)
+
+    def text(self, subject: str, predicate: URIRef) -> str:
+        return str(self.one(subject, predicate))
+
+
+_INDEXED = {str(RDF.type), str(RDFS.subClassOf)}
+#: The predicates a KB is rebuilt from; the derived numbers (means, masses,
+#: intervals, ...) are recomputed, so their triples are not even converted.
+_READ = _INDEXED | {
+    str(term)
+    for term in (
+        RDFS.label,
+        PROV.used,
+        PROV.endedAtTime,
+        SEMKG.position,
+        SEMKG.action,
+        SEMKG.object,
+        SEMKG.episodes,
+        SEMKG.graspedEpisodes,
+        SEMKG.movedEpisodes,
+        SEMKG.stateChangedEpisodes,
+        SEMKG.involvedEpisodes,
+        SEMKG.pseudoAlpha,
+        SEMKG.pseudoBeta,
+        SEMKG.involvementTypeCounts,
+        SEMKG.actionEpisodes,
+        SEMKG.priorEffect,
+        SEMKG.priorModel,
+        SEMKG.priorIntercept,
+        SEMKG.priorConcentration,
+        SEMKG.temperatureNamesOpen,
+        SEMKG.temperatureNamesClosed,
+        SEMKG.temperatureTypesOpen,
+        SEMKG.temperatureTypesClosed,
+        SEMKG.temperatureSource,
+        SEMKG.typeConcentration,
+        SEMKG.sizeCounts,
+        SEMKG.unmeasuredCriterion,
+        SEMKG.decisionRule,
+        SEMKG.priorAlpha,
+        SEMKG.priorBeta,
+        SEMKG.requiredThreshold,
+        SEMKG.notRequiredThreshold,
+        SEMKG.decisiveness,
+        SEMKG.credibleLevel,
+        SEMKG.actionPrior,
+        SEMKG.involvedEstimated,
+    )
+}
+
+
+def _index_graph(graph: Graph, where: str) -> _TripleIndex:
+    index = _TripleIndex(where)
+    for s, p, o in graph:
+        if str(p) not in _READ:
+            continue
+        value: object
+        if isinstance(o, Literal):
+            value = literal_value(str(o), str(o.datatype) if o.datatype else None)
+        else:
+            value = _Iri(o.n3() if not isinstance(o, URIRef) else str(o))
+        index.add(str(s) if isinstance(s, URIRef) else s.n3(), str(p), value)
+    return index
+
+
+def _index_file(file: Path, fmt: str, keep: list[pyoxigraph.Quad] | None = None) -> _TripleIndex:
+    index = _TripleIndex(str(file))
+    for quad in pyoxigraph.parse(path=str(file), format=OXIGRAPH_FORMATS[fmt]):
+        if keep is not None:
+            keep.append(quad)  # every triple, for the consistency check
+        predicate = quad.predicate.value
+        if predicate not in _READ:
+            continue
+        subject, obj = quad.subject, quad.object
+        value: object
+        if isinstance(obj, pyoxigraph.Literal):
+            value = literal_value(obj.value, obj.datatype.value)
+        elif isinstance(obj, pyoxigraph.NamedNode):
+            value = _Iri(obj.value)
+        else:
+            value = _Iri(str(obj))
+        key = subject.value if isinstance(subject, pyoxigraph.NamedNode) else str(subject)
+        index.add(key, predicate, value)
+    return index
+
+
+def graph_to_kb(graph: Graph, *, where: str = "graph", trust: bool = False) -> KnowledgeBase:
+    """Rebuild the KnowledgeBase an rdflib graph of :func:`kb_to_graph` describes.
+
+    Unless *trust* is true the graph is checked as :func:`read_kb` checks a
+    file (:mod:`semkg.consistency`): every stored node and number must be
+    what semkg writes for the counts and parameters it records.
+
+    Raises
+    ------
+    RDFFormatError
+        When the graph lacks the build record or an involvement node is
+        incomplete; the message names the node.
+    KBIntegrityError
+        For a graph whose stored values do not follow from its counts.
+    """
+    index = _index_graph(graph, where)
+    kb = _index_to_kb(index)
+    if not trust:
+        from semkg.consistency import check_read  # imported late: it uses this module's writer
+
+        text = graph.serialize(format="nt", encoding="utf-8")
+        quads = list(pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES))
+        check_read(kb, quads, build=_build(index), where=where).raise_for_problems()
+    return kb
+
+
+def _build(index: _TripleIndex) -> str:
+    """The one build record's IRI."""
+    builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
+    if not builds:
+        raise RDFFormatError(
+            f"{index.where}: no semkg KB found (no semkg:KnowledgeBaseBuild record)"
+        )
+    if len(builds) != 1:
+        raise RDFFormatError(
+            f"{index.where}: expected one semkg:KnowledgeBaseBuild, found {len(builds)}"
+        )
+    return builds[0]
+
+
+def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
+    """The KB an index describes, built from the parameters it records and
+    fitted to its counts with the learned state it records."""
+    build = _build(index)
+    actions = _ordered_classes(index, SEMKG.Action)
+    objects = _ordered_classes(index, SEMKG.Object)
+    arrays, pseudo, type_counts = _pairs(index, actions, objects)
+    counts = CountTable(
+        actions=tuple(name for _, name in actions),
+        objects=tuple(name for _, name in objects),
+        episodes=arrays[0],
+        in_hand=arrays[1],
+        moved=arrays[2],
+        state_changed=arrays[3],
+        involved=arrays[4],
+        involved_estimated=index.one(build, SEMKG.involvedEstimated) is True,
+        sources=tuple(_uri_to_path(str(u)) for u in index.all(build, PROV.used)),
+        unmeasured=_recorded_unmeasured(index, build),
+    )
+    kb = KnowledgeBase(
+        rule=index.text(build, SEMKG.decisionRule),
+        prior=_recorded_prior(index, build),
+        pseudo_counts=pseudo or None,
+        required=index.number(build, SEMKG.requiredThreshold),
+        not_required=index.number(build, SEMKG.notRequiredThreshold),
+        decisive=index.number(build, SEMKG.decisiveness),
+        credible=index.number(build, SEMKG.credibleLevel),
+        action_prior=index.text(build, SEMKG.actionPrior),
+        taxonomy=_recorded_taxonomy(index, build, actions, objects),
+    )
+    restored = _restored_state(
+        index, build, [iri for iri, _ in actions], [iri for iri, _ in objects], type_counts, counts
+    )
+    kb._fit_restored(counts, restored)
+    ended = index.all(build, PROV.endedAtTime)
+    if len(ended) == 1:
+        remember_build_time(kb, str(ended[0]))
+    return kb
+
+
+def _ordered_classes(index: _TripleIndex, kind: URIRef) -> list[tuple[str, str]]:
+    """``(IRI, label)`` of the action or object classes, in their recorded positions."""
+    classes = [c for c in index.subjects(RDFS.subClassOf, kind) if not c.startswith("_:")]
+    classes.sort(key=lambda c: index.number(c, SEMKG.position))
+    return [(c, index.text(c, RDFS.label)) for c in classes]
+
+
+_COUNT_PREDICATES = (
+    SEMKG.episodes,
+    SEMKG.graspedEpisodes,
+    SEMKG.movedEpisodes,
+    SEMKG.stateChangedEpisodes,
+    SEMKG.involvedEpisodes,
+)
+
+PseudoCounts = dict[tuple[str, str], tuple[float, float]]
+
+
+def _pairs(
+    index: _TripleIndex, actions: list[tuple[str, str]], objects: list[tuple[str, str]]
+) -> tuple[NDArray[np.int64], PseudoCounts, NDArray[np.int64] | None]:
+    """The involvement nodes' counts (stacked as :data:`_COUNT_PREDICATES`),
+    pseudo-counts and involvement type counts (None when not recorded)."""
+    where = index.where
+    a_index = {iri: i for i, (iri, _) in enumerate(actions)}
+    o_index = {iri: j for j, (iri, _) in enumerate(objects)}
+    shape = (len(actions), len(objects))
+    arrays = np.zeros((len(_COUNT_PREDICATES),) + shape, np.int64)
+    seen = np.zeros(shape, bool)
+    pseudo: PseudoCounts = {}
+    type_counts = np.zeros(shape + (8,), np.int64)
+    typed = np.zeros(shape, bool)
+    for node in index.subjects(RDF.type, SEMKG.Involvement):
+        action = index.one(node, SEMKG.action)
+        obj = index.one(node, SEMKG.object)
+        if action not in a_index or obj not in o_index:
+            raise RDFFormatError(
+                f"{where}: involvement {node} names an undeclared action or object"
+            )
+        i, j = a_index[str(action)], o_index[str(obj)]
+        seen[i, j] = True
+        for row, predicate in enumerate(_COUNT_PREDICATES):
+            arrays[row, i, j] = index.count(node, predicate)
+        if index.has(node, SEMKG.involvementTypeCounts):
+            type_counts[i, j] = parse_type_counts(
+                index.text(node, SEMKG.involvementTypeCounts), f"{where}: {node}"
+            )
+            typed[i, j] = True
+        if index.has(node, SEMKG.pseudoAlpha):
+            pseudo[(actions[i][1], objects[j][1])] = (
+                index.number(node, SEMKG.pseudoAlpha),
+                index.number(node, SEMKG.pseudoBeta),
+            )
+    if not seen.all():
+        i, j = map(int, np.argwhere(~seen)[0])
+        raise RDFFormatError(
+            f"{where}: no involvement node for action {actions[i][1]!r} "
+            f"and object {objects[j][1]!r}"
+        )
+    if typed.any() and not typed.all():
+        raise RDFFormatError(f"{where}: involvement type counts are given for some pairs only")
+    return arrays, pseudo, type_counts if typed.all() else None
+
+
+def _recorded_taxonomy(
+    index: _TripleIndex,
+    build: str,
+    actions: list[tuple[str, str]],
+    objects: list[tuple[str, str]],
+) -> Taxonomy | None:
+    """The taxonomy the KB was fitted with: the subclass links between its
+    object classes and the labelled classes under the KB's base that are
+    neither actions nor objects (taxonomy classes no episode observed)."""
+    base = build[: -len("build")] if build.endswith("build") else None
+    known = {iri for iri, _ in actions} | {iri for iri, _ in objects}
+    names = dict(objects)
+    if base:
+        for iri in index.subjects(RDF.type, OWL.Class):
+            if iri.startswith(base) and iri not in known and index.has(iri, RDFS.label):
+                names[iri] = index.text(iri, RDFS.label)
+    links: dict[str, list[str]] = {}
+    for child, child_name in names.items():
+        for parent in index.all(child, RDFS.subClassOf):
+            if parent in names:
+                links.setdefault(child_name, []).append(names[str(parent)])
+    if not links:
+        return None
+    return Taxonomy({c: tuple(sorted(ps)) for c, ps in links.items()}, source=index.where)
+
+
+def _recorded_unmeasured(index: _TripleIndex, build: str) -> tuple[str, ...]:
+    """The criteria the build says were not measured, in criterion order."""
+    names = {str(value) for value in index.all(build, SEMKG.unmeasuredCriterion)}
+    unknown = names - {c.value for c in CRITERIA}
+    if unknown:
+        raise RDFFormatError(
+            f"{index.where}: semkg:unmeasuredCriterion names no criterion: {sorted(unknown)!r}"
+        )
+    return tuple(c.value for c in CRITERIA if c.value in names)
+
+
+def _recorded_prior(index: _TripleIndex, build: str) -> str:
+    """The ``prior`` parameter a build records (``"hierarchical"`` or ``"A,B"``)."""
+    if index.has(build, SEMKG.priorModel) and index.text(build, SEMKG.priorModel) == "hierarchical":
+        return "hierarchical"
+    return f"{index.number(build, SEMKG.priorAlpha)!r},{index.number(build, SEMKG.priorBeta)!r}"
+
+
+def _restored_state(
+    index: _TripleIndex,
+    build: str,
+    action_iris: Sequence[str],
+    object_iris: Sequence[str],
+    type_counts: NDArray[np.int64] | None,
+    counts: CountTable,
+) -> RestoredState:
+    """The learned state beyond counts that the build records (older KBs without
+    it get the values a fit from counts alone gives)."""
+    hierarchical = None
+    if index.has(build, SEMKG.priorIntercept):
+        hierarchical = HierarchicalPrior(
+            index.number(build, SEMKG.priorIntercept),
+            np.array([index.number(a, SEMKG.priorEffect) for a in action_iris], np.float64),
+            np.array([index.number(o, SEMKG.priorEffect) for o in object_iris], np.float64),
+            index.number(build, SEMKG.priorConcentration),
+        )
+    temperatures = Temperatures()
+    if index.has(build, SEMKG.temperatureNamesOpen):
+        temperatures = Temperatures(
+            names_open=index.number(build, SEMKG.temperatureNamesOpen),
+            names_closed=index.number(build, SEMKG.temperatureNamesClosed),
+            types_open=index.number(build, SEMKG.temperatureTypesOpen),
+            types_closed=index.number(build, SEMKG.temperatureTypesClosed),
+            source=index.text(build, SEMKG.temperatureSource),
+        )
+    action_episodes = (
+        np.array([index.count(a, SEMKG.actionEpisodes) for a in action_iris], np.int64)
+        if action_iris and all(index.has(a, SEMKG.actionEpisodes) for a in action_iris)
+        else counts.episodes_per_action()
+    )
+    size_counts = None
+    if action_iris and all(index.has(a, SEMKG.sizeCounts) for a in action_iris):
+        by_action = [
+            parse_size_counts(index.text(a, SEMKG.sizeCounts), f"{index.where}: {a}")
+            for a in action_iris
+        ]
+        upto = max((max(d) for d in by_action if d), default=0)
+        size_counts = np.zeros((len(action_iris), upto + 1), np.int64)
+        for i, sizes in enumerate(by_action):
+            for m, count in sizes.items():
+                size_counts[i, m] = count
+    concentration = (
+        index.number(build, SEMKG.typeConcentration)
+        if index.has(build, SEMKG.typeConcentration)
+        else None
+    )
+    return RestoredState(
+        hierarchical_prior=hierarchical,
+        type_counts=type_counts if concentration is not None else None,
+        type_concentration=concentration,
+        temperatures=temperatures,
+        action_episodes=action_episodes,
+        size_counts=size_counts,
+    )
+
+
+def _uri_to_path(uri: str) -> str:
+    parsed = urlparse(uri)
+    return unquote(parsed.path) if parsed.scheme == "file" else uri
+
+
+def read_kb(
+    path: str | os.PathLike[str], *, format: str | None = None, trust: bool = False
+) -> KnowledgeBase:
+    """Read a KB written by :func:`write_kb` in any RDF serialisation.
+
+    The file is parsed by Oxigraph (Turtle, N-Triples, JSON-LD, RDF/XML).
+    Unless *trust* is true, the KB is then checked (:mod:`semkg.consistency`):
+    every stored node and number must be what semkg writes for the counts
+    and parameters the file records, so no reader of the file can get an
+    answer the counts do not support.
+
+    Parameters
+    ----------
+    trust
+        Skip the consistency check (faster on large KBs one has written
+        oneself).
+
+    Raises
+    ------
+    RDFFormatError
+        For a missing file, a parse error, or a graph that is not a semkg KB.
+    KBIntegrityError
+        For a KB whose stored values do not follow from its counts (a
+        subclass of :class:`RDFFormatError`).
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise RDFFormatError(f"{file}: no such file")
+    fmt = format or guess_format(file)
+    if fmt not in OXIGRAPH_FORMATS:
+        raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
+    quads: list[pyoxigraph.Quad] | None = None if trust else []
+    try:
+        index = _index_file(file, fmt, quads)
+    except (SyntaxError, ValueError, OSError) as err:
+        first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line})") from err
+    try:
+        kb = _index_to_kb(index)
+    except ParameterError as err:
+        raise RDFFormatError(f"{file}: the recorded build parameters are refused ({err})") from err
+    if quads is not None:
+        from semkg.consistency import check_read  # imported late: it uses this module's writer
+
+        build = _build(index)
+        check_read(kb, quads, build=build, where=str(file)).raise_for_problems()
+    return kb

@@ -1,0 +1,469 @@
+"""Writing a KB as RDF: N-Triples lines formatted one action at a time.
+
+:func:`kb_ntriples` chains small generators (classes, taxonomy, build
+record, size terms, involvement nodes), each given what it needs; no list
+or graph of the whole KB is built, so :func:`write_kb` streams any size of
+KB to disk (Turtle, JSON-LD and RDF/XML through Oxigraph's streaming
+serialisers).
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import os
+from collections.abc import Iterator
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pyoxigraph
+from numpy.typing import NDArray
+from rdflib import Graph, URIRef
+from rdflib.namespace import OWL, PROV, RDF, RDFS
+
+from semkg import __version__
+from semkg._atomic import atomic_write
+from semkg._provenance import source_iri
+from semkg._rdfterms import (
+    OXIGRAPH_FORMATS,
+    XSD,
+    guess_format,
+    nt_boolean,
+    nt_count,
+    nt_double,
+    nt_iri,
+    nt_string,
+)
+from semkg.errors import ParameterError
+from semkg.kb import KnowledgeBase, check_is_fitted
+from semkg.namespace import DEFAULT_KB_BASE, SEMKG
+from semkg.rdf._shape import (
+    PREFIXES,
+    ClassIris,
+    build_time,
+    check_base,
+    class_iris,
+    format_size_counts,
+    format_type_counts,
+)
+from semkg.roles import Role, RoleHints, role_hints
+from semkg.stats import Label
+from semkg.taxonomy import Taxonomy
+
+__all__ = ["kb_ntriples", "kb_to_graph", "new_graph", "write_kb"]
+
+
+def _p(term: URIRef) -> str:
+    """A term's N-Triples text; terms come as attributes of their namespaces,
+    so a misspelt one fails where it is named."""
+    return nt_iri(str(term))
+
+
+_TYPE, _LABEL, _SUBCLASS = _p(RDF.type), _p(RDFS.label), _p(RDFS.subClassOf)
+_ROLE_IRIS = {
+    Role.INSTRUMENT.code: _p(SEMKG.Instrument),
+    Role.PATIENT.code: _p(SEMKG.Patient),
+    Role.INCIDENTAL.code: _p(SEMKG.Incidental),
+    Role.DEVICE.code: _p(SEMKG.Device),
+}
+_LEVEL_IRIS = {
+    Label.REQUIRED.code: _p(SEMKG.Required),
+    Label.OPTIONAL.code: _p(SEMKG.Optional),
+    Label.NOT_REQUIRED.code: _p(SEMKG.NotRequired),
+}
+
+
+def kb_ntriples(
+    kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE, roles: RoleHints | None = None
+) -> Iterator[str]:
+    """Every triple of the KB's RDF form as an N-Triples line (no newline).
+
+    The KB is checked and its class IRIs and role hints computed when this
+    is called; the lines are then formatted as they are consumed, one
+    action's involvement nodes at a time.
+
+    Parameters
+    ----------
+    kb
+        A fitted knowledge base.
+    base
+        Namespace of the KB's own IRIs (classes, involvement nodes).
+    roles
+        The KB's role hints (:func:`semkg.roles.role_hints`), when the
+        caller has them already.
+
+    Raises
+    ------
+    NotFittedError
+        For a KB that is not fitted.
+    ParameterError
+        For a base that is not an absolute IRI ending in ``/`` or ``#``, or
+        role hints of another KB.
+    """
+    check_is_fitted(kb)
+    check_base(base)
+    hints = role_hints(kb) if roles is None else roles
+    if (hints.actions, hints.objects) != (kb.actions, kb.objects):
+        raise ParameterError("the role hints given are those of another KB")
+    iris = class_iris(kb, base)
+    ended = build_time(kb) or datetime.now(timezone.utc).replace(microsecond=0).isoformat()
+    return itertools.chain(
+        _class_lines(kb.actions, iris.actions, SEMKG.Action, _action_scores(kb)),
+        _class_lines(kb.objects, iris.objects, SEMKG.Object, _object_scores(kb)),
+        _taxonomy_lines(kb.taxonomy_, iris),
+        _build_lines(kb, base, ended),
+        _size_correction_lines(kb, base, iris.actions),
+        _pair_lines(kb, base, iris, hints),
+    )
+
+
+def _class_lines(
+    names: tuple[str, ...], iris: tuple[str, ...], kind: URIRef, extras: list[list[str]]
+) -> Iterator[str]:
+    """Action or object classes: label, position and the numbers SPARQL needs."""
+    owl_class, sub, position = _p(OWL.Class), _p(kind), _p(SEMKG.position)
+    for index, (name, iri) in enumerate(zip(names, iris, strict=True)):
+        s = nt_iri(iri)
+        yield f"{s} {_TYPE} {owl_class} ."
+        yield f"{s} {_SUBCLASS} {sub} ."
+        yield f"{s} {_LABEL} {nt_string(name, 'en')} ."
+        yield f"{s} {position} {nt_count(index)} ."
+        for predicate_object in extras[index]:
+            yield f"{s} {predicate_object} ."
+
+
+def _action_scores(kb: KnowledgeBase) -> list[list[str]]:
+    """Per action, the predicate-object texts of what SPARQL needs to score it
+    (log-sums, since SPARQL has no log) and the hierarchical prior's effect."""
+    total, total_not, episodes, log_prior = (
+        _p(SEMKG.totalLogOneMinusMean),
+        _p(SEMKG.totalLogNotInvolved),
+        _p(SEMKG.actionEpisodes),
+        _p(SEMKG.logActionPrior),
+    )
+    scores = []
+    for i, n in enumerate(kb.action_episodes_.tolist()):
+        row = [
+            f"{total} {nt_double(np.log1p(-kb.mean_[i]).sum())}",
+            f"{total_not} {nt_double(np.log1p(-kb.involvement_probability_[i]).sum())}",
+            f"{episodes} {nt_count(n)}",
+        ]
+        prior = float(kb.action_log_prior_[i])
+        if np.isfinite(prior):
+            row.append(f"{log_prior} {nt_double(prior)}")
+        scores.append(row)
+    if kb.size_model_ is not None and kb.size_counts_ is not None:
+        sizes, beyond = _p(SEMKG.sizeCounts), _p(SEMKG.logSizeCorrectionOther)
+        for row, counts, other in zip(
+            scores, kb.size_counts_.tolist(), kb.size_model_.beyond.tolist(), strict=True
+        ):
+            row.append(f"{sizes} {nt_string(format_size_counts(counts))}")
+            row.append(f"{beyond} {nt_double(other)}")
+    hierarchical = kb.hierarchical_prior_
+    if hierarchical is not None:
+        _append_effects(scores, hierarchical.action_effects)
+    return scores
+
+
+def _object_scores(kb: KnowledgeBase) -> list[list[str]]:
+    """Per object, the hierarchical prior's effect (nothing under a flat prior)."""
+    scores: list[list[str]] = [[] for _ in kb.objects]
+    hierarchical = kb.hierarchical_prior_
+    if hierarchical is not None:
+        _append_effects(scores, hierarchical.object_effects)
+    return scores
+
+
+def _append_effects(scores: list[list[str]], effects: NDArray[np.float64]) -> None:
+    effect = _p(SEMKG.priorEffect)
+    for row, value in zip(scores, effects.tolist(), strict=True):
+        row.append(f"{effect} {nt_double(value)}")
+
+
+def _taxonomy_lines(taxonomy: Taxonomy | None, iris: ClassIris) -> Iterator[str]:
+    """The taxonomy's links as subclass axioms (queries can ask at either
+    level); its classes no episode observed are declared, with their label,
+    so that the whole taxonomy reads back."""
+    if taxonomy is None:
+        return
+    owl_class = _p(OWL.Class)
+    for name, iri in iris.unobserved.items():
+        yield f"{nt_iri(iri)} {_TYPE} {owl_class} ."
+        yield f"{nt_iri(iri)} {_LABEL} {nt_string(name, 'en')} ."
+    for child, parent in taxonomy.links():
+        yield f"{nt_iri(iris.by_name[child])} {_SUBCLASS} {nt_iri(iris.by_name[parent])} ."
+
+
+def _build_lines(kb: KnowledgeBase, base: str, ended: str) -> Iterator[str]:
+    """The KB's provenance: the record, the build activity and its parameters."""
+    record, build = nt_iri(base + "knowledgeBase"), nt_iri(base + "build")
+    counts, thresholds = kb.counts_, kb.thresholds
+    yield f"{record} {_TYPE} {_p(PROV.Entity)} ."
+    yield f"{record} {_LABEL} {nt_string('semkg knowledge base', 'en')} ."
+    yield f"{record} {_p(PROV.wasGeneratedBy)} {build} ."
+    yield f"{build} {_TYPE} {_p(PROV.Activity)} ."
+    yield f"{build} {_TYPE} {_p(SEMKG.KnowledgeBaseBuild)} ."
+    yield f'{build} {_p(PROV.endedAtTime)} "{ended}"^^<{XSD}dateTime> .'
+    software = nt_iri(f"https://w3id.org/semkg/software/{__version__}")
+    yield f"{build} {_p(PROV.wasAssociatedWith)} {software} ."
+    yield f"{build} {_p(SEMKG.decisionRule)} {nt_string(kb.decision_rule.value)} ."
+    yield f"{build} {_p(SEMKG.requiredThreshold)} {nt_double(thresholds.required)} ."
+    yield f"{build} {_p(SEMKG.notRequiredThreshold)} {nt_double(thresholds.not_required)} ."
+    yield f"{build} {_p(SEMKG.decisiveness)} {nt_double(thresholds.decisive)} ."
+    yield f"{build} {_p(SEMKG.credibleLevel)} {nt_double(thresholds.credible)} ."
+    yield from _prior_lines(kb, build)
+    yield f"{build} {_p(SEMKG.actionPrior)} {nt_string(str(kb.action_prior))} ."
+    yield f"{build} {_p(SEMKG.episodeCount)} {nt_count(kb.n_episodes_)} ."
+    yield f"{build} {_p(SEMKG.involvedEstimated)} {nt_boolean(counts.involved_estimated)} ."
+    for criterion in counts.unmeasured:
+        yield f"{build} {_p(SEMKG.unmeasuredCriterion)} {nt_string(criterion)} ."
+    # File names and content hashes, never paths (semkg._provenance).
+    for source in counts.sources:
+        yield f"{build} {_p(PROV.used)} {nt_iri(source_iri(source))} ."
+
+
+def _prior_lines(kb: KnowledgeBase, build: str) -> Iterator[str]:
+    """The build's prior and recognition parameters (see :mod:`semkg.hierarchy`,
+    :mod:`semkg.recognition`)."""
+    yield f"{build} {_p(SEMKG.priorModel)} {nt_string(kb.prior_name)} ."
+    prior, hierarchical = kb.flat_prior, kb.hierarchical_prior_
+    if prior is not None:
+        yield f"{build} {_p(SEMKG.priorAlpha)} {nt_double(prior.alpha)} ."
+        yield f"{build} {_p(SEMKG.priorBeta)} {nt_double(prior.beta)} ."
+    elif hierarchical is not None:
+        yield f"{build} {_p(SEMKG.priorIntercept)} {nt_double(hierarchical.intercept)} ."
+        yield f"{build} {_p(SEMKG.priorConcentration)} {nt_double(hierarchical.concentration)} ."
+    temperatures = kb.temperatures_
+    for term, value in (
+        (SEMKG.temperatureNamesOpen, temperatures.names_open),
+        (SEMKG.temperatureNamesClosed, temperatures.names_closed),
+        (SEMKG.temperatureTypesOpen, temperatures.types_open),
+        (SEMKG.temperatureTypesClosed, temperatures.types_closed),
+    ):
+        yield f"{build} {_p(term)} {nt_double(value)} ."
+    yield f"{build} {_p(SEMKG.temperatureSource)} {nt_string(temperatures.source)} ."
+    if kb.type_model_ is not None:
+        yield f"{build} {_p(SEMKG.typeConcentration)} {nt_double(kb.type_model_.concentration)} ."
+
+
+def _size_correction_lines(
+    kb: KnowledgeBase, base: str, action_iris: tuple[str, ...]
+) -> Iterator[str]:
+    """One node per action and observed number of involved objects, holding the
+    closed world's size term (see :class:`semkg.recognition.SizeModel`), for SPARQL."""
+    if kb.size_model_ is None or kb.size_counts_ is None:
+        return
+    kind, action, size, term = (
+        _p(SEMKG.SizeCorrection),
+        _p(SEMKG.forAction),
+        _p(SEMKG.involvedObjects),
+        _p(SEMKG.logSizeCorrection),
+    )
+    correction = kb.size_model_.correction.tolist()
+    for i, action_iri in enumerate(action_iris):
+        local = action_iri[len(base) :]
+        for m, count in enumerate(kb.size_counts_[i].tolist()):
+            if count:
+                node = nt_iri(f"{base}SizeCorrection_{local}_{m}")
+                yield f"{node} {_TYPE} {kind} ."
+                yield f"{node} {action} {nt_iri(action_iri)} ."
+                yield f"{node} {size} {nt_count(m)} ."
+                yield f"{node} {term} {nt_double(correction[i][m])} ."
+
+
+def _pair_doubles(kb: KnowledgeBase, i: int) -> list[tuple[str, NDArray[np.float64]]]:
+    """The real numbers of action *i*'s involvement nodes, by predicate text."""
+    mean, involved = kb.mean_[i], kb.involvement_probability_[i]
+    masses = kb.masses_[i]
+    return [
+        (_p(SEMKG.confidence), kb.confidence_[i]),
+        (_p(SEMKG.alpha), kb.posterior_.alpha[i]),
+        (_p(SEMKG.beta), kb.posterior_.beta[i]),
+        (_p(SEMKG.posteriorMean), mean),
+        # Logs of the predictive probabilities, so that SPARQL (which has no
+        # log) can score actions for objects as a log-sum, as the core does.
+        (_p(SEMKG.logMean), np.log(mean)),
+        (_p(SEMKG.logOneMinusMean), np.log1p(-mean)),
+        (_p(SEMKG.logInvolved), np.log(involved)),
+        (_p(SEMKG.logNotInvolved), np.log1p(-involved)),
+        (_p(SEMKG.credibleLower), kb.lower_[i]),
+        (_p(SEMKG.credibleUpper), kb.upper_[i]),
+        (_p(SEMKG.probabilityRequired), masses[:, 0]),
+        (_p(SEMKG.probabilityOptional), masses[:, 1]),
+        (_p(SEMKG.probabilityNotRequired), masses[:, 2]),
+        (_p(SEMKG.episodesToDecide), kb.episodes_needed_[i]),
+    ]
+
+
+def _pair_counts(kb: KnowledgeBase, i: int) -> list[tuple[str, NDArray[np.int64]]]:
+    """The episode counts of action *i*'s involvement nodes, by predicate text."""
+    counts = kb.counts_
+    return [
+        (_p(SEMKG.episodes), counts.episodes[i]),
+        (_p(SEMKG.involvedEpisodes), counts.involved[i]),
+        (_p(SEMKG.graspedEpisodes), counts.in_hand[i]),
+        (_p(SEMKG.movedEpisodes), counts.moved[i]),
+        (_p(SEMKG.stateChangedEpisodes), counts.state_changed[i]),
+    ]
+
+
+def _pair_lines(kb: KnowledgeBase, base: str, iris: ClassIris, roles: RoleHints) -> Iterator[str]:
+    """One involvement node per pair, and the class axiom of each required pair.
+
+    Each action's values are converted to Python lists and formatted at once
+    (indexing lists is much cheaper than numpy scalars), one action at a time.
+    """
+    node_type, action_p, object_p, level = (
+        _p(SEMKG.Involvement),
+        _p(SEMKG.action),
+        _p(SEMKG.object),
+        _p(SEMKG.level),
+    )
+    undecided_p, types_p = _p(SEMKG.undecided), _p(SEMKG.involvementTypeCounts)
+    hint_p, hint_confidence_p = _p(SEMKG.roleHint), _p(SEMKG.roleConfidence)
+    pseudo_alpha_p, pseudo_beta_p = _p(SEMKG.pseudoAlpha), _p(SEMKG.pseudoBeta)
+    restriction, on_property, some_values = (
+        _p(OWL.Restriction),
+        _p(OWL.onProperty),
+        _p(OWL.someValuesFrom),
+    )
+    requires = _p(SEMKG.requiresObject)
+    no_role, required = Role.NONE.code, Label.REQUIRED.code
+    object_texts = [(nt_iri(o), o[len(base) :]) for o in iris.objects]
+    restrictions = 0
+    for i, action_iri in enumerate(iris.actions):
+        a, a_local = nt_iri(action_iri), action_iri[len(base) :]
+        numbers = [
+            (p, [nt_double(x) for x in values.tolist()]) for p, values in _pair_doubles(kb, i)
+        ]
+        numbers += [
+            (p, [nt_count(x) for x in values.tolist()]) for p, values in _pair_counts(kb, i)
+        ]
+        labels, undecided = kb.labels_[i].tolist(), kb.undecided_[i].tolist()
+        role_codes, role_confidence = roles.codes[i].tolist(), roles.confidence[i].tolist()
+        pseudo_alpha, pseudo_beta = kb.pseudo_alpha_[i].tolist(), kb.pseudo_beta_[i].tolist()
+        types = (
+            [nt_string(format_type_counts(cell)) for cell in kb.type_counts_[i].tolist()]
+            if kb.type_counts_ is not None
+            else None
+        )
+        for j, (o, o_local) in enumerate(object_texts):
+            node = nt_iri(f"{base}Involvement_{a_local}_{o_local}")
+            yield f"{node} {_TYPE} {node_type} ."
+            yield f"{node} {action_p} {a} ."
+            yield f"{node} {object_p} {o} ."
+            yield f"{node} {level} {_LEVEL_IRIS[labels[j]]} ."
+            for predicate, column in numbers:
+                yield f"{node} {predicate} {column[j]} ."
+            yield f"{node} {undecided_p} {nt_boolean(undecided[j])} ."
+            if types is not None:
+                yield f"{node} {types_p} {types[j]} ."
+            if role_codes[j] != no_role:
+                yield f"{node} {hint_p} {_ROLE_IRIS[role_codes[j]]} ."
+                yield f"{node} {hint_confidence_p} {nt_double(role_confidence[j])} ."
+            if pseudo_alpha[j] != 0 or pseudo_beta[j] != 0:
+                yield f"{node} {pseudo_alpha_p} {nt_double(pseudo_alpha[j])} ."
+                yield f"{node} {pseudo_beta_p} {nt_double(pseudo_beta[j])} ."
+            if labels[j] == required:
+                restrictions += 1
+                r = f"_:r{restrictions}"
+                yield f"{a} {_SUBCLASS} {r} ."
+                yield f"{r} {_TYPE} {restriction} ."
+                yield f"{r} {on_property} {requires} ."
+                yield f"{r} {some_values} {o} ."
+
+
+def new_graph(base: str = DEFAULT_KB_BASE) -> Graph:
+    """An empty rdflib graph with only semkg's own prefixes bound."""
+    graph = Graph(bind_namespaces="none")
+    for prefix, namespace in {**PREFIXES, "kb": base}.items():
+        graph.bind(prefix, namespace)
+    return graph
+
+
+def kb_to_graph(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Graph:
+    """The KB as an rdflib graph (see :mod:`semkg.rdf` for the shape).
+
+    An in-memory graph of the whole KB, for rdflib users; :func:`write_kb`
+    streams instead.
+    """
+    graph = new_graph(base)
+    graph.parse(_stream(kb_ntriples(kb, base=base)), format="nt")
+    return graph
+
+
+def _stream(lines: Iterator[str]) -> io.BufferedReader:
+    """*lines* as a buffered binary file for parsers."""
+    return io.BufferedReader(_LineStream(lines), buffer_size=1 << 16)
+
+
+class _LineStream(io.RawIOBase):
+    """The writer's lines as a readable binary stream, read as it is consumed,
+    so that a parser can take them without the whole text in memory."""
+
+    def __init__(self, lines: Iterator[str]) -> None:
+        super().__init__()
+        self._lines = lines
+        self._pending = b""
+        self._offset = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: bytearray | memoryview) -> int:  # type: ignore[override]
+        while self._offset >= len(self._pending):
+            batch = "".join(line + "\n" for line in itertools.islice(self._lines, 1024))
+            if not batch:
+                return 0
+            self._pending, self._offset = batch.encode("utf-8"), 0
+        view = memoryview(buffer).cast("B")
+        size = min(len(view), len(self._pending) - self._offset)
+        view[:size] = self._pending[self._offset : self._offset + size]
+        self._offset += size
+        return size
+
+
+def write_kb(
+    kb: KnowledgeBase,
+    path: str | os.PathLike[str],
+    *,
+    format: str | None = None,
+    base: str = DEFAULT_KB_BASE,
+) -> Path:
+    """Write the KB as RDF, atomically (temporary file, then rename).
+
+    The lines are streamed to the file as they are formatted: N-Triples
+    directly, the other serialisations through Oxigraph's streaming
+    parser and serialiser (which keep every number's exact text). Memory
+    stays that of one action's nodes, whatever the size of the KB.
+
+    Parameters
+    ----------
+    format
+        ``turtle`` (default for unknown suffixes), ``nt``, ``json-ld`` or
+        ``xml``; by default guessed from the file suffix.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown format or a bad base (nothing is written).
+    """
+    target = Path(path)
+    fmt = format or guess_format(target)
+    if fmt not in OXIGRAPH_FORMATS:
+        raise ParameterError(
+            f"unknown RDF format {fmt!r}; expected one of {', '.join(OXIGRAPH_FORMATS)}"
+        )
+    lines = kb_ntriples(kb, base=base)
+    if fmt == "nt":
+        with atomic_write(target) as handle:
+            for batch in iter(lambda: list(itertools.islice(lines, 4096)), []):
+                handle.write("".join(line + "\n" for line in batch))
+        return target
+    triples = pyoxigraph.parse(_stream(lines), format=pyoxigraph.RdfFormat.N_TRIPLES)
+    with atomic_write(target, binary=True) as handle:
+        pyoxigraph.serialize(
+            triples, handle, format=OXIGRAPH_FORMATS[fmt], prefixes={**PREFIXES, "kb": base}
+        )
+    return target
