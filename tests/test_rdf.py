@@ -11,11 +11,14 @@ from hypothesis import strategies as st
 from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS
 
-from semkg.episodes import CountTable
+from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import ParameterError, RDFFormatError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
-from semkg.rdf import kb_to_graph, read_kb, write_kb
+from semkg.rdf import kb_ntriples, kb_to_graph, read_kb, write_kb
+from semkg.taxonomy import Taxonomy
+
+from .crafted import make_episodes
 
 KB = DEFAULT_KB_BASE
 
@@ -87,13 +90,13 @@ def test_writing_is_atomic(
 ) -> None:
     target = tmp_path / "kb.nt"
     target.write_text("previous content")
-    import semkg.rdf
+    import semkg.rdf._writer
 
     def broken(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
         yield "<a:b> <a:c> <a:d> ."
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(semkg.rdf, "kb_ntriples", broken)
+    monkeypatch.setattr(semkg.rdf._writer, "kb_ntriples", broken)
     with pytest.raises(RuntimeError):
         write_kb(thesis_kb, target)
     assert target.read_text() == "previous content"
@@ -121,6 +124,98 @@ def test_incomplete_involvement_node_is_named(thesis_kb: KnowledgeBase, tmp_path
     path.write_text(graph.serialize(format="turtle"))
     with pytest.raises(RDFFormatError, match="Involvement_CutTheApple_Board"):
         read_kb(path)
+
+
+def _slicing() -> EpisodeSet:
+    """Bread sliced with the knife or the butter knife, never a spoon."""
+    rows = [
+        ("slice", f"p{e % 3}", "s1", {"knife" if e % 2 else "butter knife": "110", "bread": "110"})
+        for e in range(12)
+    ]
+    return make_episodes(rows, ["knife", "butter knife", "bread"])
+
+
+#: Names a spoon, a class of its own and a parent of the tool that no episode observes.
+_TAXONOMY = Taxonomy(
+    {
+        "knife": ("cutting tool",),
+        "butter knife": ("cutting tool", "cutlery"),
+        "spoon": ("cutlery",),
+        "ladle": ("spoon",),
+    }
+)
+
+
+@pytest.mark.parametrize("suffix", [".ttl", ".nt", ".jsonld", ".rdf"])
+def test_a_taxonomy_naming_unobserved_classes_round_trips(tmp_path: Path, suffix: str) -> None:
+    episodes = _slicing()
+    kb = KnowledgeBase(taxonomy=_TAXONOMY).fit(episodes)
+    assert "spoon" not in kb.objects and "cutlery" in kb.objects
+    back = read_kb(write_kb(kb, tmp_path / f"kb{suffix}"))
+    assert back.equals(kb)
+    assert back.taxonomy_ is not None
+    assert sorted(back.taxonomy_.links()) == sorted(_TAXONOMY.links())
+    # The parameters alone give the same KB again from the episodes.
+    refit = KnowledgeBase(**back.get_params()).fit(episodes)
+    assert refit.objects == kb.objects
+    assert refit.equals(kb)
+    np.testing.assert_array_equal(refit.labels_, kb.labels_)
+
+
+def test_unobserved_taxonomy_classes_are_labelled_classes_not_objects() -> None:
+    graph = kb_to_graph(KnowledgeBase(taxonomy=_TAXONOMY).fit(_slicing()))
+    spoon, ladle, cutlery = (URIRef(KB + name) for name in ("Spoon", "Ladle", "Cutlery"))
+    assert (spoon, RDF.type, OWL.Class) in graph
+    assert (spoon, RDFS.label, Literal("spoon", lang="en")) in graph
+    assert (ladle, RDFS.subClassOf, spoon) in graph and (spoon, RDFS.subClassOf, cutlery) in graph
+    assert (spoon, RDFS.subClassOf, SEMKG.Object) not in graph
+    assert not list(graph.subjects(SEMKG.object, spoon))
+
+
+def test_reading_builds_the_kb_from_its_parameters(tmp_path: Path) -> None:
+    pseudo = {("slice", "bread"): (3.0, 1.0)}
+    kb = KnowledgeBase(prior="jeffreys", pseudo_counts=pseudo, taxonomy=_TAXONOMY).fit(_slicing())
+    params = read_kb(write_kb(kb, tmp_path / "kb.ttl")).get_params()
+    assert params["pseudo_counts"] == pseudo
+    assert isinstance(params["taxonomy"], Taxonomy)
+    assert params["prior"] == "0.5,0.5" and params["rule"] == "bayes"
+
+
+def test_role_hints_of_another_kb_are_refused(thesis_kb: KnowledgeBase) -> None:
+    from semkg.roles import role_hints
+
+    other = KnowledgeBase().fit(_slicing())
+    with pytest.raises(ParameterError, match="another KB"):
+        kb_ntriples(thesis_kb, roles=role_hints(other))
+
+
+def test_writing_streams(tmp_path: Path) -> None:
+    """Python memory while writing stays well below the file's size: lines are
+    formatted one action at a time and streamed, never joined (what remains
+    is per-pair arrays such as the role hints, ~200 bytes a pair against
+    ~1,200 bytes of Turtle; Oxigraph's own buffers are not Python
+    allocations, so they are not counted here)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(3)
+    n = rng.integers(20, 40, size=(40, 250))
+    k = rng.binomial(n, 0.3)
+    table = CountTable(
+        tuple(f"action {i}" for i in range(40)), tuple(f"object {j}" for j in range(250)),
+        n, k, k, rng.binomial(k, 0.5), k,
+    )  # fmt: skip
+    kb = KnowledgeBase(prior="uniform").fit(table)
+    for suffix in (".nt", ".ttl"):
+        tracemalloc.start()
+        try:
+            path = write_kb(kb, tmp_path / f"kb{suffix}")
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        size = path.stat().st_size
+        assert size > 5_000_000
+        assert peak < size / 3, (suffix, peak, size)
+    assert read_kb(tmp_path / "kb.ttl").equals(kb)
 
 
 NAMES = st.text(alphabet="abcdefghij XYZ_-é\"'", min_size=1, max_size=12).filter(

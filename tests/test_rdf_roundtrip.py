@@ -16,10 +16,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from semkg import sparql
-from semkg.episodes import CountTable
+from semkg.episodes import CountTable, EpisodeSet
 from semkg.export import export_kb
 from semkg.kb import KnowledgeBase
 from semkg.rdf import kb_to_graph, read_kb, write_kb
+from semkg.taxonomy import Taxonomy, expand_episodes
 from semkg.validate import validate_graph
 
 SUFFIXES = [".ttl", ".nt", ".jsonld", ".rdf"]
@@ -31,10 +32,17 @@ NAMES = st.text(
 ).filter(lambda s: s.strip() != "")
 
 
-@st.composite
-def kbs(draw: st.DrawFn) -> KnowledgeBase:
-    actions = draw(st.lists(NAMES, min_size=1, max_size=3, unique=True))
-    objects = draw(st.lists(NAMES, min_size=1, max_size=4, unique=True))
+def _settings(draw: st.DrawFn) -> dict[str, object]:
+    return {
+        "rule": draw(st.sampled_from(["bayes", "thesis"])),
+        "prior": draw(st.sampled_from(["hierarchical", "uniform", "jeffreys", "0.7,2.5"])),
+        "action_prior": draw(st.sampled_from(["uniform", "episodes"])),
+        "required": draw(st.sampled_from([0.9, 0.8])),
+        "not_required": draw(st.sampled_from([0.3, 0.1])),
+    }
+
+
+def _counts(draw: st.DrawFn, actions: list[str], objects: list[str]) -> CountTable:
     shape = (len(actions), len(objects))
     size = shape[0] * shape[1]
     n = np.array(draw(st.lists(st.integers(0, 30), min_size=size, max_size=size))).reshape(shape)
@@ -43,22 +51,80 @@ def kbs(draw: st.DrawFn) -> KnowledgeBase:
     involved = np.floor(f[..., 0] * n).astype(np.int64)
     criteria = [np.floor(f[..., c] * involved).astype(np.int64) for c in (1, 2, 3)]
     criteria[0] = np.maximum(criteria[0], involved)  # some criterion reaches k_any
-    table = CountTable(tuple(actions), tuple(objects), n, *criteria, involved)
-    kb = KnowledgeBase(
-        rule=draw(st.sampled_from(["bayes", "thesis"])),
-        prior=draw(st.sampled_from(["hierarchical", "uniform", "jeffreys", "0.7,2.5"])),
-        action_prior=draw(st.sampled_from(["uniform", "episodes"])),
-        required=draw(st.sampled_from([0.9, 0.8])),
-        not_required=draw(st.sampled_from([0.3, 0.1])),
+    return CountTable(tuple(actions), tuple(objects), n, *criteria, involved)
+
+
+def _episodes(draw: st.DrawFn, actions: list[str], objects: list[str]) -> EpisodeSet:
+    count = draw(st.integers(1, 12))
+    bits = st.lists(st.booleans(), min_size=count * len(objects) * 4)
+    drawn = np.array(draw(bits)[: count * len(objects) * 4], bool)
+    present = drawn[: count * len(objects)].reshape(count, len(objects))
+    flags = drawn[count * len(objects) :].reshape(count, len(objects), 3) & present[..., None]
+    return EpisodeSet(
+        episode_ids=tuple(f"e{e}" for e in range(count)),
+        actions=tuple(actions),
+        objects=tuple(objects),
+        action_index=np.array(
+            draw(st.lists(st.integers(0, len(actions) - 1), min_size=count, max_size=count)),
+            np.intp,
+        ),
+        participants=("",) * count,
+        scenes=("",) * count,
+        present=present,
+        flags=flags,
     )
-    return kb.fit(table)
+
+
+@st.composite
+def taxonomies(draw: st.DrawFn, objects: list[str]) -> Taxonomy:
+    """Acyclic taxonomies over the objects and classes no episode observes
+    (parents only further along one random order of the classes)."""
+    extra = [n for n in draw(st.lists(NAMES, max_size=3, unique=True)) if n not in objects]
+    order = draw(st.permutations(objects + extra))
+    parents: dict[str, tuple[str, ...]] = {}
+    for position, child in enumerate(order[:-1]):
+        later = order[position + 1 :]
+        chosen = draw(st.lists(st.sampled_from(later), max_size=2, unique=True))
+        if chosen:
+            parents[child] = tuple(chosen)
+    return Taxonomy(parents)
+
+
+@st.composite
+def fitted(draw: st.DrawFn) -> tuple[KnowledgeBase, CountTable | EpisodeSet]:
+    """KBs from counts, or from episodes with a taxonomy (some naming classes
+    no episode observes); some with pseudo-counts; each with its evidence."""
+    actions = draw(st.lists(NAMES, min_size=1, max_size=3, unique=True))
+    objects = draw(st.lists(NAMES, min_size=1, max_size=4, unique=True))
+    settings = _settings(draw)
+    data: CountTable | EpisodeSet
+    if draw(st.booleans()):
+        data, names = _counts(draw, actions, objects), objects
+    else:
+        taxonomy = draw(taxonomies(objects))
+        data = _episodes(draw, actions, objects)
+        names = list(expand_episodes(data, taxonomy).objects)
+        settings["taxonomy"] = taxonomy
+    pairs = draw(st.lists(st.tuples(st.sampled_from(actions), st.sampled_from(names)), max_size=2))
+    weights = st.floats(0, 5, allow_nan=False)
+    settings["pseudo_counts"] = {pair: (draw(weights), draw(weights)) for pair in pairs} or None
+    return KnowledgeBase(**settings).fit(data), data  # type: ignore[arg-type]
+
+
+def kbs() -> st.SearchStrategy[KnowledgeBase]:
+    return fitted().map(lambda pair: pair[0])
 
 
 def _same(a: KnowledgeBase, b: KnowledgeBase) -> None:
     assert b.equals(a)
+    assert _links(b) == _links(a) and b.nonzero_pseudo_counts() == a.nonzero_pseudo_counts()
     assert (b.actions, b.objects) == (a.actions, a.objects)
     for name in ARRAYS:
         np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+
+
+def _links(kb: KnowledgeBase) -> list[tuple[str, str]]:
+    return sorted(kb.taxonomy_.links()) if kb.taxonomy_ is not None else []
 
 
 @settings(max_examples=25, deadline=None)
@@ -69,6 +135,20 @@ def test_chains_of_serialisations_give_the_same_kb(kb: KnowledgeBase, chain: lis
         for step, suffix in enumerate(chain):
             current = read_kb(write_kb(current, Path(folder) / f"kb{step}{suffix}"))
             _same(kb, current)
+
+
+@settings(max_examples=25, deadline=None)
+@given(case=fitted(), suffix=st.sampled_from(SUFFIXES))
+def test_parameters_read_back_refit_the_same_kb(
+    case: tuple[KnowledgeBase, CountTable | EpisodeSet], suffix: str
+) -> None:
+    """What a file records is enough to refit its KB from the same evidence."""
+    kb, evidence = case
+    with tempfile.TemporaryDirectory() as folder:
+        back = read_kb(write_kb(kb, Path(folder) / f"kb{suffix}"))
+    refit = KnowledgeBase(**back.get_params()).fit(evidence)
+    _same(kb, refit)
+    assert refit.objects == kb.objects
 
 
 @settings(max_examples=15, deadline=None)
