@@ -64,4 +64,6 @@ nav:
   - Reference:
       - Design and contracts: design.md
       - Command line: cli.md
-      - Python API: api.md
+      - "Python API: knowledge base": api.md
+      - "Python API: RDF, SPARQL, serving": api-rdf.md
+      - "Python API: analysis, recordings": api-analysis.md
