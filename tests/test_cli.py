@@ -164,11 +164,14 @@ def test_bad_parameter_value_exits_1(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not (tmp_path / "k.ttl").exists()
 
 
-@pytest.mark.parametrize("argv", [["demo"], ["demo", "--annotations"]])
+@pytest.mark.parametrize(
+    "argv", [pytest.param(["demo"], marks=pytest.mark.slow), ["demo", "--annotations"]]
+)
 def test_demo_prints_every_action_and_both_questions(
-    capsys: pytest.CaptureFixture[str], argv: list[str]
+    capsys: pytest.CaptureFixture[str], argv: list[str], tmp_path: Path
 ) -> None:
-    code, out, err = _run(capsys, *argv)
+    kept = tmp_path / "demo.ttl"
+    code, out, err = _run(capsys, *argv, "-o", str(kept))
     assert code == 0
     assert ("annotated" if "--annotations" in argv else "simulated") in err
     for text in (
@@ -180,6 +183,21 @@ def test_demo_prints_every_action_and_both_questions(
         "refill the glass",
     ):
         assert text in out
+    # the KB it names is kept, and answers afterwards
+    assert f"-> {kept.resolve()}\n" in err
+    assert f"--kb {kept.resolve()}" in err
+    assert read_kb(kept).label("cut the apple", "knife").value == "required"
+
+
+def test_demo_keeps_its_kb_in_the_current_folder(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, _, err = _run(capsys, "demo", "--annotations")
+    assert code == 0
+    kept = tmp_path / "semkg-demo.ttl"
+    assert kept.is_file() and str(kept.resolve()) in err
+    assert [p.name for p in tmp_path.iterdir()] == ["semkg-demo.ttl"]
 
 
 def test_python_dash_m_semkg_runs() -> None:

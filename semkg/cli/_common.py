@@ -14,11 +14,13 @@ become one line on stderr and exit code 1 (see :func:`semkg.cli.main`).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
+import os
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from enum import Enum
 from typing import Any
 
@@ -29,13 +31,18 @@ from rich.table import Table
 __all__ = [
     "DEFAULT_STYLES",
     "OutputFormat",
+    "Progress",
     "add_format_option",
     "add_trust_option",
     "emit_json",
     "emit_rows",
     "note",
+    "progress_bar",
     "stderr_console",
 ]
+
+#: A ``progress(done, total)`` callback, as the library's long loops take.
+Progress = Callable[[int, int], None]
 
 
 class OutputFormat(str, Enum):
@@ -71,6 +78,28 @@ def stderr_console() -> Console:
     return Console(stderr=True)
 
 
+@contextlib.contextmanager
+def progress_bar(description: str, *, enabled: bool = True) -> Iterator[Progress | None]:
+    """A ``progress(done, total)`` callback drawing a transient bar on stderr,
+    or ``None`` when stderr is not a terminal (pipes and logs get nothing) or
+    *enabled* is false (``--format json``)."""
+    console = stderr_console()
+    if not enabled or not console.is_terminal:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+    from rich.progress import Progress as Bar
+
+    columns = (TextColumn(description), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Bar(*columns, console=console, transient=True) as bar:
+        task = bar.add_task(description, total=None)
+
+        def update(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield update
+
+
 def note(message: str) -> None:
     """Print a one-line message for the user on stderr."""
     sys.stderr.write(f"semkg: {message}\n")
@@ -93,16 +122,78 @@ DEFAULT_STYLES: Mapping[str, Mapping[str, str]] = {
 }
 
 
-def _cell(value: Any) -> str:
-    if isinstance(value, float):
-        return f"{value:.3f}"
-    if isinstance(value, (list, tuple)):
-        if len(value) == 2 and all(isinstance(v, float) for v in value):
-            return f"{value[0]:.3f}-{value[1]:.3f}"
-        return ", ".join(_cell(v) for v in value)
+#: Columns holding p-values: always in scientific notation (``0.000`` would
+#: read as impossible, and the small ones are the ones that matter).
+P_VALUE_COLUMNS = frozenset({"p_raw", "p_value"})
+
+
+def _number(value: float, scientific: bool = False) -> str:
+    if scientific or (value != 0 and abs(value) < 5e-4):
+        return f"{value:.2e}" if scientific else f"{value:.1e}"
+    return f"{value:.3f}"
+
+
+def _cell(value: Any, column: str = "") -> str:
+    """The table text of one value; p-values and tiny numbers in scientific notation."""
     if isinstance(value, bool):
         return "yes" if value else "no"
+    if isinstance(value, float):
+        return _number(value, column in P_VALUE_COLUMNS)
+    if isinstance(value, (list, tuple)):
+        if len(value) == 2 and all(isinstance(v, float) for v in value):
+            return f"{_number(value[0])}-{_number(value[1])}"
+        return ", ".join(_cell(v) for v in value)
     return "" if value is None else str(value)
+
+
+def _wraps(values: Sequence[Any]) -> bool:
+    """A column of names of several words or of lists may wrap (at its spaces);
+    numbers, flags, labels and other one-word values never do."""
+    return any(
+        (isinstance(v, str) and len(v.split()) > 1)
+        or (isinstance(v, (list, tuple)) and len(v) > 1 and not _is_interval(v))
+        for v in values
+    )
+
+
+def _is_interval(value: Any) -> bool:
+    return (
+        isinstance(value, (list, tuple))
+        and len(value) == 2
+        and all(isinstance(v, float) for v in value)
+    )
+
+
+def _table_width(widths: Sequence[int]) -> int:
+    """Width of a rich table with the default box: a border and one space each
+    side of every cell."""
+    return sum(widths) + 3 * len(widths) + 1
+
+
+def _fit(
+    cols: list[str], texts: Mapping[str, list[str]], width: int, drop: Sequence[str]
+) -> tuple[list[str], dict[str, str], list[str]]:
+    """The columns to show, their headers and the dropped ones, so that the
+    table fits *width*: first headers split at underscores, then the columns
+    of *drop* left out in order (the least useful first)."""
+    headers = {c: c for c in cols}
+
+    def natural() -> int:
+        return _table_width(
+            [max([*map(len, headers[c].split("\n")), *map(len, texts[c])], default=0) for c in cols]
+        )
+
+    if natural() <= width:
+        return cols, headers, []
+    headers = {c: c.replace("_", "\n") for c in cols}
+    dropped: list[str] = []
+    for col in drop:
+        if natural() <= width:
+            break
+        if col in cols:
+            cols = [c for c in cols if c != col]
+            dropped.append(col)
+    return cols, headers, dropped
 
 
 def emit_rows(
@@ -112,6 +203,7 @@ def emit_rows(
     *,
     title: str | None = None,
     styles: Mapping[str, Mapping[str, str]] | None = None,
+    drop: Sequence[str] = (),
 ) -> None:
     """Print *rows* as a rich table or CSV on stdout.
 
@@ -129,6 +221,11 @@ def emit_rows(
     styles
         Optional ``{column: {cell text: rich style}}`` to colour cells, on
         top of :data:`DEFAULT_STYLES`.
+    drop
+        Columns the table may leave out, least useful first, when it is wider
+        than the terminal (after its headers are split at underscores); what
+        still does not fit wraps its names, never its numbers. A caption names
+        the columns left out (``--format csv`` or ``json`` has them all).
     """
     cols = list(columns)
     if fmt is OutputFormat.CSV:
@@ -144,20 +241,32 @@ def emit_rows(
             )
         sys.stdout.write(buffer.getvalue())
         return
-    table = Table(title=title, title_justify="left", header_style="bold cyan")
-    for col in cols:
-        table.add_column(col, no_wrap=True)
+    # Piped output is not cut at 80 columns (a table is data there too) unless
+    # COLUMNS says how wide to be.
+    console = Console(file=sys.stdout)
+    if not console.is_terminal:
+        given = os.environ.get("COLUMNS", "")
+        console = Console(file=sys.stdout, width=int(given) if given.isdigit() else 200)
+    texts = {col: [_cell(row[col], col) for row in rows] for col in cols}
+    shown, headers, dropped = _fit(cols, texts, console.width, drop)
+    caption = f"not shown at this width: {', '.join(dropped)}" if dropped else None
+    table = Table(
+        title=title,
+        title_justify="left",
+        header_style="bold cyan",
+        caption=caption,
+        caption_justify="left",
+    )
+    for col in shown:
+        wraps = _wraps([row[col] for row in rows])
+        table.add_column(headers[col], no_wrap=not wraps, overflow="fold")
     merged = {**DEFAULT_STYLES, **(styles or {})}
-    for row in rows:
+    for index in range(len(rows)):
         cells = []
-        for col in cols:
-            text = _cell(row[col])
+        for col in shown:
+            text = texts[col][index]
             style = merged.get(col, {}).get(text)
             # Names may hold brackets: escape them so rich prints them as text.
             cells.append(f"[{style}]{escape(text)}[/]" if style else escape(text))
         table.add_row(*cells)
-    # Piped output is not cut at 80 columns: a table is data there too.
-    console = Console(file=sys.stdout)
-    if not console.is_terminal:
-        console = Console(file=sys.stdout, width=200)
     console.print(table)

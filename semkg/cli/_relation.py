@@ -73,6 +73,7 @@ def print_relation(answer: Relation, fmt: OutputFormat) -> None:
         ("action", "probability", "interval", "episodes", "co_involved"),
         fmt,
         title=f"{a} and {b} ({answer.method.value}; path: {path})",
+        drop=("co_involved", "episodes", "interval"),
     )
 
 

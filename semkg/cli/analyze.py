@@ -6,7 +6,13 @@ import argparse
 import sys
 from typing import Any
 
-from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.cli._common import (
+    OutputFormat,
+    add_format_option,
+    emit_json,
+    emit_rows,
+    progress_bar,
+)
 from semkg.confounds import Correction, Factor, detection_limit, find_confounds
 from semkg.datasets import DatasetKind, load_dataset
 from semkg.episodes import EpisodeSet
@@ -113,9 +119,15 @@ def analysis(
     kb = KnowledgeBase(rule=args.rule, prior=args.prior, taxonomy=taxonomy).fit(data)
     if kb.episodes_ is not None:
         data = kb.episodes_
-    tests = find_confounds(
-        kb, by=args.by, alpha=args.alpha, correction=args.correction, seed=args.seed
-    )
+    with progress_bar("confound tests", enabled=args.format != OutputFormat.JSON.value) as bar:
+        tests = find_confounds(
+            kb,
+            by=args.by,
+            alpha=args.alpha,
+            correction=args.correction,
+            seed=args.seed,
+            progress=bar,
+        )
     flagged = [c for c in tests if c.flagged]
     exclude = [(c.action, c.object, c.group) for c in flagged if c.by is Factor.SCENE]
     plan = recording_plan(
@@ -163,31 +175,65 @@ def run(args: argparse.Namespace) -> int:
     if fmt is OutputFormat.JSON:
         emit_json(payload)
         return 0
-    sections = (
-        (
-            "confounds",
-            (
-                "action",
-                "object",
-                "by",
-                "group",
-                "group_involved",
-                "group_episodes",
-                "rest_involved",
-                "rest_episodes",
-                "p_raw",
-                "p_value",
-                "label",
-                "label_without",
-            ),
-        ),
-        ("undecided", ("action", "object", "label", "confidence", "episodes_needed")),
-        ("plan", ("action", "scene", "episodes", "expected_gain", "gain_per_episode")),
+    confound_columns: tuple[str, ...] = (
+        "action",
+        "object",
+        "by",
+        "group",
+        "group_involved",
+        "group_episodes",
+        "rest_involved",
+        "rest_episodes",
+        "p_raw",
+        "p_value",
+        "label",
+        "label_without",
     )
-    for index, (name, columns) in enumerate(sections):
+    confounds = payload["confounds"]
+    drop: tuple[str, ...] = ()
+    if fmt is OutputFormat.TABLE:
+        # k/n in one cell each: the table keeps every number at 80 columns.
+        confounds = [
+            {
+                **c,
+                "group": c["group"].replace("+", " + "),  # may wrap between groups
+                "in_group": f"{c['group_involved']}/{c['group_episodes']}",
+                "elsewhere": f"{c['rest_involved']}/{c['rest_episodes']}",
+            }
+            for c in confounds
+        ]
+        confound_columns = (
+            "action",
+            "object",
+            "by",
+            "group",
+            "in_group",
+            "elsewhere",
+            "p_value",
+            "p_raw",
+            "label",
+            "label_without",
+        )
+        drop = ("p_raw", "by", "elsewhere")
+    sections = (
+        ("confounds", confounds, confound_columns, drop),
+        (
+            "undecided",
+            payload["undecided"],
+            ("action", "object", "label", "confidence", "episodes_needed"),
+            (),
+        ),
+        (
+            "plan",
+            payload["plan"],
+            ("action", "scene", "episodes", "expected_gain", "gain_per_episode"),
+            ("gain_per_episode",),
+        ),
+    )
+    for index, (name, rows, columns, droppable) in enumerate(sections):
         if fmt is OutputFormat.CSV and index:
             sys.stdout.write("\n")
-        emit_rows(payload[name], columns, fmt, title=name)
+        emit_rows(rows, columns, fmt, title=name, drop=droppable)
     if fmt is OutputFormat.TABLE:
         rows = [
             {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,9 @@ from semkg.tables import load_episodes
 
 __all__ = ["register", "run"]
 
+#: Where the demo's KB is kept unless --output says otherwise.
+DEFAULT_OUTPUT = "semkg-demo.ttl"
+
 #: The object sets the demo asks about: the thesis's two examples.
 DEMO_QUESTIONS: tuple[tuple[str, ...], ...] = (("pen", "paper"), ("glass", "jar"))
 
@@ -34,16 +38,28 @@ def register(subparsers: Any) -> None:
         help="run the whole pipeline: simulate bags, ingest, build, query",
         description=(
             "In a temporary folder: simulate the thesis's study as 150 ROS bags "
-            "(5 actions x 3 setups x 10 participants, with TV and candle state topics), "
-            "ingest them to an episodes table, build the knowledge base, write it as "
-            "Turtle, read it back, and answer: the objects of every action, and the "
-            "actions for {pen, paper} and {glass, jar}."
+            "(5 actions x 3 setups x 10 participants, with TV and candle state topics) "
+            "and ingest them to an episodes table. Then build the knowledge base, write it "
+            "as Turtle to --output (kept: query it afterwards), read it back, and answer: "
+            "the objects of every action, and the actions for {pen, paper} and {glass, jar}."
         ),
-        epilog="examples:\n  semkg demo\n  semkg demo --seed 3\n  semkg demo --annotations",
+        epilog=(
+            "examples:\n  semkg demo\n  semkg demo --seed 3 -o demo.ttl\n"
+            "  semkg demo --annotations\n"
+            '  semkg query objects-for "cut the apple" --kb semkg-demo.ttl   # afterwards'
+        ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of the simulated study (default 0)"
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        default=Path(DEFAULT_OUTPUT),
+        metavar="FILE",
+        help=f"where the KB is written and kept (default: {DEFAULT_OUTPUT} in the current folder)",
     )
     parser.add_argument(
         "--annotations",
@@ -87,22 +103,26 @@ def run(args: argparse.Namespace) -> int:
                 load_episodes(_simulated_episodes(Path(folder), args.seed)),
                 "simulated",
             )
-        path = write_kb(KnowledgeBase().fit(episodes), Path(folder) / "kb.ttl")
-        note(f"built the KB from {len(episodes)} {kind} episodes -> {path.name}")
-        kb = read_kb(path)
-        rows = [
-            {"action": answer.action, **o.to_dict()}
-            for answer in (kb.objects_for(action) for action in kb.actions)
-            for o in answer.objects
-            if o.label is not Label.NOT_REQUIRED
-        ]
-        emit_rows(
-            rows,
-            ("action", "object", "label", "confidence", "mean", "interval", "undecided"),
-            OutputFormat.TABLE,
-            title="objects for every action (all others: not required)",
-            styles=LABEL_STYLES,
-        )
-        for objects in DEMO_QUESTIONS:
-            print_actions(kb.actions_for(list(objects)), OutputFormat.TABLE)
+        kb = KnowledgeBase().fit(episodes)
+    # The bags and the episodes table go with the temporary folder; the KB stays.
+    path = write_kb(kb, args.output).resolve()
+    note(f"built the KB from {len(episodes)} {kind} episodes -> {path}")
+    kb = read_kb(path)
+    rows = [
+        {"action": answer.action, **o.to_dict()}
+        for answer in (kb.objects_for(action) for action in kb.actions)
+        for o in answer.objects
+        if o.label is not Label.NOT_REQUIRED
+    ]
+    emit_rows(
+        rows,
+        ("action", "object", "label", "confidence", "mean", "interval", "undecided"),
+        OutputFormat.TABLE,
+        title="objects for every action (all others: not required)",
+        styles=LABEL_STYLES,
+        drop=("interval", "mean"),
+    )
+    for objects in DEMO_QUESTIONS:
+        print_actions(kb.actions_for(list(objects)), OutputFormat.TABLE)
+    note(f'ask it more: semkg query objects-for "cut the apple" --kb {shlex.quote(str(path))}')
     return 0

@@ -6,7 +6,13 @@ import argparse
 import sys
 from typing import Any
 
-from semkg.cli._common import OutputFormat, add_format_option, emit_json, emit_rows
+from semkg.cli._common import (
+    OutputFormat,
+    add_format_option,
+    emit_json,
+    emit_rows,
+    progress_bar,
+)
 from semkg.cli.analyze import add_dataset_inputs
 from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
@@ -107,27 +113,33 @@ def run(args: argparse.Namespace) -> int:
             "evaluate needs per-episode data; a count table has no episodes to hold out"
         )
     template = KnowledgeBase(rule=args.rule, prior=args.prior, action_prior=args.action_prior)
-    result = cross_validate(
-        template,
-        data,
-        groups=args.groups,
-        folds=args.folds,
-        seed=args.seed,
-        split=args.split,
-        bins=args.bins,
-    )
+    with progress_bar(
+        "cross-validation folds", enabled=args.format != OutputFormat.JSON.value
+    ) as bar:
+        result = cross_validate(
+            template,
+            data,
+            groups=args.groups,
+            folds=args.folds,
+            seed=args.seed,
+            split=args.split,
+            bins=args.bins,
+            progress=bar,
+        )
     fmt = OutputFormat(args.format)
     payload = result.to_dict()
     if fmt is OutputFormat.JSON:
         emit_json(payload)
         return 0
-    summary = [{key: payload[key] for key in _SUMMARY_COLUMNS}]
+    summary_columns: tuple[str, ...]
+    if fmt is OutputFormat.CSV:
+        summary, summary_columns = [{k: payload[k] for k in _SUMMARY_COLUMNS}], _SUMMARY_COLUMNS
+    else:
+        # One measure a line: nine columns would not fit 80.
+        summary = [{"measure": k, "value": payload[k]} for k in _SUMMARY_COLUMNS]
+        summary_columns = ("measure", "value")
     tables = (
-        (
-            summary,
-            _SUMMARY_COLUMNS,
-            "evaluation",
-        ),
+        (summary, summary_columns, "evaluation"),
         (
             payload["action_recognition"],
             ("method", "top1", "top3", "log_loss", "brier", "ece"),

@@ -123,6 +123,7 @@ def print_objects(answer: ObjectsForAction, fmt: OutputFormat) -> None:
         fmt,
         title=f"objects for {answer.action!r} (rule {answer.rule})",
         styles=LABEL_STYLES,
+        drop=("involved", "episodes", "interval", "mean"),
     )
 
 
