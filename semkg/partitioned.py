@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, ParameterError
@@ -111,27 +112,27 @@ def _on_names(
     return expand_episodes(episodes, taxonomy) if taxonomy is not None else episodes
 
 
-def _fold_statistics(
+Placed = tuple[EpisodeSet, NDArray[np.intp]]
+
+
+def _placed(
     episodes: EpisodeSet,
     actions: tuple[str, ...],
     objects: tuple[str, ...],
     taxonomy: Taxonomy | None,
     grouping: str,
-) -> FoldStatistics:
+) -> Placed:
+    """A partition on the global names, with the calibration fold of each episode."""
     part = _on_names(episodes, actions, objects, taxonomy)
-    return FoldStatistics.of(part, calibration_groups(part, grouping))
+    return part, calibration_groups(part, grouping)
 
 
-def _held_out(
-    episodes: EpisodeSet,
-    actions: tuple[str, ...],
-    objects: tuple[str, ...],
-    taxonomy: Taxonomy | None,
-    grouping: str,
-    scorers: dict[int, ActionScorer],
-) -> HeldOutScores:
-    part = _on_names(episodes, actions, objects, taxonomy)
-    return held_out_scores(part, calibration_groups(part, grouping), scorers)
+def _fold_statistics(placed: Placed) -> FoldStatistics:
+    return FoldStatistics.of(*placed)
+
+
+def _held_out(placed: Placed, scorers: dict[int, ActionScorer]) -> HeldOutScores:
+    return held_out_scores(*placed, scorers)
 
 
 def _counts(table: EpisodeSet | CountTable) -> CountTable:
@@ -289,16 +290,12 @@ def _fit(
     names = (actions, objects)
     if taxonomy is not None:
         objects = _on_names(_empty(actions, objects), actions, objects, taxonomy).objects
-    stats_parts = client.map(
-        _fold_statistics,
-        parts,
-        actions=actions,
-        objects=names[1],
-        taxonomy=taxonomy,
-        grouping=grouping,
-    )
-    stats = _sum(client.gather(stats_parts))
     sources, unmeasured = _provenance(client.gather(client.map(_origin, parts)))
+    placed = client.map(
+        _placed, parts, actions=actions, objects=names[1], taxonomy=taxonomy, grouping=grouping
+    )
+    parts.clear()  # the workers keep each partition once, on the global names
+    stats = _sum(client.gather(client.map(_fold_statistics, placed)))
     counts = counts_of(stats, (actions, objects), sources, unmeasured)
     types = stats.total_types()
     state = RestoredState(
@@ -314,17 +311,7 @@ def _fit(
     if len(stats.folds) >= 2:
         scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))
         shared = client.scatter(scorers, broadcast=True)
-        scores = client.gather(
-            client.map(
-                _held_out,
-                parts,
-                actions=actions,
-                objects=names[1],
-                taxonomy=taxonomy,
-                grouping=grouping,
-                scorers=shared,
-            )
-        )
+        scores = client.gather(client.map(_held_out, placed, scorers=shared))
         temperatures = temperatures_from_scores(scores)
     final = RestoredState(
         hierarchical_prior=kb.hierarchical_prior_,
