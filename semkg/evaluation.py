@@ -37,7 +37,7 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any
 
@@ -46,8 +46,19 @@ from numpy.typing import NDArray
 
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.kb import KnowledgeBase
-from semkg.recognition import Observations
+from semkg.involvement_types import fit_type_model
+from semkg.kb import KnowledgeBase, RestoredState
+from semkg.partitioned import counts_of
+from semkg.recognition import (
+    FoldStatistics,
+    Observations,
+    Temperatures,
+    calibration_groups,
+    choose_calibration_key,
+    fold_scorers,
+    held_out_scores,
+    temperatures_from_scores,
+)
 from semkg.stats import Label
 
 __all__ = [
@@ -56,6 +67,7 @@ __all__ = [
     "SPLIT_COLUMNS",
     "ActionScores",
     "Evaluation",
+    "FoldFitter",
     "Method",
     "ReliabilityBin",
     "RequiredScores",
@@ -417,6 +429,7 @@ def cross_validate(
         fold = fold_labels(episodes, groups=groups, folds=folds, seed=seed)
         test_folds = list(range(int(fold.max()) + 1))
         grouping = groups if isinstance(groups, str) else "labels"
+    fitter = FoldFitter(params, episodes)
     involved = episodes.involved
     n_a = len(episodes.actions)
     posterior = {m: np.zeros((len(episodes), n_a)) for m in POSTERIOR_METHODS}
@@ -432,9 +445,8 @@ def cross_validate(
         test = fold == f
         if not test.any():
             continue
-        train = episodes.select(~test)
         held = episodes.select(test)
-        kb = KnowledgeBase(**params).fit(train)
+        kb = fitter.fit(test)
         # Algorithm 3 reads thesis-rule labels, which depend on the counts only.
         thesis_labels = KnowledgeBase(rule="thesis", prior="uniform").fit(kb.counts_).labels_
         trained = kb.action_episodes_ > 0
@@ -507,6 +519,74 @@ def cross_validate(
         ece=ece,
         reliability=table,
     )
+
+
+class FoldFitter:
+    """The KB of each cross-validation fold, from counts made once.
+
+    ``fit(test)`` equals ``KnowledgeBase(**params).fit(episodes.select(~test))``
+    (to rounding, see ``tests/test_evaluation.py``) but counts nothing per
+    fold: the per-calibration-fold sufficient statistics of all episodes
+    (:class:`~semkg.recognition.FoldStatistics`) are made once per grouping,
+    and a fold's are the total minus those of its held-out episodes. The
+    calibration folds are a function of each episode's group label, so
+    they are the ones a fit on the training episodes alone would use.
+
+    Parameters
+    ----------
+    params
+        The KnowledgeBase parameters of every fold.
+    episodes
+        All episodes.
+    """
+
+    def __init__(self, params: dict[str, Any], episodes: EpisodeSet) -> None:
+        self.params = params
+        self.episodes = episodes
+        self._totals: dict[str, tuple[NDArray[np.intp], FoldStatistics]] = {}
+
+    def _total(self, key: str) -> tuple[NDArray[np.intp], FoldStatistics]:
+        if key not in self._totals:
+            fold = calibration_groups(self.episodes, key)
+            self._totals[key] = (fold, FoldStatistics.of(self.episodes, fold))
+        return self._totals[key]
+
+    def fit(self, test: NDArray[np.bool_]) -> KnowledgeBase:
+        """The KB fitted on the episodes where *test* is False."""
+        episodes = self.episodes
+        train = ~np.asarray(test, bool)
+        if self.params.get("taxonomy") is not None:
+            # The taxonomy adds objects per episode set: fit the training set itself.
+            return KnowledgeBase(**self.params).fit(episodes.select(train))
+        key = choose_calibration_key(
+            {p for p, keep in zip(episodes.participants, train, strict=True) if keep},
+            {s for s, keep in zip(episodes.scenes, train, strict=True) if keep},
+        )
+        inner, total = self._total(key)
+        stats = total - FoldStatistics.of(episodes.select(~train), inner[~train])
+        types = stats.total_types()
+        kb = KnowledgeBase(**self.params)
+        state = RestoredState(
+            hierarchical_prior=None,
+            type_counts=types,
+            type_concentration=fit_type_model(types).concentration,
+            temperatures=Temperatures(),
+            action_episodes=stats.total_per_action(),
+            size_counts=stats.total_sizes(),
+        )
+        counts = counts_of(stats, (episodes.actions, episodes.objects))
+        kb._fit_restored(counts, state)
+        if len(stats.folds) >= 2:
+            scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))
+            # Held-out episodes of the outer fold get no calibration fold (-1).
+            held = held_out_scores(episodes, np.where(train, inner, -1), scorers)
+            calibrated = replace(
+                state,
+                hierarchical_prior=kb.hierarchical_prior_,
+                temperatures=temperatures_from_scores([held]),
+            )
+            kb._learn_recognition(counts, None, calibrated)
+        return kb
 
 
 def _ratio(a: float, b: float) -> float:

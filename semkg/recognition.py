@@ -506,6 +506,21 @@ class FoldStatistics:
             self.per_action + other.per_action,
         )
 
+    def __sub__(self, other: FoldStatistics) -> FoldStatistics:
+        """The statistics of these episodes without *other*, a subset of them.
+
+        The size axis is cut to the largest size left, as
+        :meth:`EpisodeSet.size_counts` of the remaining episodes has it.
+        """
+        sizes = self.size_counts - _widen(other.size_counts, self.size_counts.shape[2])
+        seen = np.flatnonzero(sizes.sum(axis=(0, 1)))
+        width = int(seen[-1]) + 1 if seen.size else 1
+        return FoldStatistics(
+            self.type_counts - other.type_counts,
+            np.ascontiguousarray(sizes[:, :, :width]),
+            self.per_action - other.per_action,
+        )
+
     @property
     def folds(self) -> tuple[int, ...]:
         """The folds holding at least one episode."""
