@@ -173,3 +173,64 @@ def test_folds() -> None:
         fold_labels(episodes, groups="kitchen")
     with pytest.raises(ParameterError):
         fold_labels(episodes, folds=1)
+
+
+def _flattened(value: object) -> list[float]:
+    """Every number of a nested result, in order (strings are skipped)."""
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _flattened(v)]
+    if isinstance(value, list):
+        return [x for v in value for x in _flattened(v)]
+    return [float(value)] if isinstance(value, (int, float)) else []
+
+
+@pytest.mark.parametrize(
+    ("params", "groups"),
+    [
+        ({}, "participant"),
+        ({}, "scene"),
+        ({"prior": "uniform", "action_prior": "uniform"}, "participant"),
+        ({"pseudo_counts": {("cut the apple", "knife"): (3.0, 1.0)}}, "episode"),
+    ],
+)
+def test_fold_kbs_from_counts_made_once_equal_a_fit_per_fold(
+    params: dict[str, object], groups: str
+) -> None:
+    from semkg.evaluation import FoldFitter
+
+    episodes = thesis_episodes()
+    fitter = FoldFitter(params, episodes)
+    fold = fold_labels(episodes, groups=groups, folds=5 if groups == "episode" else None)
+    for f in range(int(fold.max()) + 1):
+        test = fold == f
+        fast = fitter.fit(test)
+        reference = KnowledgeBase(**params).fit(episodes.select(~test))
+        assert fast.equals(reference)
+        assert np.array_equal(fast.labels_, reference.labels_)
+        np.testing.assert_allclose(fast.mean_, reference.mean_, rtol=1e-12, atol=0)
+        batch = Observations.from_episodes(episodes.select(test), with_types=True)
+        for closed in (False, True):
+            np.testing.assert_allclose(
+                fast.action_log_posterior(batch, closed_world=closed),
+                reference.action_log_posterior(batch, closed_world=closed),
+                rtol=1e-12,
+                atol=0,
+            )
+
+
+def test_cross_validate_equals_the_reference_fit_per_fold(
+    monkeypatch: pytest.MonkeyPatch, thesis_result
+) -> None:
+    from semkg import evaluation
+
+    def refit(self: evaluation.FoldFitter, test: np.ndarray) -> KnowledgeBase:
+        return KnowledgeBase(**self.params).fit(self.episodes.select(~test))
+
+    monkeypatch.setattr(evaluation.FoldFitter, "fit", refit)
+    reference = cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
+    np.testing.assert_allclose(
+        _flattened(thesis_result.to_dict()),
+        _flattened(reference.to_dict()),
+        rtol=1e-12,
+        atol=1e-15,
+    )
