@@ -525,6 +525,111 @@ def test_repeated_answers_are_kept_within_their_budget(kb_file: Path) -> None:
         create_app(kb_file, answer_cache_bytes=-1)
 
 
+# -- store cache ----------------------------------------------------------------
+
+
+def _alpha_sum(store_dir: Path) -> float:
+    import pyoxigraph
+
+    store = pyoxigraph.Store.read_only(str(store_dir))
+    (row,) = list(store.query(SUM_ALPHA))
+    return float(row["total"].value)
+
+
+def _same_answers(got: KnowledgeBase, want: KnowledgeBase) -> None:
+    assert got.equals(want)
+    for action in want.actions:
+        assert got.objects_for(action).to_dict() == want.objects_for(action).to_dict()
+    for closed in (False, True):
+        for observed in (["glass", "jar"], {"knife": "110", "apple": "001"}):
+            assert (
+                got.actions_for(observed, closed_world=closed).to_dict()
+                == want.actions_for(observed, closed_world=closed).to_dict()
+            )
+
+
+def test_store_cache_serves_the_same_bytes_and_never_an_edited_kb(tmp_path: Path) -> None:
+    from semkg.serve._store_cache import StoreCache
+
+    episodes = thesis_episodes()
+    versions = [KnowledgeBase().fit(episodes), KnowledgeBase(prior="jeffreys").fit(episodes)]
+    sums = [float(kb.posterior_.alpha.sum()) for kb in versions]
+    path = tmp_path / "kb.nt"
+    write_kb(versions[0], path)
+    cache = StoreCache(tmp_path / "cache")
+
+    first = load_snapshot(path, cache=cache)
+    assert (first.cached, first.reused) == (True, False)
+    again = load_snapshot(path, cache=cache)
+    assert (again.cached, again.reused) == (True, True)
+    assert again.store_dir == first.store_dir and again.triples == first.triples
+    assert _alpha_sum(again.store_dir) == sums[0]
+    assert again.kb is not None
+    _same_answers(again.kb, read_kb(path))
+    again.discard()  # a kept store outlives the snapshot
+    assert load_snapshot(path, cache=cache).reused
+
+    # An edited file with the old size and mtime is another KB: loaded afresh.
+    stat = path.stat()
+    write_kb(versions[1], path)
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    edited = load_snapshot(path, cache=cache)
+    assert not edited.reused and edited.store_dir != first.store_dir
+    assert _alpha_sum(edited.store_dir) == sums[1]
+    assert edited.kb is not None
+    _same_answers(edited.kb, versions[1])
+
+    # An entry read without the check serves --trust only; a broken entry is rebuilt.
+    write_kb(versions[0], path)
+    trusted = load_snapshot(path, cache=StoreCache(tmp_path / "other"), trust=True)
+    assert load_snapshot(path, cache=StoreCache(tmp_path / "other"), trust=True).reused
+    checked = load_snapshot(path, cache=StoreCache(tmp_path / "other"))
+    assert not checked.reused and checked.store_dir != trusted.store_dir
+    (checked.store_dir.parent / "meta.json").unlink()
+    assert not load_snapshot(path, cache=StoreCache(tmp_path / "other")).reused
+
+
+def test_store_cache_keeps_few_entries(tmp_path: Path) -> None:
+    from semkg.serve import _store_cache
+
+    cache = _store_cache.StoreCache(tmp_path / "cache", max_entries=2)
+    path = tmp_path / "kb.nt"
+    for k in range(4):
+        write_kb(KnowledgeBase(prior=f"{k + 1},1").fit(thesis_episodes()), path)
+        snapshot = load_snapshot(path, cache=cache)
+        # Pretend every entry was last opened long ago, so none counts as in use.
+        old = time.time() - 2 * _store_cache._IN_USE_SECONDS
+        for meta in (tmp_path / "cache").glob("*/meta.json"):
+            os.utime(meta, (old, old))
+    entries = [p for p in (tmp_path / "cache").iterdir() if not p.name.startswith(".")]
+    assert len(entries) == 2 and snapshot.store_dir.parent in entries
+
+
+def test_restart_opens_the_kept_store(tmp_path: Path) -> None:
+    """A restart on the same file opens the kept store; on an edited file it loads."""
+    path = tmp_path / "kb.ttl"
+    episodes = thesis_episodes()
+    write_kb(KnowledgeBase().fit(episodes), path)
+    cache = ("--store-cache", str(tmp_path / "cache"))
+    bodies = []
+    for expect_reused in (False, True):
+        for url in _start(path, *cache):
+            assert httpx.get(url + "/health").json()["store_reused"] is expect_reused
+            bodies.append(httpx.get(url + "/sparql", params={"query": SUM_ALPHA}).json())
+    assert bodies[0] == bodies[1]
+    stat = path.stat()
+    edited = KnowledgeBase(prior="jeffreys").fit(episodes)
+    write_kb(edited, path)
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    for url in _start(path, *cache):
+        assert httpx.get(url + "/health").json()["store_reused"] is False
+        total = httpx.get(url + "/sparql", params={"query": SUM_ALPHA}).json()
+        value = float(total["results"]["bindings"][0]["total"]["value"])
+        assert value == float(edited.posterior_.alpha.sum())
+    for url in _start(path, "--no-store-cache"):
+        assert httpx.get(url + "/health").json()["store_reused"] is False
+
+
 # -- reload -------------------------------------------------------------------
 
 

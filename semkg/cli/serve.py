@@ -105,6 +105,18 @@ def register(subparsers: Any) -> None:
         help="answers kept for repeated requests, per loaded KB, in bytes (default: 64 MiB; "
         "0 keeps none)",
     )
+    cache = parser.add_mutually_exclusive_group()
+    cache.add_argument(
+        "--store-cache",
+        metavar="DIR",
+        help="keep the loaded KB's store in DIR for the next start, under the hash of the "
+        "file's bytes (default: $SEMKG_CACHE_DIR or ~/.cache/semkg/stores)",
+    )
+    cache.add_argument(
+        "--no-store-cache",
+        action="store_true",
+        help="load the KB into a new store at every start",
+    )
     add_trust_option(parser)
     parser.set_defaults(func=run)
 
@@ -129,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
             trust=args.trust,
             any_rdf=args.any_rdf,
             answer_cache_bytes=args.answer_cache_bytes,
+            store_cache=False if args.no_store_cache else (args.store_cache or True),
         )
     note(f"serving {args.kb} at http://{args.host}:{args.port} (Ctrl-C stops)")
     uvicorn.run(

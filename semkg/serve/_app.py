@@ -50,6 +50,7 @@ from semkg.serve._protocol import (
     negotiate_kinds,
     read_request,
 )
+from semkg.serve._store_cache import StoreCache, default_cache_dir
 from semkg.serve._workers import (
     Answer,
     NotAcceptable,
@@ -107,6 +108,7 @@ class _State:
     trust: bool = False
     any_rdf: bool = False
     answer_cache_bytes: int = DEFAULT_ANSWER_CACHE_BYTES
+    store_cache: StoreCache | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _count: int = 0
 
@@ -114,7 +116,7 @@ class _State:
         """Read the served file (blocking): a KB, or any RDF with ``any_rdf``."""
         if self.any_rdf:
             return load_dataset(self.path)
-        return load_snapshot(self.path, trust=self.trust)
+        return load_snapshot(self.path, trust=self.trust, cache=self.store_cache)
 
     def open(self, snapshot: Snapshot) -> _Generation:
         """Start workers on *snapshot* (blocking)."""
@@ -397,6 +399,7 @@ def create_app(
     trust: bool = False,
     any_rdf: bool = False,
     answer_cache_bytes: int = DEFAULT_ANSWER_CACHE_BYTES,
+    store_cache: bool | str | os.PathLike[str] = True,
 ) -> Starlette:
     """The semkg HTTP application (ASGI) serving the KB file at *kb_path*.
 
@@ -440,6 +443,12 @@ def create_app(
         Budget of the answers kept for repeated requests, per loaded KB (the
         serialised SPARQL results and JSON bodies; an answer larger than a
         quarter of it is not kept); 0 keeps none.
+    store_cache
+        Where loaded KBs are kept for the next start (their Oxigraph store
+        and KB, under the SHA-256 of the file's bytes, see
+        :mod:`semkg.serve._store_cache`): True for
+        :func:`~semkg.serve._store_cache.default_cache_dir`, a directory, or
+        False to load every time. Datasets served with *any_rdf* are not kept.
     """
     for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
         if not value > 0:
@@ -463,6 +472,9 @@ def create_app(
     state.trust = trust
     state.any_rdf = any_rdf
     state.answer_cache_bytes = answer_cache_bytes
+    if store_cache is not False and not any_rdf:
+        root = default_cache_dir() if store_cache is True else Path(store_cache)
+        state.store_cache = StoreCache(root)
     first = state.load()
 
     @contextlib.asynccontextmanager
@@ -488,6 +500,7 @@ def create_app(
                     payload["named_graphs"] = generation.snapshot.named_graphs
                 else:
                     payload["kb"] = str(state.path)
+                    payload["store_reused"] = generation.snapshot.reused
                     payload["actions"] = len(kb.actions)
                     payload["objects"] = len(kb.objects)
                 payload.update(

@@ -5,6 +5,9 @@ private directory, bulk-loaded into an on-disk Oxigraph store (which the
 SPARQL worker processes open read-only) and read as a
 :class:`~semkg.kb.KnowledgeBase` (for the JSON endpoints). Both views come
 from the same bytes, even when the file is rewritten while it is being read.
+With a :class:`~semkg.serve._store_cache.StoreCache`, both views are kept
+under the hash of those bytes and a later reading of the same bytes opens
+them instead of loading again.
 
 :func:`load_dataset` is the other way in (``semkg serve --any-rdf``): any
 RDF file, named graphs included, goes into the store as it is, with no KB
@@ -25,6 +28,7 @@ import pyoxigraph
 from semkg.errors import RDFFormatError
 from semkg.kb import KnowledgeBase
 from semkg.rdf import RDF_FORMATS, guess_format, oxigraph_format, read_kb
+from semkg.serve._store_cache import StoreCache, content_digest, file_digest
 
 __all__ = ["Snapshot", "load_dataset", "load_snapshot"]
 
@@ -48,6 +52,11 @@ class Snapshot:
         ``(mtime_ns, size)`` of the file when it was read.
     named_graphs
         Number of named graphs in the store.
+    cached
+        True when the store and KB live in a store cache (which outlives
+        the snapshot) rather than in a private directory.
+    reused
+        True when they were found in the cache, not loaded now.
     """
 
     kb: KnowledgeBase | None
@@ -55,10 +64,14 @@ class Snapshot:
     triples: int
     stamp: tuple[int, int]
     named_graphs: int = 0
+    cached: bool = False
+    reused: bool = False
 
     def discard(self) -> None:
-        """Delete the private copy and store (once no worker uses them)."""
-        shutil.rmtree(self.store_dir.parent, ignore_errors=True)
+        """Delete the private copy and store (once no worker uses them); a
+        cached store stays for the next start."""
+        if not self.cached:
+            shutil.rmtree(self.store_dir.parent, ignore_errors=True)
 
 
 def file_stamp(path: Path) -> tuple[int, int]:
@@ -67,8 +80,13 @@ def file_stamp(path: Path) -> tuple[int, int]:
     return (stat.st_mtime_ns, stat.st_size)
 
 
-def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snapshot:
+def load_snapshot(
+    path: str | os.PathLike[str], *, trust: bool = False, cache: StoreCache | None = None
+) -> Snapshot:
     """Read the KB file at *path* into a :class:`Snapshot` (checked unless *trust*).
+
+    With *cache*, the file's bytes are hashed first: an entry for that hash
+    is opened as it is; otherwise the KB is loaded and kept there.
 
     Raises
     ------
@@ -83,27 +101,58 @@ def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snaps
             f"({', '.join(sorted(RDF_FORMATS))}), not {suffix!r}; "
             "serve another RDF file for SPARQL only with --any-rdf"
         )
+    fmt = guess_format(source)
+    if cache is not None:
+        try:
+            stamp, digest = file_stamp(source), file_digest(source)
+        except OSError as err:
+            raise RDFFormatError(f"{source}: cannot read ({err.strerror or err})") from err
+        entry = cache.find(digest, fmt, trust=trust)
+        if entry is not None:
+            logger.info("opened the kept store of %s (%d triples)", source, entry.triples)
+            return Snapshot(
+                kb=entry.kb,
+                store_dir=entry.store_dir,
+                triples=entry.triples,
+                stamp=stamp,
+                cached=True,
+                reused=True,
+            )
     work = Path(tempfile.mkdtemp(prefix="semkg-serve-"))
     try:
         stamp, data = _read(source)
+        # The entry is named by the bytes it is built from, read just now.
+        digest = content_digest(data) if cache is not None else ""
         copy = work / f"kb{source.suffix}"
         copy.write_bytes(data)
         try:
-            kb = read_kb(copy, format=guess_format(source), trust=trust)
+            kb = read_kb(copy, format=fmt, trust=trust)
         except RDFFormatError as err:  # name the user's file, not the private copy
             message = str(err).replace(str(copy), str(source))
             if "no semkg KB found" in message:
                 message += "; serve other RDF for SPARQL only with --any-rdf"
             raise type(err)(message) from err
-        store_dir = work / "store"
-        store = pyoxigraph.Store(str(store_dir))
-        store.bulk_load(path=str(copy), format=oxigraph_format(source))
-        triples = len(store)
-        store.flush()
-        del store
+        del data
+
+        def build(store_dir: Path) -> int:
+            store = pyoxigraph.Store(str(store_dir))
+            store.bulk_load(path=str(copy), format=oxigraph_format(source))
+            triples = len(store)
+            store.flush()
+            del store
+            return triples
+
+        if cache is not None:
+            entry = cache.add(digest, fmt, trust=trust, kb=kb, build=build)
+            store_dir, triples = entry.store_dir, entry.triples
+        else:
+            store_dir = work / "store"
+            triples = build(store_dir)
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
+    if cache is not None:
+        shutil.rmtree(work, ignore_errors=True)
     logger.info(
         "loaded %s: %d triples, %d actions x %d objects",
         source,
@@ -111,7 +160,9 @@ def load_snapshot(path: str | os.PathLike[str], *, trust: bool = False) -> Snaps
         len(kb.actions),
         len(kb.objects),
     )
-    return Snapshot(kb=kb, store_dir=store_dir, triples=triples, stamp=stamp)
+    return Snapshot(
+        kb=kb, store_dir=store_dir, triples=triples, stamp=stamp, cached=cache is not None
+    )
 
 
 def _read(source: Path) -> tuple[tuple[int, int], bytes]:

@@ -127,6 +127,10 @@ _SCHEMAS: dict[str, Any] = {
             "sparql_workers": {"type": "integer", "description": "SPARQL workers ready"},
             "generation": {"type": "integer"},
             "loaded_at": {"type": "string", "format": "date-time"},
+            "store_reused": {
+                "type": "boolean",
+                "description": "the KB's store was opened from the store cache, not loaded",
+            },
             "answer_cache": {
                 "type": "object",
                 "description": "answers kept for repeated requests to this KB",

@@ -1,0 +1,252 @@
+"""Persisted stores: a KB file's Oxigraph store and KB, reused on the next start.
+
+Bulk-loading millions of triples and reading them as a KB takes far longer
+than serving needs to wait, and the result depends only on the file's bytes.
+So a loaded KB is kept in a cache directory under the SHA-256 of those bytes
+(with the semkg and Oxigraph versions and whether the KB was checked): a
+restart on the same bytes hashes the file and opens the kept store, while an
+edited file has another hash, finds no entry and is loaded afresh. An entry
+is written in a private temporary directory and renamed into place when it
+is complete, so a reader never sees half an entry.
+
+Entries hold a pickle of the KB: the cache directory is private to the user
+(mode 0700) and must be trusted like the user's own files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import mmap
+import os
+import pickle
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pyoxigraph
+
+from semkg import __version__
+from semkg.kb import KnowledgeBase
+
+__all__ = ["CachedStore", "StoreCache", "content_digest", "default_cache_dir"]
+
+logger = logging.getLogger(__name__)
+
+#: Bytes hashed per task; the chunk digests are hashed again into one.
+_CHUNK = 32 * 1024 * 1024
+#: Entries kept in one cache directory (the least recently used go first).
+DEFAULT_MAX_ENTRIES = 4
+#: A temporary build directory older than this is an interrupted build.
+_STALE_BUILD_SECONDS = 24 * 3600
+#: An entry opened more recently than this is never removed: a running
+#: server's workers may still have to reopen it.
+_IN_USE_SECONDS = 3600
+
+
+def default_cache_dir() -> Path:
+    """Where stores are kept by default.
+
+    ``$SEMKG_CACHE_DIR``, else ``$XDG_CACHE_HOME/semkg/stores``, else
+    ``~/.cache/semkg/stores``.
+    """
+    explicit = os.environ.get("SEMKG_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "semkg" / "stores"
+
+
+def content_digest(data: bytes | memoryview) -> str:
+    """SHA-256 over the SHA-256 of each 32 MiB chunk, chunks hashed in parallel.
+
+    Examples
+    --------
+    >>> content_digest(b"abc") == content_digest(b"abc") != content_digest(b"abd")
+    True
+    """
+    view = memoryview(data)
+    chunks = [view[i : i + _CHUNK] for i in range(0, len(view), _CHUNK)] or [view]
+    with ThreadPoolExecutor(max_workers=min(len(chunks), os.cpu_count() or 1)) as pool:
+        digests = list(pool.map(lambda chunk: hashlib.sha256(chunk).digest(), chunks))
+    return hashlib.sha256(b"".join(digests)).hexdigest()
+
+
+def file_digest(path: Path) -> str:
+    """:func:`content_digest` of a file's bytes (mapped, not copied)."""
+    with path.open("rb") as handle:
+        if os.fstat(handle.fileno()).st_size == 0:
+            return content_digest(b"")
+        with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+            view = memoryview(mapped)
+            try:
+                return content_digest(view)
+            finally:
+                view.release()
+
+
+@dataclass(frozen=True)
+class CachedStore:
+    """A complete cache entry: the store directory, its KB and size."""
+
+    directory: Path
+    kb: KnowledgeBase
+    triples: int
+
+    @property
+    def store_dir(self) -> Path:
+        """The Oxigraph store (opened read-only by the SPARQL workers)."""
+        return self.directory / "store"
+
+
+def _restore_kb(state: dict[str, Any]) -> KnowledgeBase:
+    from semkg.recognition import ActionScorer
+
+    kb = KnowledgeBase.__new__(KnowledgeBase)
+    kb.__dict__.update(state)
+    # The scorer holds a callable back into the KB; it is rebuilt as the fit builds it.
+    kb._scorer = ActionScorer(
+        kb.involvement_probability_,
+        lambda: kb.type_probability_,
+        kb.action_log_prior_,
+        kb.temperatures_,
+        kb.size_model_,
+    )
+    return kb
+
+
+def _reduce_kb(kb: KnowledgeBase) -> tuple[Any, ...]:
+    state = {k: v for k, v in kb.__dict__.items() if k != "_scorer"}
+    return (_restore_kb, (state,))
+
+
+def _dump_kb(kb: KnowledgeBase, path: Path) -> None:
+    with path.open("wb") as handle:
+        pickler = pickle.Pickler(handle, protocol=pickle.HIGHEST_PROTOCOL)
+        pickler.dispatch_table = {KnowledgeBase: _reduce_kb}
+        pickler.dump(kb)
+
+
+@dataclass
+class StoreCache:
+    """A directory of persisted stores, one per KB content.
+
+    Parameters
+    ----------
+    root
+        The cache directory (created with mode 0700).
+    max_entries
+        Entries kept; adding one removes the least recently used beyond it.
+    """
+
+    root: Path
+    max_entries: int = DEFAULT_MAX_ENTRIES
+
+    @staticmethod
+    def key(digest: str, fmt: str, checked: bool) -> str:
+        """The entry name for a KB content read in *fmt*, checked or not."""
+        state = "checked" if checked else "trusted"
+        return f"{digest}-{fmt}-{state}-semkg{__version__}-oxigraph{pyoxigraph.__version__}"
+
+    def find(self, digest: str, fmt: str, *, trust: bool) -> CachedStore | None:
+        """The complete entry for this content, or None.
+
+        A checked entry serves any request; one read with ``trust`` only
+        serves ``trust`` requests. An entry that does not load is ignored.
+        """
+        for checked in (True, False) if trust else (True,):
+            directory = self.root / self.key(digest, fmt, checked)
+            entry = self._open(directory, digest)
+            if entry is not None:
+                return entry
+        return None
+
+    def _open(self, directory: Path, digest: str) -> CachedStore | None:
+        meta_file = directory / "meta.json"
+        try:
+            meta = json.loads(meta_file.read_text(encoding="utf-8"))
+            if meta.get("digest") != digest or not (directory / "store").is_dir():
+                return None
+            with (directory / "kb.pickle").open("rb") as handle:
+                kb = pickle.load(handle)
+            if not isinstance(kb, KnowledgeBase):
+                return None
+            os.utime(meta_file)  # most recently used
+        except (  # an entry of another layout, truncated or unreadable: load afresh
+            OSError,
+            ValueError,
+            KeyError,
+            TypeError,
+            AttributeError,
+            ImportError,
+            EOFError,
+            pickle.UnpicklingError,
+        ) as err:
+            if directory.exists():
+                logger.warning("ignoring the unreadable store cache entry %s: %s", directory, err)
+            return None
+        return CachedStore(directory, kb, int(meta["triples"]))
+
+    def add(
+        self,
+        digest: str,
+        fmt: str,
+        *,
+        trust: bool,
+        kb: KnowledgeBase,
+        build: Callable[[Path], int],
+    ) -> CachedStore:
+        """Build an entry (``build(store_dir)`` fills the store and returns its
+        size) and move it into place in one rename; an entry another process
+        completed meanwhile is used instead."""
+        self.root.mkdir(parents=True, exist_ok=True, mode=0o700)
+        target = self.root / self.key(digest, fmt, not trust)
+        work = Path(tempfile.mkdtemp(prefix=".build-", dir=self.root))
+        try:
+            triples = build(work / "store")
+            _dump_kb(kb, work / "kb.pickle")
+            meta = {"digest": digest, "format": fmt, "triples": triples, "semkg": __version__}
+            (work / "meta.json").write_text(json.dumps(meta), encoding="utf-8")
+            try:
+                work.rename(target)
+            except OSError:
+                if self._open(target, digest) is not None:  # completed by another process
+                    shutil.rmtree(work, ignore_errors=True)
+                else:  # a broken entry is in the way: move it aside, then ours in
+                    trash = Path(tempfile.mkdtemp(prefix=".build-", dir=self.root))
+                    target.rename(trash / "broken")
+                    shutil.rmtree(trash, ignore_errors=True)
+                    work.rename(target)
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+        self.prune(keep=target)
+        entry = self._open(target, digest)
+        if entry is None:
+            raise OSError(f"{target}: the store cache entry cannot be read back")
+        return entry
+
+    def prune(self, *, keep: Path | None = None) -> None:
+        """Remove the least recently used entries beyond ``max_entries`` (not
+        those opened within the last hour) and interrupted builds."""
+        entries: list[tuple[float, Path]] = []
+        now = time.time()
+        for child in self.root.iterdir():
+            try:
+                if child.name.startswith(".build-"):
+                    if now - child.stat().st_mtime > _STALE_BUILD_SECONDS:
+                        shutil.rmtree(child, ignore_errors=True)
+                    continue
+                entries.append(((child / "meta.json").stat().st_mtime, child))
+            except OSError:
+                continue
+        entries.sort(reverse=True)
+        for used, child in entries[self.max_entries :]:
+            if child != keep and now - used > _IN_USE_SECONDS:
+                shutil.rmtree(child, ignore_errors=True)
