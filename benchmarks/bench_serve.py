@@ -2,16 +2,22 @@
 
 Starts the real server (``python -m semkg serve``) on a free 127.0.0.1 port
 for two KBs: the thesis study (5 actions x 11 objects) and a synthetic
-200 actions x 1,000 objects KB (200,000 pairs, about 4.2 million triples).
+200 actions x 1,000 objects KB (200,000 pairs, about 4.9 million triples).
 For each, it sends a fixed number of requests to
 
-* ``/objects?action=...`` (the robot's JSON question), and
-* ``/sparql`` with the shipped ``objects_for_action`` query (SPARQL JSON),
+* ``/objects?action=...`` (the robot's JSON question), the same action and
+  each request another action;
+* ``/sparql`` with the shipped ``objects_for_action`` and
+  ``relevant_objects_for_action`` queries (SPARQL JSON),
 
 with 1 and 8 concurrent clients (threads, one keep-alive connection each),
-and prints requests/s, p50 and p99 latency, errors (any status but 200),
-and the ratio of each p50 to that of ``/health`` measured in the same run
-(the cost of one HTTP round trip through the server: the baseline).
+first on a server at its defaults (repeated answers kept), then on one that
+keeps no answers (``--answer-cache-bytes 0``: every request evaluated), and
+prints requests/s, p50 and p99 latency, errors (any status but 200), and the
+ratio of each p50 to that of ``/health`` in the same run (one HTTP round trip
+through the server: the lower bound). It also times the start of the server
+until ``/health`` answers: on a new store cache (load and keep) and on a
+restart (the kept store opened), and ends with each goal beside its value.
 
 Run: ``python benchmarks/bench_serve.py [--requests 400] [--skip-large]``.
 """
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import platform
 import socket
 import subprocess
 import sys
@@ -28,6 +35,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from datetime import datetime, timezone
 from pathlib import Path
 
 import httpx
@@ -36,6 +44,8 @@ from synthetic import synthetic_counts
 
 import semkg
 from semkg import sparql
+from semkg.serve._load import load_snapshot
+from semkg.serve._store_cache import StoreCache
 
 
 def _free_port() -> int:
@@ -45,10 +55,10 @@ def _free_port() -> int:
 
 
 @contextmanager
-def _server(kb: Path) -> Iterator[str]:
+def _server(kb: Path, *options: str) -> Iterator[str]:
     port = _free_port()
     process = subprocess.Popen(
-        [sys.executable, "-m", "semkg", "serve", str(kb), "--port", str(port)],
+        [sys.executable, "-m", "semkg", "serve", str(kb), "--port", str(port), *options],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -80,33 +90,38 @@ def _large_kb(path: Path, actions: int = 200, objects: int = 1000) -> Path:
 def _load(
     url: str,
     path: str,
-    params: dict[str, str],
+    params: list[dict[str, str]],
     headers: dict[str, str],
     requests: int,
     clients: int,
 ) -> dict[str, float]:
+    """Send *requests* requests from *clients* threads, cycling through *params*."""
     latencies: list[float] = []
     errors = [0]
     lock = threading.Lock()
     per_client = [requests // clients + (k < requests % clients) for k in range(clients)]
     start_gate = threading.Barrier(clients + 1)
 
-    def client(count: int) -> None:
+    def client(first: int, count: int) -> None:
         mine = []
         failed = 0
         with httpx.Client(base_url=url, timeout=60, headers=headers) as http:
             http.get("/health")  # open the connection before timing
             start_gate.wait()
-            for _ in range(count):
+            for k in range(first, first + count):
                 t0 = time.perf_counter()
-                response = http.get(path, params=params)
+                response = http.get(path, params=params[k % len(params)])
                 mine.append(time.perf_counter() - t0)
                 failed += response.status_code != 200
         with lock:
             latencies.extend(mine)
             errors[0] += failed
 
-    threads = [threading.Thread(target=client, args=(n,)) for n in per_client]
+    firsts = [sum(per_client[:k]) for k in range(clients)]
+    threads = [
+        threading.Thread(target=client, args=(first, n))
+        for first, n in zip(firsts, per_client, strict=True)
+    ]
     for thread in threads:
         thread.start()
     start_gate.wait()
@@ -123,57 +138,141 @@ def _load(
     }
 
 
+def _started(kb: Path, *options: str) -> float:
+    """Seconds from launching the server until /health answers (then stopped)."""
+    t0 = time.perf_counter()
+    with _server(kb, *options) as url:
+        seconds = time.perf_counter() - t0
+        if "--store-cache" in options and "reused" not in httpx.get(url + "/health").text:
+            raise RuntimeError("the server does not report its store cache")
+    return seconds
+
+
+def _rows(
+    name: str,
+    url: str,
+    actions: list[str],
+    requests: int,
+    cache: str,
+    heavy: int,
+) -> list[dict[str, object]]:
+    """Measure every endpoint with 1 and 8 clients; print and return the rows."""
+    json_accept = {"Accept": "application/sparql-results+json"}
+    bind = sparql.find_query
+    cases = [
+        ("/health", "/health", [{}], {}, requests),
+        ("/objects", "/objects", [{"action": actions[0]}], {}, requests),
+        ("/objects, each request another action", "/objects",
+         [{"action": a} for a in actions], {}, requests),
+        ("/sparql objects_for_action", "/sparql",
+         [{"query": bind("objects_for_action").bind(actionLabel=actions[0])}],
+         json_accept, heavy),
+        ("/sparql relevant_objects_for_action", "/sparql",
+         [{"query": bind("relevant_objects_for_action").bind(actionLabel=actions[0])}],
+         json_accept, heavy),
+    ]  # fmt: skip
+    rows: list[dict[str, object]] = []
+    for clients in (1, 8):
+        baseline = None
+        for label, route, params, headers, count in cases:
+            r = _load(url, route, params, headers, count, clients)
+            baseline = baseline or r["p50"]
+            row = {"kb": name, "endpoint": label, "clients": clients, "answers": cache, **r}
+            rows.append(row)
+            print(
+                f"| {name} | {label} | {cache} | {clients} | {r['rps']:.0f} | {r['p50']:.2f} | "
+                f"{r['p99']:.2f} | {r['p50'] / baseline:.1f} | {r['errors']:.0f} |",
+                flush=True,
+            )
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--requests", type=int, default=400, help="requests per measurement")
+    parser.add_argument(
+        "--evaluated-requests",
+        type=int,
+        default=100,
+        help="requests per measurement of SPARQL evaluated on the large KB (slow)",
+    )
     parser.add_argument("--skip-large", action="store_true", help="only the thesis KB")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="semkg-bench-serve-"))
-    thesis = semkg.write_kb(
-        semkg.KnowledgeBase().fit(semkg.thesis_episodes()), folder / "thesis.ttl"
-    )
-    kbs = [("thesis 5 x 11", thesis, "cut the apple")]
+    thesis_kb = semkg.KnowledgeBase().fit(semkg.thesis_episodes())
+    thesis = semkg.write_kb(thesis_kb, folder / "thesis.ttl")
+    kbs = [("thesis 5 x 11", thesis, list(thesis_kb.actions))]
     if not args.skip_large:
         t0 = time.perf_counter()
-        kbs.append(("200 x 1,000", _large_kb(folder / "large.nt"), "action 7"))
+        kbs.append(
+            ("200 x 1,000", _large_kb(folder / "large.nt"), [f"action {i}" for i in range(200)])
+        )
         print(
             f"# wrote the 200 x 1,000 KB in {time.perf_counter() - t0:.1f} s "
             f"({kbs[-1][1].stat().st_size / 1e6:.0f} MB N-Triples)",
             flush=True,
         )
-    print(f"# {args.requests} requests per row, {os.cpu_count()} cores, server: 2 SPARQL workers")
-    print("| KB | endpoint | clients | req/s | p50 ms | p99 ms | p50 / health p50 | errors |")
-    print("|---|---|---|---|---|---|---|---|")
-    failures = 0
-    for name, path, action in kbs:
+    print(
+        f"# {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}, load average "
+        f"{os.getloadavg()[0]:.1f}; {args.requests} requests per row "
+        f"({args.evaluated_requests} for SPARQL evaluated on the large KB); 2 SPARQL workers"
+    )
+    starts: dict[str, float] = {}
+    rows: list[dict[str, object]] = []
+    print(
+        "| KB | endpoint | answers | clients | req/s | p50 ms | p99 ms | p50 / health p50 "
+        "| errors |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    loads: dict[str, tuple[float, float]] = {}
+    for name, path, actions in kbs:
+        # The KB load alone, as the server does it: bytes hashed, then the
+        # kept store and KB opened, or loaded and kept.
+        kept = StoreCache(folder / "stores-direct")
         t0 = time.perf_counter()
-        with _server(path) as url:
-            print(f"# {name}: server up in {time.perf_counter() - t0:.1f} s", flush=True)
-            query = sparql.find_query("objects_for_action").bind(actionLabel=action)
-            cases = [
-                ("/health", "/health", {}, {}),
-                ("/objects", "/objects", {"action": action}, {}),
-                (
-                    "/sparql objects_for_action",
-                    "/sparql",
-                    {"query": query},
-                    {"Accept": "application/sparql-results+json"},
-                ),
-            ]
-            for clients in (1, 8):
-                baseline = None
-                for label, route, params, headers in cases:
-                    r = _load(url, route, params, headers, args.requests, clients)
-                    baseline = baseline or r["p50"]
-                    failures += int(r["errors"])
-                    print(
-                        f"| {name} | {label} | {clients} | {r['rps']:.0f} | {r['p50']:.2f} | "
-                        f"{r['p99']:.2f} | {r['p50'] / baseline:.1f} | {r['errors']:.0f} |",
-                        flush=True,
-                    )
+        load_snapshot(path, cache=kept)
+        cold = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if not load_snapshot(path, cache=kept).reused:
+            raise RuntimeError("the kept store was not reused")
+        loads[name] = (cold, time.perf_counter() - t0)
+        cache = ("--store-cache", str(folder / "stores-direct"))
+        starts[name] = _started(path, *cache)
+        large = name.startswith("200")
+        with _server(path, *cache) as url:
+            rows += _rows(name, url, actions, args.requests, "kept", args.requests)
+        with _server(path, *cache, "--answer-cache-bytes", "0") as url:
+            heavy = args.evaluated_requests if large else args.requests
+            rows += _rows(name, url, actions, args.requests, "evaluated", heavy)
+    print("\n# KB load (load_snapshot): new store cache (load and keep) / restart (kept store)")
+    for name, (cold, warm) in loads.items():
+        print(f"#   {name}: {cold:.2f} s / {warm:.2f} s (goal on a restart: < 3 s)")
+    print("# server restart until /health answers (imports, kept store, 2 workers started)")
+    for name, seconds in starts.items():
+        print(f"#   {name}: {seconds:.1f} s")
+    _goals(rows, loads)
+    failures = sum(int(r["errors"]) for r in rows)  # type: ignore[call-overload]
     return 1 if failures else 0
+
+
+def _goals(rows: list[dict[str, object]], starts: dict[str, tuple[float, float]]) -> None:
+    """The goals of the large KB beside what this run measured."""
+    large = [r for r in rows if r["kb"] == "200 x 1,000" and r["clients"] == 8]
+    if not large:
+        return
+    print("\n# goals on the 200 x 1,000 KB, 8 clients | now | goal")
+    for r in large:
+        if r["endpoint"] == "/sparql objects_for_action":
+            print(
+                f"#   /sparql objects_for_action, answers {r['answers']}: "
+                f"{r['rps']:.0f} req/s, p99 {r['p99']:.0f} ms | >= 150 req/s, p99 < 100 ms"
+            )
+        if r["endpoint"] == "/objects":
+            print(f"#   /objects, answers {r['answers']}: {r['rps']:.0f} req/s | >= 500 req/s")
+    print(f"#   KB load before serving, restart: {starts['200 x 1,000'][1]:.2f} s | < 3 s")
 
 
 if __name__ == "__main__":

@@ -5,9 +5,17 @@ Builds a synthetic KB from a random :class:`semkg.CountTable`, then prints
 - write speed (triples/s) of ``kb_ntriples`` (formatting only), ``write_kb``
   to N-Triples (streamed) and to Turtle (through Oxigraph);
 - load times of the N-Triples file into rdflib and into Oxigraph;
-- medians of 20 runs of ``objects_for_action`` and ``actions_for_objects``
-  (open and closed world) on each engine through :func:`semkg.sparql.run`
-  (binding, evaluation, conversion to Python values), and their ratio.
+- medians of 20 runs of ``objects_for_action``, ``relevant_objects_for_action``
+  and ``actions_for_objects`` (open and closed world) on each engine through
+  :func:`semkg.sparql.run` (binding, evaluation, conversion to Python values),
+  and their ratio;
+- the shape study behind the named queries: on Oxigraph, a bare scan of one
+  action's involvement nodes (the lower bound of any answer about them), then
+  the same scan with 1..10 properties read per node, the cost of each, the
+  relevant-first filter, and a per-pair index triple (an experiment on a copy
+  of the vocabulary, not a term semkg writes);
+- the goals of each query, the value now and its ratio to the lower bounds
+  (the bare scan, and the Python API on the KB's numpy arrays).
 
 Run: ``python benchmarks/bench_sparql.py [--objects 1000] [--actions 200] [--runs 20]``.
 """
@@ -19,10 +27,11 @@ import gc
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
+import pyoxigraph
 from rdflib import Graph
 from synthetic import synthetic_counts
 
@@ -31,14 +40,100 @@ from semkg.kb import KnowledgeBase
 from semkg.rdf import kb_ntriples, write_kb
 
 
-def _median_ms(fn: Callable[[], object], runs: int) -> float:
+def _times_ms(fn: Callable[[], object], runs: int) -> list[float]:
     fn()  # warm up (query parsing caches, first-touch)
     times = []
     for _ in range(runs):
         start = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - start)
-    return 1000 * statistics.median(times)
+        times.append(1000 * (time.perf_counter() - start))
+    return times
+
+
+def _median_ms(fn: Callable[[], object], runs: int) -> float:
+    return statistics.median(_times_ms(fn, runs))
+
+
+_PREFIXES = (
+    "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
+    "PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
+)
+#: The properties objects_for_action reads per involvement node, in its order.
+_PROPERTIES = (
+    "level",
+    "confidence",
+    "posteriorMean",
+    "credibleLower",
+    "credibleUpper",
+    "episodes",
+    "involvedEpisodes",
+    "undecided",
+    "object",
+    "alpha",
+)
+
+
+def _scan(action: str, properties: Sequence[str], tail: str = "") -> str:
+    reads = "".join(f" ; semkg:{p} ?v{k}" for k, p in enumerate(properties))
+    return (
+        f'{_PREFIXES}SELECT * WHERE {{ ?action rdfs:label "{action}"@en . '
+        f"?involvement semkg:action ?action{reads} . {tail}}}"
+    )
+
+
+def _evaluate(store: pyoxigraph.Store, query: str) -> Callable[[], int]:
+    """Evaluation alone: every solution produced, no term converted."""
+    return lambda: sum(1 for _ in store.query(query))
+
+
+def shape_study(store: pyoxigraph.Store, action: str, runs: int) -> dict[str, float]:
+    """Print what each property read per node costs; return the lower bound."""
+    print(f"\nshape study on Oxigraph, one action's nodes ({action!r}), median of {runs} (ms):")
+    print(f"{'pattern':44} {'rows':>6} {'evaluate':>9} {'run':>9} {'+ per property':>15}")
+    backend = sparql.OxigraphBackend(store)
+    previous = None
+    bound = {}
+    for count in range(len(_PROPERTIES) + 1):
+        query = _scan(action, _PROPERTIES[:count])
+        rows = len(backend.select(query).rows)
+        evaluate = _median_ms(_evaluate(store, query), runs)
+        run = _median_ms(partial(backend.select, query), runs)
+        step = "" if previous is None else f"{evaluate - previous:15.2f}"
+        name = "bare scan of the nodes" if count == 0 else f"+ {count}: {_PROPERTIES[count - 1]}"
+        print(f"{name:44} {rows:6} {evaluate:9.2f} {run:9.2f} {step:>15}")
+        if count == 0:
+            bound = {"evaluate": evaluate, "run": run}
+        previous = evaluate
+    relevant = _scan(
+        action,
+        ("level", "undecided"),
+        "FILTER (?v0 != semkg:NotRequired || ?v1) ",
+    )
+    rows = len(backend.select(relevant).rows)
+    print(
+        f"{'level, undecided, relevant filter':44} {rows:6} "
+        f"{_median_ms(_evaluate(store, relevant), runs):9.2f} "
+        f"{_median_ms(partial(backend.select, relevant), runs):9.2f}"
+    )
+    return bound
+
+
+def index_experiment(store: pyoxigraph.Store, action: str, runs: int) -> float:
+    """relevant_objects_for_action if each relevant node also named its action
+    with one more triple (``semkg:relevantFor``, not part of semkg's vocabulary):
+    the nodes are then found by one index scan instead of a filter over all."""
+    store.update(
+        _PREFIXES + "INSERT { ?i semkg:relevantFor ?a } WHERE { ?i semkg:action ?a ; "
+        "semkg:level ?l ; semkg:undecided ?u . FILTER (?l != semkg:NotRequired || ?u) }"
+    )
+    shipped = sparql.find_query("relevant_objects_for_action").bind(actionLabel=action)
+    indexed = shipped.replace(
+        "?involvement semkg:action ?action ;", "?involvement semkg:relevantFor ?action ;"
+    ).replace("FILTER (?level != semkg:NotRequired || ?undecided)", "")
+    backend = sparql.OxigraphBackend(store)
+    if not sparql.rows_equal(backend.select(indexed).rows, backend.select(shipped).rows):
+        raise RuntimeError("the indexed variant gives other rows")
+    return _median_ms(partial(backend.select, indexed), runs)
 
 
 def main() -> None:
@@ -100,6 +195,11 @@ def main() -> None:
             {"actionLabel": "action 7"},
             partial(kb.objects_for, "action 7"),
         ),
+        "relevant_objects_for_action": (
+            "relevant_objects_for_action",
+            {"actionLabel": "action 7"},
+            partial(_relevant, kb, "action 7"),
+        ),
         "required_objects_for_action": (
             "required_objects_for_action",
             {"actionLabel": "action 7"},
@@ -120,16 +220,54 @@ def main() -> None:
     print(
         f"{'query':36} {'python API':>10} {'oxigraph':>10} {'rdflib':>10} {'rdflib/oxigraph':>16}"
     )
+    measured: dict[str, dict[str, float]] = {}
     for label, (name, params, api) in cases.items():
         medians = {
             engine: _median_ms(partial(sparql.run, backend, name, **params), args.runs)
             for engine, backend in backends.items()
         }
         python = _median_ms(api, args.runs)
+        measured[label] = {**medians, "python": python}
         rdflib_ms = medians.get("rdflib")
         ratio = f"{rdflib_ms / medians['oxigraph']:.0f}x" if rdflib_ms else "-"
         rdflib_text = f"{rdflib_ms:10.1f}" if rdflib_ms is not None else f"{'-':>10}"
         print(f"{label:36} {python:10.2f} {medians['oxigraph']:10.2f} {rdflib_text} {ratio:>16}")
+
+    bound = shape_study(oxigraph, "action 7", args.runs)
+    indexed = index_experiment(oxigraph, "action 7", args.runs)
+    print(f"relevant_objects_for_action with a per-pair index triple: {indexed:.2f} ms")
+
+    print("\nnow versus goal (Oxigraph, median ms; lower bounds: the bare scan of the")
+    print(
+        f"action's nodes {bound['run']:.2f} ms through run, {bound['evaluate']:.2f} ms evaluated; "
+        "the Python API on numpy arrays):"
+    )
+    print(
+        f"{'query':36} {'now':>8} {'goal':>8} {'met':>4} {'x scan':>7} {'x API':>6} "
+        f"{'rdflib/ox':>9} {'goal':>6}"
+    )
+    goals = {
+        f"objects_for_action ({args.objects:,} rows)": 5.0,
+        "relevant_objects_for_action": 5.0,
+        "actions_for_objects (3 objects)": 5.0,
+        "actions_for_objects closed world": 5.0,
+    }
+    for label, goal in goals.items():
+        row = measured[label]
+        now = row["oxigraph"]
+        speedup = f"{row['rdflib'] / now:8.0f}x" if "rdflib" in row else f"{'-':>9}"
+        rdflib_goal = ">= 20x" if label.startswith(("objects_for", "relevant")) else "-"
+        print(
+            f"{label:36} {now:8.2f} {'< ' + str(goal):>8} {'yes' if now < goal else 'no':>4} "
+            f"{now / bound['run']:7.1f} {now / row['python']:6.1f} {speedup} {rdflib_goal:>6}"
+        )
+
+
+def _relevant(kb: KnowledgeBase, action: str) -> list[object]:
+    """The Python API's answer to relevant_objects_for_action."""
+    return [
+        o for o in kb.objects_for(action).objects if o.label.value != "not_required" or o.undecided
+    ]
 
 
 if __name__ == "__main__":
