@@ -39,6 +39,9 @@ PARQUET_MAGIC = b"PAR1"
 
 IntArray = NDArray[np.int64]
 
+#: A check of one value: ``(file, line, column, value)``; raises EpisodeFormatError.
+Rule = Callable[[Path, int, str, str], object]
+
 
 def is_parquet(data: bytes) -> bool:
     """True when *data* is framed as a Parquet file."""
@@ -168,17 +171,17 @@ def read_parquet_episodes(file: Path, data: bytes) -> EpisodeSet:
     # the rule the CSV reader checks first within a row.
     found: list[tuple[int, int, EpisodeFormatError]] = []
 
-    def check(rank: int, column: _Column, test: Callable[[int, str], object]) -> None:
+    def check(rank: int, name: str, column: _Column, test: Rule) -> None:
         bad = []
         for code, value in enumerate(column.values):
             try:
-                test(1, value)
+                test(file, 1, name, value)
             except EpisodeFormatError:
                 bad.append(code)
         row = column.first_row(bad)
         if row is not None:
             try:
-                test(row + 1, column.values[int(column.codes[row])])
+                test(file, row + 1, name, column.values[int(column.codes[row])])
             except EpisodeFormatError as err:
                 found.append((row, rank, err))
 
@@ -188,20 +191,20 @@ def read_parquet_episodes(file: Path, data: bytes) -> EpisodeSet:
         if row is not None:
             found.append((row, -1, _too_long(file, row, name, column)))
     for rank, name in enumerate(t.EPISODE_KEY_COLUMNS):
-        check(rank, col[name], lambda line, v, name=name: t._name(file, line, name, v))
+        check(rank, name, col[name], t._name)
     for rank, name, column in ((3, "participant", participant), (4, "scene", scene)):
-        check(rank, column, lambda line, v, name=name: v and t._name(file, line, name, v))
+        check(rank, name, column, _optional_name)
     flags = np.zeros((n_rows, 3), bool)
     if typed:
         codes = col[t.INVOLVEMENT_TYPE]
-        check(5, codes, lambda line, v: _involvement_type(file, line, v))
+        check(5, t.INVOLVEMENT_TYPE, codes, _involvement_type)
         for c in range(3):
             lookup = np.array([len(v) == 3 and v[c] == "1" for v in codes.values], bool)
             flags[:, c] = lookup[codes.codes]
     else:
         for c, name in enumerate(t.EPISODE_FLAG_COLUMNS):
             column = col[name]
-            check(5 + c, column, lambda line, v, name=name: t._flag(file, line, name, v))
+            check(5 + c, name, column, t._flag)
             lookup = np.array([v.lower() in t._TRUE for v in column.values], bool)
             flags[:, c] = lookup[column.codes]
     unmeasured = _unmeasured(file, col.get(UNMEASURED_COLUMN), flags, found)
@@ -284,7 +287,13 @@ def _too_long(file: Path, row: int, name: str, column: _Column) -> EpisodeFormat
     )
 
 
-def _involvement_type(file: Path, line: int, code: str) -> None:
+def _optional_name(file: Path, line: int, column: str, value: str) -> object:
+    from semkg.tables import _name
+
+    return _name(file, line, column, value) if value else value
+
+
+def _involvement_type(file: Path, line: int, column: str, code: str) -> None:
     if len(code) != 3 or any(ch not in "01" for ch in code):
         raise EpisodeFormatError(
             f"{file}:{line}: column 'involvement_type' must be three digits 0/1 "

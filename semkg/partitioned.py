@@ -332,7 +332,7 @@ def _first_error(futures: list[Any]) -> None:
     input order (the file the single-process reader would stop at)."""
     from distributed import wait
 
-    wait(futures)
+    wait(futures)  # type: ignore[no-untyped-call]
     for future in futures:
         if future.status == "error":
             raise future.exception()
