@@ -18,6 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 import pyoxigraph
 from rdflib import BNode, Graph, Literal, URIRef
 
+from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value
 from semkg.errors import QueryError, RDFFormatError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
@@ -43,27 +44,6 @@ Value = str | int | float | bool | None
 #: KB files at least this large open in Oxigraph when the engine is "auto".
 OXIGRAPH_MIN_BYTES = 2_000_000
 
-_XSD = "http://www.w3.org/2001/XMLSchema#"
-_INTEGERS = {
-    _XSD + t
-    for t in [
-        "integer",
-        "nonNegativeInteger",
-        "positiveInteger",
-        "nonPositiveInteger",
-        "negativeInteger",
-        "long",
-        "int",
-        "short",
-        "byte",
-        "unsignedLong",
-        "unsignedInt",
-        "unsignedShort",
-        "unsignedByte",
-    ]
-}
-_FLOATS = {_XSD + "double", _XSD + "float", _XSD + "decimal"}
-
 
 def term_value(kind: str, value: str, datatype: str | None = None) -> Value:
     """A Python value for an RDF term given as kind (``uri``, ``bnode``,
@@ -78,18 +58,9 @@ def term_value(kind: str, value: str, datatype: str | None = None) -> Value:
     """
     if kind == "bnode":
         return f"_:{value}"
-    if kind != "literal" or datatype is None:
+    if kind != "literal":
         return value
-    try:
-        if datatype in _INTEGERS:
-            return int(value)
-        if datatype in _FLOATS:
-            return float(value)
-    except ValueError:
-        return value
-    if datatype == _XSD + "boolean":
-        return value.strip() in ("true", "1")
-    return value
+    return literal_value(value, datatype)
 
 
 @dataclass(frozen=True)
@@ -240,14 +211,6 @@ def _first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-_OXIGRAPH_FORMATS = {
-    "turtle": pyoxigraph.RdfFormat.TURTLE,
-    "nt": pyoxigraph.RdfFormat.N_TRIPLES,
-    "json-ld": pyoxigraph.RdfFormat.JSON_LD,
-    "xml": pyoxigraph.RdfFormat.RDF_XML,
-}
-
-
 def load_store(path: str | os.PathLike[str], *, format: str | None = None) -> pyoxigraph.Store:
     """An in-memory Oxigraph store holding one RDF file (any serialisation).
 
@@ -260,7 +223,7 @@ def load_store(path: str | os.PathLike[str], *, format: str | None = None) -> py
     if not file.is_file():
         raise RDFFormatError(f"{file}: no such file")
     store = pyoxigraph.Store()
-    fmt = _OXIGRAPH_FORMATS.get(format or guess_format(file), pyoxigraph.RdfFormat.TURTLE)
+    fmt = OXIGRAPH_FORMATS.get(format or guess_format(file), pyoxigraph.RdfFormat.TURTLE)
     try:
         store.bulk_load(path=file, format=fmt)
     except (SyntaxError, ValueError, OSError) as err:
