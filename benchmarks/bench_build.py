@@ -11,7 +11,7 @@ per pair (flat when the build scales linearly).
 
 Then, for 10^5, 10^6 and 10^7 pairs, each in a fresh child process: fit and
 ``write_kb`` to Turtle and to N-Triples, reporting the process's peak
-resident memory (``ru_maxrss``: Python, numpy and Oxigraph alike) against the
+resident memory (``VmHWM``: Python, numpy and Oxigraph alike) against the
 goals (10^6 pairs to Turtle under 1.5 GB, 10^7 pairs to N-Triples under 4 GB)
 and its ratio to a numpy lower bound, the bytes of the five count arrays
 every KB holds. 10^7 pairs are fitted under the flat uniform prior (the
@@ -71,8 +71,17 @@ def count_bytes(counts: CountTable) -> int:
 
 
 def peak_bytes() -> int:
-    """This process's peak resident memory (Linux reports kilobytes)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    """This process's peak resident memory.
+
+    Linux's ``VmHWM`` where there is one: ``ru_maxrss`` survives ``exec`` and
+    would report the parent's peak when that is larger.
+    """
+    status = Path("/proc/self/status")
+    if status.exists():
+        for line in status.read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kilobytes on Linux
 
 
 def measure_child(n_actions: int, n_objects: int, suffix: str, prior: str, folder: str) -> None:
