@@ -1,4 +1,13 @@
-"""Shared fixtures: the thesis tables and small hand-made inputs."""
+"""Shared fixtures (the thesis tables and small hand-made inputs) and the
+``slow`` marker of the tests that dominate the suite's time.
+
+``python -m pytest`` leaves the slow tests out (``-m "not slow"`` in
+pyproject.toml); ``python -m pytest -m slow`` runs them, and ``.ci/run`` runs
+both. A test is marked with ``@pytest.mark.slow`` or listed in :data:`SLOW`
+below (tests whose files other changes are under way in); a listed name that
+matches no test of a collected file is an error, so a rename cannot quietly
+move a slow test back into the default run.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +19,63 @@ from semkg.data import thesis_episodes
 from semkg.kb import KnowledgeBase
 
 DATA = Path(__file__).parent / "data"
+
+#: Test ids (up to the parameters: a name without ``[...]`` covers every
+#: parametrisation) that take seconds each: reasoners (Java), fuzzing,
+#: notebooks, full simulated studies, server reloads, pySHACL runs.
+SLOW: dict[str, str] = {
+    "tests/test_hostile.py::test_fuzz_guard_never_lets_service_through": "fuzzing",
+    "tests/test_hostile.py::test_a_long_query_is_judged_in_a_worker_while_others_are_served": (
+        "server"
+    ),
+    "tests/test_hostile.py::test_guard_cache_is_bounded_in_bytes": "server",
+    "tests/test_serve.py::test_reload_is_atomic": "server reloads",
+    "tests/test_serve.py::test_reload_keeps_the_old_kb_on_a_bad_file": "server reloads",
+    "tests/test_serve.py::test_openapi_finds_no_server_error": "schemathesis",
+    "tests/test_trust_kb.py::test_reload_keeps_the_old_kb_when_the_new_one_is_tampered": "server",
+    "tests/test_trust_kb.py::test_serve_trust_serves_a_tampered_kb": "server",
+    "tests/test_trust_kb.py::test_many_problems_are_capped_in_the_table_but_all_in_json": "CLI",
+    "tests/test_trust_kb.py::test_tampered_kb_is_refused_and_named": "one CLI run per case",
+    "tests/test_trust_kb.py::test_broken_kb_is_one_clean_line": "one CLI run per case",
+    "tests/test_trust_tables.py::test_fuzz_table_readers_raise_only_semkg_errors": "fuzzing",
+    "tests/test_w3c_protocol.py::test_any_rdf_reload_swaps_the_dataset": "server reloads",
+    "tests/test_simulate.py::test_kb_of_simulated_study_versus_fig_4_7": "full study",
+    "tests/test_notebook.py::test_notebook_runs": "notebook kernel",
+    "tests/test_interop_owl.py::test_hermit_answers_the_cutting_question_as_a_dl_query": "HermiT",
+    "tests/test_interop_owl.py::test_both_reasoners_find_the_export_consistent_with_real_dul": (
+        "HermiT and Pellet"
+    ),
+    "tests/test_export.py::test_hermit_finds_the_export_consistent_and_classifies_a_query_class": (
+        "HermiT"
+    ),
+    "tests/test_rdf_roundtrip.py::test_engines_agree_with_the_api_on_random_kbs": "hypothesis",
+    "tests/test_validate.py::test_cli_exit_codes_and_report": "pySHACL",
+    "tests/test_validate.py::test_written_kbs_conform": "pySHACL",
+    "tests/test_validate.py::test_other_settings_conform": "pySHACL",
+    "tests/test_ingest_pipeline.py::test_corrupt_bag_keep_going": "bags",
+    "tests/test_ingest_pipeline.py::test_accuracy_on_unseen_seed": "full study",
+    "tests/test_ingest_pipeline.py::test_dask_cluster_equals_single_process": "dask cluster",
+    "tests/test_ingest_pipeline.py::test_local_workers_equal_single_process": "worker processes",
+    "tests/test_ingest_rigs.py::test_hard_cases_precision_and_recall": "hard-case bags",
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m selects on the markers
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark the tests of :data:`SLOW`; refuse names that match no test."""
+    unused = set(SLOW)
+    files = set()
+    for item in items:
+        files.add(item.nodeid.split("::", 1)[0])
+        name = item.nodeid.split("[", 1)[0]
+        if name in SLOW:
+            item.add_marker(pytest.mark.slow)
+            unused.discard(name)
+    stale = sorted(n for n in unused if n.split("::", 1)[0] in files)
+    if stale:
+        raise pytest.UsageError(f"tests/conftest.py: SLOW names no test: {', '.join(stale)}")
+
+
 #: The team's shared data folder (CI has it beside the clone); tests on the
 #: large extracts skip when it is absent.
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
