@@ -6,6 +6,7 @@ import io
 import json
 import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rich.console import Console
@@ -34,9 +35,22 @@ def _cells(out: str) -> list[list[str]]:
     ]
 
 
+class _Terminal(Console):
+    """stdout as a terminal without colours, as wide as COLUMNS says."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.pop("width", None)
+        super().__init__(**kwargs, force_terminal=True, color_system=None)
+
+
+def _terminal_of(monkeypatch: pytest.MonkeyPatch, columns: int) -> None:
+    monkeypatch.setattr(_common, "Console", _Terminal)
+    monkeypatch.setenv("COLUMNS", str(columns))
+
+
 @pytest.fixture
 def narrow(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("COLUMNS", "80")
+    _terminal_of(monkeypatch, 80)
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +105,7 @@ def test_tables_fit_80_columns(
 def test_wide_terminal_shows_every_column(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, kb: Path
 ) -> None:
-    monkeypatch.setenv("COLUMNS", "200")
+    _terminal_of(monkeypatch, 200)
     code, out, _ = _run(capsys, "query", "objects-for", "write something down", "--kb", str(kb))
     assert code == 0 and "not shown" not in out
     header = next(line for line in out.splitlines() if line.startswith("┃"))
@@ -102,14 +116,14 @@ def test_columns_are_dropped_in_the_given_order(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     rows = [{"name": "a long name of several words", "x": 0.5, "y": 0.25, "z": 1}]
-    monkeypatch.setenv("COLUMNS", "44")
+    _terminal_of(monkeypatch, 44)
     emit_rows(rows, ("name", "x", "y", "z"), OutputFormat.TABLE, drop=("y", "x"))
     out = capsys.readouterr().out
     _fits(out, 44)
     assert "not shown at this width: y " in out
     assert _cells(out) == [[rows[0]["name"], "0.500", "1"]]
     # narrower still: x goes too, then the name wraps at its spaces, numbers never
-    monkeypatch.setenv("COLUMNS", "30")
+    _terminal_of(monkeypatch, 30)
     emit_rows(rows, ("name", "x", "y", "z"), OutputFormat.TABLE, drop=("y", "x"))
     out = capsys.readouterr().out
     _fits(out, 30)
@@ -137,7 +151,10 @@ def test_p_values_are_never_zero_point_zero(capsys: pytest.CaptureFixture[str]) 
     assert capsys.readouterr().out == "p_value\n3.2e-07\n"
 
 
-def test_analyze_p_values_in_scientific_notation(capsys: pytest.CaptureFixture[str]) -> None:
+def test_analyze_p_values_in_scientific_notation(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    _terminal_of(monkeypatch, 400)  # every column, headers whole
     code, out, _ = _run(capsys, "analyze", str(thesis_study_path()), "--all-tests")
     assert code == 0
     header = next(line for line in out.splitlines() if line.startswith("┃"))
@@ -190,3 +207,13 @@ def test_no_progress_in_pipes_or_json(
     code, out, err = _run(capsys, command, str(thesis_study_path()), "--format", "json")
     assert code == 0 and err == "" and terminal.getvalue() == ""
     json.loads(out)
+
+
+def test_piped_tables_are_not_cut(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, kb: Path
+) -> None:
+    # not a terminal: the table is data, COLUMNS or not
+    monkeypatch.setenv("COLUMNS", "80")
+    code, out, _ = _run(capsys, "query", "objects-for", "write something down", "--kb", str(kb))
+    assert code == 0 and "not shown" not in out
+    assert max(len(line) for line in out.splitlines()) > 80

@@ -18,7 +18,6 @@ import contextlib
 import csv
 import io
 import json
-import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from enum import Enum
@@ -241,12 +240,11 @@ def emit_rows(
             )
         sys.stdout.write(buffer.getvalue())
         return
-    # Piped output is not cut at 80 columns (a table is data there too) unless
-    # COLUMNS says how wide to be.
+    # A terminal's width (or COLUMNS) is what the table must fit; piped output
+    # is not cut at 80 columns: a table is data there too.
     console = Console(file=sys.stdout)
     if not console.is_terminal:
-        given = os.environ.get("COLUMNS", "")
-        console = Console(file=sys.stdout, width=int(given) if given.isdigit() else 200)
+        console = Console(file=sys.stdout, width=200)
     texts = {col: [_cell(row[col], col) for row in rows] for col in cols}
     shown, headers, dropped = _fit(cols, texts, console.width, drop)
     caption = f"not shown at this width: {', '.join(dropped)}" if dropped else None
