@@ -20,10 +20,15 @@ from semkg.kb import KnowledgeBase
 
 DATA = Path(__file__).parent / "data"
 
-#: Test ids (up to the parameters: a name without ``[...]`` covers every
-#: parametrisation) that take seconds each: reasoners (Java), fuzzing,
-#: notebooks, full simulated studies, server reloads, pySHACL runs.
+#: Test ids that take seconds each: reasoners (Java), fuzzing, notebooks, full
+#: simulated studies, server reloads, pySHACL runs. A name without ``[`` covers
+#: every parametrisation; one with ``[`` every id it begins.
 SLOW: dict[str, str] = {
+    "tests/test_readme_blocks.py::test_python_block_runs[docs/recordings.md:": "full study",
+    "tests/test_docs_site.py::test_site_builds_strictly": "mkdocs (CI builds the site)",
+    "tests/test_rdf.py::test_writing_streams": "a 10,000-pair KB under tracemalloc",
+    "tests/test_serve.py::test_restart_opens_the_kept_store": "server restarts",
+    "tests/test_validate.py::test_hand_broken_node_is_named": "pySHACL per case",
     "tests/test_hostile.py::test_fuzz_guard_never_lets_service_through": "fuzzing",
     "tests/test_hostile.py::test_a_long_query_is_judged_in_a_worker_while_others_are_served": (
         "server"
@@ -68,9 +73,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         files.add(item.nodeid.split("::", 1)[0])
         name = item.nodeid.split("[", 1)[0]
-        if name in SLOW:
+        listed = (
+            name
+            if name in SLOW
+            else next((n for n in SLOW if "[" in n and item.nodeid.startswith(n)), None)
+        )
+        if listed is not None:
             item.add_marker(pytest.mark.slow)
-            unused.discard(name)
+            unused.discard(listed)
     stale = sorted(n for n in unused if n.split("::", 1)[0] in files)
     if stale:
         raise pytest.UsageError(f"tests/conftest.py: SLOW names no test: {', '.join(stale)}")
