@@ -613,15 +613,59 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
     tables = [load_table(p) for p in paths]
     episode_sets = [t for t in tables if isinstance(t, EpisodeSet)]
     if len(episode_sets) == len(tables):
-        merged = episode_sets[0]
-        for path, more in zip(paths[1:], episode_sets[1:], strict=False):
-            try:
-                merged = merged.concat(more)
-            except ValueError as err:
-                raise EpisodeFormatError(f"{path}: {err}") from err
-        return merged
+        return _pool_episodes(paths, episode_sets)
     counts: list[CountTable] = [t.counts() if isinstance(t, EpisodeSet) else t for t in tables]
     pooled = counts[0]
     for table in counts[1:]:
         pooled = pooled + table
     return pooled
+
+
+def _pool_episodes(paths: Sequence[Path], sets: Sequence[EpisodeSet]) -> EpisodeSet:
+    """The episode sets one after the other, on the union of their names.
+
+    The result of :meth:`EpisodeSet.concat` file after file, built with one
+    allocation instead of one copy per file (a build from a hundred files
+    would otherwise copy its arrays a hundred times).
+    """
+    seen: set[str] = set()
+    for path, more in zip(paths, sets, strict=True):
+        ids = set(more.episode_ids)
+        clash = seen & ids
+        if clash:
+            first = min(clash)
+            raise EpisodeFormatError(f"{path}: episode {first!r} occurs in more than one input")
+        seen |= ids
+    if len(sets) == 1:
+        return sets[0]
+    actions = tuple(dict.fromkeys(a for more in sets for a in more.actions))
+    objects = tuple(dict.fromkeys(o for more in sets for o in more.objects))
+    a_index = {name: i for i, name in enumerate(actions)}
+    o_index = {name: j for j, name in enumerate(objects)}
+    total = sum(len(more) for more in sets)
+    present = np.zeros((total, len(objects)), bool)
+    flags = np.zeros((total, len(objects), 3), bool)
+    action_index = np.zeros(total, np.intp)
+    start = 0
+    for more in sets:
+        rows = slice(start, start + len(more))
+        columns = np.array([o_index[o] for o in more.objects], np.intp)
+        present[rows][:, columns] = more.present
+        flags[rows][:, columns] = more.flags
+        remap = np.array([a_index[a] for a in more.actions], np.intp)
+        action_index[rows] = remap[more.action_index]
+        start += len(more)
+    has_splits = any(more.splits for more in sets)
+    return EpisodeSet(
+        episode_ids=tuple(e for more in sets for e in more.episode_ids),
+        actions=actions,
+        objects=objects,
+        action_index=action_index,
+        participants=tuple(p for more in sets for p in more.participants),
+        scenes=tuple(c for more in sets for c in more.scenes),
+        present=present,
+        flags=flags,
+        sources=tuple(dict.fromkeys(r for more in sets for r in more.sources)),
+        splits=tuple(x for more in sets for x in more.split_labels()) if has_splits else (),
+        unmeasured=tuple(sorted({c for more in sets for c in more.unmeasured})),
+    )
