@@ -36,6 +36,13 @@ from typing import cast
 import numpy as np
 import pyoxigraph
 
+from semkg._rdfterms import FLOAT_TYPES as _FLOATS
+from semkg._rdfterms import INTEGER_TYPES as _INTEGERS
+from semkg._rdfterms import OWL as _OWL
+from semkg._rdfterms import PROV as _PROV
+from semkg._rdfterms import RDF as _RDF
+from semkg._rdfterms import RDFS as _RDFS
+from semkg._rdfterms import XSD as _XSD
 from semkg.episodes import CountTable
 from semkg.errors import KBIntegrityError
 from semkg.kb import KnowledgeBase
@@ -58,16 +65,6 @@ Term = tuple[str, ...]
 #: ``(subject, predicate IRI, object)``; a blank subject is ``("B", label)``.
 Triple = tuple[Term, str, Term]
 
-_XSD = "http://www.w3.org/2001/XMLSchema#"
-_RDF = "http://www.w3.org/1999/02/22-rdf-syntax-ns#"
-_RDFS = "http://www.w3.org/2000/01/rdf-schema#"
-_OWL = "http://www.w3.org/2002/07/owl#"
-_PROV = "http://www.w3.org/ns/prov#"
-_FLOATS = {_XSD + "double", _XSD + "float", _XSD + "decimal"}
-_INTEGERS = {
-    _XSD + name
-    for name in ("integer", "nonNegativeInteger", "int", "long", "positiveInteger", "short")
-}
 #: Vocabulary namespaces: statements about their terms are TBox, not KB.
 _VOCABULARIES = (SEMKG_IRI, _RDF, _RDFS, _OWL, _PROV, _XSD)
 _SOFTWARE = "https://w3id.org/semkg/software/"

@@ -39,6 +39,11 @@ import pyoxigraph
 
 from semkg import __version__
 from semkg._atomic import atomic_write
+from semkg._rdfterms import OWL as _OWL
+from semkg._rdfterms import PROV as _PROV
+from semkg._rdfterms import RDF as _RDF
+from semkg._rdfterms import RDFS as _RDFS
+from semkg._rdfterms import XSD as _XSD
 from semkg.alignment import DUL, SOMA, soma_links
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
@@ -56,12 +61,6 @@ __all__ = [
     "owl_triples",
     "write_owl",
 ]
-
-_RDF = "http://www.w3.org/1999/02/22-rdf-syntax-ns#"
-_RDFS = "http://www.w3.org/2000/01/rdf-schema#"
-_OWL = "http://www.w3.org/2002/07/owl#"
-_XSD = "http://www.w3.org/2001/XMLSchema#"
-_PROV = "http://www.w3.org/ns/prov#"
 
 #: What ``imports`` may name: the ontology IRI KnowRob's SOMA files use.
 IMPORTS: dict[str, str] = {
