@@ -79,6 +79,8 @@ Progress = Callable[[int, int], None]
 class SimulationParams:
     """Sensor model and behaviour rates of the simulated study.
 
+    The behaviour rates are :data:`semkg.simulate.motion.BEHAVIOURS`.
+
     Parameters
     ----------
     rate
@@ -96,8 +98,6 @@ class SimulationParams:
         of 0.1-0.6 s.
     glitch_probability
         Chance that a stream has a one-frame marker glitch of 3-6 cm (0.1).
-
-    The behaviour rates are :data:`semkg.simulate.motion.BEHAVIOURS`.
     """
 
     rate: float = 90.0
