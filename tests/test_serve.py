@@ -482,6 +482,24 @@ def test_timeout_never_hangs_the_server(server: str) -> None:
         assert again.status_code == 200
 
 
+def test_sparql_workers_start_without_the_heavy_libraries() -> None:
+    """A worker process imports the guard, the functions and Oxigraph only."""
+    from semkg.namespace import SEMKG_IRI
+    from semkg.sparql import functions
+
+    assert functions.SEMKG_IRI == SEMKG_IRI
+    code = (
+        "import sys, semkg.serve._workers, semkg.sparql.functions, semkg.sparql.guard, "
+        "semkg.sparql.cache\n"
+        "print(sorted(m for m in ('rdflib', 'scipy', 'starlette', 'semkg.kb', 'semkg.rdf') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "[]"
+
+
 # -- answer cache ---------------------------------------------------------------
 
 

@@ -31,11 +31,24 @@ Examples
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from semkg.serve._app import GENERATION_HEADER, create_app
+if TYPE_CHECKING:
+    from semkg.serve._app import GENERATION_HEADER, create_app
 
 __all__ = ["GENERATION_HEADER", "create_app", "serve"]
+
+
+def __getattr__(name: str) -> Any:
+    # The application (Starlette and the KB) is imported on first use: the
+    # SPARQL worker processes import this package and need neither.
+    if name in ("GENERATION_HEADER", "create_app"):
+        from semkg.serve import _app
+
+        value = getattr(_app, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'semkg.serve' has no attribute {name!r}")
 
 
 def serve(
@@ -61,5 +74,7 @@ def serve(
     from semkg._extras import require
 
     uvicorn = require("uvicorn", "semkg.serve", "serve")
+    from semkg.serve._app import create_app
+
     app = create_app(kb_path, **options)
     uvicorn.run(app, host=host, port=port, log_level=log_level, lifespan="on")

@@ -15,42 +15,47 @@ Examples
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
-import pyoxigraph
-from rdflib import Graph
+if TYPE_CHECKING:
+    import pyoxigraph
+    from rdflib import Graph
 
-from semkg.kb import KnowledgeBase
-from semkg.sparql.backends import (
-    OXIGRAPH_MIN_BYTES,
-    Backend,
-    OxigraphBackend,
-    QueryResult,
-    RdflibBackend,
-    Value,
-    kb_store,
-    load_store,
-    open_kb,
-    rows_equal,
-)
-from semkg.sparql.functions import (
-    beta_cdf,
-    beta_ppf,
-    beta_sf,
-    oxigraph_functions,
-    register_rdflib_functions,
-)
-from semkg.sparql.guard import GuardedQuery, QueryRefused, guard_query
-from semkg.sparql.queryfile import (
-    Parameter,
-    ParamValue,
-    QueryFile,
-    find_query,
-    format_term,
-    list_queries,
-)
-from semkg.sparql.remote import EndpointBackend, PushResult, push_file
+    from semkg.kb import KnowledgeBase
+    from semkg.sparql.backends import (
+        OXIGRAPH_MIN_BYTES,
+        Backend,
+        OxigraphBackend,
+        QueryResult,
+        RdflibBackend,
+        Value,
+        kb_store,
+        load_store,
+        open_kb,
+        rows_equal,
+    )
+    from semkg.sparql.functions import (
+        beta_cdf,
+        beta_ppf,
+        beta_sf,
+        oxigraph_functions,
+        register_rdflib_functions,
+    )
+    from semkg.sparql.guard import GuardedQuery, QueryRefused, guard_query
+    from semkg.sparql.queryfile import (
+        Parameter,
+        ParamValue,
+        QueryFile,
+        find_query,
+        format_term,
+        list_queries,
+    )
+    from semkg.sparql.remote import EndpointBackend, PushResult, push_file
+
+    Store = Backend | Graph | pyoxigraph.Store | KnowledgeBase | str | os.PathLike[str]
 
 __all__ = [
     "OXIGRAPH_MIN_BYTES",
@@ -83,7 +88,49 @@ __all__ = [
     "run",
 ]
 
-Store = Backend | Graph | pyoxigraph.Store | KnowledgeBase | str | os.PathLike[str]
+#: Public name -> the module defining it, imported on first use: the SPARQL
+#: workers of ``semkg serve`` need the guard and the extension functions, not
+#: rdflib and the KB, and start faster without them.
+_LAZY: dict[str, str] = {
+    **dict.fromkeys(
+        (
+            "OXIGRAPH_MIN_BYTES",
+            "Backend",
+            "OxigraphBackend",
+            "QueryResult",
+            "RdflibBackend",
+            "Value",
+            "kb_store",
+            "load_store",
+            "open_kb",
+            "rows_equal",
+        ),
+        "semkg.sparql.backends",
+    ),
+    **dict.fromkeys(
+        ("beta_cdf", "beta_ppf", "beta_sf", "oxigraph_functions", "register_rdflib_functions"),
+        "semkg.sparql.functions",
+    ),
+    **dict.fromkeys(("GuardedQuery", "QueryRefused", "guard_query"), "semkg.sparql.guard"),
+    **dict.fromkeys(
+        ("Parameter", "ParamValue", "QueryFile", "find_query", "format_term", "list_queries"),
+        "semkg.sparql.queryfile",
+    ),
+    **dict.fromkeys(("EndpointBackend", "PushResult", "push_file"), "semkg.sparql.remote"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'semkg.sparql' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
 
 
 def as_backend(store: Store) -> Backend:
@@ -92,6 +139,9 @@ def as_backend(store: Store) -> Backend:
     An ``http(s)://`` string is a remote query endpoint; any other string or
     path is a KB file (see :func:`open_kb`).
     """
+    from semkg.sparql.backends import Backend, OxigraphBackend, RdflibBackend, open_kb
+    from semkg.sparql.remote import EndpointBackend
+
     if isinstance(store, (RdflibBackend, OxigraphBackend, EndpointBackend)):
         return store
     if isinstance(store, str) and store.startswith(("http://", "https://")):
@@ -127,6 +177,8 @@ def run(
         For an unknown query or parameter, a missing or ill-typed value, or a
         query the backend refuses.
     """
+    from semkg.sparql.queryfile import QueryFile, find_query
+
     parsed = query if isinstance(query, QueryFile) else find_query(query)
     text = parsed.bind(**params)
     return as_backend(store).select(text)

@@ -20,15 +20,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import pyoxigraph
-from rdflib import Literal, URIRef
-from rdflib.namespace import XSD
-from rdflib.plugins.sparql.operators import register_custom_function
-from rdflib.plugins.sparql.sparql import SPARQLError
-from scipy import special
 
-from semkg.namespace import SEMKG_IRI
+if TYPE_CHECKING:
+    from rdflib import Literal
+
+# rdflib and SciPy are imported where they are used: the SPARQL workers of
+# ``semkg serve`` load this module at start and need neither until a query
+# calls a function. The IRIs are spelled out for the same reason (see
+# ``semkg.namespace.SEMKG_IRI``, which imports rdflib; a test keeps them equal).
+SEMKG_IRI = "https://w3id.org/semkg/ontology#"
+_XSD_DOUBLE = "http://www.w3.org/2001/XMLSchema#double"
 
 __all__ = [
     "EXTENSION_FUNCTIONS",
@@ -47,18 +51,24 @@ def _check(alpha: float, beta: float, x: float) -> None:
 
 def beta_sf(alpha: float, beta: float, x: float) -> float:
     """``P(theta >= x)`` for ``theta ~ Beta(alpha, beta)``."""
+    from scipy import special
+
     _check(alpha, beta, x)
     return float(special.betaincc(alpha, beta, x))
 
 
 def beta_cdf(alpha: float, beta: float, x: float) -> float:
     """``P(theta <= x)`` for ``theta ~ Beta(alpha, beta)``."""
+    from scipy import special
+
     _check(alpha, beta, x)
     return float(special.betainc(alpha, beta, x))
 
 
 def beta_ppf(alpha: float, beta: float, q: float) -> float:
     """The ``q`` quantile of ``Beta(alpha, beta)``."""
+    from scipy import special
+
     _check(alpha, beta, q)
     return float(special.betaincinv(alpha, beta, q))
 
@@ -78,6 +88,9 @@ def register_rdflib_functions() -> None:
     global _registered
     if _registered:
         return
+    from rdflib import URIRef
+    from rdflib.plugins.sparql.operators import register_custom_function
+
     for local, implementation in EXTENSION_FUNCTIONS.items():
         register_custom_function(
             URIRef(SEMKG_IRI + local), _rdflib_wrapper(local, implementation), override=True
@@ -88,12 +101,15 @@ def register_rdflib_functions() -> None:
 def _rdflib_wrapper(
     local: str, implementation: Callable[[float, float, float], float]
 ) -> Callable[..., Literal]:
+    from rdflib import Literal, URIRef
+    from rdflib.plugins.sparql.sparql import SPARQLError
+
     def evaluate(*args: object) -> Literal:
         try:
             numbers = [float(a.toPython()) for a in args]  # type: ignore[attr-defined]
             if len(numbers) != 3:
                 raise ValueError(f"takes 3 arguments, got {len(numbers)}")
-            return Literal(implementation(*numbers), datatype=XSD.double)
+            return Literal(implementation(*numbers), datatype=URIRef(_XSD_DOUBLE))
         except (AttributeError, TypeError, ValueError) as err:
             raise SPARQLError(f"semkg:{local}: {err}") from err
 
@@ -103,7 +119,7 @@ def _rdflib_wrapper(
 def _oxigraph_wrapper(
     implementation: Callable[[float, float, float], float],
 ) -> Callable[..., pyoxigraph.Literal | None]:
-    double = pyoxigraph.NamedNode(str(XSD.double))
+    double = pyoxigraph.NamedNode(_XSD_DOUBLE)
 
     def evaluate(*args: object) -> pyoxigraph.Literal | None:
         try:
