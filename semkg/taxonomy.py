@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semkg._rdfterms import RDF_FORMATS
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, ParameterError
 
@@ -50,15 +51,8 @@ __all__ = [
     "load_taxonomy",
 ]
 
-_RDF_SUFFIXES = {
-    ".ttl": "turtle",
-    ".nt": "nt",
-    ".n3": "n3",
-    ".rdf": "xml",
-    ".owl": "xml",
-    ".xml": "xml",
-    ".jsonld": "json-ld",
-}
+#: rdflib format names of the RDF files a taxonomy may be read from.
+_RDF_SUFFIXES = {**RDF_FORMATS, ".n3": "n3"}
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from semkg._rdfterms import XSD as _XSD
 from semkg.errors import QueryError
 from semkg.resources import queries_dir
 
@@ -47,7 +48,6 @@ __all__ = [
     "list_queries",
 ]
 
-_XSD = "http://www.w3.org/2001/XMLSchema#"
 
 #: Parameter types of the header and the RDF term each value becomes.
 PARAMETER_TYPES: dict[str, str] = {
