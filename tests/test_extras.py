@@ -18,6 +18,11 @@ import tomllib
 from semkg._extras import EXTRAS, raise_missing, require
 from semkg.errors import MissingExtraError, SemkgError
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the same parser, released as tomli
+    import tomli as tomllib  # type: ignore[import-not-found,unused-ignore]
+
 ROOT = Path(__file__).resolve().parents[1]
 COUNTS = Path(__file__).parent / "data" / "fig4_6_counts.csv"
 

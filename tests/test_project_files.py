@@ -96,3 +96,53 @@ def test_contributing_places_every_module() -> None:
     missing = {m for m in modules if f"`{m}`" not in house and f"semkg/{m}`" not in house}
     missing |= {p for p in packages if f"`{p}" not in house}
     assert not missing, f"CONTRIBUTING.md does not say where these belong: {sorted(missing)}"
+
+
+def _ci_steps() -> list[str]:
+    lines = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    return [line.strip() for line in lines if line.strip() and not line.lstrip().startswith("#")]
+
+
+def test_ci_runs_tests_lint_types_slow_tests_and_docs() -> None:
+    steps = _ci_steps()
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    tests = "python -m pip install '.[test]' && python -m pytest"
+    assert tests in readme and tests in steps, "CI's first step is the README's test command"
+    for step in (
+        "python -m pip install '.[lint,docs]'",
+        "ruff check .",
+        "ruff format --check .",
+        "mypy",
+        "python -m pytest -m slow",
+    ):
+        assert step in steps, step
+    assert steps.index(tests) < steps.index("ruff check .")
+    assert any(s.startswith("python -m mkdocs build --strict -d ") for s in steps)
+    assert steps[:2] == ["set -euo pipefail", 'cd "$(dirname "$0")/.."']
+
+
+def test_pre_commit_runs_what_ci_runs_without_downloading() -> None:
+    config = (ROOT / ".pre-commit-config.yaml").read_text(encoding="utf-8")
+    assert re.findall(r"^  - repo: (\S+)", config, re.M) == ["local"]
+    entries = re.findall(r"^\s+entry: (.+)$", config, re.M)
+    assert [e.split(" --force-exclude")[0] for e in entries] == [
+        "ruff check",
+        "ruff format --check",
+        "mypy",
+    ]
+    assert config.count("language: system") == len(entries)
+
+
+def test_lint_types_and_slow_marker_are_configured() -> None:
+    tool = _pyproject()["tool"]
+    assert isinstance(tool, dict)
+    rules = set(tool["ruff"]["lint"]["select"])
+    assert {"F", "E", "W", "I", "B", "UP", "SIM", "NPY"} <= rules
+    mypy = tool["mypy"]
+    assert mypy["strict"] is True and mypy["files"] == ["semkg"]
+    for override in mypy.get("overrides", []):
+        # only third-party libraries may be left untyped, never semkg itself
+        assert not any(m.split(".")[0] == "semkg" for m in override["module"])
+    pytest_options = tool["pytest"]["ini_options"]
+    assert "-m 'not slow'" in pytest_options["addopts"]
+    assert any(m.startswith("slow:") for m in pytest_options["markers"])
