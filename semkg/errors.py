@@ -102,3 +102,7 @@ class MissingExtraError(SemkgError, ImportError):
         )
         self.feature = feature
         self.extra = extra
+
+    def __reduce__(self) -> tuple[type[MissingExtraError], tuple[str, str, str]]:
+        # rebuilt from its three fields when it crosses a process boundary
+        return type(self), (self.feature, self.extra, self.name or "")

@@ -8,6 +8,7 @@ were not installed.
 from __future__ import annotations
 
 import json
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -164,3 +165,26 @@ def test_a_bag_without_the_ros_extra(tmp_path: Path) -> None:
         done.stdout
         == "reading ROS bags needs the 'ros' extra: python -m pip install 'semkg[ros]'\n"
     )
+
+
+def test_ingest_of_bags_names_the_ros_extra(tmp_path: Path) -> None:
+    study = tmp_path / "study"
+    study.mkdir()
+    (study / "p01_setup1_cut_the_apple.bag").write_bytes(b"#ROSBAG V2.0\n")
+    out = tmp_path / "episodes.csv"
+    for extra_flags in ([], ["--keep-going"]):  # not a per-recording failure to skip
+        argv = ["ingest", str(study), "-o", str(out), "--workers", "1", *extra_flags]
+        done = _cli_without(("rosbags",), argv)
+        assert done.returncode == 2
+        assert done.stderr == (
+            "semkg ingest: needs the 'ros' extra: python -m pip install 'semkg[ros]'\n"
+        )
+        assert not out.exists()
+
+
+def test_the_error_crosses_process_boundaries() -> None:
+    # ingest workers are processes: the error they raise is pickled back whole
+    err = pickle.loads(pickle.dumps(MissingExtraError("reading ROS bags", "ros", "rosbags")))
+    assert isinstance(err, MissingExtraError)
+    assert (err.feature, err.extra, err.name) == ("reading ROS bags", "ros", "rosbags")
+    assert "'semkg[ros]'" in str(err)
