@@ -2,19 +2,27 @@
 
 owlready2's own ``sync_reasoner_*`` copy the whole world to N-Triples and
 ask HermiT for classes, object and data properties and instances at once,
-and its Pellet needs a newer Java than many machines have. Here the Java
+and its Pellet reads through a Jena class that owlready2 0.51 ships built
+for Java 25. Here the Java
 command lines are called directly: the given files are merged into one
 RDF/XML document (``owl:imports`` dropped: pass the imported files too), and
 one task runs — ``consistency`` or ``classify``. Pellet is started with its
 OWL API loader, which runs on Java 11 and later.
 
 Requires the optional ``owlready2`` package (extra ``reasoners``) for the
-jar files, and ``java`` on PATH.
+jar files, and Java (``java`` on PATH, or the one given).
+
+Pellet 2.3.1 checks the consistency of DUL (and of the export with DUL) in
+seconds but does not classify DUL: with any inverse or symmetric property
+in the ontology it stops blocking on DUL's cycles of existentials over a
+transitive ``dul:hasPart`` (``benchmarks/bench_reasoners.py`` shows the nine
+DUL axioms that suffice). Classify with HermiT.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -31,6 +39,10 @@ __all__ = ["ReasonerRun", "jar_classpath", "merge_owl", "run_reasoner"]
 
 _IMPORTS = pyoxigraph.NamedNode("http://www.w3.org/2002/07/owl#imports")
 _TASKS = ("consistency", "classify")
+_NOTHING = "http://www.w3.org/2002/07/owl#Nothing"
+_THING = "http://www.w3.org/2002/07/owl#Thing"
+_HERMIT_AXIOM = re.compile(r"^(SubClassOf|EquivalentClasses)\(\s*((?:<[^>]+>\s*)+)\)$")
+_PELLET_NODE = re.compile(r"^( +)(\S+(?: = \S+)*)$")
 
 
 @dataclass(frozen=True)
@@ -43,6 +55,58 @@ class ReasonerRun:
     finished: bool
     consistent: bool | None
     output: str
+
+    def subsumptions(self) -> set[tuple[str, str]]:
+        """Every ``(sub, super)`` pair of named classes a ``classify`` run implies.
+
+        The transitive closure of the hierarchy the reasoner printed: equivalent
+        classes give both pairs, an unsatisfiable class is paired with
+        ``owl:Nothing``; ``owl:Thing`` as a superclass is left out (HermiT
+        does not print it), as is ``owl:Nothing`` as a subclass.
+        """
+        pairs: set[tuple[str, str]] = set()
+        if self.reasoner == "hermit":
+            for line in self.output.splitlines():
+                match = _HERMIT_AXIOM.match(line.strip())
+                if match:
+                    iris = re.findall(r"<([^>]+)>", match.group(2))
+                    if match.group(1) == "SubClassOf":
+                        pairs.add((iris[0], iris[1]))
+                    else:
+                        pairs.update((a, b) for a in iris for b in iris if a != b)
+        else:
+            # Pellet prints a tree, three spaces a level, equivalents joined by " = ".
+            path: list[list[str]] = []
+            for line in self.output.splitlines():
+                match = _PELLET_NODE.match(line)
+                if not match or ":" not in match.group(2):
+                    continue
+                depth = (len(match.group(1)) - 1) // 3
+                names = match.group(2).split(" = ")
+                del path[depth:]
+                pairs.update((a, b) for a in names for b in names if a != b)
+                if path:
+                    pairs.update((a, b) for a in names for b in path[-1])
+                path.append(names)
+        parents: dict[str, set[str]] = {}
+        for a, b in pairs:
+            if a != b and a != _NOTHING and b != _THING:
+                parents.setdefault(a, set()).add(b)
+        closure: set[tuple[str, str]] = set()
+        for start in parents:
+            seen: set[str] = set()
+            todo = list(parents[start])
+            while todo:
+                up = todo.pop()
+                if up not in seen:
+                    seen.add(up)
+                    todo.extend(parents.get(up, ()))
+            closure.update((start, up) for up in seen if up != start)
+        return closure
+
+    def unsatisfiable(self) -> set[str]:
+        """The named classes a ``classify`` run found equivalent to ``owl:Nothing``."""
+        return {a for a, b in self.subsumptions() if b == _NOTHING}
 
 
 def jar_classpath(reasoner: str) -> str:
@@ -99,6 +163,7 @@ def run_reasoner(
     task: str = "consistency",
     timeout: float = 600.0,
     memory_mb: int = 4000,
+    java: str | os.PathLike[str] | None = None,
 ) -> ReasonerRun:
     """Run HermiT or Pellet on the merge of *paths*.
 
@@ -106,16 +171,22 @@ def run_reasoner(
     ``finished=False`` (not raised): measuring that is the point of
     ``benchmarks/bench_reasoners.py``.
 
+    Parameters
+    ----------
+    java
+        The Java executable; ``java`` on PATH without it.
+
     Raises
     ------
     ParameterError
-        For an unknown reasoner or task, no ``java``, or unreadable files.
+        For an unknown reasoner or task, no Java, or unreadable files.
     """
     if task not in _TASKS:
         raise ParameterError(f"unknown reasoner task {task!r}; expected one of {', '.join(_TASKS)}")
-    java = shutil.which("java")
-    if java is None:
-        raise ParameterError("no 'java' on PATH (HermiT and Pellet are Java programs)")
+    executable = shutil.which(os.fspath(java) if java is not None else "java")
+    if executable is None:
+        where = "no 'java' on PATH" if java is None else f"{os.fspath(java)}: not an executable"
+        raise ParameterError(f"{where} (HermiT and Pellet are Java programs)")
     classpath = jar_classpath(reasoner)
     with tempfile.TemporaryDirectory(prefix="semkg-reasoner-") as folder:
         merged = merge_owl(paths, Path(folder) / "merged.owl")
@@ -124,7 +195,7 @@ def run_reasoner(
             main = ["org.semanticweb.HermiT.cli.CommandLine", flag, merged.as_uri()]
         else:
             main = ["pellet.Pellet", task, "--loader", "OWLAPIv3", "--ignore-imports", str(merged)]
-        command = [java, f"-Xmx{memory_mb}M", "-cp", classpath, *main]
+        command = [executable, f"-Xmx{memory_mb}M", "-cp", classpath, *main]
         start = time.perf_counter()
         try:
             done = subprocess.run(

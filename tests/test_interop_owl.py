@@ -308,6 +308,88 @@ def test_both_reasoners_find_the_export_consistent_with_real_dul(
     assert run.consistent is True, run.output[-2000:]
 
 
+@needs_refs
+@needs_java
+@pytest.mark.slow
+def test_hermit_classifies_the_export_with_real_dul(
+    thesis_kb: KnowledgeBase, tmp_path: Path
+) -> None:
+    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+    from semkg.reasoners import run_reasoner
+
+    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
+    # Times are in docs/benchmarks.md (bench_reasoners); the limit only stops a hung run.
+    run = run_reasoner("hermit", [REFS / "DUL.owl", export], task="classify", timeout=600)
+    assert run.finished and run.consistent is True, run.output[-2000:]
+    found = run.subsumptions()
+    assert run.unsatisfiable() == set()
+    assert (KB + "CutTheApple", DUL + "Action") in found
+    assert (KB + "Knife", DUL + "PhysicalObject") in found
+    assert (DUL + "Action", DUL + "Event") in found  # DUL's own hierarchy, classified too
+
+
+@needs_refs
+@needs_java
+@pytest.mark.slow
+def test_hermit_classifies_the_export_with_soma(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
+    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+    from semkg.reasoners import run_reasoner
+
+    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
+    files = [REFS / "DUL.owl", REFS / "SOMA.owl", export]
+    run = run_reasoner("hermit", files, task="classify", timeout=900)
+    assert run.finished and run.consistent is True, run.output[-2000:]
+    found = run.subsumptions()
+    assert run.unsatisfiable() == set()
+    assert (KB + "Knife", SOMA + "CuttingTool") in found
+    assert (KB + "Knife", SOMA + "DesignedTool") in found
+    assert (KB + "Glass", DUL + "PhysicalObject") in found
+
+
+@needs_java
+def test_pellet_classifies_the_export_with_the_local_dul_excerpt(
+    thesis_kb: KnowledgeBase, tmp_path: Path
+) -> None:
+    # Pellet 2.3.1 classifies no ontology holding the real DUL (bench_reasoners shows why);
+    # with the local excerpt it classifies the export's own axioms.
+    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+    from semkg.reasoners import run_reasoner
+
+    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
+    run = run_reasoner("pellet", [export], task="classify", timeout=600)
+    assert run.finished and run.consistent is True, run.output[-2000:]
+    assert run.unsatisfiable() == set()
+    found = run.subsumptions()
+    assert (KB + "CutTheApple", DUL + "Action") in found
+    assert (KB + "Knife", SOMA + "Knife") in found
+
+
+def test_subsumptions_are_read_from_either_reasoners_output() -> None:
+    from semkg.reasoners import ReasonerRun
+
+    hermit = (
+        "SubClassOf( <urn:x#E> <urn:x#A> )\n"
+        "EquivalentClasses( <urn:x#B> <urn:x#E> )\n"
+        "EquivalentClasses( <http://www.w3.org/2002/07/owl#Nothing> <urn:x#C> )\n"
+    )
+    pellet = (
+        "\n http://www.w3.org/2002/07/owl#Thing\n    urn:x#A\n       urn:x#B = urn:x#E\n"
+        "    urn:x#D\n http://www.w3.org/2002/07/owl#Nothing = urn:x#C\n\n"
+        "Classifiying 15 elements\nClassifiying:  6% complete in 00:00\n"
+    )
+    expected = {
+        ("urn:x#B", "urn:x#A"),
+        ("urn:x#E", "urn:x#A"),
+        ("urn:x#B", "urn:x#E"),
+        ("urn:x#E", "urn:x#B"),
+        ("urn:x#C", str(OWL.Nothing)),
+    }
+    for name, output in [("hermit", hermit), ("pellet", pellet)]:
+        run = ReasonerRun(name, "classify", 1.0, True, True, output)
+        assert run.subsumptions() == expected, name
+        assert run.unsatisfiable() == {"urn:x#C"}
+
+
 @needs_java
 def test_a_reasoner_reports_an_inconsistent_ontology(
     thesis_kb: KnowledgeBase, tmp_path: Path
