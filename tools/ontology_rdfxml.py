@@ -1,8 +1,9 @@
 """Write ontology/NAME.owl (RDF/XML) beside every ontology/NAME.ttl.
 
 owlready2 and some OWL tools read no Turtle; the RDF/XML copies are the same
-graphs (tests/test_interop_ontology.py checks that). Run after editing a
-Turtle file::
+graphs (tests/test_interop_owl.py checks that). rdflib's RDF/XML is not
+byte-stable, so a copy whose graph already equals its Turtle file's is left
+as it is. Run after editing a Turtle file::
 
     python tools/ontology_rdfxml.py
 """
@@ -14,6 +15,9 @@ import sys
 from pathlib import Path
 
 from rdflib import Graph
+from rdflib.compare import isomorphic
+
+from semkg._atomic import atomic_write
 
 ONTOLOGY = Path(__file__).resolve().parent.parent / "ontology"
 
@@ -32,10 +36,20 @@ def rdfxml(turtle: Path) -> str:
     return f"{declaration}\n{note}\n{body}"
 
 
+def _same_graph(turtle: Path, target: Path) -> bool:
+    if not target.is_file():
+        return False
+    return isomorphic(Graph().parse(turtle, format="turtle"), Graph().parse(target, format="xml"))
+
+
 def main() -> int:
     for turtle in sorted(ONTOLOGY.glob("*.ttl")):
         target = turtle.with_suffix(".owl")
-        target.write_text(rdfxml(turtle), encoding="utf-8")
+        if _same_graph(turtle, target):
+            print(f"unchanged {target.relative_to(ONTOLOGY.parent)}", file=sys.stderr)
+            continue
+        with atomic_write(target) as handle:
+            handle.write(rdfxml(turtle))
         print(f"wrote {target.relative_to(ONTOLOGY.parent)}", file=sys.stderr)
     return 0
 
