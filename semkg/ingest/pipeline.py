@@ -21,17 +21,17 @@ import multiprocessing
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from semkg._atomic import atomic_write
-from semkg.episodes import UNMEASURED_COLUMN
+from semkg.episodes import CRITERIA, EPISODE_COLUMNS, Criterion, EpisodeSet, write_episodes_csv
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
 from semkg.ingest.detect import ObjectReport, detect_report
 from semkg.ingest.names import nearest
-from semkg.ingest.readers import is_recording, read_recording
+from semkg.ingest.readers import RECORDING_SUFFIXES, is_recording, read_recording
 from semkg.ingest.streams import Recording
 
 __all__ = [
@@ -42,6 +42,7 @@ __all__ = [
     "MapResult",
     "check_names",
     "discover_recordings",
+    "episodes_from_rows",
     "ingest",
     "load_manifest",
     "process_recording",
@@ -50,10 +51,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-EPISODE_COLUMNS = (
-    "episode", "action", "object", "in_hand", "moved", "state_changed", "participant", "scene",
-)  # fmt: skip
-_SUFFIXES = frozenset({".bag", ".mcap", ".db3", ".csv"})
 _MANIFEST_REQUIRED = ("path", "action")
 _MANIFEST_OPTIONAL = ("participant", "scene")
 
@@ -75,7 +72,7 @@ class Job:
     @property
     def episode(self) -> str:
         """Episode id: the recording's name without suffix (a ROS2 bag folder's name)."""
-        return self.path.stem if self.path.suffix in _SUFFIXES else self.path.name
+        return self.path.stem if self.path.suffix in RECORDING_SUFFIXES else self.path.name
 
 
 @dataclass(frozen=True)
@@ -150,6 +147,8 @@ class IngestResult:
         Number of messages (or CSV rows) read.
     hands, objects
         Stream names taken as hands and as objects in some recording.
+    unmeasured
+        The criteria no recording could observe (``in_hand`` without hand streams).
     """
 
     rows: tuple[EpisodeRow, ...]
@@ -158,6 +157,13 @@ class IngestResult:
     messages: int
     hands: tuple[str, ...] = ()
     objects: tuple[str, ...] = ()
+    unmeasured: tuple[str, ...] = ()
+
+    @cached_property
+    def episodes(self) -> EpisodeSet:
+        """The episodes table as an :class:`~semkg.episodes.EpisodeSet` (what
+        ``fit`` takes, and what :func:`~semkg.episodes.write_episodes_csv` writes)."""
+        return episodes_from_rows(self.rows, unmeasured=self.unmeasured)
 
 
 def load_manifest(path: str | Path) -> list[Job]:
@@ -538,23 +544,60 @@ def ingest(
         logger.warning("in_hand not measured (no hand streams): written as 0 for every object")
     hands = tuple(sorted({h for r in done for h in r.hands}))
     objects = tuple(sorted({o for r in done for o in r.objects}))
-    return IngestResult(tuple(rows), tuple(failures), len(done), messages, hands, objects)
+    unmeasured = () if config.measure_hands else (Criterion.IN_HAND.value,)
+    return IngestResult(
+        tuple(rows), tuple(failures), len(done), messages, hands, objects, unmeasured
+    )
+
+
+def episodes_from_rows(rows: Sequence[EpisodeRow], *, unmeasured: Sequence[str] = ()) -> EpisodeSet:
+    """The episodes of ingested rows: episodes in row order, objects sorted by
+    name, every object of an episode's rows present in it (the others absent).
+
+    Raises
+    ------
+    IngestError
+        For an episode whose rows disagree on its action, participant or scene.
+    """
+    episode_ids = tuple(dict.fromkeys(r.episode for r in rows))
+    actions = tuple(dict.fromkeys(r.action for r in rows))
+    objects = tuple(sorted({r.object for r in rows}))
+    e_index = {e: i for i, e in enumerate(episode_ids)}
+    a_index = {a: i for i, a in enumerate(actions)}
+    o_index = {o: j for j, o in enumerate(objects)}
+    labels: list[tuple[str, str, str] | None] = [None] * len(episode_ids)
+    present = np.zeros((len(episode_ids), len(objects)), bool)
+    flags = np.zeros((len(episode_ids), len(objects), len(CRITERIA)), bool)
+    for row in rows:
+        e, j = e_index[row.episode], o_index[row.object]
+        label = (row.action, row.participant, row.scene)
+        if labels[e] not in (None, label):
+            raise IngestError(f"episode {row.episode!r}: rows disagree on {labels[e]} and {label}")
+        labels[e] = label
+        present[e, j] = True
+        flags[e, j] = (row.in_hand, row.moved, row.state_changed)
+    known = [label for label in labels if label is not None]
+    return EpisodeSet(
+        episode_ids=episode_ids,
+        actions=actions,
+        objects=objects,
+        action_index=np.array([a_index[a] for a, _, _ in known], np.intp),
+        participants=tuple(p for _, p, _ in known),
+        scenes=tuple(s for _, _, s in known),
+        present=present,
+        flags=flags,
+        unmeasured=tuple(unmeasured),
+    )
 
 
 def write_episodes(
     path: str | Path, rows: Iterable[EpisodeRow], *, unmeasured: Sequence[str] = ()
 ) -> Path:
-    """Write the episodes table atomically (a temporary file, then ``os.replace``).
+    """Write the episodes table atomically, with the one episodes writer
+    (:func:`semkg.episodes.write_episodes_csv`).
 
     *unmeasured* names the criteria the recordings could not observe (``in_hand``
     under ``--no-hands``): every row then says so in an ``unmeasured`` column,
     which ``build`` carries into the KB.
     """
-    path = Path(path)
-    marker = ";".join(unmeasured)
-    with atomic_write(path) as handle:
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(EPISODE_COLUMNS + ((UNMEASURED_COLUMN,) if marker else ()))
-        for row in rows:
-            writer.writerow(row.as_csv() + ((marker,) if marker else ()))
-    return path
+    return write_episodes_csv(episodes_from_rows(tuple(rows), unmeasured=unmeasured), path)

@@ -41,7 +41,7 @@ if TYPE_CHECKING:  # rosbags is the 'ros' extra: imported when a bag is read
     from rosbags.rosbag1 import Reader as Reader1
     from rosbags.rosbag2 import Reader as Reader2
 
-__all__ = ["MAX_COORDINATE", "is_recording", "read_recording"]
+__all__ = ["MAX_COORDINATE", "RECORDING_SUFFIXES", "is_recording", "read_recording"]
 
 # TransformStamped ends with the same 7 float64 (translation, rotation) as
 # PoseStamped does (position, orientation): one decoder reads both.
@@ -65,11 +65,15 @@ _BAG_ERRORS = (  # with rosbags' two ReaderError classes
 )
 
 
+#: Suffixes of the recording files :func:`read_recording` opens (ROS2 bags may also be folders).
+RECORDING_SUFFIXES = frozenset({".bag", ".mcap", ".db3", ".csv"})
+
+
 def is_recording(path: Path) -> bool:
     """Whether *path* looks like a recording :func:`read_recording` can open."""
     if path.is_dir():
         return (path / "metadata.yaml").is_file()
-    return path.suffix in {".bag", ".mcap", ".db3", ".csv"}
+    return path.suffix in RECORDING_SUFFIXES
 
 
 class _Collector:

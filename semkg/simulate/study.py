@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semkg._atomic import atomic_write
+from semkg.episodes import EPISODE_COLUMNS
 from semkg.errors import IngestError, ParameterError
 from semkg.ingest.config import THESIS_ACTIONS
 from semkg.ingest.streams import PoseStream, StateStream
@@ -68,9 +69,6 @@ ACTIONS = THESIS_ACTIONS
 HANDS = ("hand_left", "hand_right")
 SCENES = (1, 2, 3)
 MANIFEST_COLUMNS = ("path", "action", "participant", "scene")
-EPISODE_COLUMNS = (
-    "episode", "action", "object", "in_hand", "moved", "state_changed", "participant", "scene",
-)  # fmt: skip
 
 Progress = Callable[[int, int], None]
 
