@@ -67,21 +67,21 @@ SLOW: dict[str, str] = {
 
 @pytest.hookimpl(tryfirst=True)  # before -m selects on the markers
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Mark the tests of :data:`SLOW`; refuse names that match no test."""
-    unused = set(SLOW)
-    files = set()
+    """Mark the tests of :data:`SLOW`; refuse a name whose module has no such test."""
+    modules: dict[str, object] = {}
     for item in items:
-        files.add(item.nodeid.split("::", 1)[0])
+        if isinstance(item, pytest.Function):
+            modules.setdefault(item.nodeid.split("::", 1)[0], item.module)
         name = item.nodeid.split("[", 1)[0]
-        listed = (
-            name
-            if name in SLOW
-            else next((n for n in SLOW if "[" in n and item.nodeid.startswith(n)), None)
-        )
-        if listed is not None:
+        listed = name in SLOW or any("[" in n and item.nodeid.startswith(n) for n in SLOW)
+        if listed:
             item.add_marker(pytest.mark.slow)
-            unused.discard(listed)
-    stale = sorted(n for n in unused if n.split("::", 1)[0] in files)
+    stale = sorted(
+        name
+        for name in SLOW
+        if (path := name.split("::", 1)[0]) in modules
+        and not hasattr(modules[path], name.split("::", 1)[1].split("[", 1)[0])
+    )
     if stale:
         raise pytest.UsageError(f"tests/conftest.py: SLOW names no test: {', '.join(stale)}")
 
