@@ -7,6 +7,7 @@ from typing import Any
 
 from semkg.answers import ActionsForObjects, ObjectsForAction, ThesisActionMatch
 from semkg.cli._common import (
+    DEFAULT_STYLES,
     OutputFormat,
     add_format_option,
     add_trust_option,
@@ -20,8 +21,8 @@ from semkg.rdf import read_kb
 
 __all__ = ["LABEL_STYLES", "print_actions", "print_objects", "register"]
 
-#: Rich styles of the label cells in tables.
-LABEL_STYLES = {"label": {"required": "bold green", "optional": "yellow", "not_required": "dim"}}
+#: Rich styles of the label cells in tables (the ones every table gets).
+LABEL_STYLES = {"label": DEFAULT_STYLES["label"]}
 
 _QUERY_EXAMPLES = """\
 examples:
