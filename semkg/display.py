@@ -195,14 +195,9 @@ def actions_html(answer: ActionsForObjects) -> str:
 
 
 def _pandas() -> Any:
-    try:
-        import pandas
-    except ImportError as err:
-        raise ImportError(
-            "to_frame() needs pandas, which is not installed: pip install pandas "
-            "(or pip install 'semkg[pandas]')"
-        ) from err
-    return pandas
+    from semkg._extras import require
+
+    return require("pandas", "to_frame()", "pandas")
 
 
 def records_frame(
@@ -212,8 +207,8 @@ def records_frame(
 
     Raises
     ------
-    ImportError
-        When pandas is not installed (the message says how to install it).
+    MissingExtraError
+        When pandas is not installed (an ImportError naming the 'pandas' extra).
     """
     pd = _pandas()
     flat = []

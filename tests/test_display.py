@@ -10,6 +10,7 @@ import pytest
 from semkg.answers import ActionsForObjects, ObjectsForAction
 from semkg.display import LABEL_COLOURS, kb_html
 from semkg.episodes import CountTable
+from semkg.errors import MissingExtraError
 from semkg.kb import KnowledgeBase
 
 
@@ -109,5 +110,7 @@ def test_to_frame_without_pandas(
         if answer == "objects"
         else thesis_kb.actions_for(["pen"])
     )
-    with pytest.raises(ImportError, match="pip install pandas"):
+    with pytest.raises(
+        MissingExtraError, match=r"^to_frame\(\) needs the 'pandas' extra: .*'semkg\[pandas\]'$"
+    ):
         result.to_frame()
