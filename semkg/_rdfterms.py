@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pyoxigraph
 
+from semkg.errors import RDFFormatError
+
 __all__ = [
     "FLOAT_TYPES",
     "INTEGER_TYPES",
@@ -39,6 +41,7 @@ __all__ = [
     "nt_iri",
     "nt_string",
     "oxigraph_format",
+    "rdf_file",
 ]
 
 RDF = "http://www.w3.org/1999/02/22-rdf-syntax-ns#"
@@ -121,6 +124,20 @@ OXIGRAPH_FORMATS: dict[str, pyoxigraph.RdfFormat] = {
 def guess_format(path: str | os.PathLike[str]) -> str:
     """The rdflib format name for a file suffix (Turtle when unknown)."""
     return RDF_FORMATS.get(Path(path).suffix.lower(), "turtle")
+
+
+def rdf_file(path: str | os.PathLike[str], format: str | None = None) -> tuple[Path, str]:
+    """An RDF file to read and its rdflib format name (*format*, or guessed).
+
+    Raises
+    ------
+    RDFFormatError
+        When there is no such file.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise RDFFormatError(f"{file}: no such file")
+    return file, format or guess_format(file)
 
 
 def oxigraph_format(path: str | os.PathLike[str]) -> pyoxigraph.RdfFormat:

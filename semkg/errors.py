@@ -22,7 +22,21 @@ __all__ = [
     "SemkgError",
     "UnknownNameError",
     "ValidationError",
+    "first_line",
 ]
+
+
+def first_line(err: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has
+    none): what a one-line error quotes of a library's multi-line one.
+
+    Examples
+    --------
+    >>> first_line(ValueError("bad token\\n  at line 3")), first_line(KeyError())
+    ('bad token', 'KeyError')
+    """
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 class SemkgError(Exception):

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from semkg._rdfterms import RDF_FORMATS
 from semkg.episodes import CountTable, EpisodeSet
-from semkg.errors import EpisodeFormatError, ParameterError
+from semkg.errors import EpisodeFormatError, ParameterError, first_line
 
 __all__ = [
     "CountBounds",
@@ -170,8 +170,7 @@ def _load_rdf(file: Path) -> Taxonomy:
     try:
         graph.parse(file, format=_RDF_SUFFIXES[file.suffix.lower()])
     except Exception as err:  # rdflib raises many unrelated types on bad input
-        message = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise EpisodeFormatError(f"{file}: cannot parse as RDF ({message})") from err
+        raise EpisodeFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
 
     def name(node: Any) -> str:
         labels = sorted(str(label) for label in graph.objects(node, RDFS.label))

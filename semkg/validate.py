@@ -36,9 +36,9 @@ try:
 except ImportError as err:
     raise_missing(err, "semkg.validate (SHACL shapes)", "shacl")
 
-from semkg._rdfterms import OXIGRAPH_FORMATS
+from semkg._rdfterms import OXIGRAPH_FORMATS, rdf_file
 from semkg.consistency import check_read
-from semkg.errors import RDFFormatError, ValidationError
+from semkg.errors import RDFFormatError, ValidationError, first_line
 from semkg.namespace import SEMKG_IRI
 from semkg.rdf import PREFIXES, guess_format, read_kb
 from semkg.resources import ontology_file
@@ -250,17 +250,12 @@ def validate_file(
     RDFFormatError
         For a missing file or one that does not parse.
     """
-    file = Path(path)
-    if not file.is_file():
-        raise RDFFormatError(f"{file}: no such file")
-    fmt = format or guess_format(file)
+    file, fmt = rdf_file(path, format)
     graph = Graph(bind_namespaces="none")
     try:
         graph.parse(file, format=fmt)
     except Exception as err:  # rdflib raises many unrelated types on bad input
-        text = str(err).strip()
-        first = text.splitlines()[0] if text else type(err).__name__
-        raise RDFFormatError(f"{file}: cannot parse as RDF ({first})") from err
+        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     found = consistency_violations(file, format=fmt)
     if shapes:
         shacl = validate_graph(graph, source=str(file))

@@ -16,9 +16,9 @@ from numpy.typing import NDArray
 from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS
 
-from semkg._rdfterms import OXIGRAPH_FORMATS, guess_format, literal_value
+from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value, rdf_file
 from semkg.episodes import CRITERIA, CountTable
-from semkg.errors import ParameterError, RDFFormatError
+from semkg.errors import ParameterError, RDFFormatError, first_line
 from semkg.hierarchy import HierarchicalPrior
 from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
@@ -468,18 +468,14 @@ def read_kb(
         For a KB whose stored values do not follow from its counts (a
         subclass of :class:`RDFFormatError`).
     """
-    file = Path(path)
-    if not file.is_file():
-        raise RDFFormatError(f"{file}: no such file")
-    fmt = format or guess_format(file)
+    file, fmt = rdf_file(path, format)
     if fmt not in OXIGRAPH_FORMATS:
         raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
     quads: list[pyoxigraph.Quad] | None = None if trust else []
     try:
         index = _index_file(file, fmt, quads)
     except (SyntaxError, ValueError, OSError) as err:
-        first_line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line})") from err
+        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     try:
         kb = _index_to_kb(index)
     except ParameterError as err:

@@ -18,8 +18,8 @@ from typing import Any, Protocol, runtime_checkable
 import pyoxigraph
 from rdflib import BNode, Graph, Literal, URIRef
 
-from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value
-from semkg.errors import QueryError, RDFFormatError
+from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value, rdf_file
+from semkg.errors import QueryError, RDFFormatError, first_line
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import guess_format, kb_ntriples, kb_to_graph
@@ -138,7 +138,7 @@ class RdflibBackend:
         except QueryError:
             raise
         except Exception as err:  # pyparsing and evaluation errors of many types
-            raise QueryError(f"rdflib cannot run the query: {_first_line(err)}") from err
+            raise QueryError(f"rdflib cannot run the query: {first_line(err)}") from err
         return QueryResult(variables, rows, None, self.name)
 
 
@@ -167,7 +167,7 @@ class OxigraphBackend:
         try:
             result = self.store.query(query, custom_functions=self._functions)
         except (SyntaxError, OSError, ValueError) as err:
-            raise QueryError(f"Oxigraph cannot run the query: {_first_line(err)}") from err
+            raise QueryError(f"Oxigraph cannot run the query: {first_line(err)}") from err
         if isinstance(result, pyoxigraph.QueryBoolean):
             return QueryResult((), (), bool(result), self.name)
         if not isinstance(result, pyoxigraph.QuerySolutions):
@@ -176,7 +176,7 @@ class OxigraphBackend:
         try:
             rows = _oxigraph_rows(variables, result)
         except (OSError, ValueError) as err:
-            raise QueryError(f"Oxigraph failed while evaluating: {_first_line(err)}") from err
+            raise QueryError(f"Oxigraph failed while evaluating: {first_line(err)}") from err
         return QueryResult(variables, rows, None, self.name)
 
 
@@ -206,11 +206,6 @@ def _oxigraph_rows(
     return tuple(rows)
 
 
-def _first_line(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
-
-
 def load_store(path: str | os.PathLike[str], *, format: str | None = None) -> pyoxigraph.Store:
     """An in-memory Oxigraph store holding one RDF file (any serialisation).
 
@@ -219,15 +214,13 @@ def load_store(path: str | os.PathLike[str], *, format: str | None = None) -> py
     RDFFormatError
         For a missing or unparseable file.
     """
-    file = Path(path)
-    if not file.is_file():
-        raise RDFFormatError(f"{file}: no such file")
+    file, name = rdf_file(path, format)
     store = pyoxigraph.Store()
-    fmt = OXIGRAPH_FORMATS.get(format or guess_format(file), pyoxigraph.RdfFormat.TURTLE)
+    fmt = OXIGRAPH_FORMATS.get(name, pyoxigraph.RdfFormat.TURTLE)
     try:
         store.bulk_load(path=file, format=fmt)
     except (SyntaxError, ValueError, OSError) as err:
-        raise RDFFormatError(f"{file}: cannot parse as RDF ({_first_line(err)})") from err
+        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     return store
 
 
@@ -281,7 +274,7 @@ def open_kb(
     try:
         graph.parse(file, format=format or guess_format(file))
     except Exception as err:  # rdflib raises many unrelated types on bad input
-        raise RDFFormatError(f"{file}: cannot parse as RDF ({_first_line(err)})") from err
+        raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     return RdflibBackend(graph)
 
 

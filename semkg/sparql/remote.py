@@ -22,11 +22,10 @@ import urllib.error
 import urllib.parse
 import urllib.request
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
+from semkg._rdfterms import rdf_file
 from semkg.errors import QueryError, RDFFormatError
-from semkg.rdf import guess_format
 from semkg.sparql.backends import QueryResult, Value, term_value
 
 __all__ = ["CONTENT_TYPES", "EndpointBackend", "PushResult", "push_file"]
@@ -171,10 +170,7 @@ def push_file(
     QueryError
         When the store refuses the data or cannot be reached.
     """
-    file = Path(path)
-    if not file.is_file():
-        raise RDFFormatError(f"{file}: no such file")
-    fmt = format or guess_format(file)
+    file, fmt = rdf_file(path, format)
     if fmt not in CONTENT_TYPES:
         raise RDFFormatError(f"{file}: cannot push format {fmt!r}")
     _check_url(endpoint)
