@@ -24,10 +24,13 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
+import platform
 import statistics
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
 
@@ -39,14 +42,19 @@ from semkg import sparql
 from semkg.kb import KnowledgeBase
 from semkg.rdf import kb_ntriples, write_kb
 
+#: The clock of every timed run: wall time, or with ``--clock cpu`` the CPU
+#: time of this process (Oxigraph answers on the calling thread), which leaves
+#: out the time spent waiting for a core on a shared host.
+_CLOCK = time.perf_counter
+
 
 def _times_ms(fn: Callable[[], object], runs: int) -> list[float]:
     fn()  # warm up (query parsing caches, first-touch)
     times = []
     for _ in range(runs):
-        start = time.perf_counter()
+        start = _CLOCK()
         fn()
-        times.append(1000 * (time.perf_counter() - start))
+        times.append(1000 * (_CLOCK() - start))
     return times
 
 
@@ -142,7 +150,20 @@ def main() -> None:
     parser.add_argument("--actions", type=int, default=200)
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--skip-rdflib", action="store_true", help="only Oxigraph (fast)")
+    parser.add_argument(
+        "--clock",
+        choices=["wall", "cpu"],
+        default="wall",
+        help="time queries by wall clock (default) or by this process's CPU time",
+    )
     args = parser.parse_args()
+    global _CLOCK
+    _CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
+    print(
+        f"# {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}, load average "
+        f"{os.getloadavg()[0]:.1f}; queries timed by {args.clock} clock"
+    )
 
     start = time.perf_counter()
     kb = KnowledgeBase().fit(synthetic_counts(args.actions, args.objects))
