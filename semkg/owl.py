@@ -48,7 +48,7 @@ from semkg.alignment import DUL, SOMA, soma_links
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG_IRI
-from semkg.rdf import PREFIXES, IriMinter, kb_ntriples
+from semkg.rdf import PREFIXES, class_iris, ntriples_stream
 from semkg.resources import ontology_file
 from semkg.roles import ROLES, Role, role_hints
 from semkg.stats import Label
@@ -211,9 +211,7 @@ def owl_triples(
             b.triples += _ontology_triples("dul-minimal.ttl")
 
     kb_triples = list(
-        pyoxigraph.parse(
-            "\n".join(kb_ntriples(kb, base=base)), format=pyoxigraph.RdfFormat.N_TRIPLES
-        )
+        pyoxigraph.parse(ntriples_stream(kb, base=base), format=pyoxigraph.RdfFormat.N_TRIPLES)
     )
     b.triples += kb_triples
     _export_record(b, base)
@@ -235,11 +233,9 @@ def _export_record(b: _Builder, base: str) -> None:
 
 
 def _iris(kb: KnowledgeBase, base: str) -> tuple[list[str], list[str]]:
-    """The action and object class IRIs exactly as :func:`kb_ntriples` mints them."""
-    minter = IriMinter(base)
-    actions = [str(minter.mint(a)) for a in kb.counts_.actions]
-    objects = [str(minter.mint(o)) for o in kb.counts_.objects]
-    return actions, objects
+    """The action and object class IRIs exactly as the KB's RDF has them."""
+    iris = class_iris(kb, base)
+    return list(iris.actions), list(iris.objects)
 
 
 def _node(base: str, action: str, obj: str) -> pyoxigraph.NamedNode:

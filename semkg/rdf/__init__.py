@@ -31,20 +31,24 @@ from semkg._rdfterms import RDF_FORMATS, guess_format, oxigraph_format
 from semkg.rdf._reader import graph_to_kb, read_kb
 from semkg.rdf._shape import (
     PREFIXES,
+    ClassIris,
     IriMinter,
     build_time,
+    class_iris,
     format_size_counts,
     format_type_counts,
     parse_size_counts,
     parse_type_counts,
 )
-from semkg.rdf._writer import kb_ntriples, kb_to_graph, new_graph, write_kb
+from semkg.rdf._writer import kb_ntriples, kb_to_graph, new_graph, ntriples_stream, write_kb
 
 __all__ = [
     "PREFIXES",
     "RDF_FORMATS",
+    "ClassIris",
     "IriMinter",
     "build_time",
+    "class_iris",
     "format_size_counts",
     "format_type_counts",
     "graph_to_kb",
@@ -52,6 +56,7 @@ __all__ = [
     "kb_ntriples",
     "kb_to_graph",
     "new_graph",
+    "ntriples_stream",
     "oxigraph_format",
     "parse_size_counts",
     "parse_type_counts",

@@ -51,7 +51,7 @@ from semkg.roles import Role, RoleHints, role_hints
 from semkg.stats import Label
 from semkg.taxonomy import Taxonomy
 
-__all__ = ["kb_ntriples", "kb_to_graph", "new_graph", "write_kb"]
+__all__ = ["kb_ntriples", "kb_to_graph", "new_graph", "ntriples_stream", "write_kb"]
 
 
 def _p(term: URIRef) -> str:
@@ -389,8 +389,15 @@ def kb_to_graph(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> Graph:
     streams instead.
     """
     graph = new_graph(base)
-    graph.parse(_stream(kb_ntriples(kb, base=base)), format="nt")
+    graph.parse(ntriples_stream(kb, base=base), format="nt")
     return graph
+
+
+def ntriples_stream(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> io.BufferedReader:
+    """The KB's N-Triples (:func:`kb_ntriples`) as a binary file, formatted
+    as it is read: what Oxigraph's and rdflib's parsers take without the
+    whole text in memory (``store.bulk_load(ntriples_stream(kb), ...)``)."""
+    return _stream(kb_ntriples(kb, base=base))
 
 
 def _stream(lines: Iterator[str]) -> io.BufferedReader:

@@ -22,7 +22,7 @@ from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value, rdf_file
 from semkg.errors import QueryError, RDFFormatError, first_line
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
-from semkg.rdf import guess_format, kb_ntriples, kb_to_graph
+from semkg.rdf import guess_format, kb_to_graph, ntriples_stream
 from semkg.sparql.functions import oxigraph_functions, register_rdflib_functions
 
 __all__ = [
@@ -227,9 +227,7 @@ def load_store(path: str | os.PathLike[str], *, format: str | None = None) -> py
 def kb_store(kb: KnowledgeBase, *, base: str = DEFAULT_KB_BASE) -> pyoxigraph.Store:
     """An in-memory Oxigraph store holding the KB's RDF."""
     store = pyoxigraph.Store()
-    store.bulk_load(
-        "\n".join(kb_ntriples(kb, base=base)).encode("utf-8"), format=pyoxigraph.RdfFormat.N_TRIPLES
-    )
+    store.bulk_load(ntriples_stream(kb, base=base), format=pyoxigraph.RdfFormat.N_TRIPLES)
     return store
 
 
