@@ -63,3 +63,10 @@ __all__ = [
     "read_kb",
     "write_kb",
 ]
+
+# The public names are documented and imported as semkg.rdf's own.
+for _name in __all__:
+    _obj = globals()[_name]
+    if getattr(_obj, "__module__", "").startswith("semkg.rdf."):
+        _obj.__module__ = __name__
+del _name, _obj
