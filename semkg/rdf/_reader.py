@@ -17,8 +17,9 @@ from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS
 
 from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value, rdf_file
+from semkg.consistency import check_read, kb_base
 from semkg.episodes import CRITERIA, CountTable
-from semkg.errors import ParameterError, RDFFormatError, first_line
+from semkg.errors import KBIntegrityError, ParameterError, RDFFormatError, first_line
 from semkg.hierarchy import HierarchicalPrior
 from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
@@ -210,8 +211,6 @@ def graph_to_kb(graph: Graph, *, where: str = "graph", trust: bool = False) -> K
     index = _index_graph(graph, where)
     kb = _index_to_kb(index)
     if not trust:
-        from semkg.consistency import check_read  # imported late: it uses this module's writer
-
         text = graph.serialize(format="nt", encoding="utf-8")
         quads = list(pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES))
         check_read(kb, quads, build=_build(index), where=where).raise_for_problems()
@@ -345,7 +344,10 @@ def _recorded_taxonomy(
     """The taxonomy the KB was fitted with: the subclass links between its
     object classes and the labelled classes under the KB's base that are
     neither actions nor objects (taxonomy classes no episode observed)."""
-    base = build[: -len("build")] if build.endswith("build") else None
+    try:
+        base: str | None = kb_base(build)
+    except KBIntegrityError:
+        base = None  # a file another writer named differently: its object classes only
     known = {iri for iri, _ in actions} | {iri for iri, _ in objects}
     names = dict(objects)
     if base:
@@ -481,8 +483,6 @@ def read_kb(
     except ParameterError as err:
         raise RDFFormatError(f"{file}: the recorded build parameters are refused ({err})") from err
     if quads is not None:
-        from semkg.consistency import check_read  # imported late: it uses this module's writer
-
         build = _build(index)
         check_read(kb, quads, build=build, where=str(file)).raise_for_problems()
     return kb
