@@ -25,11 +25,13 @@ vector depends only on its episode and its fold's scorer, so the result
 count table, everything is pooled into counts, as the single-process build
 does.
 
-Examples
---------
->>> from distributed import Client, LocalCluster  # doctest: +SKIP
->>> with LocalCluster(n_workers=2, host="127.0.0.1") as cluster, Client(cluster) as client:
-...     kb = fit_partitioned(KnowledgeBase(), ["day1.parquet", "day2.parquet"], client=client)
+From Python, with a cluster of one's own (``semkg build --workers 2`` or
+``--scheduler tcp://HOST:PORT`` does the same)::
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, host="127.0.0.1") as cluster, Client(cluster) as client:
+        kb = fit_partitioned(KnowledgeBase(), ["day1.parquet", "day2.parquet"], client=client)
 """
 
 from __future__ import annotations
