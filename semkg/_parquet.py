@@ -64,7 +64,9 @@ def _pyarrow(file: Path) -> Any:
 def _table(file: Path, data: bytes) -> Any:
     pa = _pyarrow(file)
     try:
-        return pa.parquet.read_table(pa.BufferReader(data))
+        parquet = pa.parquet.ParquetFile(pa.BufferReader(data))
+        _refuse_repeated(file, [str(name) for name in parquet.schema_arrow.names])
+        return parquet.read()
     except (pa.ArrowException, OSError) as err:
         reason = str(err).splitlines()[0][:120] if str(err) else type(err).__name__
         raise EpisodeFormatError(f"{file}: not a readable Parquet file ({reason})") from None
@@ -118,6 +120,15 @@ def _columns(file: Path, table: Any) -> list[str]:
     return [str(name) for name in table.column_names]
 
 
+def _refuse_repeated(file: Path, header: list[str]) -> None:
+    """Parquet allows a column name twice; a table does not (as in a CSV header)."""
+    seen: set[str] = set()
+    for name in header:
+        if name in seen:
+            raise EpisodeFormatError(f"{file}:1: column {name!r} appears twice")
+        seen.add(name)
+
+
 def parquet_columns(file: Path, data: bytes) -> list[str]:
     """The column names of a Parquet table, from its footer alone."""
     pa = _pyarrow(file)
@@ -135,7 +146,7 @@ def read_parquet(file: Path, data: bytes) -> tuple[list[str], Iterator[tuple[int
     :func:`semkg.tables.read_rows` gives the row-by-row readers."""
     table = _table(file, data)
     header = _columns(file, table)
-    columns = {name: _Column(file, table, name) for name in dict.fromkeys(header)}
+    columns = {name: _Column(file, table, name) for name in header}
 
     def rows() -> Iterator[tuple[int, dict[str, str]]]:
         for r in range(table.num_rows):

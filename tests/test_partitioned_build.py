@@ -250,6 +250,13 @@ def test_not_parquet_and_missing_pyarrow(
     broken.write_bytes(data[:4] + b"\0" * 64 + data[-4:])
     with pytest.raises(EpisodeFormatError, match=r"b\.parquet: not a readable Parquet file"):
         load_episodes(broken)
+    twice = pa.Table.from_arrays(
+        [pa.array(["pen"]), pa.array(["paper"]), pa.array(["1"]), pa.array(["1"])],
+        names=["action", "object", "episodes", "episodes"],
+    )
+    pq.write_table(twice, tmp_path / "twice.parquet")
+    with pytest.raises(EpisodeFormatError, match="twice.parquet:1: column 'episodes' appears"):
+        load_tables([tmp_path / "twice.parquet"])
     monkeypatch.setitem(sys.modules, "pyarrow", None)
     with pytest.raises(EpisodeFormatError) as err:
         load_episodes(good)
