@@ -44,7 +44,7 @@ from semkg.alignment import DUL
 from semkg.data import thesis_episodes
 from semkg.kb import KnowledgeBase
 from semkg.namespace import SEMKG_IRI
-from semkg.owl import write_owl
+from semkg.owl import SOMA_FILES, write_owl
 from semkg.rdf import PREFIXES
 from semkg.reasoners import ReasonerRun, run_reasoner
 from semkg.resources import ontology_file
@@ -52,6 +52,7 @@ from semkg.resources import ontology_file
 _SUB_CLASS = pyoxigraph.NamedNode("http://www.w3.org/2000/01/rdf-schema#subClassOf")
 _ALL = pyoxigraph.NamedNode("http://www.w3.org/2002/07/owl#allValuesFrom")
 _SOME = pyoxigraph.NamedNode("http://www.w3.org/2002/07/owl#someValuesFrom")
+_IMPORTS = pyoxigraph.NamedNode("http://www.w3.org/2002/07/owl#imports")
 
 #: Nine axioms of DUL 3.34 (SOMA's copy): events have participating objects
 #: and objects participate in events, parts of events are events and parts
@@ -155,6 +156,23 @@ def _owlready2(
     return ReasonerRun(name, task, float(out.split()[-1]), True, True, "")
 
 
+def _import_closure(folder: Path, name: str) -> list[Path]:
+    """*name* and every file it imports, by the catalog's mapping (empty if one is missing)."""
+    todo, seen = [folder / name], list[Path]()
+    while todo:
+        file = todo.pop()
+        if file in seen:
+            continue
+        if not file.is_file():
+            return []
+        seen.append(file)
+        for t in pyoxigraph.parse(path=str(file), format=pyoxigraph.RdfFormat.RDF_XML):
+            target = t.object.value if isinstance(t.object, pyoxigraph.NamedNode) else ""
+            if t.predicate == _IMPORTS and target in SOMA_FILES:
+                todo.append(folder / SOMA_FILES[target])
+    return sorted(seen)
+
+
 def _shown(run: ReasonerRun, timeout: float) -> str:
     if not run.finished:
         return f"> {timeout:.0f} s (stopped)"
@@ -247,10 +265,10 @@ def main(argv: list[str] | None = None) -> int:
             s = args.soma_timeout
             run("SOMA.owl + DUL + export", "hermit", [dul, soma, export], "classify", s)
             run("SOMA.owl + DUL + export", "pellet", [dul, soma, export], "consistency", t)
-            home = sorted(p for p in args.refs.glob("SOMA*.owl"))
-            if len(home) > 1:
-                label = f"SOMA-HOME and its imports ({len(home)} files) + DUL + export"
-                run(label, "hermit", [dul, *home, export], "classify", s)
+            home = _import_closure(args.refs, "SOMA-HOME.owl")
+            if home:
+                label = f"SOMA-HOME and its imports ({len(home)} files, DUL too) + export"
+                run(label, "hermit", [*home, export], "classify", s)
         if not args.quick:
             variants = {
                 "DUL + export, + Involvement ⊑ dul:Situation": _plus(

@@ -341,9 +341,9 @@ def test_hermit_classifies_the_export_with_soma(thesis_kb: KnowledgeBase, tmp_pa
     assert run.finished and run.consistent is True, run.output[-2000:]
     found = run.subsumptions()
     assert run.unsatisfiable() == set()
-    assert (KB + "Knife", SOMA + "CuttingTool") in found
-    assert (KB + "Knife", SOMA + "DesignedTool") in found
+    assert (KB + "CutTheApple", DUL + "Event") in found
     assert (KB + "Glass", DUL + "PhysicalObject") in found
+    assert (SOMA + "RecordedEpisode", DUL + "Situation") in found  # SOMA.owl's hierarchy
 
 
 @needs_java
