@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from semkg.episodes import CRITERIA
+from semkg.episodes import CRITERIA, CountTable
 from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.stats import BetaPosterior, Label
 
@@ -128,23 +128,58 @@ class RoleHints:
         return rows
 
 
+#: Pairs whose hints are computed at once: bounds the temporaries of a large KB.
+_BLOCK_PAIRS = 1 << 20
+
+
 def role_hints(kb: KnowledgeBase) -> RoleHints:
     """Role hints of every pair of a fitted KB (see the module docstring)."""
     check_is_fitted(kb)
     counts = kb.counts_
-    k_any = counts.involved.astype(np.float64)
+    shape = counts.shape
+    codes = np.full(shape, Role.NONE.code, dtype=np.int8)
+    confidence = np.ones(shape)
+    means = [np.empty(shape) for _ in CRITERIA]
+    # Element by element, so blocks of actions give the same values as the
+    # whole table, with temporaries of one block only.
+    step = max(1, _BLOCK_PAIRS // max(1, shape[1]))
+    for first in range(0, shape[0], step):
+        rows = slice(first, first + step)
+        _block_hints(counts, kb.labels_[rows], rows, codes[rows], confidence[rows], means)
+    hand, move, state = means
+    return RoleHints(
+        actions=counts.actions,
+        objects=counts.objects,
+        codes=codes,
+        confidence=confidence,
+        in_hand=hand,
+        moved=move,
+        state_changed=state,
+    )
+
+
+def _block_hints(
+    counts: CountTable,
+    labels: NDArray[np.int8],
+    rows: slice,
+    codes: NDArray[np.int8],
+    confidence: NDArray[np.float64],
+    means: list[NDArray[np.float64]],
+) -> None:
+    """Fill the hints of the actions *rows* (*codes*, *confidence* are those rows' views)."""
+    involved = counts.involved[rows]
+    k_any = involved.astype(np.float64)
     conditional = [
-        BetaPosterior(1.0 + counts.criterion(c), 1.0 + k_any - counts.criterion(c))
+        BetaPosterior(1.0 + counts.criterion(c)[rows], 1.0 + k_any - counts.criterion(c)[rows])
         for c in CRITERIA
     ]
-    hand, move, state = (np.asarray(p.mean(), np.float64) for p in conditional)
+    for out, posterior in zip(means, conditional, strict=True):
+        out[rows] = np.asarray(posterior.mean(), np.float64)
+    hand, move, state = (out[rows] for out in means)
     p_hand, p_move, p_state = (p.sf(0.5) for p in conditional)
     touched = (hand > 0.5) | (move > 0.5)
     p_touched = np.maximum(p_hand, p_move)
     changed = state > 0.5
-
-    codes = np.full(counts.shape, Role.NONE.code, dtype=np.int8)
-    confidence = np.ones(counts.shape)
     rules = (
         (touched & changed, Role.PATIENT, p_touched * p_state),
         (~touched & changed, Role.DEVICE, (1.0 - p_hand) * (1.0 - p_move) * p_state),
@@ -158,15 +193,6 @@ def role_hints(kb: KnowledgeBase) -> RoleHints:
     for mask, role, conf in rules:
         codes[mask] = role.code
         confidence[mask] = conf[mask]
-    none = (counts.involved == 0) | (kb.labels_ == Label.NOT_REQUIRED.code)
+    none = (involved == 0) | (labels == Label.NOT_REQUIRED.code)
     codes[none] = Role.NONE.code
     confidence[none] = 1.0
-    return RoleHints(
-        actions=counts.actions,
-        objects=counts.objects,
-        codes=codes,
-        confidence=confidence,
-        in_hand=hand,
-        moved=move,
-        state_changed=state,
-    )
