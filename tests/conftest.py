@@ -11,6 +11,8 @@ move a slow test back into the default run.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -89,6 +91,19 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 #: The team's shared data folder (CI has it beside the clone); tests on the
 #: large extracts skip when it is absent.
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_store_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Servers started by the tests keep their stores in the run's temporary folder,
+    not in the user's cache (the default of ``semkg serve --store-cache``)."""
+    before = os.environ.get("SEMKG_CACHE_DIR")
+    os.environ["SEMKG_CACHE_DIR"] = str(tmp_path_factory.mktemp("semkg-stores"))
+    yield
+    if before is None:
+        os.environ.pop("SEMKG_CACHE_DIR", None)
+    else:
+        os.environ["SEMKG_CACHE_DIR"] = before
 
 
 @pytest.fixture(scope="session")
