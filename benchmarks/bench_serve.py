@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import socket
 import subprocess
 import sys
@@ -187,7 +188,7 @@ def _rows(
     return rows
 
 
-def main() -> int:
+def _main(folder: Path) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -200,7 +201,6 @@ def main() -> int:
     )
     parser.add_argument("--skip-large", action="store_true", help="only the thesis KB")
     args = parser.parse_args()
-    folder = Path(tempfile.mkdtemp(prefix="semkg-bench-serve-"))
     thesis_kb = semkg.KnowledgeBase().fit(semkg.thesis_episodes())
     thesis = semkg.write_kb(thesis_kb, folder / "thesis.ttl")
     kbs = [("thesis 5 x 11", thesis, list(thesis_kb.actions))]
@@ -273,6 +273,15 @@ def _goals(rows: list[dict[str, object]], starts: dict[str, tuple[float, float]]
         if r["endpoint"] == "/objects":
             print(f"#   /objects, answers {r['answers']}: {r['rps']:.0f} req/s | >= 500 req/s")
     print(f"#   KB load before serving, restart: {starts['200 x 1,000'][1]:.2f} s | < 3 s")
+
+
+def main() -> int:
+    """Run the benchmark in a temporary folder (KBs and kept stores), removed after."""
+    folder = Path(tempfile.mkdtemp(prefix="semkg-bench-serve-"))
+    try:
+        return _main(folder)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 if __name__ == "__main__":
