@@ -1,9 +1,10 @@
 """Persisted stores: a KB file's Oxigraph store and KB, reused on the next start.
 
 Bulk-loading millions of triples and reading them as a KB takes far longer
-than serving needs to wait, and the result depends only on the file's bytes.
-So a loaded KB is kept in a cache directory under the SHA-256 of those bytes
-(with the semkg and Oxigraph versions and whether the KB was checked): a
+than serving needs to wait, and the result depends only on the file's bytes
+and the code reading them. So a loaded KB is kept in a cache directory under
+the SHA-256 of those bytes (with the semkg version, a stamp of its modules,
+the Oxigraph version and whether the KB was checked): a
 restart on the same bytes hashes the file and opens the kept store, while an
 edited file has another hash, finds no entry and is loaded afresh. An entry
 is written in a private temporary directory and renamed into place when it
@@ -15,6 +16,7 @@ Entries hold a pickle of the KB: the cache directory is private to the user
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -76,6 +78,21 @@ def content_digest(data: bytes | memoryview) -> str:
     with ThreadPoolExecutor(max_workers=min(len(chunks), os.cpu_count() or 1)) as pool:
         digests = list(pool.map(lambda chunk: hashlib.sha256(chunk).digest(), chunks))
     return hashlib.sha256(b"".join(digests)).hexdigest()
+
+
+@functools.cache
+def code_stamp() -> str:
+    """A short hash of the size and modification time of semkg's own modules.
+
+    The version number alone does not change while semkg is being edited; a
+    KB read by other code must not be reused, so the code is part of the key.
+    """
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for module in sorted(package.rglob("*.py")):
+        stat = module.stat()
+        digest.update(f"{module.relative_to(package)}:{stat.st_size}:{stat.st_mtime_ns};".encode())
+    return digest.hexdigest()[:12]
 
 
 def file_digest(path: Path) -> str:
@@ -150,9 +167,13 @@ class StoreCache:
 
     @staticmethod
     def key(digest: str, fmt: str, checked: bool) -> str:
-        """The entry name for a KB content read in *fmt*, checked or not."""
+        """The entry name for a KB content read in *fmt*, checked or not, by this
+        semkg (its version and :func:`code_stamp`) and this Oxigraph."""
         state = "checked" if checked else "trusted"
-        return f"{digest}-{fmt}-{state}-semkg{__version__}-oxigraph{pyoxigraph.__version__}"
+        return (
+            f"{digest}-{fmt}-{state}-semkg{__version__}.{code_stamp()}"
+            f"-oxigraph{pyoxigraph.__version__}"
+        )
 
     def find(self, digest: str, fmt: str, *, trust: bool) -> CachedStore | None:
         """The complete entry for this content, or None.
