@@ -1,6 +1,6 @@
 """The values the knowledge base answers with.
 
-Frozen dataclasses whose ``to_dict`` gives the JSON of DESIGN.md, so the
+Frozen dataclasses whose ``to_dict`` gives the JSON of docs/design.md, so the
 CLI, the HTTP server and notebooks print the same thing.
 """
 
