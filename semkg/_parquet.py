@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semkg._extras import raise_missing
 from semkg._provenance import file_record
 from semkg.episodes import UNMEASURED_COLUMN, EpisodeSet
 from semkg.errors import EpisodeFormatError
@@ -53,11 +54,8 @@ def _pyarrow(file: Path) -> Any:
         import pyarrow as pa
         import pyarrow.compute  # noqa: F401  (loads the compute kernels)
         import pyarrow.parquet  # noqa: F401
-    except ImportError:
-        raise EpisodeFormatError(
-            f"{file}: reading Parquet needs the 'parquet' extra: "
-            "python -m pip install 'semkg[parquet]'"
-        ) from None
+    except ImportError as err:
+        raise_missing(err, f"{file}: reading Parquet", "parquet")
     return pa
 
 

@@ -603,9 +603,10 @@ class KnowledgeBase:
         episodes = self.counts_.episodes[i, order].tolist()
         involved = self.counts_.involved[i, order].tolist()
         undecided = self.undecided_[i, order].tolist()
+        objects = self.objects  # a checked property: read once, not per row
         rows = [
             ObjectInvolvement(
-                object=self.objects[j],
+                object=objects[j],
                 label=LABELS[labels[r]],
                 confidence=confidence[r],
                 mean=mean[r],

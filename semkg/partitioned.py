@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semkg._extras import raise_missing
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, ParameterError
 from semkg.involvement_types import fit_type_model
@@ -176,16 +177,15 @@ def connect(scheduler: str | None = None, workers: int = 2) -> Iterator[Any]:
 
     Raises
     ------
+    MissingExtraError
+        When dask.distributed (the 'dask' extra) is not installed.
     ParameterError
-        When dask.distributed is not installed, the scheduler cannot be
-        reached, or *workers* is below 1.
+        When the scheduler cannot be reached or *workers* is below 1.
     """
     try:
         from distributed import Client
-    except ImportError:
-        raise ParameterError(
-            "partitioned builds need the 'dask' extra: python -m pip install 'semkg[dask]'"
-        ) from None
+    except ImportError as err:
+        raise_missing(err, "partitioned builds", "dask")
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT)  # type: ignore[no-untyped-call]

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import pyoxigraph
 
+from semkg._extras import raise_missing
 from semkg.errors import ParameterError
 
 __all__ = ["ReasonerRun", "jar_classpath", "merge_owl", "run_reasoner"]
@@ -114,15 +115,15 @@ def jar_classpath(reasoner: str) -> str:
 
     Raises
     ------
+    MissingExtraError
+        When owlready2 (the 'reasoners' extra) is not installed.
     ParameterError
-        When owlready2 is not installed or the reasoner is unknown.
+        When the reasoner is unknown.
     """
     try:
         import owlready2
-    except ImportError:
-        raise ParameterError(
-            "owlready2 is not installed (pip install 'semkg[reasoners]')"
-        ) from None
+    except ImportError as err:
+        raise_missing(err, f"the {reasoner} reasoner", "reasoners")
     home = Path(owlready2.__file__).parent
     if reasoner == "hermit":
         return os.pathsep.join([str(home / "hermit"), str(home / "hermit" / "HermiT.jar")])

@@ -19,7 +19,7 @@ import pytest
 from semkg.cli import main
 from semkg.data import thesis_episodes
 from semkg.episodes import write_episodes_csv
-from semkg.errors import EpisodeFormatError
+from semkg.errors import EpisodeFormatError, MissingExtraError
 from semkg.kb import KnowledgeBase
 from semkg.rdf import write_kb
 from semkg.tables import expand_inputs, load_episodes, load_tables
@@ -258,7 +258,7 @@ def test_not_parquet_and_missing_pyarrow(
     with pytest.raises(EpisodeFormatError, match="twice.parquet:1: column 'episodes' appears"):
         load_tables([tmp_path / "twice.parquet"])
     monkeypatch.setitem(sys.modules, "pyarrow", None)
-    with pytest.raises(EpisodeFormatError) as err:
+    with pytest.raises(MissingExtraError) as err:
         load_episodes(good)
     assert str(err.value).endswith(
         "reading Parquet needs the 'parquet' extra: python -m pip install 'semkg[parquet]'"

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from semkg._extras import raise_missing
 from semkg.episodes import CRITERIA, EPISODE_COLUMNS, Criterion, EpisodeSet, write_episodes_csv
 from semkg.errors import IngestError
 from semkg.ingest.config import IngestConfig
@@ -448,7 +449,7 @@ def _run_dask(
         from distributed import Client
         from distributed import as_completed as dask_completed
     except ImportError as err:
-        raise IngestError("--scheduler needs dask.distributed: pip install 'semkg[dask]'") from err
+        raise_missing(err, "ingest --scheduler", "dask")
     try:
         client = Client(scheduler, timeout=_CONNECT_TIMEOUT)  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError, ValueError) as err:
