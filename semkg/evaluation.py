@@ -46,13 +46,11 @@ from numpy.typing import NDArray
 
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.involvement_types import fit_type_model
-from semkg.kb import KnowledgeBase, RestoredState
-from semkg.partitioned import counts_of
+from semkg.kb import KnowledgeBase
+from semkg.partitioned import counts_of, uncalibrated_state
 from semkg.recognition import (
     FoldStatistics,
     Observations,
-    Temperatures,
     calibration_groups,
     choose_calibration_key,
     fold_scorers,
@@ -564,16 +562,8 @@ class FoldFitter:
         )
         inner, total = self._total(key)
         stats = total - FoldStatistics.of(episodes.select(~train), inner[~train])
-        types = stats.total_types()
         kb = KnowledgeBase(**self.params)
-        state = RestoredState(
-            hierarchical_prior=None,
-            type_counts=types,
-            type_concentration=fit_type_model(types).concentration,
-            temperatures=Temperatures(),
-            action_episodes=stats.total_per_action(),
-            size_counts=stats.total_sizes(),
-        )
+        state = uncalibrated_state(stats)
         counts = counts_of(stats, (episodes.actions, episodes.objects))
         kb._fit_restored(counts, state)
         if len(stats.folds) >= 2:

@@ -40,7 +40,7 @@ import logging
 import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -66,7 +66,7 @@ from semkg.recognition import (
 from semkg.tables import expand_inputs, load_table
 from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
 
-__all__ = ["PartitionSummary", "connect", "counts_of", "fit_partitioned"]
+__all__ = ["PartitionSummary", "connect", "counts_of", "fit_partitioned", "uncalibrated_state"]
 
 #: How long to wait for a dask scheduler before giving up on it (seconds).
 CONNECT_TIMEOUT = 10
@@ -166,6 +166,24 @@ def counts_of(
         involved=types[..., 1:].sum(axis=-1),
         sources=sources,
         unmeasured=unmeasured,
+    )
+
+
+def uncalibrated_state(stats: FoldStatistics) -> RestoredState:
+    """The :class:`RestoredState` that per-fold statistics hold before calibration.
+
+    The type model is fitted to the pooled type counts; the hierarchical
+    prior is left to the fit and the temperatures are 1 until the
+    calibration folds set them.
+    """
+    types = stats.total_types()
+    return RestoredState(
+        hierarchical_prior=None,
+        type_counts=types,
+        type_concentration=fit_type_model(types).concentration,
+        temperatures=Temperatures(),
+        action_episodes=stats.total_per_action(),
+        size_counts=stats.total_sizes(),
     )
 
 
@@ -299,15 +317,7 @@ def _fit(
     parts.clear()  # the workers keep each partition once, on the global names
     stats = _sum(client.gather(client.map(_fold_statistics, placed)))
     counts = counts_of(stats, (actions, objects), sources, unmeasured)
-    types = stats.total_types()
-    state = RestoredState(
-        hierarchical_prior=None,
-        type_counts=types,
-        type_concentration=fit_type_model(types).concentration,
-        temperatures=Temperatures(),
-        action_episodes=stats.total_per_action(),
-        size_counts=stats.total_sizes(),
-    )
+    state = uncalibrated_state(stats)
     kb._fit_restored(counts, state)
     temperatures = Temperatures()
     if len(stats.folds) >= 2:
@@ -315,14 +325,7 @@ def _fit(
         shared = client.scatter(scorers, broadcast=True)
         scores = client.gather(client.map(_held_out, placed, scorers=shared))
         temperatures = temperatures_from_scores(scores)
-    final = RestoredState(
-        hierarchical_prior=kb.hierarchical_prior_,
-        type_counts=types,
-        type_concentration=state.type_concentration,
-        temperatures=temperatures,
-        action_episodes=state.action_episodes,
-        size_counts=state.size_counts,
-    )
+    final = replace(state, hierarchical_prior=kb.hierarchical_prior_, temperatures=temperatures)
     # Only the recognition state depends on the temperatures: the posteriors stay.
     kb._learn_recognition(counts, None, final)
     kb.taxonomy_ = taxonomy
