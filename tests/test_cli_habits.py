@@ -3,27 +3,17 @@ usage of the sub-command a wrong flag was given to."""
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from semkg.cli import build_parser, main
 
+from .cli_tree import walk_parsers
+
 COUNTS = Path(__file__).parent / "data" / "fig4_6_counts.csv"
-
-
-def _parsers(
-    parser: argparse.ArgumentParser, name: str = "semkg"
-) -> Iterator[tuple[str, argparse.ArgumentParser]]:
-    yield name, parser
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sub, child in action.choices.items():
-                yield from _parsers(child, f"{name} {sub}")
 
 
 def _usage_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -58,7 +48,7 @@ def test_far_miss_gets_no_guess(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_every_parser_refuses_abbreviations() -> None:
-    parsers = dict(_parsers(build_parser()))
+    parsers = dict(walk_parsers(build_parser()))
     assert len(parsers) > len(("semkg", "query objects-for")) + 13
     assert {name for name, p in parsers.items() if p.allow_abbrev} == set()
 

@@ -7,7 +7,6 @@ import contextlib
 import io
 import re
 import shlex
-from collections.abc import Iterator
 
 import pytest
 from rich.console import Console
@@ -15,18 +14,9 @@ from rich.console import Console
 from semkg.cli import _common, build_parser, main
 from semkg.cli._common import OutputFormat, emit_rows
 
+from .cli_tree import command_help, walk_parsers
 
-def _commands(
-    parser: argparse.ArgumentParser, name: str = "semkg"
-) -> Iterator[tuple[str, argparse.ArgumentParser]]:
-    yield name, parser
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sub, child in action.choices.items():
-                yield from _commands(child, f"{name} {sub}")
-
-
-COMMANDS = dict(_commands(build_parser()))
+COMMANDS = dict(walk_parsers(build_parser()))
 
 
 def _examples(parser: argparse.ArgumentParser) -> list[list[str]]:
@@ -75,7 +65,8 @@ def test_top_level_help_lists_every_command_with_its_summary(
     text = capsys.readouterr().out
     top = [n.split()[1] for n in COMMANDS if len(n.split()) == 2]
     assert {"demo", "build", "query", "serve", "plot"} <= set(top)
-    for command, summary in _summaries(build_parser()).items():
+    for command, registered in command_help(build_parser()).items():
+        summary = registered or ""
         # one line per command: its name, then the start of its summary
         assert re.search(rf"^\s+{re.escape(command)}\s+{re.escape(summary[:20])}", text, re.M), (
             command,
@@ -92,13 +83,6 @@ def test_sub_command_help_goes_to_stdout_and_exits_0(
     assert stopped.value.code == 0
     captured = capsys.readouterr()
     assert captured.out.startswith(f"usage: semkg {command}") and captured.err == ""
-
-
-def _summaries(parser: argparse.ArgumentParser) -> dict[str, str]:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return {choice.dest: choice.help or "" for choice in action._choices_actions}
-    raise AssertionError("no sub-commands")
 
 
 def test_tables_colour_labels_and_escape_markup(monkeypatch: pytest.MonkeyPatch) -> None:

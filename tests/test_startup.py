@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -12,6 +11,8 @@ import pytest
 
 import semkg
 from semkg.cli import COMMANDS, build_parser, main
+
+from .cli_tree import command_help
 
 #: Libraries that cost tenths of a second each to import.
 HEAVY = (
@@ -114,20 +115,13 @@ def test_every_public_name_resolves() -> None:
         semkg.kinfe  # noqa: B018
 
 
-def _registered_help(parser: argparse.ArgumentParser) -> dict[str, str | None]:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return {choice.dest: choice.help for choice in action._choices_actions}
-    raise AssertionError("no sub-commands")
-
-
 def test_command_table_matches_the_modules() -> None:
-    full = _registered_help(build_parser())
+    full = command_help(build_parser())
     assert list(full) == list(COMMANDS)
     assert full == {name: summary for name, (_, summary) in COMMANDS.items()}
     # one command registered in full, the others by name and help only
     partial = build_parser(only="analyze")
-    assert _registered_help(partial) == full
+    assert command_help(partial) == full
     parse = partial.parse_args(["analyze", "episodes.csv", "--by", "scene"])
     assert parse.by == ["scene"] and callable(parse.func)
 
