@@ -32,6 +32,8 @@ __all__ = [
     "OutputFormat",
     "Progress",
     "add_format_option",
+    "add_kb_option",
+    "add_rule_option",
     "add_trust_option",
     "emit_json",
     "emit_rows",
@@ -62,6 +64,16 @@ def add_format_option(parser: Any) -> None:
     )
 
 
+def add_rule_option(parser: Any) -> None:
+    """Add ``--rule``, the decision rule of the KB a command fits (see :mod:`semkg.stats`)."""
+    parser.add_argument(
+        "--rule",
+        choices=["bayes", "thesis"],
+        default="bayes",
+        help="decision rule (default: bayes)",
+    )
+
+
 def add_trust_option(parser: Any) -> None:
     """Add ``--trust``: read the KB without checking its consistency."""
     parser.add_argument(
@@ -70,6 +82,17 @@ def add_trust_option(parser: Any) -> None:
         help="read the KB without checking that its stored values follow from its counts "
         "(faster on large KBs you wrote yourself)",
     )
+
+
+def add_kb_option(parser: Any) -> None:
+    """Add the required ``--kb FILE`` and ``--trust``, as every ``semkg query`` question takes."""
+    parser.add_argument(
+        "--kb",
+        required=True,
+        metavar="FILE",
+        help="knowledge base in any RDF serialisation semkg writes",
+    )
+    add_trust_option(parser)
 
 
 def stderr_console() -> Console:

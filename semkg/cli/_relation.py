@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 from semkg.cli._common import (
     OutputFormat,
     add_format_option,
-    add_trust_option,
+    add_kb_option,
     emit_json,
     emit_rows,
 )
@@ -44,13 +44,7 @@ def register_relation(questions: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("objects", nargs=2, metavar="OBJECT")
-    parser.add_argument(
-        "--kb",
-        required=True,
-        metavar="FILE",
-        help="knowledge base in any RDF serialisation semkg writes",
-    )
-    add_trust_option(parser)
+    add_kb_option(parser)
     parser.add_argument(
         "--episodes",
         nargs="+",

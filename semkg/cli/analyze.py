@@ -9,6 +9,7 @@ from typing import Any
 from semkg.cli._common import (
     OutputFormat,
     add_format_option,
+    add_rule_option,
     emit_json,
     emit_rows,
     progress_bar,
@@ -59,12 +60,7 @@ def register(subparsers: Any) -> None:
         metavar="FILE",
         help="object taxonomy (CSV object,parent or RDF rdfs:subClassOf)",
     )
-    parser.add_argument(
-        "--rule",
-        choices=["bayes", "thesis"],
-        default="bayes",
-        help="decision rule (default: bayes)",
-    )
+    add_rule_option(parser)
     parser.add_argument(
         "--prior", default="hierarchical", help="hierarchical (default), uniform, jeffreys or A,B"
     )

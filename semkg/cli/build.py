@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from semkg.cli._common import note
+from semkg.cli._common import add_rule_option, note
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
@@ -29,12 +29,7 @@ examples:
 
 def add_kb_parameters(parser: argparse.ArgumentParser) -> None:
     """The KnowledgeBase constructor parameters as options."""
-    parser.add_argument(
-        "--rule",
-        choices=["bayes", "thesis"],
-        default="bayes",
-        help="decision rule (default: bayes)",
-    )
+    add_rule_option(parser)
     parser.add_argument(
         "--prior",
         default="hierarchical",

@@ -10,7 +10,7 @@ from semkg.cli._common import (
     DEFAULT_STYLES,
     OutputFormat,
     add_format_option,
-    add_trust_option,
+    add_kb_option,
     emit_json,
     emit_rows,
 )
@@ -44,16 +44,6 @@ examples:
 """
 
 
-def _add_kb_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--kb",
-        required=True,
-        metavar="FILE",
-        help="knowledge base in any RDF serialisation semkg writes",
-    )
-    add_trust_option(parser)
-
-
 def register(subparsers: Any) -> None:
     """Add ``semkg query`` and its questions."""
     parser = subparsers.add_parser(
@@ -76,7 +66,7 @@ def register(subparsers: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     objects_for.add_argument("action", metavar="ACTION")
-    _add_kb_option(objects_for)
+    add_kb_option(objects_for)
     add_format_option(objects_for)
     objects_for.set_defaults(func=_run_objects_for)
 
@@ -97,7 +87,7 @@ def register(subparsers: Any) -> None:
         help="an object, optionally with its involvement type: three digits for in hand, "
         "moved, state changed (knife:110)",
     )
-    _add_kb_option(actions_for)
+    add_kb_option(actions_for)
     actions_for.add_argument(
         "--closed-world", action="store_true", help="the given objects are all the objects involved"
     )
