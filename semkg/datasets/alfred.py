@@ -148,8 +148,30 @@ def _floor_plans(path: Path) -> dict[str, str]:
         return {row["trial_id"]: row["floor_plan"] for row in reader}
 
 
-def _universe_key(universe: str, scene: str, trial: str) -> str:
-    return {"scene": scene, "trial": trial, "all": ""}[universe]
+def _subgoal_record(
+    trial: str,
+    index: str | int,
+    action: str,
+    scene: str,
+    universe: str,
+    flags: dict[str, tuple[bool, bool, bool]],
+    split: str,
+) -> Record:
+    """Subgoal *index* of *trial* as the episode ``TRIAL:INDEX``.
+
+    The CSV and the JSON reader both go through here, so they name episodes
+    alike; *universe* (``scene``, ``trial`` or ``all``) picks the key of the
+    episode's object universe.
+    """
+    return Record(
+        episode=f"{trial}:{index}",
+        action=action,
+        participant="",
+        scene=scene,
+        universe={"scene": scene, "trial": trial, "all": ""}[universe],
+        flags=flags,
+        split=split,
+    )
 
 
 def _parse_interaction(file: Path, line_no: int, text: str) -> Interaction:
@@ -182,15 +204,9 @@ def _csv_records(file: Path, floor: dict[str, str], universe: str) -> Iterator[R
             ]
             trial = row["trial_id"]
             scene = floor.get(trial, "")
-            yield Record(
-                episode=f"{trial}:{row['high_idx']}",
-                action=action,
-                participant="",
-                scene=scene,
-                universe=_universe_key(universe, scene, trial),
-                flags=subgoal_flags(row["held_before"], row.get("held_after") or "", interactions),
-                split=row.get("split") or "",
-            )
+            flags = subgoal_flags(row["held_before"], row.get("held_after") or "", interactions)
+            split = row.get("split") or ""
+            yield _subgoal_record(trial, row["high_idx"], action, scene, universe, flags, split)
 
 
 def _object_class(object_id: str) -> str:
@@ -234,17 +250,8 @@ def _json_records(files: Sequence[Path], universe: str) -> Iterator[Record]:
             if action in _SKIPPED or not action:
                 continue
             start = held_at_start.get(index, held)
-            yield Record(
-                episode=f"{trial}:{index}",
-                action=action,
-                participant="",
-                scene=scene,
-                universe=_universe_key(universe, scene, trial),
-                flags=subgoal_flags(
-                    start, held_at_end.get(index, start), by_subgoal.get(index, [])
-                ),
-                split=split,
-            )
+            flags = subgoal_flags(start, held_at_end.get(index, start), by_subgoal.get(index, []))
+            yield _subgoal_record(trial, index, action, scene, universe, flags, split)
 
 
 def _split_of(file: Path) -> str:
