@@ -18,6 +18,8 @@ from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
 from semkg.rdf import read_kb, write_kb
 
+from .owl_world import load_ontology
+
 KB = DEFAULT_KB_BASE
 
 
@@ -51,10 +53,7 @@ def test_owl_export_is_one_ontology_with_tbox_and_axioms(
 def test_hermit_finds_the_export_consistent_and_classifies_a_query_class(
     thesis_kb: KnowledgeBase, tmp_path: Path, align: bool
 ) -> None:
-    owlready2 = pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
-    path = write_owl(thesis_kb, tmp_path / "kb.owl", align=align)
-    world = owlready2.World()
-    onto = world.get_ontology(path.as_uri()).load()
+    owlready2, world, onto = load_ontology(write_owl(thesis_kb, tmp_path / "kb.owl", align=align))
     kb = onto.get_namespace(KB)
     semkg = onto.get_namespace(str(SEMKG._NS))
     with onto:

@@ -18,6 +18,8 @@ from semkg.owl import CATALOG_NAME, SOMA_FILES, owl_triples, write_owl
 from semkg.resources import ontology_dir
 from semkg.roles import Role, role_hints
 
+from .owl_world import load_ontology
+
 KB = DEFAULT_KB_BASE
 REFS = Path(__file__).resolve().parents[2] / "shared" / "ontology-refs" / "soma"
 needs_refs = pytest.mark.skipif(
@@ -38,6 +40,13 @@ def soma_graph() -> Graph:
     for file in sorted(REFS.glob("*.owl")):
         graph.parse(file, format="xml")
     return graph
+
+
+@pytest.fixture
+def aligned_owl(thesis_kb: KnowledgeBase, tmp_path: Path) -> Path:
+    """The thesis KB as OWL aligned to DUL and SOMA, for the reasoners (extra 'reasoners')."""
+    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+    return write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
 
 
 def _export(kb: KnowledgeBase, tmp_path: Path, **options: object) -> Graph:
@@ -281,9 +290,7 @@ def test_every_ontology_file_is_offered_as_rdfxml_too(name: str) -> None:
 
 
 def test_owlready2_loads_the_rdfxml_alignment() -> None:
-    owlready2 = pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
-    world = owlready2.World()
-    onto = world.get_ontology((ontology_dir() / "align-dul.owl").as_uri()).load()
+    _, _, onto = load_ontology(ontology_dir() / "align-dul.owl")
     semkg = onto.get_namespace(str(SEMKG._NS))
     dul = onto.get_namespace(DUL)
     assert dul.Action in semkg.Action.is_a
@@ -296,14 +303,12 @@ def test_owlready2_loads_the_rdfxml_alignment() -> None:
 @needs_java
 @pytest.mark.parametrize("reasoner", ["pellet", "hermit"])
 def test_both_reasoners_find_the_export_consistent_with_real_dul(
-    thesis_kb: KnowledgeBase, tmp_path: Path, reasoner: str
+    aligned_owl: Path, reasoner: str
 ) -> None:
-    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
     from semkg.reasoners import run_reasoner
 
-    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
     # Pellet needed 2-12 s here; before the redesign it never finished (see bench_reasoners).
-    run = run_reasoner(reasoner, [REFS / "DUL.owl", export], task="consistency", timeout=240)
+    run = run_reasoner(reasoner, [REFS / "DUL.owl", aligned_owl], task="consistency", timeout=240)
     assert run.finished, f"{reasoner} did not finish in 240 s"
     assert run.consistent is True, run.output[-2000:]
 
@@ -311,15 +316,11 @@ def test_both_reasoners_find_the_export_consistent_with_real_dul(
 @needs_refs
 @needs_java
 @pytest.mark.slow
-def test_hermit_classifies_the_export_with_real_dul(
-    thesis_kb: KnowledgeBase, tmp_path: Path
-) -> None:
-    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+def test_hermit_classifies_the_export_with_real_dul(aligned_owl: Path) -> None:
     from semkg.reasoners import run_reasoner
 
-    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
     # Times are in docs/benchmarks.md (bench_reasoners); the limit only stops a hung run.
-    run = run_reasoner("hermit", [REFS / "DUL.owl", export], task="classify", timeout=600)
+    run = run_reasoner("hermit", [REFS / "DUL.owl", aligned_owl], task="classify", timeout=600)
     assert run.finished and run.consistent is True, run.output[-2000:]
     found = run.subsumptions()
     assert run.unsatisfiable() == set()
@@ -331,12 +332,10 @@ def test_hermit_classifies_the_export_with_real_dul(
 @needs_refs
 @needs_java
 @pytest.mark.slow
-def test_hermit_classifies_the_export_with_soma(thesis_kb: KnowledgeBase, tmp_path: Path) -> None:
-    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+def test_hermit_classifies_the_export_with_soma(aligned_owl: Path) -> None:
     from semkg.reasoners import run_reasoner
 
-    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
-    files = [REFS / "DUL.owl", REFS / "SOMA.owl", export]
+    files = [REFS / "DUL.owl", REFS / "SOMA.owl", aligned_owl]
     run = run_reasoner("hermit", files, task="classify", timeout=900)
     assert run.finished and run.consistent is True, run.output[-2000:]
     found = run.subsumptions()
@@ -347,16 +346,12 @@ def test_hermit_classifies_the_export_with_soma(thesis_kb: KnowledgeBase, tmp_pa
 
 
 @needs_java
-def test_pellet_classifies_the_export_with_the_local_dul_excerpt(
-    thesis_kb: KnowledgeBase, tmp_path: Path
-) -> None:
+def test_pellet_classifies_the_export_with_the_local_dul_excerpt(aligned_owl: Path) -> None:
     # Pellet 2.3.1 classifies no ontology holding the real DUL (bench_reasoners shows why);
     # with the local excerpt it classifies the export's own axioms.
-    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
     from semkg.reasoners import run_reasoner
 
-    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
-    run = run_reasoner("pellet", [export], task="classify", timeout=600)
+    run = run_reasoner("pellet", [aligned_owl], task="classify", timeout=600)
     assert run.finished and run.consistent is True, run.output[-2000:]
     assert run.unsatisfiable() == set()
     found = run.subsumptions()
@@ -391,13 +386,9 @@ def test_subsumptions_are_read_from_either_reasoners_output() -> None:
 
 
 @needs_java
-def test_a_reasoner_reports_an_inconsistent_ontology(
-    thesis_kb: KnowledgeBase, tmp_path: Path
-) -> None:
-    pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
+def test_a_reasoner_reports_an_inconsistent_ontology(aligned_owl: Path, tmp_path: Path) -> None:
     from semkg.reasoners import run_reasoner
 
-    export = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
     # An action class that is also an object class: DUL makes events and objects disjoint.
     clash = tmp_path / "clash.ttl"
     clash.write_text(
@@ -406,7 +397,7 @@ def test_a_reasoner_reports_an_inconsistent_ontology(
         f"<{KB}x> a <{KB}Knife> .\n",
         encoding="utf-8",
     )
-    run = run_reasoner("hermit", [export, clash], task="consistency", timeout=240)
+    run = run_reasoner("hermit", [aligned_owl, clash], task="consistency", timeout=240)
     assert run.finished and run.consistent is False
 
 
@@ -442,10 +433,7 @@ def test_which_objects_are_required_for_a_cutting_task_from_the_export_and_soma(
 def test_hermit_answers_the_cutting_question_as_a_dl_query(
     thesis_kb: KnowledgeBase, tmp_path: Path
 ) -> None:
-    owlready2 = pytest.importorskip("owlready2", reason="owlready2 is missing (extra 'reasoners')")
-    path = write_owl(thesis_kb, tmp_path / "kb.owl", align=True)
-    world = owlready2.World()
-    onto = world.get_ontology(path.as_uri()).load()
+    owlready2, world, onto = load_ontology(write_owl(thesis_kb, tmp_path / "kb.owl", align=True))
     kb = onto.get_namespace(KB)
     dul = onto.get_namespace(DUL)
     soma = onto.get_namespace(SOMA)
