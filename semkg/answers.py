@@ -22,7 +22,13 @@ __all__ = [
     "ObjectsForAction",
     "PairSummary",
     "ThesisActionMatch",
+    "episodes_needed_json",
 ]
+
+
+def episodes_needed_json(episodes_needed: float) -> float | None:
+    """*episodes_needed* as JSON has it: ``null`` for ``inf`` (no reachable number decides)."""
+    return None if episodes_needed == float("inf") else episodes_needed
 
 
 @dataclass(frozen=True)
@@ -69,9 +75,7 @@ class PairSummary:
             "moved": self.moved,
             "state_changed": self.state_changed,
             "undecided": self.undecided,
-            "episodes_needed": None
-            if self.episodes_needed == float("inf")
-            else self.episodes_needed,
+            "episodes_needed": episodes_needed_json(self.episodes_needed),
             "p_required": self.masses[0],
             "p_optional": self.masses[1],
             "p_not_required": self.masses[2],

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semkg.answers import episodes_needed_json
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.stats import LABELS, Label, decided_probability
@@ -66,7 +67,7 @@ class UndecidedPair:
             "object": self.object,
             "label": self.label.value,
             "confidence": self.confidence,
-            "episodes_needed": None if np.isinf(self.episodes_needed) else self.episodes_needed,
+            "episodes_needed": episodes_needed_json(self.episodes_needed),
         }
 
 
