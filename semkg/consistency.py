@@ -29,9 +29,9 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import cast
+from typing import TypeVar, cast
 
 import numpy as np
 import pyoxigraph
@@ -57,7 +57,10 @@ __all__ = [
     "check_kb",
     "check_read",
     "oxigraph_triples",
+    "report_lines",
 ]
+
+_Finding = TypeVar("_Finding")
 
 #: One RDF term: ``("I", iri)``, ``("B", label)`` or
 #: ``("L", lexical, datatype, language)``.
@@ -87,6 +90,19 @@ class Problem:
         return f"{self.where}{' ' + self.path if self.path else ''}: {self.message}"
 
 
+def report_lines(
+    source: str, findings: Sequence[_Finding], limit: int | None, text: Callable[[_Finding], str]
+) -> list[str]:
+    """One line per finding, its *text* prefixed by *source*; with *limit*, at
+    most that many (only those are formatted), then one line saying how many
+    more there are."""
+    shown = findings if limit is None else findings[:limit]
+    out = [f"{source}: {text(f)}" for f in shown]
+    if limit is not None and len(findings) > limit:
+        out.append(f"{source}: and {len(findings) - limit} more")
+    return out
+
+
 @dataclass(frozen=True)
 class ConsistencyReport:
     """What the consistency check found in one KB.
@@ -110,11 +126,7 @@ class ConsistencyReport:
     def lines(self, limit: int | None = _LIMIT) -> list[str]:
         """One line per problem, prefixed by the source; at most *limit*
         of them, then one line saying how many more there are."""
-        shown = self.problems if limit is None else self.problems[:limit]
-        out = [f"{self.source}: {p}" for p in shown]
-        if limit is not None and len(self.problems) > limit:
-            out.append(f"{self.source}: and {len(self.problems) - limit} more")
-        return out
+        return report_lines(self.source, self.problems, limit, str)
 
     def raise_for_problems(self) -> None:
         """Raise :class:`~semkg.errors.KBIntegrityError` naming the first

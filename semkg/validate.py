@@ -37,7 +37,7 @@ except ImportError as err:
     raise_missing(err, "semkg.validate (SHACL shapes)", "shacl")
 
 from semkg._rdfterms import OXIGRAPH_FORMATS, rdf_file
-from semkg.consistency import check_read
+from semkg.consistency import check_read, report_lines
 from semkg.errors import RDFFormatError, ValidationError, first_line
 from semkg.namespace import SEMKG_IRI
 from semkg.rdf import PREFIXES, guess_format, read_kb
@@ -91,11 +91,7 @@ class ValidationReport:
     def lines(self, limit: int | None = None) -> list[str]:
         """One line per violation, prefixed by the source; with *limit*, at
         most that many, then one line saying how many more there are."""
-        shown = self.violations if limit is None else self.violations[:limit]
-        out = [f"{self.source}: {v.line()}" for v in shown]
-        if limit is not None and len(self.violations) > limit:
-            out.append(f"{self.source}: and {len(self.violations) - limit} more")
-        return out
+        return report_lines(self.source, self.violations, limit, Violation.line)
 
     def raise_for_violations(self) -> None:
         """Raise :class:`ValidationError` unless the graph conforms."""

@@ -10,11 +10,12 @@ from rdflib import BNode, Graph, Literal, URIRef
 from rdflib.namespace import RDF, XSD
 
 from semkg.cli import main
+from semkg.consistency import ConsistencyReport, Problem
 from semkg.errors import RDFFormatError, ValidationError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
 from semkg.rdf import kb_to_graph, write_kb
-from semkg.validate import validate_file, validate_graph
+from semkg.validate import ValidationReport, Violation, validate_file, validate_graph
 
 NODE = URIRef(DEFAULT_KB_BASE + "Involvement_CutTheApple_Knife")
 
@@ -138,3 +139,21 @@ def test_unreadable_file_is_one_line_error(
         validate_file(broken)
     assert main(["validate", str(broken)]) == 1
     assert "broken.ttl" in capsys.readouterr().err
+
+
+def test_both_reports_list_their_findings_up_to_a_limit_then_count_the_rest() -> None:
+    problems = tuple(Problem(f"kb:n{i}", "count is negative") for i in range(4))
+    consistency = ConsistencyReport("kb.ttl", problems)
+    assert consistency.lines(limit=2) == [
+        "kb.ttl: kb:n0: count is negative",
+        "kb.ttl: kb:n1: count is negative",
+        "kb.ttl: and 2 more",
+    ]
+    assert len(consistency.lines(limit=None)) == 4
+    violation = Violation("kb:n0", "semkg:episodes", "-1", "below 0", "Violation")
+    shacl = ValidationReport("kb.ttl", False, (violation,) * 3)
+    assert shacl.lines(limit=1) == [
+        "kb.ttl: Violation: kb:n0 semkg:episodes: below 0 (value -1)",
+        "kb.ttl: and 2 more",
+    ]
+    assert shacl.lines() == ["kb.ttl: Violation: kb:n0 semkg:episodes: below 0 (value -1)"] * 3
