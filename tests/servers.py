@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
 import time
@@ -24,6 +25,21 @@ def answers(url: str) -> bool:
             return bool(response.status == 200)
     except OSError:
         return False
+
+
+def await_sparql_workers(url: str, count: int, timeout: float = 60) -> None:
+    """Wait until ``semkg serve`` at *url* reports *count* live SPARQL workers.
+
+    Raises ``AssertionError`` when they are not back within *timeout* seconds.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        with urllib.request.urlopen(url + "/health", timeout=2) as response:
+            if int(json.load(response)["sparql_workers"]) >= count:
+                return
+        if time.monotonic() > deadline:
+            raise AssertionError("the SPARQL workers did not come back")
+        time.sleep(0.1)
 
 
 @contextmanager

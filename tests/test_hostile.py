@@ -43,7 +43,7 @@ from semkg.sparql.guard import (
     guard_query,
 )
 
-from .servers import answers, free_port, running
+from .servers import answers, await_sparql_workers, free_port, running
 
 RUNAWAY = "SELECT (COUNT(*) AS ?n) WHERE { ?a ?b ?c . ?d ?e ?f . ?g ?h ?i . ?j ?k ?l }"
 
@@ -121,14 +121,6 @@ def server(kb_file: Path) -> Iterator[str]:
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     ):
         yield url
-
-
-def _await_workers(url: str, count: int) -> None:
-    deadline = time.monotonic() + 60
-    while httpx.get(url + "/health").json()["sparql_workers"] < count:
-        if time.monotonic() > deadline:
-            raise AssertionError("the SPARQL workers did not come back")
-        time.sleep(0.2)
 
 
 # -- the corpus ----------------------------------------------------------------
@@ -494,7 +486,7 @@ def test_an_overlong_query_is_refused_at_once(server: str) -> None:
 def test_a_long_query_is_judged_in_a_worker_while_others_are_served(server: str) -> None:
     """A query just under the limit is answered; meanwhile a runaway holds the
     other worker and the JSON endpoints keep answering."""
-    _await_workers(server, 2)
+    await_sparql_workers(server, 2)
     query = _values_query(DEFAULT_MAX_QUERY_BYTES - 1000)
     with ThreadPoolExecutor(max_workers=2) as pool:
         runaway = pool.submit(httpx.get, server + "/sparql", params={"query": RUNAWAY}, timeout=60)
@@ -511,7 +503,7 @@ def test_a_long_query_is_judged_in_a_worker_while_others_are_served(server: str)
         assert runaway.result().status_code == 503
     assert answer.status_code == 200, answer.text
     assert int(answer.json()["results"]["bindings"][0]["n"]["value"]) == query.count('"item ')
-    _await_workers(server, 2)
+    await_sparql_workers(server, 2)
 
 
 def test_the_answer_kind_picks_the_format(server: str) -> None:

@@ -31,7 +31,7 @@ from semkg.serve import GENERATION_HEADER, create_app
 from semkg.serve._load import load_snapshot
 from semkg.serve._protocol import QueryForm, Refusal, inspect_query, negotiate
 
-from .servers import answers, free_port, running
+from .servers import answers, await_sparql_workers, free_port, running
 
 PREFIX = "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
 #: A cross product of the whole store with itself four times: runs for hours.
@@ -72,14 +72,6 @@ def server(kb_file: Path) -> Iterator[str]:
         "--cors",
         "http://robot.example",
     )
-
-
-def _await_workers(url: str, count: int) -> None:
-    deadline = time.monotonic() + 60
-    while httpx.get(url + "/health").json()["sparql_workers"] < count:
-        if time.monotonic() > deadline:
-            raise AssertionError("the SPARQL workers did not come back")
-        time.sleep(0.1)
 
 
 def _sparql(url: str, query: str, fmt: str = JSON, method: str = "GET") -> SPARQLWrapper:
@@ -465,7 +457,7 @@ def test_sparqlwrapper_sees_refusals(server: str) -> None:
 
 def test_timeout_never_hangs_the_server(server: str) -> None:
     """A runaway query is answered 503 at its limit while others go on."""
-    _await_workers(server, 2)
+    await_sparql_workers(server, 2)
     with ThreadPoolExecutor(max_workers=1) as pool:
         runaway = pool.submit(httpx.get, server + "/sparql", params={"query": RUNAWAY}, timeout=60)
         time.sleep(0.3)
@@ -476,7 +468,7 @@ def test_timeout_never_hangs_the_server(server: str) -> None:
     assert answer.status_code == 503
     assert "time limit" in answer.json()["error"]
     # The killed worker is replaced: the endpoint still answers, repeatedly.
-    _await_workers(server, 2)
+    await_sparql_workers(server, 2)
     for _ in range(4):
         again = httpx.get(server + "/sparql", params={"query": "ASK { ?s ?p ?o }"}, timeout=30)
         assert again.status_code == 200
@@ -612,15 +604,48 @@ def test_store_cache_keeps_few_entries(tmp_path: Path) -> None:
 
     cache = _store_cache.StoreCache(tmp_path / "cache", max_entries=2)
     path = tmp_path / "kb.nt"
-    for k in range(4):
+    mine = tmp_path / "cache" / "notes"  # not a cache entry: never pruned
+    mine.mkdir(parents=True, mode=0o700)
+    (mine / "meta.json").write_text("{}", encoding="utf-8")
+    held = None
+    for k in range(5):
         write_kb(KnowledgeBase(prior=f"{k + 1},1").fit(thesis_episodes()), path)
         snapshot = load_snapshot(path, cache=cache)
+        if k == 0:
+            held = snapshot  # a server still serving the first KB holds its entry
         # Pretend every entry was last opened long ago, so none counts as in use.
         old = time.time() - 2 * _store_cache._IN_USE_SECONDS
         for meta in (tmp_path / "cache").glob("*/meta.json"):
             os.utime(meta, (old, old))
-    entries = [p for p in (tmp_path / "cache").iterdir() if not p.name.startswith(".")]
-    assert len(entries) == 2 and snapshot.store_dir.parent in entries
+        if k < 4:
+            del snapshot  # the next generation replaces this one
+    assert held is not None
+    entries = {p for p in (tmp_path / "cache").iterdir() if not p.name.startswith(".")}
+    assert entries == {mine, held.store_dir.parent, snapshot.store_dir.parent}
+    held = None  # released: the next prune may take it
+    cache.prune()
+    assert {p for p in (tmp_path / "cache").iterdir() if not p.name.startswith(".")} == {
+        mine,
+        snapshot.store_dir.parent,
+    }
+
+
+def test_a_store_cache_open_to_others_is_not_used(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from semkg.serve import _store_cache
+
+    path = tmp_path / "kb.nt"
+    write_kb(KnowledgeBase(prior="uniform").fit(thesis_episodes()), path)
+    root = tmp_path / "shared-cache"
+    load_snapshot(path, cache=_store_cache.StoreCache(root))
+    os.chmod(root, 0o777)  # anyone could now plant a pickle in it
+    with caplog.at_level(logging.WARNING, logger="semkg.serve._store_cache"):
+        again = load_snapshot(path, cache=_store_cache.StoreCache(root))
+    assert not again.reused and not again.cached
+    assert "not using the store cache" in caplog.text and "chmod 700" in caplog.text
+    os.chmod(root, 0o700)
+    assert load_snapshot(path, cache=_store_cache.StoreCache(root)).reused
 
 
 def test_restart_opens_the_kept_store(tmp_path: Path) -> None:
