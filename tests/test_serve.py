@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 import os
 import socket
 import subprocess
@@ -524,6 +525,16 @@ def test_repeated_answers_are_kept_within_their_budget(kb_file: Path) -> None:
         assert refused.status_code == 403
         assert client.get("/objects", params={"action": "cut the aple"}).status_code == 404
         assert client.get("/health").json()["answer_cache"]["entries"] == cache["entries"]
+        # a query whose value changes per evaluation is answered afresh each time
+        volatile = "SELECT ?u WHERE { BIND (struuid () AS ?u) }"
+        uuids = {
+            client.get("/sparql", params={"query": volatile}).json()["results"]["bindings"][0]["u"][
+                "value"
+            ]
+            for _ in range(3)
+        }
+        assert len(uuids) == 3
+        assert client.get("/health").json()["answer_cache"]["entries"] == cache["entries"]
     with TestClient(create_app(kb_file, answer_cache_bytes=0, workers=1)) as client:
         assert client.get("/sparql", params={"query": SUM_ALPHA}).content == first.content
         assert client.get("/health").json()["answer_cache"] == {
@@ -602,10 +613,11 @@ def test_store_cache_serves_the_same_bytes_and_never_an_edited_kb(tmp_path: Path
 def test_store_cache_keeps_few_entries(tmp_path: Path) -> None:
     from semkg.serve import _store_cache
 
-    cache = _store_cache.StoreCache(tmp_path / "cache", max_entries=2)
+    cache = _store_cache.StoreCache(tmp_path / "cache", max_entries=1)
     path = tmp_path / "kb.nt"
     mine = tmp_path / "cache" / "notes"  # not a cache entry: never pruned
-    mine.mkdir(parents=True, mode=0o700)
+    mine.parent.mkdir(mode=0o700)
+    mine.mkdir()
     (mine / "meta.json").write_text("{}", encoding="utf-8")
     held = None
     for k in range(5):
@@ -622,6 +634,7 @@ def test_store_cache_keeps_few_entries(tmp_path: Path) -> None:
     assert held is not None
     entries = {p for p in (tmp_path / "cache").iterdir() if not p.name.startswith(".")}
     assert entries == {mine, held.store_dir.parent, snapshot.store_dir.parent}
+    os.utime(snapshot.store_dir.parent / "meta.json", (old + 60, old + 60))  # the newest
     held = None  # released: the next prune may take it
     cache.prune()
     assert {p for p in (tmp_path / "cache").iterdir() if not p.name.startswith(".")} == {
@@ -803,3 +816,17 @@ def test_openapi_finds_no_server_error(server: str) -> None:
         check()
     assert not failures, failures[:5]
     assert len(set(calls)) == 6  # every operation of the description was exercised
+
+
+def test_file_digest_reads_what_content_digest_hashes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from semkg.serve import _store_cache
+
+    monkeypatch.setattr(_store_cache, "_CHUNK", 1000)  # many chunks, read in parallel
+    path = tmp_path / "kb.nt"
+    data = bytes(range(256)) * 40 + b"tail"
+    path.write_bytes(data)
+    assert _store_cache.file_digest(path) == _store_cache.content_digest(data)
+    path.write_bytes(b"")
+    assert _store_cache.file_digest(path) == _store_cache.content_digest(b"")

@@ -11,6 +11,7 @@ import contextlib
 import functools
 import logging
 import os
+import re
 import threading
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
@@ -72,6 +73,11 @@ logger = logging.getLogger(__name__)
 GENERATION_HEADER = "X-Semkg-Generation"
 #: Bytes of serialised answers kept per loaded KB (SPARQL results, JSON bodies).
 DEFAULT_ANSWER_CACHE_BYTES = 64 * 1024 * 1024
+#: Built-ins whose value differs from one evaluation to the next: an answer
+#: that calls one is never kept (matched loosely: a false match only costs a
+#: recomputation).
+_VOLATILE = re.compile(r"\b(NOW|RAND|UUID|STRUUID|BNODE)\s*\(", re.IGNORECASE)
+
 _TRUE = {"true", "1", "yes"}
 _FALSE = {"false", "0", "no", ""}
 
@@ -310,10 +316,11 @@ def _sparql(state: _State, *, timeout: float, max_body: int) -> Any:
             base_iri = _base_iri(request)
             # Answers are kept per KB generation, keyed on everything a worker
             # is given; only answers a worker produced (so the guard accepted
-            # that very text) are kept, refusals and errors never.
+            # that very text) are kept, refusals and errors never, and never
+            # those of a query that calls NOW(), RAND(), UUID() or BNODE().
             key = repr((text, formats, dataset, base_iri))
             with state.using() as generation:
-                cache = generation.answers
+                cache = None if _VOLATILE.search(text) else generation.answers
                 kept: Answer | None = cache.get(key) if cache is not None else None
                 if kept is not None:
                     answer = kept

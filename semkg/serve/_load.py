@@ -20,7 +20,7 @@ import logging
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyoxigraph
@@ -28,7 +28,7 @@ import pyoxigraph
 from semkg.errors import RDFFormatError
 from semkg.kb import KnowledgeBase
 from semkg.rdf import RDF_FORMATS, guess_format, oxigraph_format, read_kb
-from semkg.serve._store_cache import StoreCache, content_digest, file_digest
+from semkg.serve._store_cache import CachedStore, StoreCache, content_digest, file_digest
 
 __all__ = ["Snapshot", "load_dataset", "load_snapshot"]
 
@@ -57,6 +57,9 @@ class Snapshot:
         the snapshot) rather than in a private directory.
     reused
         True when they were found in the cache, not loaded now.
+    entry
+        The cache entry served, if any: while the snapshot holds it, the
+        entry's shared lock keeps other processes from pruning it.
     """
 
     kb: KnowledgeBase | None
@@ -66,6 +69,8 @@ class Snapshot:
     named_graphs: int = 0
     cached: bool = False
     reused: bool = False
+    #: The cache entry served, whose lease keeps it from being pruned meanwhile.
+    entry: CachedStore | None = field(default=None, compare=False, repr=False)
 
     def discard(self) -> None:
         """Delete the private copy and store (once no worker uses them); a
@@ -102,6 +107,8 @@ def load_snapshot(
             "serve another RDF file for SPARQL only with --any-rdf"
         )
     fmt = guess_format(source)
+    if cache is not None and not cache.usable():
+        cache = None  # said why in a warning; the KB is loaded afresh
     if cache is not None:
         try:
             stamp, digest = file_stamp(source), file_digest(source)
@@ -117,6 +124,7 @@ def load_snapshot(
                 stamp=stamp,
                 cached=True,
                 reused=True,
+                entry=entry,
             )
     work = Path(tempfile.mkdtemp(prefix="semkg-serve-"))
     try:
@@ -146,6 +154,7 @@ def load_snapshot(
             del store
             return triples
 
+        entry = None
         if cache is not None:
             entry = cache.add(digest, fmt, trust=trust, kb=kb, build=build)
             store_dir, triples = entry.store_dir, entry.triples
@@ -165,7 +174,12 @@ def load_snapshot(
         len(kb.objects),
     )
     return Snapshot(
-        kb=kb, store_dir=store_dir, triples=triples, stamp=stamp, cached=cache is not None
+        kb=kb,
+        store_dir=store_dir,
+        triples=triples,
+        stamp=stamp,
+        cached=cache is not None,
+        entry=entry,
     )
 
 

@@ -10,25 +10,31 @@ edited file has another hash, finds no entry and is loaded afresh. An entry
 is written in a private temporary directory and renamed into place when it
 is complete, so a reader never sees half an entry.
 
-Entries hold a pickle of the KB: the cache directory is private to the user
-(mode 0700) and must be trusted like the user's own files.
+Entries hold a pickle of the KB, so the cache directory must be as trusted
+as the user's own files: it is created with mode 0700, and a directory that
+is a symbolic link, belongs to another user or is open to group or others is
+not used at all (the KB is then loaded afresh, with a warning). A server
+holds a shared lock on the entry it serves, and pruning removes only
+entries nobody holds, whose names are cache keys.
 """
 
 from __future__ import annotations
 
+import fcntl
 import functools
 import hashlib
 import json
 import logging
-import mmap
 import os
 import pickle
+import re
 import shutil
+import stat
 import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +53,10 @@ _CHUNK = 32 * 1024 * 1024
 DEFAULT_MAX_ENTRIES = 4
 #: A temporary build directory older than this is an interrupted build.
 _STALE_BUILD_SECONDS = 24 * 3600
-#: An entry opened more recently than this is never removed: a running
-#: server's workers may still have to reopen it.
+#: An entry opened more recently than this is never removed, even unlocked.
 _IN_USE_SECONDS = 3600
+#: The names :meth:`StoreCache.key` gives: nothing else in the directory is pruned.
+_ENTRY_NAME = re.compile(r"[0-9a-f]{64}-[a-z0-9-]+-(checked|trusted)-semkg.+-oxigraph.+")
 
 
 def default_cache_dir() -> Path:
@@ -89,23 +96,59 @@ def code_stamp() -> str:
     """
     package = Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
-    for module in sorted(package.rglob("*.py")):
-        stat = module.stat()
-        digest.update(f"{module.relative_to(package)}:{stat.st_size}:{stat.st_mtime_ns};".encode())
+    # Modules and the shipped data (ontology, shapes, queries) alike.
+    for file in sorted(p for p in package.rglob("*") if p.is_file() and p.suffix != ".pyc"):
+        info = file.stat()
+        digest.update(f"{file.relative_to(package)}:{info.st_size}:{info.st_mtime_ns};".encode())
     return digest.hexdigest()[:12]
 
 
 def file_digest(path: Path) -> str:
-    """:func:`content_digest` of a file's bytes (mapped, not copied)."""
+    """:func:`content_digest` of a file's bytes, read chunk by chunk.
+
+    Each chunk is read with ``pread`` (not mapped: a file truncated while it
+    is hashed would kill a mapping reader with SIGBUS; here it only gives
+    another digest), in parallel, holding one chunk per thread at a time.
+    """
     with path.open("rb") as handle:
-        if os.fstat(handle.fileno()).st_size == 0:
+        fd = handle.fileno()
+        size = os.fstat(fd).st_size
+        if size == 0:
             return content_digest(b"")
-        with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
-            view = memoryview(mapped)
-            try:
-                return content_digest(view)
-            finally:
-                view.release()
+
+        def chunk_digest(offset: int) -> bytes:
+            return hashlib.sha256(os.pread(fd, _CHUNK, offset)).digest()
+
+        offsets = range(0, size, _CHUNK)
+        with ThreadPoolExecutor(max_workers=min(len(offsets), os.cpu_count() or 1)) as pool:
+            digests = list(pool.map(chunk_digest, offsets))
+    return hashlib.sha256(b"".join(digests)).hexdigest()
+
+
+def _is_private(directory: Path) -> bool:
+    """True when *directory* is a real directory of this user closed to others."""
+    info = os.lstat(directory)
+    return (
+        stat.S_ISDIR(info.st_mode)
+        and info.st_uid == os.getuid()
+        and info.st_mode & (stat.S_IRWXG | stat.S_IRWXO) == 0
+    )
+
+
+class _Lease:
+    """A shared lock on an entry, held while a server uses its store."""
+
+    def __init__(self, directory: Path) -> None:
+        self._fd: int | None = os.open(directory / "lock", os.O_RDWR | os.O_CREAT, 0o600)
+        fcntl.flock(self._fd, fcntl.LOCK_SH)
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # releases the lock
+            self._fd = None
+
+    def __del__(self) -> None:
+        self.close()
 
 
 @dataclass(frozen=True)
@@ -115,6 +158,8 @@ class CachedStore:
     directory: Path
     kb: KnowledgeBase
     triples: int
+    #: Keeps pruning away while this object lives (the serving generation holds it).
+    lease: _Lease | None = field(default=None, compare=False, repr=False)
 
     @property
     def store_dir(self) -> Path:
@@ -165,6 +210,23 @@ class StoreCache:
     root: Path
     max_entries: int = DEFAULT_MAX_ENTRIES
 
+    def usable(self) -> bool:
+        """Create the directory (mode 0700) if needed; False, with a warning, when
+        it is a link, another user's, or open to others: its pickles are not run."""
+        try:
+            self.root.mkdir(parents=True, exist_ok=True, mode=0o700)
+            if _is_private(self.root):
+                return True
+        except OSError as err:
+            logger.warning("not using the store cache %s: %s", self.root, err)
+            return False
+        logger.warning(
+            "not using the store cache %s: it must be a directory of yours closed to "
+            "group and others (chmod 700)",
+            self.root,
+        )
+        return False
+
     @staticmethod
     def key(digest: str, fmt: str, checked: bool) -> str:
         """The entry name for a KB content read in *fmt*, checked or not, by this
@@ -181,6 +243,8 @@ class StoreCache:
         A checked entry serves any request; one read with ``trust`` only
         serves ``trust`` requests. An entry that does not load is ignored.
         """
+        if not self.root.is_dir():
+            return None
         for checked in (True, False) if trust else (True,):
             directory = self.root / self.key(digest, fmt, checked)
             entry = self._open(directory, digest)
@@ -191,8 +255,15 @@ class StoreCache:
     def _open(self, directory: Path, digest: str) -> CachedStore | None:
         meta_file = directory / "meta.json"
         try:
+            if not directory.is_dir():
+                return None
+            lease = _Lease(directory)
+            # read after the lock: an entry pruned meanwhile is gone by now
             meta = json.loads(meta_file.read_text(encoding="utf-8"))
             if meta.get("digest") != digest or not (directory / "store").is_dir():
+                return None
+            triples = int(meta["triples"])
+            if not _is_private(self.root):
                 return None
             with (directory / "kb.pickle").open("rb") as handle:
                 kb = pickle.load(handle)
@@ -212,7 +283,7 @@ class StoreCache:
             if directory.exists():
                 logger.warning("ignoring the unreadable store cache entry %s: %s", directory, err)
             return None
-        return CachedStore(directory, kb, int(meta["triples"]))
+        return CachedStore(directory, kb, triples, lease)
 
     def add(
         self,
@@ -241,9 +312,15 @@ class StoreCache:
                     shutil.rmtree(work, ignore_errors=True)
                 else:  # a broken entry is in the way: move it aside, then ours in
                     trash = Path(tempfile.mkdtemp(prefix=".build-", dir=self.root))
-                    target.rename(trash / "broken")
-                    shutil.rmtree(trash, ignore_errors=True)
-                    work.rename(target)
+                    try:
+                        target.rename(trash / "broken")
+                        work.rename(target)
+                    except OSError:  # another process repaired it first
+                        if self._open(target, digest) is None:
+                            raise
+                        shutil.rmtree(work, ignore_errors=True)
+                    finally:
+                        shutil.rmtree(trash, ignore_errors=True)
         except BaseException:
             shutil.rmtree(work, ignore_errors=True)
             raise
@@ -254,8 +331,9 @@ class StoreCache:
         return entry
 
     def prune(self, *, keep: Path | None = None) -> None:
-        """Remove the least recently used entries beyond ``max_entries`` (not
-        those opened within the last hour) and interrupted builds."""
+        """Remove the least recently used entries beyond ``max_entries`` and
+        interrupted builds; never an entry a server holds, one opened within
+        the last hour, or anything whose name is not a cache key."""
         entries: list[tuple[float, Path]] = []
         now = time.time()
         for child in self.root.iterdir():
@@ -264,10 +342,28 @@ class StoreCache:
                     if now - child.stat().st_mtime > _STALE_BUILD_SECONDS:
                         shutil.rmtree(child, ignore_errors=True)
                     continue
-                entries.append(((child / "meta.json").stat().st_mtime, child))
+                if _ENTRY_NAME.fullmatch(child.name) and not child.is_symlink():
+                    entries.append(((child / "meta.json").stat().st_mtime, child))
             except OSError:
                 continue
         entries.sort(reverse=True)
         for used, child in entries[self.max_entries :]:
             if child != keep and now - used > _IN_USE_SECONDS:
-                shutil.rmtree(child, ignore_errors=True)
+                _remove_unheld(child)
+
+
+def _remove_unheld(entry: Path) -> None:
+    """Remove *entry* unless a server holds its lease."""
+    try:
+        fd = os.open(entry / "lock", os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:  # held: in use
+        os.close(fd)
+        return
+    try:
+        shutil.rmtree(entry, ignore_errors=True)
+    finally:
+        os.close(fd)
