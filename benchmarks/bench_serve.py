@@ -80,7 +80,11 @@ def _server(kb: Path, *options: str) -> Iterator[str]:
         yield url
     finally:
         process.terminate()
-        process.wait(timeout=30)
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # a hung server must not outlive the benchmark
+            process.kill()
+            process.wait()
 
 
 def _large_kb(path: Path, actions: int = 200, objects: int = 1000) -> Path:
@@ -144,8 +148,12 @@ def _started(kb: Path, *options: str) -> float:
     t0 = time.perf_counter()
     with _server(kb, *options) as url:
         seconds = time.perf_counter() - t0
-        if "--store-cache" in options and "reused" not in httpx.get(url + "/health").text:
-            raise RuntimeError("the server does not report its store cache")
+        # every start timed here is a restart onto a filled cache
+        if (
+            "--store-cache" in options
+            and httpx.get(url + "/health").json()["store_reused"] is not True
+        ):
+            raise RuntimeError("the restart did not reuse the kept store")
     return seconds
 
 

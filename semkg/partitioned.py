@@ -275,7 +275,9 @@ def fit_partitioned(
         raise EpisodeFormatError("no input table given")
     kb = KnowledgeBase(**estimator.get_params())
     taxonomy = _taxonomy(kb)
-    parts = client.map(load_table, [str(f) for f in files], pure=False)
+    # Absolute paths: a remote worker resolves a relative one against its own
+    # working directory. The files must be readable at that path on every worker.
+    parts = client.map(load_table, [str(Path(f).resolve()) for f in files], pure=False)
     try:
         _first_error(parts)
         return _fit(kb, taxonomy, files, parts, client)

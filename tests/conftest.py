@@ -4,7 +4,7 @@
 ``python -m pytest`` leaves the slow tests out (``-m "not slow"`` in
 pyproject.toml); ``python -m pytest -m slow`` runs them, and ``.ci/run`` runs
 both. A test is marked with ``@pytest.mark.slow`` or listed in :data:`SLOW`
-below (tests whose files other changes are under way in); a listed name that
+below (a list kept here so that marking needs no edit of the test files); a listed name that
 matches no test of a collected file is an error, so a rename cannot quietly
 move a slow test back into the default run.
 """
@@ -88,8 +88,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         raise pytest.UsageError(f"tests/conftest.py: SLOW names no test: {', '.join(stale)}")
 
 
-#: The team's shared data folder (CI has it beside the clone); tests on the
-#: large extracts skip when it is absent.
+#: The data folder beside the clone (``../shared/data``, present in CI); tests
+#: on the large extracts skip when it is absent.
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
