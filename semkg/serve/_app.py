@@ -406,7 +406,7 @@ def create_app(
     trust: bool = False,
     any_rdf: bool = False,
     answer_cache_bytes: int = DEFAULT_ANSWER_CACHE_BYTES,
-    store_cache: bool | str | os.PathLike[str] = True,
+    store_cache: bool | str | os.PathLike[str] = False,
 ) -> Starlette:
     """The semkg HTTP application (ASGI) serving the KB file at *kb_path*.
 
@@ -455,7 +455,9 @@ def create_app(
         and KB, under the SHA-256 of the file's bytes, see
         :mod:`semkg.serve._store_cache`): True for
         :func:`~semkg.serve._store_cache.default_cache_dir`, a directory, or
-        False to load every time. Datasets served with *any_rdf* are not kept.
+        False (the default here; ``semkg serve`` keeps them unless
+        ``--no-store-cache``) to load every time, writing nothing outside a
+        temporary directory. Datasets served with *any_rdf* are not kept.
     """
     for name, value in (("query_timeout", query_timeout), ("reload_interval", reload_interval)):
         if not value > 0:
