@@ -126,7 +126,10 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     )
     assert capsys.readouterr().out.strip() == str(out / "manifest.csv")
     assert len([p for p in out.iterdir() if (p / "metadata.yaml").exists()]) == 15
-    assert main(["simulate", "-o", str(out), "--participants", "0"]) == 2
+    with pytest.raises(SystemExit) as usage:  # a usage error, named by argparse
+        main(["simulate", "-o", str(out), "--participants", "0"])
+    assert usage.value.code == 2
+    assert "--participants: must be an integer of at least 1, not '0'" in capsys.readouterr().err
 
 
 def test_kb_of_simulated_study_versus_fig_4_7(full_study: Path, tmp_path: Path) -> None:

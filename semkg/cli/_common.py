@@ -14,6 +14,7 @@ become one line on stderr and exit code 1 (see :func:`semkg.cli.main`).
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import csv
 import io
@@ -35,6 +36,7 @@ __all__ = [
     "add_kb_option",
     "add_rule_option",
     "add_trust_option",
+    "at_least",
     "emit_json",
     "emit_rows",
     "note",
@@ -52,6 +54,35 @@ class OutputFormat(str, Enum):
     TABLE = "table"
     JSON = "json"
     CSV = "csv"
+
+
+def at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer of at least *minimum*, so a count
+    like ``--workers 0`` is a usage error (exit 2) naming the value.
+
+    Examples
+    --------
+    >>> at_least(1)("3")
+    3
+    >>> at_least(1)("0")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be an integer of at least 1, not '0'
+    """
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(
+                f"must be an integer of at least {minimum}, not {text!r}"
+            )
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
 
 
 def add_format_option(parser: Any) -> None:

@@ -10,6 +10,7 @@ from semkg.cli._common import (
     OutputFormat,
     add_format_option,
     add_rule_option,
+    at_least,
     emit_json,
     emit_rows,
     progress_bar,
@@ -85,12 +86,14 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--max-episodes",
-        type=int,
+        type=at_least(1),
         default=30,
         help="largest batch of episodes the plan considers (default: 30)",
     )
     parser.add_argument("--no-scenes", action="store_true", help="plan per action, not per scene")
-    parser.add_argument("--top", type=int, default=None, help="keep the best plan steps only")
+    parser.add_argument(
+        "--top", type=at_least(1), default=None, help="keep the best plan steps only"
+    )
     parser.add_argument(
         "--seed",
         type=int,

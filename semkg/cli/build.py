@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from semkg.cli._common import add_rule_option, note
-from semkg.errors import ParameterError
+from semkg.cli._common import add_rule_option, at_least, note
 from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import write_kb
@@ -129,7 +128,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=int,
+        type=at_least(1),
         default=1,
         metavar="N",
         help="count the files in N local worker processes (dask; default 1: in this process)",
@@ -146,8 +145,6 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Build and write the KB; report a summary on stderr."""
     template = kb_from_args(args)
-    if args.workers < 1:
-        raise ParameterError(f"--workers must be at least 1, found {args.workers}")
     if args.scheduler is not None or args.workers > 1:
         from semkg.partitioned import connect, fit_partitioned  # dask only when asked for
 

@@ -9,6 +9,7 @@ from typing import Any
 from semkg.cli._common import (
     OutputFormat,
     add_format_option,
+    at_least,
     emit_json,
     emit_rows,
     progress_bar,
@@ -70,7 +71,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--folds",
-        type=int,
+        type=at_least(2),
         default=None,
         help="deal the groups into K folds (default: one fold per group)",
     )
@@ -87,7 +88,9 @@ def register(subparsers: Any) -> None:
         default="episodes",
         help="prior over actions (default: training share of episodes)",
     )
-    parser.add_argument("--bins", type=int, default=10, help="reliability bins (default: 10)")
+    parser.add_argument(
+        "--bins", type=at_least(1), default=10, help="reliability bins (default: 10)"
+    )
     add_format_option(parser)
     parser.set_defaults(func=run)
 

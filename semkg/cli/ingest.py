@@ -13,7 +13,7 @@ from typing import Any
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from semkg.cli._common import note, stderr_console
+from semkg.cli._common import at_least, note, stderr_console
 from semkg.errors import IngestError
 from semkg.ingest import IngestConfig, IngestResult, ingest, load_config, write_episodes
 
@@ -58,7 +58,9 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("-o", "--output", required=True, type=Path, help="episodes CSV to write")
     parser.add_argument("--config", type=Path, help="TOML topic/frame/threshold configuration")
-    parser.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    parser.add_argument(
+        "--workers", type=at_least(1), default=1, help="local worker processes (default 1)"
+    )
     parser.add_argument(
         "--scheduler", metavar="ADDR", help="dask.distributed scheduler, tcp://HOST:PORT"
     )

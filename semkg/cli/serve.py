@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from semkg.cli._common import add_trust_option, note, stderr_console
+from semkg.cli._common import add_trust_option, at_least, note, stderr_console
 
 __all__ = ["register", "run"]
 
@@ -75,31 +75,35 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--max-result-bytes",
-        type=int,
+        type=at_least(1),
         default=32 * 1024 * 1024,
         metavar="N",
         help="largest SPARQL result in bytes (default: 32 MiB)",
     )
     parser.add_argument(
         "--max-body",
-        type=int,
+        type=at_least(1),
         default=1024 * 1024,
         metavar="N",
         help="largest request body in bytes (default: 1 MiB)",
     )
     parser.add_argument(
         "--max-query-bytes",
-        type=int,
+        type=at_least(1),
         default=256 * 1024,
         metavar="N",
         help="longest SPARQL query in bytes (default: 256 KiB)",
     )
     parser.add_argument(
-        "--workers", type=int, default=2, metavar="N", help="SPARQL worker processes (default: 2)"
+        "--workers",
+        type=at_least(1),
+        default=2,
+        metavar="N",
+        help="SPARQL worker processes (default: 2)",
     )
     parser.add_argument(
         "--answer-cache-bytes",
-        type=int,
+        type=at_least(0),
         default=64 * 1024 * 1024,
         metavar="N",
         help="answers kept for repeated requests, per loaded KB, in bytes (default: 64 MiB; "

@@ -10,7 +10,7 @@ from typing import Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from semkg._extras import require
-from semkg.cli._common import stderr_console
+from semkg.cli._common import at_least, stderr_console
 from semkg.ingest import BagFormat
 from semkg.simulate import simulate_study
 from semkg.simulate.hard import HARD_CASES, simulate_hard_cases
@@ -54,14 +54,14 @@ def register(subparsers: Any) -> None:
     )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument(
-        "--participants", type=int, default=10, help="number of participants (default 10)"
+        "--participants", type=at_least(1), default=10, help="number of participants (default 10)"
     )
     parser.add_argument(
         "--hard-cases", action="store_true",
         help="write the hard cases of detection instead of the thesis study",
     )  # fmt: skip
     parser.add_argument(
-        "--per-case", type=int, default=10, help="recordings per hard case (default 10)"
+        "--per-case", type=at_least(1), default=10, help="recordings per hard case (default 10)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -70,13 +70,7 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``semkg simulate``; return the exit code."""
     require("rosbags", "semkg simulate", "ros")  # before any bag or folder is made
-    if args.participants < 1:
-        sys.stderr.write("semkg simulate: error: --participants must be at least 1\n")
-        return 2
     if args.hard_cases:
-        if args.per_case < 1:
-            sys.stderr.write("semkg simulate: error: --per-case must be at least 1\n")
-            return 2
         manifest = simulate_hard_cases(
             args.output, fmt=BagFormat(args.format), seed=args.seed, per_case=args.per_case
         )
