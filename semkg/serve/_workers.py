@@ -25,6 +25,7 @@ operators keep every accepted query well inside it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import queue
@@ -213,6 +214,10 @@ def _serve(conn: Connection, store_dir: str, prefixes: dict[str, str], max_query
         target=_serve_loop, args=(conn, store_dir, prefixes, max_query), name="semkg-engine"
     )
     engine.start()
+    # The Beta extension functions need SciPy: import it now, while the
+    # worker waits for its first query, not inside that query's time limit.
+    with contextlib.suppress(ImportError):
+        import scipy.special  # noqa: F401
     engine.join()
 
 
