@@ -171,6 +171,20 @@ def test_cli_scheduler_writes_the_single_process_kb(
     assert without_times(parted) == without_times(single)
 
 
+@pytest.mark.slow
+def test_cli_local_worker_processes_write_the_single_process_kb(
+    files: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # --workers N starts its own cluster of worker processes on 127.0.0.1 and
+    # stops it; relative inputs reach the workers as absolute paths.
+    folder = files[0].parent
+    monkeypatch.chdir(folder.parent)
+    single, parted = tmp_path / "single.ttl", tmp_path / "parted.ttl"
+    assert main(["build", folder.name, "-o", str(single)]) == 0
+    assert main(["build", folder.name, "-o", str(parted), "--workers", "2"]) == 0
+    assert without_times(parted) == without_times(single)
+
+
 def test_cli_refuses_an_unreachable_scheduler(files: list[Path], tmp_path: Path) -> None:
     out = tmp_path / "kb.ttl"
     code = main(["build", str(files[0]), "-o", str(out), "--scheduler", "tcp://127.0.0.1:9"])
