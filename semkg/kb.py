@@ -443,13 +443,27 @@ class KnowledgeBase:
             else None
         )
         self.size_model_ = sizes
-        self._scorer = ActionScorer(
+        self._scorer = self._build_scorer()
+
+    def _build_scorer(self) -> ActionScorer:
+        """The one action scorer, over the fitted recognition state."""
+        return ActionScorer(
             self.involvement_probability_,
             lambda: self.type_probability_,
             self.action_log_prior_,
-            temperatures,
-            sizes,
+            self.temperatures_,
+            self.size_model_,
         )
+
+    # -- pickling: the scorer holds a closure over the KB; it is rebuilt ------
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_scorer"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if "involvement_probability_" in state:  # fitted
+            self._scorer = self._build_scorer()
 
     @property
     def type_probability_(self) -> NDArray[np.float64]:

@@ -304,3 +304,17 @@ def test_settings_are_parameters_and_old_names_warn() -> None:
     ):
         with pytest.warns(DeprecationWarning, match=f"KnowledgeBase.{new}"):
             assert getattr(kb, old) == getattr(kb, new)
+
+
+def test_a_fitted_kb_pickles_and_answers_the_same() -> None:
+    import pickle
+
+    kb = KnowledgeBase().fit(thesis_episodes())
+    back = pickle.loads(pickle.dumps(kb))
+    assert back.equals(kb)
+    asked = {"knife": "110", "apple": "001"}
+    for closed_world in (False, True):
+        assert back.actions_for(asked, closed_world=closed_world) == kb.actions_for(
+            asked, closed_world=closed_world
+        )
+    assert "not fitted" in repr(pickle.loads(pickle.dumps(KnowledgeBase())))

@@ -36,7 +36,6 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import pyoxigraph
 
@@ -167,32 +166,9 @@ class CachedStore:
         return self.directory / "store"
 
 
-def _restore_kb(state: dict[str, Any]) -> KnowledgeBase:
-    from semkg.recognition import ActionScorer
-
-    kb = KnowledgeBase.__new__(KnowledgeBase)
-    kb.__dict__.update(state)
-    # The scorer holds a callable back into the KB; it is rebuilt as the fit builds it.
-    kb._scorer = ActionScorer(
-        kb.involvement_probability_,
-        lambda: kb.type_probability_,
-        kb.action_log_prior_,
-        kb.temperatures_,
-        kb.size_model_,
-    )
-    return kb
-
-
-def _reduce_kb(kb: KnowledgeBase) -> tuple[Any, ...]:
-    state = {k: v for k, v in kb.__dict__.items() if k != "_scorer"}
-    return (_restore_kb, (state,))
-
-
 def _dump_kb(kb: KnowledgeBase, path: Path) -> None:
     with path.open("wb") as handle:
-        pickler = pickle.Pickler(handle, protocol=pickle.HIGHEST_PROTOCOL)
-        pickler.dispatch_table = {KnowledgeBase: _reduce_kb}
-        pickler.dump(kb)
+        pickle.dump(kb, handle, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 @dataclass
