@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from semkg.data import thesis_episodes
 from semkg.datasets import DatasetKind, detect_kind, load_dataset, read_alfred, read_epic
 from semkg.datasets.alfred import subgoal_flags
+from semkg.episodes import EpisodeSet, write_episodes_csv
 from semkg.errors import EpisodeFormatError, ParameterError
 
 from .conftest import DATA, SHARED_DATA, write
@@ -135,6 +137,7 @@ def test_load_dataset_detects_and_pools() -> None:
     pooled = load_dataset([DATA / "epic_compact.csv", DATA / "alfred_traj"])
     assert len(pooled) == 3 + 4
     assert detect_kind(DATA / "fig4_6_counts.csv") is DatasetKind.TABLE
+    assert detect_kind(DATA / "alfred_traj") is DatasetKind.ALFRED
     with pytest.raises(EpisodeFormatError, match="cannot be pooled"):
         load_dataset([DATA / "fig4_6_counts.csv", DATA / "epic_compact.csv"])
 
@@ -175,3 +178,15 @@ def test_shared_alfred_slicing_requires_a_cutting_tool() -> None:
     assert kb.label("SliceObject", "Knife").value == "optional"
     assert kb.label("SliceObject", "ButterKnife").value == "optional"
     assert kb.label("SliceObject", "CuttingTool").value == "required"
+
+
+def test_a_folder_of_episode_tables_is_read_as_tables(tmp_path: Path) -> None:
+    # Only a directory holding traj_data.json files is ALFRED; any other is
+    # a folder of tables, as semkg build reads it.
+    episodes = thesis_episodes()
+    days = tmp_path / "days"
+    days.mkdir()
+    write_episodes_csv(episodes, days / "all.csv")
+    assert detect_kind(days) is DatasetKind.TABLE
+    loaded = load_dataset(days)
+    assert isinstance(loaded, EpisodeSet) and len(loaded) == len(episodes)

@@ -157,7 +157,8 @@ def add_dataset_inputs(parser: argparse.ArgumentParser) -> None:
         "inputs",
         nargs="+",
         metavar="INPUT",
-        help="episodes tables, EPIC segments, ALFRED subgoals or traj_data.json",
+        help="episodes tables (or folders of them), EPIC segments, ALFRED subgoals, "
+        "traj_data.json files or a folder holding them",
     )
     parser.add_argument(
         "--dataset",

@@ -40,9 +40,13 @@ class DatasetKind(str, Enum):
 
 
 def detect_kind(path: str | os.PathLike[str]) -> DatasetKind:
-    """The kind of *path*, from its name (``traj_data.json``, directories) or CSV header."""
+    """The kind of *path*, from its name (``traj_data.json``; a directory holding
+    them is ALFRED, any other directory a folder of tables) or CSV header."""
     file = Path(path)
-    if file.is_dir() or file.suffix.lower() == ".json":
+    if file.is_dir():
+        alfred = next(file.rglob("traj_data.json"), None) is not None
+        return DatasetKind.ALFRED if alfred else DatasetKind.TABLE
+    if file.suffix.lower() == ".json":
         return DatasetKind.ALFRED
     if file.suffix.lower() != ".csv" or not file.is_file():
         return DatasetKind.TABLE
