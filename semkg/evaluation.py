@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from semkg.episodes import EpisodeSet
+from semkg.episodes import CRITERIA, EpisodeSet
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
 from semkg.partitioned import counts_of, uncalibrated_state
@@ -57,7 +57,7 @@ from semkg.recognition import (
     held_out_scores,
     temperatures_from_scores,
 )
-from semkg.stats import Label
+from semkg.stats import DecisionRule, Label, decide
 
 __all__ = [
     "GROUPINGS",
@@ -380,6 +380,29 @@ def action_calibration(
     return log_loss, brier, ece, table
 
 
+def _bayes_labels(kb: KnowledgeBase) -> NDArray[np.int8]:
+    """The bayes rule's labels of *kb*'s posteriors, whichever rule *kb* decides by
+    (a thesis-rule estimator's ``labels_`` are the thesis rule's)."""
+    if kb.decision_rule is DecisionRule.BAYES:
+        return kb.labels_
+    counts = kb.counts_
+    prior = (
+        kb.posterior_.alpha - counts.involved,
+        kb.posterior_.beta - (counts.episodes - counts.involved),
+    )
+    criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
+    decision = decide(
+        counts.involved,
+        counts.episodes,
+        criteria,
+        prior,
+        DecisionRule.BAYES,
+        kb.thresholds,
+        episodes_needed=False,
+    )
+    return decision.labels
+
+
 def cross_validate(
     estimator: KnowledgeBase,
     episodes: EpisodeSet,
@@ -478,7 +501,7 @@ def cross_validate(
         actual = held.involved[known]
         probabilities.append(kb.mean_[action_rows][present])
         outcomes.append(actual[present])
-        for rule, labels in (("bayes", kb.labels_), ("thesis", thesis_labels)):
+        for rule, labels in (("bayes", _bayes_labels(kb)), ("thesis", thesis_labels)):
             predicted = (labels[action_rows] == Label.REQUIRED.code) & present
             hits[rule] += [(predicted & actual).sum(), predicted.sum(), actual.sum()]
     if progress is not None:

@@ -268,7 +268,7 @@ def test_evaluation_labels_agree(fitted: Fitted) -> None:
     folds = fold_labels(episodes, groups="scene")
     # Required-object precision and recall, recomputed from the labels of KBs
     # fitted through the public path: the thesis rule's (Algorithm 2, on
-    # counts) and the estimator's own.
+    # counts) and the bayes rule's with the estimator's other parameters.
     hits = {"bayes": np.zeros(3), "thesis": np.zeros(3)}
     involved = episodes.involved
     for f in range(int(folds.max()) + 1):
@@ -276,7 +276,7 @@ def test_evaluation_labels_agree(fitted: Fitted) -> None:
         train = episodes.select((~test).tolist())
         held = episodes.select(test.tolist())
         labels = {
-            "bayes": KnowledgeBase(**kb.get_params()).fit(train).labels_,
+            "bayes": KnowledgeBase(**{**kb.get_params(), "rule": "bayes"}).fit(train).labels_,
             "thesis": KnowledgeBase(rule="thesis").fit(train.counts()).labels_,
         }
         actual = involved[test]

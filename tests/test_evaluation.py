@@ -234,3 +234,20 @@ def test_cross_validate_equals_the_reference_fit_per_fold(
         rtol=1e-12,
         atol=1e-15,
     )
+
+
+def test_the_bayes_rows_are_bayes_labels_whatever_the_estimator_rule() -> None:
+    # A thesis-rule estimator's labels_ are thesis labels; the "bayes" precision
+    # and recall must still score the bayes rule's labels of the same posteriors.
+    episodes = thesis_episodes()
+    scores = {
+        rule: {
+            r.rule: (r.precision, r.recall)
+            for r in cross_validate(
+                KnowledgeBase(rule=rule, prior="uniform"), episodes, groups="scene"
+            ).required
+        }
+        for rule in ("bayes", "thesis")
+    }
+    assert scores["thesis"] == scores["bayes"]
+    assert scores["bayes"]["bayes"] != scores["bayes"]["thesis"]
