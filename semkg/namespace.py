@@ -28,6 +28,10 @@ class SEMKG(DefinedNamespace):
     Involvement: URIRef
     InvolvementLevel: URIRef
     KnowledgeBaseBuild: URIRef
+    PairStorage: URIRef
+    # which pairs a KB file holds a node for (individuals of PairStorage)
+    EveryPair: URIRef
+    EvidencePairs: URIRef
     # level individuals
     Required: URIRef
     Optional: URIRef
@@ -110,3 +114,4 @@ class SEMKG(DefinedNamespace):
     episodeCount: URIRef
     involvedEstimated: URIRef
     unmeasuredCriterion: URIRef
+    pairStorage: URIRef
