@@ -24,6 +24,11 @@ An object never seen with an action therefore gets a rate near what that
 action does with objects in general and what the object does with actions
 in general, with the spread the data shows between pairs.
 
+Counts can also be given as the pairs with evidence only
+(:func:`fit_hierarchical_prior_pairs`, for sparse knowledge bases): the fit
+never builds an ``(A, O)`` array, and :meth:`HierarchicalPrior.pair_alpha`
+and :meth:`HierarchicalPrior.pair_beta` give the prior of chosen pairs.
+
 Examples
 --------
 >>> import numpy as np
@@ -42,9 +47,15 @@ from numpy.typing import NDArray
 from scipy import special
 from threadpoolctl import threadpool_limits
 
-__all__ = ["EFFECT_SCALE", "HierarchicalPrior", "fit_hierarchical_prior"]
+__all__ = [
+    "EFFECT_SCALE",
+    "HierarchicalPrior",
+    "fit_hierarchical_prior",
+    "fit_hierarchical_prior_pairs",
+]
 
 FloatArray = NDArray[np.float64]
+IndexArray = NDArray[np.intp]
 
 #: Standard deviation of the Gaussian penalty on action and object effects (logit scale).
 EFFECT_SCALE = 2.0
@@ -52,6 +63,22 @@ EFFECT_SCALE = 2.0
 # The concentration is searched on a log scale within these bounds: below,
 # the Beta is a pair of spikes at 0 and 1; above, pairs cannot differ.
 _LOG_KAPPA_BOUNDS = (np.log(0.05), np.log(1e4))
+
+# Both Beta parameters stay strictly positive in floating point.
+_MEAN_CLIP = 1e-12
+
+# A count up to this many episodes enters the likelihood as a finite sum of
+# logarithms (a running product, one multiplication per episode); a larger
+# one through gammaln and digamma, which cost about as much as 20 products.
+_PRODUCT_TERMS = 16
+
+# The concentration's own terms are grouped by distinct n: up to this n they
+# are running sums over 0..n-1, beyond it gammaln and digamma differences.
+_KAPPA_SUM_TERMS = 4096
+
+# The start shrinks each empirical effect by pairs / (pairs + 1 / (this x
+# the penalty's precision)): 4 pairs at the default effect scale.
+_START_SHRINKAGE = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,6 +113,40 @@ class HierarchicalPrior:
         """``(A, O)`` second Beta parameter of every pair's prior."""
         return self.concentration * (1.0 - self.mean())
 
+    def pair_mean(
+        self, action_index: NDArray[np.integer], object_index: NDArray[np.integer]
+    ) -> FloatArray:
+        """Prior mean ``mu`` of the pairs ``(action_index[i], object_index[i])``.
+
+        Parameters
+        ----------
+        action_index, object_index
+            Integer arrays of the same shape: positions in
+            :attr:`action_effects` and :attr:`object_effects`.
+
+        Returns
+        -------
+        numpy.ndarray
+            One mean per pair, of that shape; the same numbers as
+            :meth:`mean` at those positions.
+        """
+        logit = (
+            self.intercept + self.action_effects[action_index] + self.object_effects[object_index]
+        )
+        return np.asarray(special.expit(logit), np.float64)
+
+    def pair_alpha(
+        self, action_index: NDArray[np.integer], object_index: NDArray[np.integer]
+    ) -> FloatArray:
+        """First Beta parameter of the given pairs (see :meth:`pair_mean`)."""
+        return self.concentration * self.pair_mean(action_index, object_index)
+
+    def pair_beta(
+        self, action_index: NDArray[np.integer], object_index: NDArray[np.integer]
+    ) -> FloatArray:
+        """Second Beta parameter of the given pairs (see :meth:`pair_mean`)."""
+        return self.concentration * (1.0 - self.pair_mean(action_index, object_index))
+
     def equals(self, other: HierarchicalPrior) -> bool:
         """True when both priors have exactly the same hyper-parameters."""
         return (
@@ -94,6 +155,257 @@ class HierarchicalPrior:
             and np.array_equal(self.action_effects, other.action_effects)
             and np.array_equal(self.object_effects, other.object_effects)
         )
+
+
+@dataclass(frozen=True)
+class _Side:
+    r"""One side of the beta-binomial likelihood over the pairs, laid out
+    for :func:`_rising`.
+
+    A pair contributes :math:`\log\Gamma(x + m) - \log\Gamma(x)` with
+    ``x = a, m = k`` on one side and ``x = b, m = n - k`` on the other; pairs
+    with ``m == 0`` contribute nothing and are left out. The others are in
+    decreasing order of ``m``, with first those whose ``m`` is above
+    :data:`_PRODUCT_TERMS` (or not a whole number).
+
+    Attributes
+    ----------
+    index
+        Positions of the side's pairs among all pairs, or ``None`` when they
+        are the first :attr:`size` pairs themselves.
+    large
+        ``m`` of the first ``large.size`` pairs, summed with gammaln.
+    ends
+        ``ends[i - 1]``: number of pairs with ``m > i``, for ``i = 1, 2, ...``
+        while that is above ``large.size``.
+    size
+        Number of pairs with ``m > 0``.
+    """
+
+    index: IndexArray | None
+    large: FloatArray
+    ends: tuple[int, ...]
+    size: int
+
+
+def _side(m: FloatArray, index: IndexArray | None) -> _Side:
+    """The :class:`_Side` of counts ``m``, already in decreasing order of
+    :func:`_sort_key`."""
+    key = _sort_key(m)
+    large = int(np.count_nonzero(key > _PRODUCT_TERMS))
+    size = int(np.count_nonzero(m > 0))
+    ends = []
+    for i in range(1, _PRODUCT_TERMS):
+        end = int(np.count_nonzero(key > i))
+        if end <= large:
+            break
+        ends.append(end)
+    return _Side(index, np.ascontiguousarray(m[:large]), tuple(ends), size)
+
+
+def _sort_key(m: FloatArray) -> FloatArray:
+    """``m`` itself for a whole ``m`` up to :data:`_PRODUCT_TERMS`, above it
+    otherwise: sorting on it puts the gammaln pairs first."""
+    product = (m == np.floor(m)) & (m <= _PRODUCT_TERMS)
+    return np.where(product, m, _PRODUCT_TERMS + 1.0)
+
+
+def _rising(
+    x: FloatArray, side: _Side, deriv: FloatArray, prod: FloatArray, step: FloatArray
+) -> float:
+    r"""Sum over the side's pairs of :math:`\log\Gamma(x + m) - \log\Gamma(x)`.
+
+    Parameters
+    ----------
+    x
+        The Beta parameter of the side's pairs, in the side's order.
+    side
+        Their counts ``m``.
+    deriv
+        Filled with each pair's :math:`\psi(x + m) - \psi(x)`, the derivative.
+    prod, step
+        Work space at least as long as ``x``.
+
+    Returns
+    -------
+    float
+        The sum.
+    """
+    large = side.large.size
+    value = 0.0
+    if large:
+        # m above _PRODUCT_TERMS: the special functions, per pair before
+        # summing (their values are large and close to each other).
+        head = x[:large]
+        shifted = head + side.large
+        values = special.gammaln(shifted)
+        values -= special.gammaln(head)
+        value = float(values.sum())
+        deriv[:large] = special.digamma(shifted)
+        deriv[:large] -= special.digamma(head)
+    # A whole m: Gamma(x + m) / Gamma(x) = x (x + 1) ... (x + m - 1) =: P, and
+    # psi(x + m) - psi(x) = sum 1 / (x + i) = P' / P. Both run over the pairs
+    # with m > i at step i, a prefix in this order; every term is positive,
+    # so neither rounds worse than a few units in the last place.
+    tail = x[large : side.size]
+    count = tail.size
+    if count:
+        p, d = prod[:count], deriv[large : side.size]
+        np.copyto(p, tail)
+        d.fill(1.0)
+        for i, end in enumerate(side.ends, start=1):
+            e = end - large
+            t, de, pe = step[:e], d[:e], p[:e]
+            np.add(tail[:e], float(i), out=t)
+            np.multiply(de, t, out=de)
+            de += pe
+            pe *= t
+        np.divide(d, p, out=d)
+        value += float(np.log(p, out=p).sum())
+    return value
+
+
+class _Likelihood:
+    """The penalised beta-binomial log marginal likelihood of pairs' counts
+    and its gradient, as a function of ``x = (c, u, v, log kappa)``.
+
+    Parameters
+    ----------
+    action, object_
+        Each pair's action and object positions (1-D).
+    involved, episodes
+        Each pair's ``k`` and ``n``, ``n > 0``.
+    shape
+        ``(A, O)``.
+    effect_scale
+        Standard deviation of the Gaussian penalty on the effects.
+    """
+
+    def __init__(
+        self,
+        action: IndexArray,
+        object_: IndexArray,
+        involved: FloatArray,
+        episodes: FloatArray,
+        shape: tuple[int, int],
+        effect_scale: float,
+    ) -> None:
+        self.shape = shape
+        self.inv_var = 1.0 / effect_scale**2
+        k, n = involved, episodes
+        m = n - k
+        # The side with more pairs is laid out in the pairs' own order (a
+        # prefix of it), so only the other side gathers its Beta parameter.
+        self.b_first = np.count_nonzero(m) >= np.count_nonzero(k)
+        first, second = (m, k) if self.b_first else (k, m)
+        order = np.argsort(-_sort_key(first), kind="stable")
+        self.rows = np.ascontiguousarray(action[order], np.intp)
+        self.cols = np.ascontiguousarray(object_[order], np.intp)
+        first, second = first[order], second[order]
+        self.first = _side(first, None)
+        index = np.flatnonzero(second > 0)
+        index = index[np.argsort(-_sort_key(second[index]), kind="stable")]
+        self.second = _side(second[index], index)
+        # The concentration's terms: log Gamma(n + kappa) - log Gamma(kappa)
+        # and its derivative, once per distinct n.
+        distinct, times = np.unique(n, return_counts=True)
+        whole = (distinct == np.floor(distinct)) & (distinct <= _KAPPA_SUM_TERMS)
+        self.n_summed = distinct[whole].astype(np.intp)
+        self.n_summed_times = times[whole].astype(np.float64)
+        self.n_other = distinct[~whole]
+        self.n_other_times = times[~whole].astype(np.float64)
+        self.n_steps = np.arange(int(self.n_summed.max()) if self.n_summed.size else 0, dtype=float)
+        size = self.rows.size
+        self.size = size
+        # Work space, allocated once: the search evaluates hundreds of times.
+        self._mu = np.empty(size)
+        self._a = np.empty(size)
+        self._b = np.empty(size)
+        self._gathered = np.empty(self.second.size)
+        self._deriv_first = np.empty(self.first.size)
+        self._deriv_second = np.empty(self.second.size)
+        work = max(self.first.size, self.second.size)
+        self._prod = np.empty(work)
+        self._step = np.empty(work)
+
+    def _kappa_terms(self, kappa: float) -> tuple[float, float]:
+        """Sum over pairs of log Gamma(n + kappa) - log Gamma(kappa) and of
+        its derivative psi(n + kappa) - psi(kappa)."""
+        value = derivative = 0.0
+        if self.n_summed.size:
+            shifted = kappa + self.n_steps
+            logs = np.cumsum(np.log(shifted))
+            inverses = np.cumsum(1.0 / shifted)
+            at = self.n_summed - 1
+            value += float(self.n_summed_times @ logs[at])
+            derivative += float(self.n_summed_times @ inverses[at])
+        if self.n_other.size:
+            shifted = self.n_other + kappa
+            value += float(self.n_other_times @ (special.gammaln(shifted) - special.gammaln(kappa)))
+            derivative += float(
+                self.n_other_times @ (special.digamma(shifted) - special.digamma(kappa))
+            )
+        return value, derivative
+
+    def __call__(self, x: FloatArray) -> tuple[float, FloatArray]:
+        """The penalised log likelihood at ``x`` and its gradient."""
+        n_actions, n_objects = self.shape
+        c, log_kappa = float(x[0]), float(x[-1])
+        u, v = x[1 : 1 + n_actions], x[1 + n_actions : -1]
+        kappa = float(np.exp(log_kappa))
+        mu, a, b = self._mu, self._a, self._b
+        # mu = expit(c + u_a + v_o), built in place (b as scratch).
+        np.take(u, self.rows, out=mu)
+        np.take(v, self.cols, out=b)
+        mu += b
+        mu += c
+        special.expit(mu, out=mu)
+        np.clip(mu, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=mu)
+        np.multiply(mu, kappa, out=a)
+        np.subtract(1.0, mu, out=b)
+        b *= kappa
+        # d a / d eta = kappa mu (1 - mu) = mu b; mu is not needed any more.
+        weight = np.multiply(mu, b, out=mu)
+
+        first_x, second_x = (b, a) if self.b_first else (a, b)
+        second = self.second
+        assert second.index is not None
+        gathered = np.take(second_x, second.index, out=self._gathered)
+        d_first, d_second = self._deriv_first, self._deriv_second
+        value = _rising(first_x, self.first, d_first, self._prod, self._step)
+        value += _rising(gathered, second, d_second, self._prod, self._step)
+        kappa_value, kappa_derivative = self._kappa_terms(kappa)
+        value -= kappa_value
+        value -= 0.5 * self.inv_var * (float(u @ u) + float(v @ v))
+
+        # d loglik / d log kappa = a psi-difference(a) + b psi-difference(b) - kappa T.
+        d_log_kappa = (
+            float(first_x[: self.first.size] @ d_first)
+            + float(gathered @ d_second)
+            - kappa * kappa_derivative
+        )
+        # d loglik / d eta = mu b (dA - dB) per pair, with the first side
+        # in place (a prefix) and the second scattered in.
+        sign = -1.0 if self.b_first else 1.0
+        d_eta = a  # a is not needed any more either
+        head = self.first.size
+        np.multiply(weight[:head], d_first, out=d_eta[:head])
+        if sign < 0:
+            np.negative(d_eta[:head], out=d_eta[:head])
+        d_eta[head:] = 0.0
+        scattered = np.take(weight, second.index)
+        scattered *= d_second
+        if sign < 0:
+            d_eta[second.index] += scattered
+        else:
+            d_eta[second.index] -= scattered
+        grad = np.empty_like(x)
+        d_u = np.bincount(self.rows, d_eta, n_actions)
+        grad[0] = d_u.sum()
+        grad[1 : 1 + n_actions] = d_u - self.inv_var * u
+        grad[1 + n_actions : -1] = np.bincount(self.cols, d_eta, n_objects) - self.inv_var * v
+        grad[-1] = d_log_kappa
+        return value, grad
 
 
 def fit_hierarchical_prior(
@@ -125,44 +437,101 @@ def fit_hierarchical_prior(
         The maximum penalised marginal likelihood hyper-parameters. With no
         pair observed at all, the flat ``Beta(1, 1)`` (``c = 0``,
         ``kappa = 2``, no effects).
+
+    See Also
+    --------
+    fit_hierarchical_prior_pairs : the same fit from the observed pairs only.
     """
     k_all = np.asarray(involved, np.float64)
     n_all = np.asarray(episodes, np.float64)
-    n_actions, n_objects = n_all.shape
     rows, cols = np.nonzero(n_all > 0)
+    return fit_hierarchical_prior_pairs(
+        rows,
+        cols,
+        k_all[rows, cols],
+        n_all[rows, cols],
+        (n_all.shape[0], n_all.shape[1]),
+        effect_scale=effect_scale,
+        start=start,
+        tolerance=tolerance,
+    )
+
+
+def fit_hierarchical_prior_pairs(
+    action: NDArray[np.integer],
+    object: NDArray[np.integer],
+    involved: NDArray[np.integer] | FloatArray,
+    episodes: NDArray[np.integer] | FloatArray,
+    shape: tuple[int, int],
+    *,
+    effect_scale: float = EFFECT_SCALE,
+    start: HierarchicalPrior | None = None,
+    tolerance: float = 1e-11,
+) -> HierarchicalPrior:
+    """Fit the hierarchical prior to the counts of the pairs with evidence.
+
+    Parameters
+    ----------
+    action, object
+        1-D positions of each pair's action (``0 <= action < A``) and object
+        (``0 <= object < O``); each pair at most once.
+    involved, episodes
+        1-D ``k`` and ``n`` of each pair, ``0 <= k <= n``. Pairs with
+        ``n == 0`` carry no evidence and are ignored, as are pairs not given.
+    shape
+        ``(A, O)``, the number of actions and objects.
+    effect_scale
+        Standard deviation of the Gaussian penalty on the effects.
+    start
+        Hyper-parameters to start the search from (a fit on similar counts,
+        as in cross-validation); the maximum found is the same, sooner.
+    tolerance
+        Relative change of the objective at which the search stops.
+
+    Returns
+    -------
+    HierarchicalPrior
+        The same fit as :func:`fit_hierarchical_prior` on the dense
+        ``(A, O)`` counts these pairs make.
+
+    Raises
+    ------
+    ValueError
+        When the arrays differ in length, a position is out of range or a
+        count is negative or ``k > n``.
+    """
+    n_actions, n_objects = int(shape[0]), int(shape[1])
+    rows = np.asarray(action).ravel()
+    cols = np.asarray(object).ravel()
+    k = np.asarray(involved, np.float64).ravel()
+    n = np.asarray(episodes, np.float64).ravel()
+    if not rows.size == cols.size == k.size == n.size:
+        raise ValueError(
+            f"action, object, involved and episodes must have one entry per pair, "
+            f"found {rows.size}, {cols.size}, {k.size} and {n.size}"
+        )
+    if rows.size and (
+        rows.min() < 0 or rows.max() >= n_actions or cols.min() < 0 or cols.max() >= n_objects
+    ):
+        raise ValueError(f"pair positions must lie within the shape {(n_actions, n_objects)}")
+    if np.any(k < 0) or np.any(k > n):
+        raise ValueError("counts must satisfy 0 <= involved <= episodes")
+    observed = n > 0
+    if not observed.all():
+        rows, cols, k, n = rows[observed], cols[observed], k[observed], n[observed]
     if rows.size == 0:
         return HierarchicalPrior(0.0, np.zeros(n_actions), np.zeros(n_objects), 2.0)
-    k, n = k_all[rows, cols], n_all[rows, cols]
-    # The marginal likelihood depends on the counts only through distinct
-    # (k, n) per cell, but the means differ per cell: evaluate per cell.
+    likelihood = _Likelihood(
+        rows.astype(np.intp, copy=False),
+        cols.astype(np.intp, copy=False),
+        k,
+        n,
+        (n_actions, n_objects),
+        effect_scale,
+    )
+    size = rows.size
+    shape = (n_actions, n_objects)
     inv_var = 1.0 / effect_scale**2
-
-    def unpack(x: FloatArray) -> tuple[float, FloatArray, FloatArray, float]:
-        return float(x[0]), x[1 : 1 + n_actions], x[1 + n_actions : -1], float(x[-1])
-
-    def objective(x: FloatArray) -> tuple[float, FloatArray]:
-        c, u, v, log_kappa = unpack(x)
-        kappa = np.exp(log_kappa)
-        mu = special.expit(c + u[rows] + v[cols])
-        # Keep both Beta parameters strictly positive in floating point.
-        mu = np.clip(mu, 1e-12, 1.0 - 1e-12)
-        a, b = kappa * mu, kappa * (1.0 - mu)
-        loglik = special.betaln(k + a, n - k + b) - special.betaln(a, b)
-        total = special.digamma(n + kappa) - special.digamma(kappa)
-        d_a = special.digamma(k + a) - special.digamma(a) - total
-        d_b = special.digamma(n - k + b) - special.digamma(b) - total
-        d_eta = kappa * mu * (1.0 - mu) * (d_a - d_b)
-        d_log_kappa = a * d_a + b * d_b
-        value = loglik.sum() - 0.5 * inv_var * (u @ u + v @ v)
-        grad = np.empty_like(x)
-        grad[0] = d_eta.sum()
-        grad[1 : 1 + n_actions] = np.bincount(rows, d_eta, n_actions) - inv_var * u
-        grad[1 + n_actions : -1] = np.bincount(cols, d_eta, n_objects) - inv_var * v
-        grad[-1] = d_log_kappa.sum()
-        # Minimise the negative, scaled per pair so tolerances do not depend on size.
-        return -value / rows.size, -grad / rows.size
-
-    rate = (k.sum() + 0.5) / (n.sum() + 1.0)
     if start is not None:
         x0 = np.concatenate(
             [
@@ -173,10 +542,29 @@ def fit_hierarchical_prior(
             ]
         )
     else:
-        x0 = np.zeros(n_actions + n_objects + 2)
-        x0[0] = special.logit(rate)
-        x0[-1] = np.log(2.0)
-    bounds = [(None, None)] * (n_actions + n_objects + 1) + [_LOG_KAPPA_BOUNDS]
+        x0 = _empirical_start(rows, cols, k, n, shape, inv_var)
+    x0 = _centred(x0, n_actions)
+    x0[-1] = np.clip(x0[-1], *_LOG_KAPPA_BOUNDS)
+    scale = _search_scale(rows, cols, n, x0, shape, inv_var)
+    effects = slice(1, 1 + n_actions), slice(1 + n_actions, -1)
+
+    def to_parameters(y: FloatArray) -> FloatArray:
+        x = y * scale
+        for part in effects:
+            x[part] -= x[part].mean()
+        return x
+
+    def objective(y: FloatArray) -> tuple[float, FloatArray]:
+        value, grad = likelihood(to_parameters(y))
+        # Minimise the negative, scaled per pair so tolerances do not depend on size.
+        grad /= -size
+        for part in effects:
+            grad[part] -= grad[part].mean()
+        grad *= scale
+        return -value / size, grad
+
+    low, high = _LOG_KAPPA_BOUNDS
+    bounds = [(None, None)] * (n_actions + n_objects + 1) + [(low / scale[-1], high / scale[-1])]
     # L-BFGS-B makes many tiny BLAS calls: with a threaded BLAS on a busy
     # machine each costs a thread hand-off, 10-100x the work itself.
     from scipy import optimize  # only when fitting: keeps it off the query path
@@ -184,11 +572,101 @@ def fit_hierarchical_prior(
     with threadpool_limits(limits=1, user_api="blas"):
         result = optimize.minimize(
             objective,
-            x0,
+            x0 / scale,
             jac=True,
             method="L-BFGS-B",
             bounds=bounds,
             options={"maxiter": 1000, "ftol": tolerance, "gtol": 1e-7},
         )
-    c, u, v, log_kappa = unpack(np.asarray(result.x, np.float64))
-    return HierarchicalPrior(c, u.copy(), v.copy(), float(np.exp(log_kappa)))
+    x = to_parameters(np.asarray(result.x, np.float64))
+    return HierarchicalPrior(
+        float(x[0]),
+        x[1 : 1 + n_actions].copy(),
+        x[1 + n_actions : -1].copy(),
+        float(np.exp(np.clip(x[-1], low, high))),
+    )
+
+
+def _centred(x: FloatArray, n_actions: int) -> FloatArray:
+    """``x`` with the mean action and object effects moved into the intercept.
+
+    Every ``mu`` stays the same and the penalty only falls. The maximum has
+    effects of mean zero (the intercept's and the effects' gradients vanish
+    together only there), so the search keeps them centred: ``c`` and a
+    shift of all ``u`` (or all ``v``) then no longer trade off, a valley
+    the optimiser would otherwise crawl along.
+    """
+    x = np.array(x, np.float64)
+    for part in slice(1, 1 + n_actions), slice(1 + n_actions, -1):
+        if x[part].size:
+            shift = x[part].mean()
+            x[part] -= shift
+            x[0] += shift
+    return x
+
+
+def _empirical_start(
+    rows: NDArray[np.integer],
+    cols: NDArray[np.integer],
+    k: FloatArray,
+    n: FloatArray,
+    shape: tuple[int, int],
+    inv_var: float,
+) -> FloatArray:
+    """A start near the maximum: the pooled rate's logit, each action's and
+    then each object's pooled logit offset shrunk by its number of pairs,
+    and ``kappa = 2``."""
+    n_actions, n_objects = shape
+    rate = (k.sum() + 0.5) / (n.sum() + 1.0)
+    c = float(special.logit(rate))
+    x = np.zeros(n_actions + n_objects + 2)
+    x[0] = c
+    x[-1] = np.log(2.0)
+
+    def offsets(index: NDArray[np.integer], size: int) -> tuple[FloatArray, FloatArray]:
+        # One pseudo-episode at the pooled rate keeps an empty margin finite.
+        pooled = (np.bincount(index, k, size) + rate) / (np.bincount(index, n, size) + 1.0)
+        pairs = np.bincount(index, minlength=size).astype(np.float64)
+        return np.asarray(special.logit(pooled), np.float64) - c, pairs
+
+    # Shrunk towards zero as the penalty would be against a few pairs of evidence.
+    shrink = 1.0 / (inv_var * _START_SHRINKAGE)
+    u, pairs = offsets(rows, n_actions)
+    u *= pairs / (pairs + shrink)
+    v, pairs = offsets(cols, n_objects)
+    # The object's offset net of its actions' offsets, which its pairs share.
+    v -= np.bincount(cols, u[rows], n_objects) / np.maximum(pairs, 1.0)
+    v *= pairs / (pairs + shrink)
+    x[1 : 1 + n_actions] = u
+    x[1 + n_actions : -1] = v
+    return x
+
+
+def _search_scale(
+    rows: NDArray[np.integer],
+    cols: NDArray[np.integer],
+    n: FloatArray,
+    x0: FloatArray,
+    shape: tuple[int, int],
+    inv_var: float,
+) -> FloatArray:
+    """Per hyper-parameter step scale of the search: one over the square
+    root of the (per pair) curvature of the objective along it at ``x0``.
+
+    L-BFGS starts from a multiple of the identity for the curvature; an
+    action with few pairs curves its effect thousands of times less than a
+    common one, and the search would need hundreds of steps to learn that.
+    The curvature per pair is the beta-binomial's Fisher information on the
+    logit scale, ``n mu (1 - mu) (1 + kappa) / (n + kappa)``; that of log
+    kappa is left at one.
+    """
+    n_actions, n_objects = shape
+    kappa = float(np.exp(x0[-1]))
+    mu = special.expit(x0[0] + x0[1 : 1 + n_actions][rows] + x0[1 + n_actions : -1][cols])
+    information = n * mu * (1.0 - mu) * ((1.0 + kappa) / (n + kappa))
+    size = float(rows.size)
+    curvature = np.ones_like(x0)
+    curvature[0] = information.sum() / size
+    curvature[1 : 1 + n_actions] = (np.bincount(rows, information, n_actions) + inv_var) / size
+    curvature[1 + n_actions : -1] = (np.bincount(cols, information, n_objects) + inv_var) / size
+    return np.asarray(1.0 / np.sqrt(np.maximum(curvature, 1e-300)), np.float64)

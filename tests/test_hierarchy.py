@@ -1,0 +1,261 @@
+"""The hierarchical prior's fit: the fast likelihood against betaln/digamma,
+the fit against a plain optimisation of that reference, dense against pairs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy import optimize, special
+
+from semkg.hierarchy import (
+    HierarchicalPrior,
+    _Likelihood,
+    fit_hierarchical_prior,
+    fit_hierarchical_prior_pairs,
+)
+
+FloatArray = NDArray[np.float64]
+Pairs = tuple[NDArray[np.intp], NDArray[np.intp], FloatArray, FloatArray, tuple[int, int]]
+
+
+def reference(x: FloatArray, pairs: Pairs, effect_scale: float = 2.0) -> tuple[float, FloatArray]:
+    """The penalised log marginal likelihood and its gradient, written
+    directly with betaln and digamma per pair."""
+    rows, cols, k, n, (n_actions, n_objects) = pairs
+    inv_var = 1.0 / effect_scale**2
+    c, u, v, kappa = x[0], x[1 : 1 + n_actions], x[1 + n_actions : -1], np.exp(x[-1])
+    mu = np.clip(special.expit(c + u[rows] + v[cols]), 1e-12, 1 - 1e-12)
+    a, b = kappa * mu, kappa * (1 - mu)
+    loglik = special.betaln(k + a, n - k + b) - special.betaln(a, b)
+    d_total = special.digamma(n + kappa) - special.digamma(kappa)
+    d_a = special.digamma(k + a) - special.digamma(a) - d_total
+    d_b = special.digamma(n - k + b) - special.digamma(b) - d_total
+    d_eta = kappa * mu * (1 - mu) * (d_a - d_b)
+    grad = np.concatenate(
+        [
+            [d_eta.sum()],
+            np.bincount(rows, d_eta, n_actions) - inv_var * u,
+            np.bincount(cols, d_eta, n_objects) - inv_var * v,
+            [(a * d_a + b * d_b).sum()],
+        ]
+    )
+    return float(loglik.sum() - 0.5 * inv_var * (u @ u + v @ v)), grad
+
+
+def random_pairs(
+    rng: np.random.Generator,
+    n_actions: int,
+    n_objects: int,
+    size: int,
+    *,
+    rate: float,
+    large: float = 0.1,
+) -> Pairs:
+    """``size`` distinct pairs; a fraction ``large`` with up to 20000
+    episodes (beyond every finite sum), the rest up to 30; some ``k = 0``
+    and some ``k = n``."""
+    cells = rng.choice(n_actions * n_objects, size, replace=False)
+    rows, cols = cells // n_objects, cells % n_objects
+    n = np.where(
+        rng.random(size) < large, rng.integers(1, 20_000, size), rng.integers(1, 31, size)
+    ).astype(np.float64)
+    drawn = rng.binomial(n.astype(np.int64), rng.beta(4 * rate, 4 * (1 - rate), size))
+    k = drawn.astype(np.float64)
+    k[: size // 10] = 0.0
+    k[size // 10 : size // 5] = n[size // 10 : size // 5]
+    return rows.astype(np.intp), cols.astype(np.intp), k, n, (n_actions, n_objects)
+
+
+def random_point(rng: np.random.Generator, shape: tuple[int, int], spread: float) -> FloatArray:
+    x = rng.normal(0.0, spread, 2 + shape[0] + shape[1])
+    x[-1] = rng.uniform(np.log(0.05), np.log(1e4))
+    return x
+
+
+def likelihood(pairs: Pairs) -> _Likelihood:
+    rows, cols, k, n, shape = pairs
+    return _Likelihood(rows, cols, k, n, shape, 2.0)
+
+
+@pytest.mark.parametrize("rate", [0.05, 0.5, 0.95])
+@pytest.mark.parametrize("spread", [1.0, 12.0])
+def test_likelihood_equals_the_betaln_digamma_reference(rate: float, spread: float) -> None:
+    """Value and gradient agree with the per-pair special functions to
+    1e-10 relative, whichever side holds more pairs, with large n, k = 0,
+    k = n and means clipped at 0 or 1 (spread 12)."""
+    rng = np.random.default_rng(int(rate * 100 + spread))
+    pairs = random_pairs(rng, 30, 50, 900, rate=rate)
+    fast = likelihood(pairs)
+    for _ in range(4):
+        x = random_point(rng, pairs[-1], spread)
+        value, grad = fast(x)
+        expected, expected_grad = reference(x, pairs)
+        assert value == pytest.approx(expected, rel=1e-10)
+        scale = np.max(np.abs(expected_grad))
+        np.testing.assert_allclose(grad, expected_grad, rtol=1e-10, atol=1e-10 * scale)
+
+
+def test_likelihood_takes_counts_that_are_not_whole() -> None:
+    """Fractional counts (pooled weights) go through the special functions."""
+    rng = np.random.default_rng(3)
+    rows, cols, k, n, shape = random_pairs(rng, 10, 20, 150, rate=0.3)
+    pairs = (rows, cols, k * 0.75, n * 0.75 + 0.25, shape)
+    x = random_point(rng, shape, 1.0)
+    value, grad = likelihood(pairs)(x)
+    expected, expected_grad = reference(x, pairs)
+    assert value == pytest.approx(expected, rel=1e-10)
+    np.testing.assert_allclose(grad, expected_grad, rtol=1e-10, atol=1e-12)
+
+
+def test_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(4)
+    pairs = random_pairs(rng, 12, 15, 120, rate=0.2)
+    fast = likelihood(pairs)
+    x = random_point(rng, pairs[-1], 1.0)
+    x[-1] = np.log(3.0)
+    _, grad = fast(x)
+    # Large enough that the values' rounding (they sum to ~1e5) stays below 1e-8.
+    step = 1e-4
+    for i in [0, 1, 5, 12, 13, 20, x.size - 1]:
+        up, down = x.copy(), x.copy()
+        up[i] += step
+        down[i] -= step
+        numeric = (fast(up)[0] - fast(down)[0]) / (2 * step)
+        assert grad[i] == pytest.approx(numeric, rel=1e-6, abs=1e-6)
+
+
+def reference_fit(pairs: Pairs) -> FloatArray:
+    """Plain L-BFGS-B on the reference objective from a flat start, run to
+    the limits of double precision."""
+    n_actions, n_objects = pairs[-1]
+    size = pairs[0].size
+
+    def objective(x: FloatArray) -> tuple[float, FloatArray]:
+        value, grad = reference(x, pairs)
+        return -value / size, -grad / size
+
+    x0 = np.zeros(n_actions + n_objects + 2)
+    x0[-1] = np.log(2.0)
+    bounds = [(None, None)] * (n_actions + n_objects + 1) + [(np.log(0.05), np.log(1e4))]
+    result = optimize.minimize(
+        objective,
+        x0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        options={"maxiter": 20_000, "ftol": 1e-15, "gtol": 1e-12, "maxcor": 30},
+    )
+    return np.asarray(result.x, np.float64)
+
+
+def parameters(prior: HierarchicalPrior) -> FloatArray:
+    return np.concatenate(
+        [
+            [prior.intercept],
+            prior.action_effects,
+            prior.object_effects,
+            [np.log(prior.concentration)],
+        ]
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fit_finds_the_reference_maximum(seed: int) -> None:
+    """The fitted hyper-parameters are those of a plain optimisation of the
+    reference objective, to 1e-6 when run as far."""
+    rng = np.random.default_rng(seed)
+    n_actions, n_objects = 8, 12
+    u, v = rng.normal(0, 1, n_actions), rng.normal(0, 1, n_objects)
+    rows, cols = (a.ravel() for a in np.indices((n_actions, n_objects)))
+    keep = rng.random(rows.size) < 0.8
+    rows, cols = rows[keep], cols[keep]
+    n = rng.integers(1, 40, rows.size).astype(np.float64)
+    mu = special.expit(-1.0 + u[rows] + v[cols])
+    k = rng.binomial(n.astype(np.int64), rng.beta(5 * mu, 5 * (1 - mu))).astype(np.float64)
+    pairs = (rows, cols, k, n, (n_actions, n_objects))
+    expected = reference_fit(pairs)
+    prior = fit_hierarchical_prior_pairs(rows, cols, k, n, (n_actions, n_objects))
+    # The default stop (relative change of 1e-11) leaves a few 1e-6.
+    np.testing.assert_allclose(parameters(prior), expected, rtol=0, atol=1e-5)
+    tight = fit_hierarchical_prior_pairs(rows, cols, k, n, (n_actions, n_objects), tolerance=1e-13)
+    np.testing.assert_allclose(parameters(tight), expected, rtol=0, atol=1e-6)
+    # And it is a maximum of the reference: no coordinate's gradient is left.
+    _, grad = reference(parameters(tight), pairs)
+    assert np.max(np.abs(grad)) / rows.size < 1e-7
+
+
+def test_dense_and_pairs_entry_points_agree_exactly() -> None:
+    rng = np.random.default_rng(5)
+    n = rng.integers(0, 12, (9, 14))
+    n[rng.random(n.shape) < 0.4] = 0
+    k = rng.binomial(n, 0.3)
+    dense = fit_hierarchical_prior(k, n)
+    rows, cols = np.nonzero(n)
+    pairs = fit_hierarchical_prior_pairs(rows, cols, k[rows, cols], n[rows, cols], n.shape)
+    assert dense.equals(pairs)
+    # Pairs with n == 0 carry no evidence: passing them changes nothing.
+    rows, cols = (a.ravel() for a in np.indices(n.shape))
+    every = fit_hierarchical_prior_pairs(rows, cols, k.ravel(), n.ravel(), n.shape)
+    assert every.equals(dense)
+    # Another order of the pairs sums in another order: the same maximum.
+    order = rng.permutation(rows.size)
+    shuffled = fit_hierarchical_prior_pairs(
+        rows[order], cols[order], k.ravel()[order], n.ravel()[order], n.shape
+    )
+    np.testing.assert_allclose(parameters(shuffled), parameters(dense), atol=1e-6)
+
+
+def test_warm_start_reaches_the_same_maximum() -> None:
+    rng = np.random.default_rng(6)
+    n = rng.integers(1, 30, (10, 16))
+    k = rng.binomial(n, special.expit(rng.normal(-1, 1.5, n.shape)))
+    cold = fit_hierarchical_prior(k, n)
+    # A start from other counts (one action's counts dropped), as in cross-validation.
+    other = fit_hierarchical_prior(k[1:].copy(), n[1:].copy())
+    start = HierarchicalPrior(
+        other.intercept,
+        np.concatenate([[0.0], other.action_effects]),
+        other.object_effects,
+        other.concentration,
+    )
+    warm = fit_hierarchical_prior(k, n, start=start)
+    np.testing.assert_allclose(parameters(warm), parameters(cold), atol=1e-5)
+
+
+def test_pair_parameters_are_the_dense_ones_at_those_pairs() -> None:
+    rng = np.random.default_rng(7)
+    prior = HierarchicalPrior(-0.7, rng.normal(0, 1, 5), rng.normal(0, 1, 7), 3.5)
+    rows, cols = rng.integers(0, 5, 40), rng.integers(0, 7, 40)
+    np.testing.assert_allclose(prior.pair_mean(rows, cols), prior.mean()[rows, cols], rtol=1e-15)
+    np.testing.assert_allclose(prior.pair_alpha(rows, cols), prior.alpha()[rows, cols], rtol=1e-15)
+    np.testing.assert_allclose(prior.pair_beta(rows, cols), prior.beta()[rows, cols], rtol=1e-15)
+    assert prior.pair_mean(rows, cols).shape == (40,)
+
+
+def test_no_evidence_gives_the_flat_prior() -> None:
+    prior = fit_hierarchical_prior_pairs(
+        np.array([0, 1]), np.array([2, 0]), np.zeros(2), np.zeros(2), (2, 3)
+    )
+    assert prior.equals(HierarchicalPrior(0.0, np.zeros(2), np.zeros(3), 2.0))
+    empty = np.array([], np.int64)
+    assert fit_hierarchical_prior_pairs(empty, empty, empty, empty, (2, 3)).equals(prior)
+
+
+@pytest.mark.parametrize(
+    ("action", "object_", "k", "n", "message"),
+    [
+        ([0, 1], [0], [1, 1], [2, 2], "one entry per pair"),
+        ([0, 2], [0, 0], [1, 1], [2, 2], "within the shape"),
+        ([0, 1], [0, -1], [1, 1], [2, 2], "within the shape"),
+        ([0, 1], [0, 0], [3, 1], [2, 2], "involved <= episodes"),
+        ([0, 1], [0, 0], [-1, 1], [2, 2], "involved <= episodes"),
+    ],
+)
+def test_bad_pairs_are_refused(
+    action: list[int], object_: list[int], k: list[int], n: list[int], message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        fit_hierarchical_prior_pairs(
+            np.array(action), np.array(object_), np.array(k), np.array(n), (2, 2)
+        )
