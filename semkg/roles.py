@@ -40,10 +40,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from semkg.episodes import CRITERIA, CountTable
+from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase, check_is_fitted
+from semkg.pairs import PairCounts
 from semkg.stats import BetaPosterior, Label
 
-__all__ = ["ROLES", "Role", "RoleHints", "role_hints"]
+__all__ = ["ROLES", "Role", "RoleHints", "role_hints", "stored_role_hints"]
 
 
 class Role(str, Enum):
@@ -158,15 +160,43 @@ def role_hints(kb: KnowledgeBase) -> RoleHints:
     )
 
 
+def stored_role_hints(kb: KnowledgeBase) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
+    """Role codes and confidences of a sparse KB's stored pairs, aligned with
+    :attr:`~semkg.kb.KnowledgeBase.pair_counts_`.
+
+    Every other pair has no episodes, so it was never involved and its hint
+    is ``none``; the stored pairs' hints are those :func:`role_hints` gives
+    them, computed without any ``(A, O)`` array.
+
+    Raises
+    ------
+    ParameterError
+        For a dense KB (use :func:`role_hints`).
+    """
+    check_is_fitted(kb)
+    if kb.layout_ != "sparse" or kb.pairs_ is None:
+        raise ParameterError("stored_role_hints is for sparse KBs; use role_hints")
+    pairs, labels = kb.pair_counts_, kb.pairs_.labels
+    size = len(pairs)
+    codes = np.full(size, Role.NONE.code, dtype=np.int8)
+    confidence = np.ones(size)
+    means = [np.empty(size) for _ in CRITERIA]
+    for first in range(0, size, _BLOCK_PAIRS):
+        rows = slice(first, first + _BLOCK_PAIRS)
+        _block_hints(pairs, labels[rows], rows, codes[rows], confidence[rows], means)
+    return codes, confidence
+
+
 def _block_hints(
-    counts: CountTable,
+    counts: CountTable | PairCounts,
     labels: NDArray[np.int8],
     rows: slice,
     codes: NDArray[np.int8],
     confidence: NDArray[np.float64],
     means: list[NDArray[np.float64]],
 ) -> None:
-    """Fill the hints of the actions *rows* (*codes*, *confidence* are those rows' views)."""
+    """Fill the hints of the actions *rows* (*codes*, *confidence* are those rows' views);
+    for a :class:`PairCounts`, *rows* are positions of its pairs (element-wise alike)."""
     involved = counts.involved[rows]
     k_any = involved.astype(np.float64)
     conditional = [

@@ -8,6 +8,7 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 from urllib.parse import unquote, urlparse
 
 import numpy as np
@@ -23,6 +24,7 @@ from semkg.errors import KBIntegrityError, ParameterError, RDFFormatError, first
 from semkg.hierarchy import HierarchicalPrior
 from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
+from semkg.pairs import PairCounts
 from semkg.rdf._shape import parse_size_counts, parse_type_counts, remember_build_time
 from semkg.recognition import Temperatures
 from semkg.taxonomy import Taxonomy
@@ -55,6 +57,8 @@ class _TripleIndex:
         self.where = where
         self.values: dict[str, dict[str, list[object]]] = {}
         self.typed: dict[tuple[str, str], list[str]] = {}
+        #: The involvement nodes, when a reader gathered them apart (see NodeTable).
+        self.nodes: NodeTable | None = None
 
     def add(self, subject: str, predicate: str, value: object) -> None:
         """Record one triple (callers skip predicates outside :data:`_READ`)."""
@@ -154,6 +158,7 @@ _READ = _INDEXED | {
         SEMKG.credibleLevel,
         SEMKG.actionPrior,
         SEMKG.involvedEstimated,
+        SEMKG.pairStorage,
     )
 }
 
@@ -237,19 +242,28 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     build = _build(index)
     actions = _ordered_classes(index, SEMKG.Action)
     objects = _ordered_classes(index, SEMKG.Object)
-    arrays, pseudo, type_counts = _pairs(index, actions, objects)
-    counts = CountTable(
-        actions=tuple(name for _, name in actions),
-        objects=tuple(name for _, name in objects),
-        episodes=arrays[0],
-        in_hand=arrays[1],
-        moved=arrays[2],
-        state_changed=arrays[3],
-        involved=arrays[4],
-        involved_estimated=index.one(build, SEMKG.involvedEstimated) is True,
-        sources=tuple(_uri_to_path(str(u)) for u in index.all(build, PROV.used)),
-        unmeasured=_recorded_unmeasured(index, build),
-    )
+    sparse = _evidence_pairs_only(index, build)
+    shared = {
+        "actions": tuple(name for _, name in actions),
+        "objects": tuple(name for _, name in objects),
+        "involved_estimated": index.one(build, SEMKG.involvedEstimated) is True,
+        "sources": tuple(_uri_to_path(str(u)) for u in index.all(build, PROV.used)),
+        "unmeasured": _recorded_unmeasured(index, build),
+    }
+    counts: CountTable | PairCounts
+    if sparse:
+        nodes = index.nodes if index.nodes is not None else _index_nodes(index, actions, objects)
+        counts, pseudo, type_counts = _stored_pairs(nodes, index.where, actions, objects, shared)
+    else:
+        arrays, pseudo, type_counts = _pairs(index, actions, objects)
+        counts = CountTable(
+            episodes=arrays[0],
+            in_hand=arrays[1],
+            moved=arrays[2],
+            state_changed=arrays[3],
+            involved=arrays[4],
+            **shared,  # type: ignore[arg-type]
+        )
     kb = KnowledgeBase(
         rule=index.text(build, SEMKG.decisionRule),
         prior=_recorded_prior(index, build),
@@ -260,6 +274,7 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
         credible=index.number(build, SEMKG.credibleLevel),
         action_prior=index.text(build, SEMKG.actionPrior),
         taxonomy=_recorded_taxonomy(index, build, actions, objects),
+        layout="sparse" if sparse else "dense",
     )
     restored = _restored_state(
         index, build, [iri for iri, _ in actions], [iri for iri, _ in objects], type_counts, counts
@@ -286,7 +301,55 @@ _COUNT_PREDICATES = (
     SEMKG.involvedEpisodes,
 )
 
+#: The :class:`PairCounts` names of :data:`_COUNT_PREDICATES`, in that order.
+_COUNT_NAMES = ("episodes", "in_hand", "moved", "state_changed", "involved")
+
 PseudoCounts = dict[tuple[str, str], tuple[float, float]]
+
+
+class NodeTable:
+    """A sparse file's involvement nodes, gathered as flat lists (a few
+    Python numbers per node, never a dictionary per node).
+
+    Attributes
+    ----------
+    names
+        Each node's IRI, for messages.
+    action, object
+        Each node's action and object position.
+    counts
+        The nodes' counts one after the other, in :data:`_COUNT_PREDICATES` order.
+    pseudo, types
+        ``{node number: value}`` of the nodes with pseudo-counts or type counts.
+    """
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.action: list[int] = []
+        self.object: list[int] = []
+        self.counts: list[int] = []
+        self.pseudo: dict[int, tuple[float, float]] = {}
+        self.types: dict[int, list[int]] = {}
+
+    def add(
+        self,
+        name: str,
+        action: int,
+        obj: int,
+        counts: list[int],
+        pseudo: tuple[float, float] | None,
+        types: list[int] | None,
+    ) -> None:
+        """Record one node."""
+        number = len(self.names)
+        self.names.append(name)
+        self.action.append(action)
+        self.object.append(obj)
+        self.counts.extend(counts)
+        if pseudo is not None:
+            self.pseudo[number] = pseudo
+        if types is not None:
+            self.types[number] = types
 
 
 def _pairs(
@@ -333,6 +396,115 @@ def _pairs(
     if typed.any() and not typed.all():
         raise RDFFormatError(f"{where}: involvement type counts are given for some pairs only")
     return arrays, pseudo, type_counts if typed.all() else None
+
+
+def _evidence_pairs_only(index: _TripleIndex, build: str) -> bool:
+    """True when the build says only the pairs with evidence have a node
+    (``semkg:pairStorage semkg:EvidencePairs``); a build without the triple
+    (or with ``semkg:EveryPair``) has a node for every pair."""
+    stated = index.all(build, SEMKG.pairStorage)
+    if not stated:
+        return False
+    value = index.one(build, SEMKG.pairStorage)
+    if value == str(SEMKG.EvidencePairs):
+        return True
+    if value == str(SEMKG.EveryPair):
+        return False
+    raise RDFFormatError(
+        f"{index.where}: semkg:pairStorage of {build} must be semkg:EvidencePairs or "
+        f"semkg:EveryPair, found {_shown(value)}"
+    )
+
+
+def _index_nodes(
+    index: _TripleIndex, actions: list[tuple[str, str]], objects: list[tuple[str, str]]
+) -> NodeTable:
+    """The involvement nodes of an index as a :class:`NodeTable`."""
+    a_index = {iri: i for i, (iri, _) in enumerate(actions)}
+    o_index = {iri: j for j, (iri, _) in enumerate(objects)}
+    table = NodeTable()
+    for node in index.subjects(RDF.type, SEMKG.Involvement):
+        action = index.one(node, SEMKG.action)
+        obj = index.one(node, SEMKG.object)
+        if action not in a_index or obj not in o_index:
+            raise RDFFormatError(
+                f"{index.where}: involvement {node} names an undeclared action or object"
+            )
+        pseudo = (
+            (index.number(node, SEMKG.pseudoAlpha), index.number(node, SEMKG.pseudoBeta))
+            if index.has(node, SEMKG.pseudoAlpha) or index.has(node, SEMKG.pseudoBeta)
+            else None
+        )
+        types = (
+            parse_type_counts(
+                index.text(node, SEMKG.involvementTypeCounts), f"{index.where}: {node}"
+            )
+            if index.has(node, SEMKG.involvementTypeCounts)
+            else None
+        )
+        table.add(
+            node,
+            a_index[str(action)],
+            o_index[str(obj)],
+            [index.count(node, predicate) for predicate in _COUNT_PREDICATES],
+            pseudo,
+            types,
+        )
+    return table
+
+
+def _stored_pairs(
+    nodes: NodeTable,
+    where: str,
+    actions: list[tuple[str, str]],
+    objects: list[tuple[str, str]],
+    shared: dict[str, Any],
+) -> tuple[PairCounts, PseudoCounts, NDArray[np.int64] | None]:
+    """A sparse file's nodes as the stored pairs' counts, pseudo-counts and
+    involvement type counts (None when not recorded); no ``(A, O)`` array
+    is built, except the type counts the fit keeps in that shape.
+
+    Raises
+    ------
+    RDFFormatError
+        For two nodes of one pair (their counts would otherwise be summed),
+        or type counts on some nodes only.
+    """
+    action = np.asarray(nodes.action, np.int64)
+    obj = np.asarray(nodes.object, np.int64)
+    keys = action * len(objects) + obj
+    order = np.argsort(keys, kind="stable")
+    twice = np.flatnonzero(np.diff(keys[order]) == 0)
+    if twice.size:
+        first, second = int(order[twice[0]]), int(order[twice[0] + 1])
+        raise RDFFormatError(
+            f"{where}: two involvement nodes for action {actions[action[first]][1]!r} and "
+            f"object {objects[obj[first]][1]!r} ({nodes.names[first]}, {nodes.names[second]})"
+        )
+    columns = np.asarray(nodes.counts, np.int64).reshape(-1, len(_COUNT_PREDICATES))
+    counts = PairCounts.from_arrays(
+        shared["actions"],
+        shared["objects"],
+        action,
+        obj,
+        {name: columns[:, c] for c, name in enumerate(_COUNT_NAMES)},
+        involved_estimated=shared["involved_estimated"],
+        sources=shared["sources"],
+        unmeasured=shared["unmeasured"],
+    )
+    pseudo: PseudoCounts = {
+        (actions[action[n]][1], objects[obj[n]][1]): value for n, value in nodes.pseudo.items()
+    }
+    type_counts = None
+    if nodes.types:
+        if len(nodes.types) != len(keys):
+            raise RDFFormatError(f"{where}: involvement type counts are given for some pairs only")
+        type_counts = np.zeros((len(actions), len(objects), 8), np.int64)
+        positions = np.fromiter(nodes.types.keys(), np.int64, len(nodes.types))
+        type_counts[action[positions], obj[positions]] = np.asarray(
+            list(nodes.types.values()), np.int64
+        )
+    return counts, pseudo, type_counts
 
 
 def _recorded_taxonomy(
@@ -388,7 +560,7 @@ def _restored_state(
     action_iris: Sequence[str],
     object_iris: Sequence[str],
     type_counts: NDArray[np.int64] | None,
-    counts: CountTable,
+    counts: CountTable | PairCounts,
 ) -> RestoredState:
     """The learned state beyond counts that the build records (older KBs without
     it get the values a fit from counts alone gives)."""

@@ -16,6 +16,7 @@ from semkg.errors import ParameterError, RDFFormatError
 from semkg.involvement_types import TYPE_CODES
 from semkg.kb import KnowledgeBase
 from semkg.namespace import SEMKG_IRI
+from semkg.pairs import PairCounts
 
 __all__ = [
     "PREFIXES",
@@ -196,7 +197,7 @@ def parse_size_counts(text: str, where: str) -> dict[int, int]:
 
 #: prov:endedAtTime of the KBs read from RDF, valid while a KB holds the counts
 #: read with it: writing such a KB again (an export) keeps its build's time.
-_BUILD_TIMES: weakref.WeakKeyDictionary[KnowledgeBase, tuple[CountTable, str]] = (
+_BUILD_TIMES: weakref.WeakKeyDictionary[KnowledgeBase, tuple[CountTable | PairCounts, str]] = (
     weakref.WeakKeyDictionary()
 )
 
@@ -204,9 +205,14 @@ _BUILD_TIMES: weakref.WeakKeyDictionary[KnowledgeBase, tuple[CountTable, str]] =
 def build_time(kb: KnowledgeBase) -> str | None:
     """When the build of a KB read from RDF ended (None for a KB fitted since)."""
     entry = _BUILD_TIMES.get(kb)
-    return entry[1] if entry is not None and entry[0] is kb.counts_ else None
+    return entry[1] if entry is not None and entry[0] is _held_counts(kb) else None
 
 
 def remember_build_time(kb: KnowledgeBase, ended: str) -> None:
     """Record the build time a KB was read with (see :func:`build_time`)."""
-    _BUILD_TIMES[kb] = (kb.counts_, ended)
+    _BUILD_TIMES[kb] = (_held_counts(kb), ended)
+
+
+def _held_counts(kb: KnowledgeBase) -> CountTable | PairCounts:
+    """The counts object a fit keeps (a sparse KB's stored pairs, never its dense view)."""
+    return kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_

@@ -5,6 +5,12 @@ record, size terms, involvement nodes), each given what it needs; no list
 or graph of the whole KB is built, so :func:`write_kb` streams any size of
 KB to disk (Turtle, JSON-LD and RDF/XML through Oxigraph's streaming
 serialisers).
+
+A dense KB gets a node for every pair; a sparse KB (``layout="sparse"``)
+a node for each stored pair only (evidence or pseudo-counts), its build
+record saying so (``semkg:pairStorage semkg:EvidencePairs``), and no
+``(A, O)`` array is built for it: every other pair's values follow from
+the prior the file records.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import os
 from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyoxigraph
@@ -35,9 +42,11 @@ from semkg._rdfterms import (
     nt_iri,
     nt_string,
 )
+from semkg.episodes import CountTable
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
+from semkg.pairs import PairCounts
 from semkg.rdf._shape import (
     PREFIXES,
     ClassIris,
@@ -47,11 +56,14 @@ from semkg.rdf._shape import (
     format_size_counts,
     format_type_counts,
 )
-from semkg.roles import Role, RoleHints, role_hints
+from semkg.roles import Role, RoleHints, role_hints, stored_role_hints
 from semkg.stats import Label
 from semkg.taxonomy import Taxonomy
 
 __all__ = ["kb_ntriples", "kb_to_graph", "new_graph", "ntriples_stream", "write_kb"]
+
+#: Real numbers to format (float64 in either layout; numpy stubs widen slices).
+_Floats = NDArray[np.floating[Any]]
 
 
 def _p(term: URIRef) -> str:
@@ -103,10 +115,15 @@ def kb_ntriples(
     """
     check_is_fitted(kb)
     check_base(base)
-    hints = role_hints(kb) if roles is None else roles
-    if (hints.actions, hints.objects) != (kb.actions, kb.objects):
+    if roles is not None and (roles.actions, roles.objects) != (kb.actions, kb.objects):
         raise ParameterError("the role hints given are those of another KB")
     iris = class_iris(kb, base)
+    pair_lines: Iterator[str]
+    if kb.layout_ == "sparse":
+        codes, confidence = stored_role_hints(kb) if roles is None else _stored_hints(kb, roles)
+        pair_lines = _sparse_pair_lines(kb, base, iris, codes, confidence)
+    else:
+        pair_lines = _pair_lines(kb, base, iris, role_hints(kb) if roles is None else roles)
     ended = build_time(kb) or datetime.now(timezone.utc).replace(microsecond=0).isoformat()
     return itertools.chain(
         _class_lines(kb.actions, iris.actions, SEMKG.Action, _action_scores(kb)),
@@ -114,8 +131,22 @@ def kb_ntriples(
         _taxonomy_lines(kb.taxonomy_, iris),
         _build_lines(kb, base, ended),
         _size_correction_lines(kb, base, iris.actions),
-        _pair_lines(kb, base, iris, hints),
+        pair_lines,
     )
+
+
+def _stored_hints(
+    kb: KnowledgeBase, roles: RoleHints
+) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
+    """A sparse KB's stored pairs' entries of role hints given for every pair."""
+    pairs = kb.pair_counts_
+    return roles.codes[pairs.action, pairs.object], roles.confidence[pairs.action, pairs.object]
+
+
+def _held_counts(kb: KnowledgeBase) -> CountTable | PairCounts:
+    """The counts a KB holds: the stored pairs' (sparse) or the dense table,
+    for what both have (sources, unmeasured criteria, involved estimated)."""
+    return kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_
 
 
 def _class_lines(
@@ -143,10 +174,18 @@ def _action_scores(kb: KnowledgeBase) -> list[list[str]]:
         _p(SEMKG.logActionPrior),
     )
     scores = []
+    sparse = kb.layout_ == "sparse"
+    if sparse:
+        # Sums over every object, computed by the fit a block of actions at a time.
+        totals = kb.total_log_one_minus_mean_.tolist()
+        totals_not = kb.total_log_not_involved_.tolist()
     for i, n in enumerate(kb.action_episodes_.tolist()):
         row = [
-            f"{total} {nt_double(np.log1p(-kb.mean_[i]).sum())}",
-            f"{total_not} {nt_double(np.log1p(-kb.involvement_probability_[i]).sum())}",
+            f"{total} {nt_double(totals[i] if sparse else np.log1p(-kb.mean_[i]).sum())}",
+            f"{total_not} "
+            + nt_double(
+                totals_not[i] if sparse else np.log1p(-kb.involvement_probability_[i]).sum()
+            ),
             f"{episodes} {nt_count(n)}",
         ]
         prior = float(kb.action_log_prior_[i])
@@ -198,7 +237,7 @@ def _taxonomy_lines(taxonomy: Taxonomy | None, iris: ClassIris) -> Iterator[str]
 def _build_lines(kb: KnowledgeBase, base: str, ended: str) -> Iterator[str]:
     """The KB's provenance: the record, the build activity and its parameters."""
     record, build = nt_iri(base + "knowledgeBase"), nt_iri(base + "build")
-    counts, thresholds = kb.counts_, kb.thresholds
+    counts, thresholds = _held_counts(kb), kb.thresholds
     yield f"{record} {_TYPE} {_p(PROV.Entity)} ."
     yield f"{record} {_LABEL} {nt_string('semkg knowledge base', 'en')} ."
     yield f"{record} {_p(PROV.wasGeneratedBy)} {build} ."
@@ -218,6 +257,9 @@ def _build_lines(kb: KnowledgeBase, base: str, ended: str) -> Iterator[str]:
     yield f"{build} {_p(SEMKG.involvedEstimated)} {nt_boolean(counts.involved_estimated)} ."
     for criterion in counts.unmeasured:
         yield f"{build} {_p(SEMKG.unmeasuredCriterion)} {nt_string(criterion)} ."
+    if kb.layout_ == "sparse":
+        # Dense files carry no such triple (and older files none at all).
+        yield f"{build} {_p(SEMKG.pairStorage)} {_p(SEMKG.EvidencePairs)} ."
     # File names and content hashes, never paths (semkg._provenance).
     for source in counts.sources:
         yield f"{build} {_p(PROV.used)} {nt_iri(source_iri(source))} ."
@@ -272,14 +314,39 @@ def _size_correction_lines(
                 yield f"{node} {term} {nt_double(correction[i][m])} ."
 
 
-def _pair_doubles(kb: KnowledgeBase, i: int) -> list[tuple[str, NDArray[np.float64]]]:
+def _pair_doubles(kb: KnowledgeBase, i: int) -> list[tuple[str, _Floats]]:
     """The real numbers of action *i*'s involvement nodes, by predicate text."""
     mean, involved = kb.mean_[i], kb.involvement_probability_[i]
     masses = kb.masses_[i]
+    return _doubles(
+        kb.confidence_[i],
+        kb.posterior_.alpha[i],
+        kb.posterior_.beta[i],
+        mean,
+        involved,
+        kb.lower_[i],
+        kb.upper_[i],
+        masses,
+        kb.episodes_needed_[i],
+    )
+
+
+def _doubles(
+    confidence: _Floats,
+    alpha: _Floats,
+    beta: _Floats,
+    mean: _Floats,
+    involved: _Floats,
+    lower: _Floats,
+    upper: _Floats,
+    masses: _Floats,
+    needed: _Floats,
+) -> list[tuple[str, _Floats]]:
+    """The real numbers of a row of involvement nodes, by predicate text."""
     return [
-        (_p(SEMKG.confidence), kb.confidence_[i]),
-        (_p(SEMKG.alpha), kb.posterior_.alpha[i]),
-        (_p(SEMKG.beta), kb.posterior_.beta[i]),
+        (_p(SEMKG.confidence), confidence),
+        (_p(SEMKG.alpha), alpha),
+        (_p(SEMKG.beta), beta),
         (_p(SEMKG.posteriorMean), mean),
         # Logs of the predictive probabilities, so that SPARQL (which has no
         # log) can score actions for objects as a log-sum, as the core does.
@@ -287,91 +354,212 @@ def _pair_doubles(kb: KnowledgeBase, i: int) -> list[tuple[str, NDArray[np.float
         (_p(SEMKG.logOneMinusMean), np.log1p(-mean)),
         (_p(SEMKG.logInvolved), np.log(involved)),
         (_p(SEMKG.logNotInvolved), np.log1p(-involved)),
-        (_p(SEMKG.credibleLower), kb.lower_[i]),
-        (_p(SEMKG.credibleUpper), kb.upper_[i]),
+        (_p(SEMKG.credibleLower), lower),
+        (_p(SEMKG.credibleUpper), upper),
         (_p(SEMKG.probabilityRequired), masses[:, 0]),
         (_p(SEMKG.probabilityOptional), masses[:, 1]),
         (_p(SEMKG.probabilityNotRequired), masses[:, 2]),
-        (_p(SEMKG.episodesToDecide), kb.episodes_needed_[i]),
+        (_p(SEMKG.episodesToDecide), needed),
     ]
 
 
 def _pair_counts(kb: KnowledgeBase, i: int) -> list[tuple[str, NDArray[np.int64]]]:
     """The episode counts of action *i*'s involvement nodes, by predicate text."""
     counts = kb.counts_
+    return _counts(
+        counts.episodes[i], counts.involved[i], counts.in_hand[i], counts.moved[i],
+        counts.state_changed[i],
+    )  # fmt: skip
+
+
+def _counts(
+    episodes: NDArray[np.int64],
+    involved: NDArray[np.int64],
+    in_hand: NDArray[np.int64],
+    moved: NDArray[np.int64],
+    state_changed: NDArray[np.int64],
+) -> list[tuple[str, NDArray[np.int64]]]:
+    """The episode counts of a row of involvement nodes, by predicate text."""
     return [
-        (_p(SEMKG.episodes), counts.episodes[i]),
-        (_p(SEMKG.involvedEpisodes), counts.involved[i]),
-        (_p(SEMKG.graspedEpisodes), counts.in_hand[i]),
-        (_p(SEMKG.movedEpisodes), counts.moved[i]),
-        (_p(SEMKG.stateChangedEpisodes), counts.state_changed[i]),
+        (_p(SEMKG.episodes), episodes),
+        (_p(SEMKG.involvedEpisodes), involved),
+        (_p(SEMKG.graspedEpisodes), in_hand),
+        (_p(SEMKG.movedEpisodes), moved),
+        (_p(SEMKG.stateChangedEpisodes), state_changed),
     ]
 
 
-def _pair_lines(kb: KnowledgeBase, base: str, iris: ClassIris, roles: RoleHints) -> Iterator[str]:
-    """One involvement node per pair, and the class axiom of each required pair.
+class _Row:
+    """One action's involvement nodes, as Python lists ready to format
+    (indexing lists is much cheaper than numpy scalars)."""
 
-    Each action's values are converted to Python lists and formatted at once
-    (indexing lists is much cheaper than numpy scalars), one action at a time.
-    """
-    node_type, action_p, object_p, level = (
-        _p(SEMKG.Involvement),
-        _p(SEMKG.action),
-        _p(SEMKG.object),
-        _p(SEMKG.level),
-    )
-    undecided_p, types_p = _p(SEMKG.undecided), _p(SEMKG.involvementTypeCounts)
-    hint_p, hint_confidence_p = _p(SEMKG.roleHint), _p(SEMKG.roleConfidence)
-    pseudo_alpha_p, pseudo_beta_p = _p(SEMKG.pseudoAlpha), _p(SEMKG.pseudoBeta)
-    restriction, on_property, some_values = (
-        _p(OWL.Restriction),
-        _p(OWL.onProperty),
-        _p(OWL.someValuesFrom),
-    )
-    requires = _p(SEMKG.requiresObject)
-    no_role, required = Role.NONE.code, Label.REQUIRED.code
-    object_texts = [(nt_iri(o), o[len(base) :]) for o in iris.objects]
-    restrictions = 0
-    for i, action_iri in enumerate(iris.actions):
-        a, a_local = nt_iri(action_iri), action_iri[len(base) :]
-        numbers = [
-            (p, [nt_double(x) for x in values.tolist()]) for p, values in _pair_doubles(kb, i)
-        ]
-        numbers += [
-            (p, [nt_count(x) for x in values.tolist()]) for p, values in _pair_counts(kb, i)
-        ]
-        labels, undecided = kb.labels_[i].tolist(), kb.undecided_[i].tolist()
-        role_codes, role_confidence = roles.codes[i].tolist(), roles.confidence[i].tolist()
-        pseudo_alpha, pseudo_beta = kb.pseudo_alpha_[i].tolist(), kb.pseudo_beta_[i].tolist()
-        types = (
-            [nt_string(format_type_counts(cell)) for cell in kb.type_counts_[i].tolist()]
-            if kb.type_counts_ is not None
+    __slots__ = (
+        "labels", "numbers", "objects", "pseudo_alpha", "pseudo_beta", "role_codes",
+        "role_confidence", "types", "undecided",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        objects: list[tuple[str, str]],
+        doubles: list[tuple[str, _Floats]],
+        counts: list[tuple[str, NDArray[np.int64]]],
+        labels: NDArray[np.int8],
+        undecided: NDArray[np.bool_],
+        roles: tuple[NDArray[np.int8], _Floats],
+        pseudo: tuple[_Floats, _Floats],
+        types: NDArray[np.int64] | None,
+    ) -> None:
+        self.objects = objects
+        self.numbers = [(p, [nt_double(x) for x in values.tolist()]) for p, values in doubles]
+        self.numbers += [(p, [nt_count(x) for x in values.tolist()]) for p, values in counts]
+        self.labels: list[int] = labels.tolist()
+        self.undecided: list[bool] = undecided.tolist()
+        self.role_codes: list[int] = roles[0].tolist()
+        self.role_confidence: list[float] = roles[1].tolist()
+        self.pseudo_alpha: list[float] = pseudo[0].tolist()
+        self.pseudo_beta: list[float] = pseudo[1].tolist()
+        self.types = (
+            [nt_string(format_type_counts(cell)) for cell in types.tolist()]
+            if types is not None
             else None
         )
-        for j, (o, o_local) in enumerate(object_texts):
-            node = nt_iri(f"{base}Involvement_{a_local}_{o_local}")
-            yield f"{node} {_TYPE} {node_type} ."
-            yield f"{node} {action_p} {a} ."
-            yield f"{node} {object_p} {o} ."
-            yield f"{node} {level} {_LEVEL_IRIS[labels[j]]} ."
+
+
+class _NodeWriter:
+    """Formats rows of involvement nodes and the class axioms of their required
+    pairs, numbering the axioms' blank nodes across rows."""
+
+    def __init__(self, base: str) -> None:
+        self.base = base
+        self.restrictions = 0
+        self.node_type, self.action_p, self.object_p, self.level = (
+            _p(SEMKG.Involvement),
+            _p(SEMKG.action),
+            _p(SEMKG.object),
+            _p(SEMKG.level),
+        )
+        self.undecided_p, self.types_p = _p(SEMKG.undecided), _p(SEMKG.involvementTypeCounts)
+        self.hint_p, self.hint_confidence_p = _p(SEMKG.roleHint), _p(SEMKG.roleConfidence)
+        self.pseudo_alpha_p, self.pseudo_beta_p = _p(SEMKG.pseudoAlpha), _p(SEMKG.pseudoBeta)
+
+    def nodes(self, action_iri: str, row: _Row) -> Iterator[str]:
+        """The nodes of one action's row, each followed by its class axiom if required."""
+        a, a_local = nt_iri(action_iri), action_iri[len(self.base) :]
+        no_role, required = Role.NONE.code, Label.REQUIRED.code
+        labels, undecided, numbers, types = row.labels, row.undecided, row.numbers, row.types
+        role_codes, role_confidence = row.role_codes, row.role_confidence
+        pseudo_alpha, pseudo_beta = row.pseudo_alpha, row.pseudo_beta
+        for j, (o, o_local) in enumerate(row.objects):
+            node = nt_iri(f"{self.base}Involvement_{a_local}_{o_local}")
+            yield f"{node} {_TYPE} {self.node_type} ."
+            yield f"{node} {self.action_p} {a} ."
+            yield f"{node} {self.object_p} {o} ."
+            yield f"{node} {self.level} {_LEVEL_IRIS[labels[j]]} ."
             for predicate, column in numbers:
                 yield f"{node} {predicate} {column[j]} ."
-            yield f"{node} {undecided_p} {nt_boolean(undecided[j])} ."
+            yield f"{node} {self.undecided_p} {nt_boolean(undecided[j])} ."
             if types is not None:
-                yield f"{node} {types_p} {types[j]} ."
+                yield f"{node} {self.types_p} {types[j]} ."
             if role_codes[j] != no_role:
-                yield f"{node} {hint_p} {_ROLE_IRIS[role_codes[j]]} ."
-                yield f"{node} {hint_confidence_p} {nt_double(role_confidence[j])} ."
+                yield f"{node} {self.hint_p} {_ROLE_IRIS[role_codes[j]]} ."
+                yield f"{node} {self.hint_confidence_p} {nt_double(role_confidence[j])} ."
             if pseudo_alpha[j] != 0 or pseudo_beta[j] != 0:
-                yield f"{node} {pseudo_alpha_p} {nt_double(pseudo_alpha[j])} ."
-                yield f"{node} {pseudo_beta_p} {nt_double(pseudo_beta[j])} ."
+                yield f"{node} {self.pseudo_alpha_p} {nt_double(pseudo_alpha[j])} ."
+                yield f"{node} {self.pseudo_beta_p} {nt_double(pseudo_beta[j])} ."
             if labels[j] == required:
-                restrictions += 1
-                r = f"_:r{restrictions}"
-                yield f"{a} {_SUBCLASS} {r} ."
-                yield f"{r} {_TYPE} {restriction} ."
-                yield f"{r} {on_property} {requires} ."
-                yield f"{r} {some_values} {o} ."
+                yield from self.axiom(a, o)
+
+    def axiom(self, a: str, o: str) -> Iterator[str]:
+        """``a rdfs:subClassOf [owl:onProperty semkg:requiresObject; owl:someValuesFrom o]``."""
+        self.restrictions += 1
+        r = f"_:r{self.restrictions}"
+        yield f"{a} {_SUBCLASS} {r} ."
+        yield f"{r} {_TYPE} {_p(OWL.Restriction)} ."
+        yield f"{r} {_p(OWL.onProperty)} {_p(SEMKG.requiresObject)} ."
+        yield f"{r} {_p(OWL.someValuesFrom)} {o} ."
+
+
+def _pair_lines(kb: KnowledgeBase, base: str, iris: ClassIris, roles: RoleHints) -> Iterator[str]:
+    """One involvement node per pair, and the class axiom of each required pair,
+    one action at a time."""
+    writer = _NodeWriter(base)
+    object_texts = [(nt_iri(o), o[len(base) :]) for o in iris.objects]
+    for i, action_iri in enumerate(iris.actions):
+        row = _Row(
+            object_texts,
+            _pair_doubles(kb, i),
+            _pair_counts(kb, i),
+            kb.labels_[i],
+            kb.undecided_[i],
+            (roles.codes[i], roles.confidence[i]),
+            (kb.pseudo_alpha_[i], kb.pseudo_beta_[i]),
+            kb.type_counts_[i] if kb.type_counts_ is not None else None,
+        )
+        yield from writer.nodes(action_iri, row)
+
+
+def _sparse_pair_lines(
+    kb: KnowledgeBase,
+    base: str,
+    iris: ClassIris,
+    role_codes: NDArray[np.int8],
+    role_confidence: NDArray[np.float64],
+) -> Iterator[str]:
+    """A sparse KB's stored pairs' involvement nodes, and the class axiom of
+    every required pair, one action at a time; no ``(A, O)`` array is built.
+
+    A pair without a node is required only when its prior alone makes it so
+    (a flat or hierarchical prior confident enough); its axiom is written
+    all the same, so that a reasoner sees what a dense file would say.
+    """
+    values, pairs = kb.pairs_, kb.pair_counts_
+    assert values is not None
+    writer = _NodeWriter(base)
+    object_texts = [(nt_iri(o), o[len(base) :]) for o in iris.objects]
+    types = _stored_type_counts(kb)
+    unseen_rows, unseen_cols = kb._unseen_required()
+    unseen_order = np.lexsort((unseen_cols, unseen_rows))
+    unseen_rows, unseen_cols = unseen_rows[unseen_order], unseen_cols[unseen_order]
+    unseen_starts = np.searchsorted(unseen_rows, np.arange(len(iris.actions) + 1)).tolist()
+    for i, action_iri in enumerate(iris.actions):
+        here = pairs.row(i)
+        if here.start != here.stop:
+            v = values.take(here)
+            row = _Row(
+                [object_texts[j] for j in pairs.object[here].tolist()],
+                _doubles(
+                    v.confidence,
+                    v.alpha,
+                    v.beta,
+                    v.mean,
+                    kb.stored_involvement_[here],
+                    v.lower,
+                    v.upper,
+                    v.masses,
+                    v.episodes_needed,
+                ),  # fmt: skip
+                _counts(v.episodes, v.involved, v.in_hand, v.moved, v.state_changed),
+                v.labels,
+                v.undecided,
+                (role_codes[here], role_confidence[here]),
+                (v.pseudo_alpha, v.pseudo_beta),
+                types[here] if types is not None else None,
+            )
+            yield from writer.nodes(action_iri, row)
+        unseen = unseen_cols[unseen_starts[i] : unseen_starts[i + 1]].tolist()
+        for j in unseen:
+            yield from writer.axiom(nt_iri(action_iri), object_texts[j][0])
+
+
+def _stored_type_counts(kb: KnowledgeBase) -> NDArray[np.int64] | None:
+    """``(m, 8)`` involvement type counts of a sparse KB's stored pairs (None without)."""
+    types = kb.type_counts_
+    if types is None:
+        return None
+    if types.ndim == 2:  # held per stored pair already
+        return np.asarray(types, np.int64)
+    pairs = kb.pair_counts_
+    return np.asarray(types[pairs.action, pairs.object], np.int64)
 
 
 def new_graph(base: str = DEFAULT_KB_BASE) -> Graph:
