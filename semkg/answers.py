@@ -116,6 +116,11 @@ class ObjectsForAction:
     action: str
     rule: str
     objects: tuple[ObjectInvolvement, ...]
+    #: A paged answer (``objects_for(..., limit=, offset=)``): the number of
+    #: objects in all, where the page starts, and the objects per label.
+    total: int | None = None
+    offset: int = 0
+    label_counts: tuple[tuple[str, int], ...] | None = None
 
     def with_label(self, label: Label | str) -> tuple[str, ...]:
         """Names of the objects that carry *label*."""
@@ -123,11 +128,16 @@ class ObjectsForAction:
         return tuple(o.object for o in self.objects if o.label is wanted)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        answer: dict[str, Any] = {
             "action": self.action,
             "rule": self.rule,
             "objects": [o.to_dict() for o in self.objects],
         }
+        if self.total is not None:
+            answer["total"] = self.total
+            answer["offset"] = self.offset
+            answer["label_counts"] = dict(self.label_counts or ())
+        return answer
 
     def to_frame(self) -> pandas.DataFrame:
         """The objects as a :class:`pandas.DataFrame` indexed by object name.

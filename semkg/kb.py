@@ -23,7 +23,7 @@ import os
 import re
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,11 @@ from semkg.answers import (
 )
 from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, NotFittedError, ParameterError, UnknownNameError
-from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
+from semkg.hierarchy import (
+    HierarchicalPrior,
+    fit_hierarchical_prior,
+    fit_hierarchical_prior_pairs,
+)
 from semkg.involvement_types import (
     TypeModel,
     base_distribution,
@@ -47,6 +51,7 @@ from semkg.involvement_types import (
     parse_type,
     type_probabilities,
 )
+from semkg.pairs import COUNT_NAMES, PairCounts, PairValues
 from semkg.priors import HIERARCHICAL, Prior, PseudoCounts, load_pseudo_counts, parse_prior
 from semkg.recognition import (
     ACTION_PRIORS,
@@ -59,6 +64,7 @@ from semkg.recognition import (
     involvement_probability,
     normalise_log_scores,
 )
+from semkg.sparse import PairPrior, SparseColumns, decide_pairs
 from semkg.stats import (
     LABELS,
     BetaPosterior,
@@ -70,9 +76,45 @@ from semkg.stats import (
 from semkg.tables import load_tables
 from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
 
-__all__ = ["ActionPrior", "KnowledgeBase", "check_is_fitted"]
+__all__ = ["LAYOUTS", "ActionPrior", "KnowledgeBase", "check_is_fitted"]
 
-Evidence = EpisodeSet | CountTable | str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
+Evidence = (
+    EpisodeSet | CountTable | PairCounts | str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
+)
+
+#: How a fitted KB holds its pairs: ``"dense"`` (every action x object pair
+#: as an array cell), ``"sparse"`` (the pairs with evidence; the others from
+#: the prior on demand) or ``"auto"`` (sparse for large, mostly empty tables).
+LAYOUTS: tuple[str, ...] = ("auto", "dense", "sparse")
+
+#: ``layout="auto"`` goes sparse above this many action x object pairs ...
+AUTO_SPARSE_PAIRS = 1_000_000
+#: ... when at most this share of them has evidence.
+AUTO_SPARSE_DENSITY = 0.25
+#: A sparse KB builds ``(A, O)`` arrays (``labels_``, ``mean_``, ...) for code
+#: that asks for them only up to this many pairs.
+DENSE_VIEW_PAIRS = 20_000_000
+
+# The (A, O) attributes a sparse KB computes on first access (see __getattr__).
+_DENSE_VIEWS = frozenset(
+    {
+        "counts_",
+        "labels_",
+        "confidence_",
+        "masses_",
+        "undecided_",
+        "episodes_needed_",
+        "mean_",
+        "lower_",
+        "upper_",
+        "posterior_",
+        "prior_alpha_",
+        "prior_beta_",
+        "pseudo_alpha_",
+        "pseudo_beta_",
+        "involvement_probability_",
+    }
+)
 
 ActionPrior = str
 
@@ -80,6 +122,12 @@ ActionPrior = str
 #: involved in some way), or ``{object: type}`` with the three-digit
 #: involvement type ``"110"``, a dict of the three flags, or ``None``.
 Observed = Sequence[str] | Mapping[str, "str | Mapping[str, object] | None"]
+
+
+# What the (A, O, 8) type table is computed from: k, type counts, model, criteria.
+_TypeInputs = tuple[
+    NDArray[np.int64], NDArray[np.int64] | None, TypeModel | None, NDArray[np.int64]
+]
 
 
 @dataclass(frozen=True)
@@ -124,6 +172,14 @@ class KnowledgeBase:
         Object taxonomy (see :mod:`semkg.taxonomy`): ``fit`` adds every
         parent class as an object, counted per episode (present when a
         child is present, involved when a child is). Needs per-episode data.
+    layout : {"auto", "dense", "sparse"}
+        How the fitted KB holds its pairs. ``"dense"``: every action x object
+        pair as a cell of ``(A, O)`` arrays. ``"sparse"``: only the pairs with
+        evidence (an episode with the object present, or pseudo-counts); any
+        other pair's posterior is its prior, computed when asked and reported
+        exactly as a stored pair would be. ``"auto"`` (default): sparse above
+        a million pairs of which at most a quarter have evidence. Both
+        layouts answer every question identically.
 
     Attributes
     ----------
@@ -155,6 +211,17 @@ class KnowledgeBase:
         The calibrated temperatures of :meth:`actions_for` (see :mod:`semkg.recognition`).
     action_episodes_ : ndarray
         ``(A,)`` episodes per action (from counts alone: the largest pair count).
+    layout_ : str
+        ``"dense"`` or ``"sparse"``, as *layout* resolved.
+    pair_counts_ : PairCounts
+        The counts of the stored pairs (every pair in the dense layout).
+    pairs_ : PairValues or None
+        Sparse layout: the learned values of the stored pairs, aligned with
+        :attr:`pair_counts_` (dense layout: ``None``; the arrays above hold them).
+
+    A sparse KB computes the ``(A, O)`` attributes above when they are
+    first read, up to :data:`DENSE_VIEW_PAIRS` pairs; its own questions
+    (:meth:`objects_for`, :meth:`actions_for`, :meth:`pair`) never need them.
 
     Notes
     -----
@@ -179,6 +246,7 @@ class KnowledgeBase:
         credible: float = 0.95,
         action_prior: ActionPrior = "episodes",
         taxonomy: Taxonomy | str | os.PathLike[str] | None = None,
+        layout: str = "auto",
     ) -> None:
         self.rule = rule
         self.prior = prior
@@ -189,6 +257,7 @@ class KnowledgeBase:
         self.credible = credible
         self.action_prior = action_prior
         self.taxonomy = taxonomy
+        self.layout = layout
 
     # -- parameters ---------------------------------------------------------
 
@@ -204,6 +273,7 @@ class KnowledgeBase:
             "credible": self.credible,
             "action_prior": self.action_prior,
             "taxonomy": self.taxonomy,
+            "layout": self.layout,
         }
 
     # Validated views of the constructor's parameters. They are settings, not
@@ -285,23 +355,60 @@ class KnowledgeBase:
             tables to read (see :func:`semkg.tables.load_tables`).
         """
         counts, episodes = self._evidence(data)
-        self._learn(counts, episodes)
+        self._learn_layout(counts, episodes)
         return self
 
-    def _fit_restored(self, counts: CountTable, restored: RestoredState) -> KnowledgeBase:
+    def _fit_restored(
+        self, counts: CountTable | PairCounts, restored: RestoredState
+    ) -> KnowledgeBase:
         """Rebuild a stored KB from its counts and the learned state it records
         (used by :mod:`semkg.rdf`): the same KB as the fit that wrote it."""
         # The counts hold the taxonomy's classes already: only the parameter is resolved.
         self.taxonomy_: Taxonomy | None = self._taxonomy()
-        self._learn(counts, None, restored)
+        self._learn_layout(counts, None, restored)
         return self
+
+    def _resolve_layout(self, counts: CountTable | PairCounts) -> str:
+        """``"dense"`` or ``"sparse"``: the *layout* parameter applied to these counts."""
+        if self.layout not in LAYOUTS:
+            raise ParameterError(
+                f"layout must be one of {', '.join(LAYOUTS)}, found {self.layout!r}"
+            )
+        if self.layout != "auto":
+            return str(self.layout)
+        n_actions, n_objects = counts.shape
+        cells = n_actions * n_objects
+        stored = (
+            int(np.count_nonzero(counts.episodes))
+            if isinstance(counts, PairCounts)
+            else int(np.count_nonzero(counts.episodes))
+        )
+        sparse = cells > AUTO_SPARSE_PAIRS and stored <= AUTO_SPARSE_DENSITY * cells
+        return "sparse" if sparse else "dense"
+
+    def _learn_layout(
+        self,
+        counts: CountTable | PairCounts,
+        episodes: EpisodeSet | None,
+        restored: RestoredState | None = None,
+    ) -> None:
+        """Learn in the layout the parameter asks for these counts."""
+        for name in _DENSE_VIEWS | {"pair_counts_"}:
+            self.__dict__.pop(name, None)  # views of an earlier fit
+        self.__dict__.pop("_required_cache", None)
+        if self._resolve_layout(counts) == "sparse":
+            pairs = counts if isinstance(counts, PairCounts) else PairCounts.from_table(counts)
+            self._learn_sparse(pairs, episodes, restored)
+        else:
+            table = counts.to_table() if isinstance(counts, PairCounts) else counts
+            self._learn(table, episodes, restored)
 
     def partial_fit(self, data: Evidence) -> KnowledgeBase:
         """Add more episodes; gives exactly the KB that fitting all at once gives.
 
         The Beta posterior is conjugate, so pooling counts is all it takes.
         """
-        if not hasattr(self, "counts_"):
+        if not _is_fitted(self):
             return self.fit(data)
         counts, episodes = self._evidence(data)
         pooled_episodes = None
@@ -310,13 +417,19 @@ class KnowledgeBase:
                 pooled_episodes = self.episodes_.concat(episodes)
             except ValueError as err:
                 raise EpisodeFormatError(str(err)) from err
-        pooled = self.counts_ + counts
+        pooled: CountTable | PairCounts
         if pooled_episodes is not None:
             pooled = pooled_episodes.counts()
-        self._learn(pooled, pooled_episodes)
+        elif self.layout_ == "sparse" or isinstance(counts, PairCounts):
+            mine = self.pair_counts_ if self.layout_ == "sparse" else self.counts_
+            pooled = _as_pairs(mine) + _as_pairs(counts)
+        else:
+            assert isinstance(counts, CountTable)
+            pooled = self.counts_ + counts
+        self._learn_layout(pooled, pooled_episodes)
         return self
 
-    def _evidence(self, data: Evidence) -> tuple[CountTable, EpisodeSet | None]:
+    def _evidence(self, data: Evidence) -> tuple[CountTable | PairCounts, EpisodeSet | None]:
         """The evidence of *data*, with the taxonomy's parent classes added."""
         counts, episodes = _as_evidence(data)
         taxonomy = self._taxonomy()
@@ -353,6 +466,9 @@ class KnowledgeBase:
                 f"found {self.action_prior!r}"
             )
         pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
+        self.layout_ = "dense"
+        self.pairs_: PairValues | None = None
+        self._names = (counts.actions, counts.objects)
         hierarchical: HierarchicalPrior | None = None
         if prior is None:
             hierarchical = (
@@ -397,10 +513,13 @@ class KnowledgeBase:
         self.upper_ = decision.upper
         self._learn_recognition(counts, episodes, restored)
 
-    def _learn_recognition(
-        self, counts: CountTable, episodes: EpisodeSet | None, restored: RestoredState | None
+    def _recognition_inputs(
+        self,
+        counts: CountTable | PairCounts,
+        episodes: EpisodeSet | None,
+        restored: RestoredState | None,
     ) -> None:
-        """The involvement-type model, action prior, size term and calibrated temperatures."""
+        """The type counts and model, episodes per action and size counts."""
         if restored is not None:
             type_counts = restored.type_counts
             gamma = restored.type_concentration
@@ -408,7 +527,6 @@ class KnowledgeBase:
             type_model = (
                 TypeModel(base, float(gamma)) if base is not None and gamma is not None else None
             )
-            temperatures = restored.temperatures
             action_episodes = restored.action_episodes
             size_counts = restored.size_counts
         else:
@@ -420,33 +538,147 @@ class KnowledgeBase:
                 if episodes is not None
                 else counts.episodes_per_action()
             )
-            temperatures = (
-                fit_temperatures(episodes, self._fold_prior, self.action_prior)
-                if episodes is not None
-                else Temperatures()
-            )
-        criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
         self.type_counts_ = type_counts
         self.type_model_ = type_model
         self.action_episodes_ = np.asarray(action_episodes, np.int64)
         self.action_log_prior_ = action_log_prior(self.action_episodes_, self.action_prior)
-        self.temperatures_ = temperatures
+        self.size_counts_ = size_counts
+        self._type_table: NDArray[np.float64] | None = None
+
+    def _learn_temperatures(
+        self, episodes: EpisodeSet | None, restored: RestoredState | None
+    ) -> None:
+        if restored is not None:
+            self.temperatures_ = restored.temperatures
+        elif episodes is not None:
+            self.temperatures_ = fit_temperatures(episodes, self._fold_prior, self.action_prior)
+        else:
+            self.temperatures_ = Temperatures()
+
+    def _learn_recognition(
+        self, counts: CountTable, episodes: EpisodeSet | None, restored: RestoredState | None
+    ) -> None:
+        """The involvement-type model, action prior, size term and calibrated temperatures."""
+        self._recognition_inputs(counts, episodes, restored)
+        self._learn_temperatures(episodes, restored)
+        criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
         self.involvement_probability_ = involvement_probability(
             self.mean_, counts.episodes, self.action_episodes_
         )
-        self._type_table: NDArray[np.float64] | None = None
-        self._type_inputs = (counts.involved, type_counts, type_model, criteria)
-        self.size_counts_ = size_counts
-        sizes = (
-            fit_size_model(self.involvement_probability_, size_counts)
-            if size_counts is not None
+        self._type_inputs: _TypeInputs | None = (
+            counts.involved,
+            self.type_counts_,
+            self.type_model_,
+            criteria,
+        )
+        with np.errstate(divide="ignore"):
+            self.total_log_one_minus_mean_ = np.log1p(-self.mean_).sum(axis=1)
+            self.total_log_not_involved_ = np.log1p(-self.involvement_probability_).sum(axis=1)
+        self._fit_sizes()
+
+    def _fit_sizes(self) -> None:
+        self.size_model_ = (
+            fit_size_model(self.involvement_probability_, self.size_counts_)
+            if self.size_counts_ is not None
             else None
         )
-        self.size_model_ = sizes
         self._scorer = self._build_scorer()
+
+    def _learn_sparse(
+        self,
+        pairs: PairCounts,
+        episodes: EpisodeSet | None,
+        restored: RestoredState | None = None,
+    ) -> None:
+        """Learn the stored pairs only: those with evidence and those with pseudo-counts."""
+        rule = self.decision_rule
+        prior = self.flat_prior
+        thresholds = self.thresholds
+        if self.action_prior not in ACTION_PRIORS:
+            raise ParameterError(
+                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, "
+                f"found {self.action_prior!r}"
+            )
+        pairs, pseudo = self._stored_pairs(pairs)
+        hierarchical: HierarchicalPrior | None = None
+        if prior is None:
+            if restored is not None and restored.hierarchical_prior is not None:
+                hierarchical = restored.hierarchical_prior
+            else:
+                seen = pairs.episodes > 0
+                hierarchical = fit_hierarchical_prior_pairs(
+                    pairs.action[seen],
+                    pairs.object[seen],
+                    pairs.involved[seen],
+                    pairs.episodes[seen],
+                    pairs.shape,
+                )
+        pair_prior = PairPrior(prior, hierarchical)
+        self.layout_ = "sparse"
+        self._names = (pairs.actions, pairs.objects)
+        self.pair_counts_ = pairs
+        self._pair_prior = pair_prior
+        self.pairs_ = decide_pairs(
+            pairs.action,
+            pairs.object,
+            {name: getattr(pairs, name) for name in COUNT_NAMES},
+            pair_prior.of(pairs.action, pairs.object),
+            pseudo,
+            rule,
+            thresholds,
+        )
+        self.episodes_ = episodes
+        self._action_positions = {name: i for i, name in enumerate(pairs.actions)}
+        self._object_positions = {name: j for j, name in enumerate(pairs.objects)}
+        self.hierarchical_prior_ = hierarchical
+        self._recognition_inputs(pairs, episodes, restored)
+        stored_types = (
+            self.type_counts_[pairs.action, pairs.object] if self.type_counts_ is not None else None
+        )
+        self._columns = SparseColumns(
+            self.pairs_, pairs, pair_prior, self.action_episodes_, stored_types, self.type_model_
+        )
+        self.stored_involvement_ = self._columns.stored_involvement
+        self.total_log_not_involved_ = self._columns.total_not_involved
+        self.total_log_one_minus_mean_ = self._columns.total_log_one_minus_mean
+        self._type_inputs = None
+        self._learn_temperatures(episodes, restored)
+        self._fit_sizes()
+
+    def _stored_pairs(
+        self, pairs: PairCounts
+    ) -> tuple[PairCounts, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """The pairs a sparse KB stores (evidence or pseudo-counts), and their pseudo-counts."""
+        seen = pairs.episodes > 0
+        if not seen.all():
+            pairs = pairs.take(np.flatnonzero(seen))
+        pseudo = self._pseudo_counts()
+        if not pseudo:
+            return pairs, (np.zeros(len(pairs)), np.zeros(len(pairs)))
+        a_index = {a: i for i, a in enumerate(pairs.actions)}
+        o_index = {o: j for j, o in enumerate(pairs.objects)}
+        keyed = {
+            (
+                _lookup(action, a_index, "action", "pseudo-counts name unknown action"),
+                _lookup(obj, o_index, "object", "pseudo-counts name unknown object"),
+            ): values
+            for (action, obj), values in pseudo.items()
+        }
+        wanted_a = np.array([i for i, _ in keyed], np.int64)
+        wanted_o = np.array([j for _, j in keyed], np.int64)
+        pairs = pairs.with_pairs(wanted_a, wanted_o)
+        positions = pairs.find(wanted_a, wanted_o)
+        alpha, beta = np.zeros(len(pairs)), np.zeros(len(pairs))
+        alpha[positions] = [a for a, _ in keyed.values()]
+        beta[positions] = [b for _, b in keyed.values()]
+        return pairs, (alpha, beta)
 
     def _build_scorer(self) -> ActionScorer:
         """The one action scorer, over the fitted recognition state."""
+        if self.layout_ == "sparse":
+            return ActionScorer(
+                self._columns, None, self.action_log_prior_, self.temperatures_, self.size_model_
+            )
         return ActionScorer(
             self.involvement_probability_,
             lambda: self.type_probability_,
@@ -462,8 +694,131 @@ class KnowledgeBase:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        if "involvement_probability_" in state:  # fitted
+        if "action_log_prior_" in state:  # fitted
             self._scorer = self._build_scorer()
+
+    # -- the sparse layout's dense views --------------------------------------
+
+    def __getattr__(self, name: str) -> Any:
+        # Called only when normal lookup fails: a sparse KB's (A, O) arrays,
+        # or a dense KB's pair table, built on first access and kept.
+        state = self.__dict__
+        layout = state.get("layout_")
+        if layout == "sparse" and name in _DENSE_VIEWS:
+            self._materialise()
+            return state[name]
+        if layout == "dense" and name == "pair_counts_":
+            table = state["counts_"]
+            state[name] = PairCounts.from_table(table, keep=np.ones(table.shape, bool))
+            return state[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _materialise(self) -> None:
+        """Build the ``(A, O)`` attributes of a sparse KB (small KBs only)."""
+        n_actions, n_objects = self.pair_counts_.shape
+        cells = n_actions * n_objects
+        if cells > DENSE_VIEW_PAIRS:
+            raise ParameterError(
+                f"this sparse KB has {n_actions} x {n_objects} = {cells:,} pairs, too many for "
+                f"(A, O) arrays (at most {DENSE_VIEW_PAIRS:,}): use objects_for, actions_for, "
+                "pair, pair_values or the stored pairs (pairs_, pair_counts_)"
+            )
+        action, obj = np.divmod(np.arange(cells, dtype=np.int64), max(n_objects, 1))
+        values = self.pair_values(action, obj)
+        shape = (n_actions, n_objects)
+        self.__dict__.update(
+            counts_=self.pair_counts_.to_table(),
+            labels_=values.labels.reshape(shape),
+            confidence_=values.confidence.reshape(shape),
+            masses_=values.masses.reshape(shape + (3,)),
+            undecided_=values.undecided.reshape(shape),
+            episodes_needed_=values.episodes_needed.reshape(shape),
+            mean_=values.mean.reshape(shape),
+            lower_=values.lower.reshape(shape),
+            upper_=values.upper.reshape(shape),
+            posterior_=BetaPosterior(values.alpha.reshape(shape), values.beta.reshape(shape)),
+            prior_alpha_=values.prior_alpha.reshape(shape),
+            prior_beta_=values.prior_beta.reshape(shape),
+            pseudo_alpha_=values.pseudo_alpha.reshape(shape),
+            pseudo_beta_=values.pseudo_beta.reshape(shape),
+            involvement_probability_=self._columns.involvement(np.arange(n_objects)),
+        )
+
+    def pair_values(
+        self,
+        action: NDArray[np.integer] | Sequence[int],
+        obj: NDArray[np.integer] | Sequence[int],
+        *,
+        episodes_needed: bool = True,
+    ) -> PairValues:
+        """The learned values of any pairs, given as action and object indices.
+
+        In the sparse layout a pair that is not stored is computed from its
+        prior, exactly as a stored pair with no episodes would be.
+
+        Parameters
+        ----------
+        action, obj
+            ``(m,)`` indices into :attr:`actions` and :attr:`objects`.
+        episodes_needed
+            Whether to search how many more episodes would decide each pair
+            (the slowest part; 0 where not computed).
+        """
+        check_is_fitted(self)
+        a = np.asarray(action, np.int64).ravel()
+        o = np.asarray(obj, np.int64).ravel()
+        if self.layout_ == "dense":
+            return self._dense_values(a, o)
+        assert self.pairs_ is not None
+        position = self.pair_counts_.find(a, o)
+        stored = np.flatnonzero(position >= 0)
+        unseen = np.flatnonzero(position < 0)
+        if unseen.size == 0:
+            found = self.pairs_.take(position)
+            return found if episodes_needed else _without_needed(found)
+        fresh = decide_pairs(
+            a[unseen],
+            o[unseen],
+            None,
+            self._pair_prior.of(a[unseen], o[unseen]),
+            None,
+            self.decision_rule,
+            self.thresholds,
+            episodes_needed=episodes_needed,
+        )
+        if stored.size == 0:
+            return fresh
+        kept = self.pairs_.take(position[stored])
+        if not episodes_needed:
+            kept = _without_needed(kept)
+        joined = PairValues.concat([kept, fresh])
+        return joined.take(np.argsort(np.concatenate([stored, unseen]), kind="stable"))
+
+    def _dense_values(self, a: NDArray[np.int64], o: NDArray[np.int64]) -> PairValues:
+        c = self.counts_
+        return PairValues(
+            action=a,
+            object=o,
+            episodes=c.episodes[a, o],
+            involved=c.involved[a, o],
+            in_hand=c.in_hand[a, o],
+            moved=c.moved[a, o],
+            state_changed=c.state_changed[a, o],
+            prior_alpha=self.prior_alpha_[a, o],
+            prior_beta=self.prior_beta_[a, o],
+            pseudo_alpha=self.pseudo_alpha_[a, o],
+            pseudo_beta=self.pseudo_beta_[a, o],
+            alpha=self.posterior_.alpha[a, o],
+            beta=self.posterior_.beta[a, o],
+            mean=self.mean_[a, o],
+            lower=self.lower_[a, o],
+            upper=self.upper_[a, o],
+            labels=self.labels_[a, o],
+            confidence=self.confidence_[a, o],
+            masses=self.masses_[a, o],
+            undecided=self.undecided_[a, o],
+            episodes_needed=self.episodes_needed_[a, o],
+        )
 
     @property
     def type_probability_(self) -> NDArray[np.float64]:
@@ -472,6 +827,10 @@ class KnowledgeBase:
         :mod:`semkg.involvement_types`. Computed on first use and kept."""
         check_is_fitted(self)
         if self._type_table is None:
+            if self._type_inputs is None:  # sparse layout: from its dense views
+                counts = self.counts_
+                criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
+                self._type_inputs = (counts.involved, self.type_counts_, self.type_model_, criteria)
             involved, type_counts, type_model, criteria = self._type_inputs
             self._type_table = type_probabilities(
                 self.involvement_probability_, involved, type_counts, type_model, criteria
@@ -530,13 +889,13 @@ class KnowledgeBase:
     def actions(self) -> tuple[str, ...]:
         """The known action names."""
         check_is_fitted(self)
-        return self.counts_.actions
+        return self._names[0]
 
     @property
     def objects(self) -> tuple[str, ...]:
         """The known object names."""
         check_is_fitted(self)
-        return self.counts_.objects
+        return self._names[1]
 
     @property
     def n_episodes_(self) -> int:
@@ -559,64 +918,123 @@ class KnowledgeBase:
 
     def label(self, action: str, obj: str) -> Label:
         """The label of one pair."""
-        return LABELS[int(self.labels_[self.action_index(action), self.object_index(obj)])]
+        return self.pair(action, obj).label
 
     def pair(self, action: str, obj: str) -> PairSummary:
         """Everything known about one pair."""
         return self._summary(self.action_index(action), self.object_index(obj))
 
     def _summary(self, i: int, j: int) -> PairSummary:
-        c = self.counts_
-        return PairSummary(
-            action=c.actions[i],
-            object=c.objects[j],
-            label=LABELS[int(self.labels_[i, j])],
-            confidence=float(self.confidence_[i, j]),
-            alpha=float(self.posterior_.alpha[i, j]),
-            beta=float(self.posterior_.beta[i, j]),
-            mean=float(self.mean_[i, j]),
-            interval=(float(self.lower_[i, j]), float(self.upper_[i, j])),
-            episodes=int(c.episodes[i, j]),
-            involved=int(c.involved[i, j]),
-            in_hand=int(c.in_hand[i, j]),
-            moved=int(c.moved[i, j]),
-            state_changed=int(c.state_changed[i, j]),
-            undecided=bool(self.undecided_[i, j]),
-            episodes_needed=float(self.episodes_needed_[i, j]),
-            masses=(
-                float(self.masses_[i, j, 0]),
-                float(self.masses_[i, j, 1]),
-                float(self.masses_[i, j, 2]),
-            ),
+        return self._summaries(self.pair_values([i], [j]))[0]
+
+    def _summaries(self, values: PairValues) -> list[PairSummary]:
+        """One :class:`PairSummary` per entry of *values* (lists, not numpy scalars)."""
+        actions, objects = self.actions, self.objects
+        masses = values.masses.tolist()
+        columns = zip(
+            values.action.tolist(),
+            values.object.tolist(),
+            values.labels.tolist(),
+            values.confidence.tolist(),
+            values.alpha.tolist(),
+            values.beta.tolist(),
+            values.mean.tolist(),
+            values.lower.tolist(),
+            values.upper.tolist(),
+            values.episodes.tolist(),
+            values.involved.tolist(),
+            values.in_hand.tolist(),
+            values.moved.tolist(),
+            values.state_changed.tolist(),
+            values.undecided.tolist(),
+            values.episodes_needed.tolist(),
+            masses,
+            strict=True,
         )
+        return [
+            PairSummary(
+                action=actions[i],
+                object=objects[j],
+                label=LABELS[label],
+                confidence=confidence,
+                alpha=alpha,
+                beta=beta,
+                mean=mean,
+                interval=(lower, upper),
+                episodes=n,
+                involved=k,
+                in_hand=in_hand,
+                moved=moved,
+                state_changed=state_changed,
+                undecided=undecided,
+                episodes_needed=needed,
+                masses=(mass[0], mass[1], mass[2]),
+            )
+            for (
+                i,
+                j,
+                label,
+                confidence,
+                alpha,
+                beta,
+                mean,
+                lower,
+                upper,
+                n,
+                k,
+                in_hand,
+                moved,
+                state_changed,
+                undecided,
+                needed,
+                mass,
+            ) in columns
+        ]
 
     def to_records(self) -> list[dict[str, Any]]:
         """One JSON-ready dict per pair, actions outer, objects inner: a
         table view without pandas."""
         check_is_fitted(self)
-        return [
-            self._summary(i, j).to_dict()
-            for i in range(len(self.actions))
-            for j in range(len(self.objects))
-        ]
+        n_actions, n_objects = len(self.actions), len(self.objects)
+        action, obj = np.divmod(np.arange(n_actions * n_objects, dtype=np.int64), max(n_objects, 1))
+        return [summary.to_dict() for summary in self._summaries(self.pair_values(action, obj))]
 
     # -- the two questions --------------------------------------------------
 
-    def objects_for(self, action: str) -> ObjectsForAction:
+    def objects_for(
+        self, action: str, *, limit: int | None = None, offset: int = 0
+    ) -> ObjectsForAction:
         """The objects of *action*: required first, then optional, then not
-        required; within a label by decreasing posterior mean."""
+        required; within a label by decreasing posterior mean.
+
+        Parameters
+        ----------
+        action
+            The action's name.
+        limit, offset
+            A page of the answer: *limit* objects from position *offset*
+            (default: every object). A paged answer also says how many
+            objects there are in all and how many carry each label.
+        """
         i = self.action_index(action)
+        if limit is not None and limit < 1:
+            raise ParameterError(f"limit must be at least 1, found {limit}")
+        if offset < 0:
+            raise ParameterError(f"offset must be 0 or more, found {offset}")
+        values = self._row_values(i)
         # One lexsort and one tolist per column: this answers robots over
         # HTTP, so no per-object numpy scalar work.
-        order = np.lexsort((np.arange(len(self.objects)), -self.mean_[i], self.labels_[i]))
-        labels = self.labels_[i, order].tolist()
-        confidence = self.confidence_[i, order].tolist()
-        mean = self.mean_[i, order].tolist()
-        lower = self.lower_[i, order].tolist()
-        upper = self.upper_[i, order].tolist()
-        episodes = self.counts_.episodes[i, order].tolist()
-        involved = self.counts_.involved[i, order].tolist()
-        undecided = self.undecided_[i, order].tolist()
+        order = np.lexsort((np.arange(len(self.objects)), -values.mean, values.labels))
+        page = order[offset:] if limit is None else order[offset : offset + limit]
+        chosen = values.take(page)
+        labels = chosen.labels.tolist()
+        confidence = chosen.confidence.tolist()
+        mean = chosen.mean.tolist()
+        lower = chosen.lower.tolist()
+        upper = chosen.upper.tolist()
+        episodes = chosen.episodes.tolist()
+        involved = chosen.involved.tolist()
+        undecided = chosen.undecided.tolist()
         objects = self.objects  # a checked property: read once, not per row
         rows = [
             ObjectInvolvement(
@@ -629,11 +1047,130 @@ class KnowledgeBase:
                 involved=involved[r],
                 undecided=undecided[r],
             )
-            for r, j in enumerate(order.tolist())
+            for r, j in enumerate(page.tolist())
         ]
+        paged = limit is not None or offset > 0
+        tally = np.bincount(values.labels, minlength=len(LABELS)).tolist()
         return ObjectsForAction(
-            action=self.actions[i], rule=self.decision_rule.value, objects=tuple(rows)
+            action=self.actions[i],
+            rule=self.decision_rule.value,
+            objects=tuple(rows),
+            total=len(order) if paged else None,
+            offset=offset,
+            label_counts=tuple((LABELS[c].value, n) for c, n in enumerate(tally))
+            if paged
+            else None,
         )
+
+    def _row_values(self, i: int) -> PairValues:
+        """Every object's values for action *i*, in object order (no episodes-to-decide)."""
+        n_objects = len(self.objects)
+        if self.layout_ == "dense":
+            c = self.counts_
+            zeros = np.zeros(n_objects)
+            return PairValues(
+                action=np.full(n_objects, i, np.int64),
+                object=np.arange(n_objects, dtype=np.int64),
+                episodes=c.episodes[i],
+                involved=c.involved[i],
+                in_hand=c.in_hand[i],
+                moved=c.moved[i],
+                state_changed=c.state_changed[i],
+                prior_alpha=self.prior_alpha_[i],
+                prior_beta=self.prior_beta_[i],
+                pseudo_alpha=self.pseudo_alpha_[i],
+                pseudo_beta=self.pseudo_beta_[i],
+                alpha=self.posterior_.alpha[i],
+                beta=self.posterior_.beta[i],
+                mean=self.mean_[i],
+                lower=self.lower_[i],
+                upper=self.upper_[i],
+                labels=self.labels_[i],
+                confidence=self.confidence_[i],
+                masses=self.masses_[i],
+                undecided=self.undecided_[i],
+                episodes_needed=zeros,
+            )
+        return self.pair_values(
+            np.full(n_objects, i, np.int64),
+            np.arange(n_objects, dtype=np.int64),
+            episodes_needed=False,
+        )
+
+    def _required_by_action(self) -> list[NDArray[np.int64]]:
+        """Per action, the sorted indices of its required objects (computed once)."""
+        cached: list[NDArray[np.int64]] | None = self.__dict__.get("_required_cache")
+        if cached is not None:
+            return cached
+        code = Label.REQUIRED.code
+        n_actions = len(self.actions)
+        if self.layout_ == "dense":
+            rows, cols = np.nonzero(self.labels_ == code)
+        else:
+            assert self.pairs_ is not None
+            hit = self.pairs_.labels == code
+            unseen_rows, unseen_cols = self._unseen_required()
+            rows = np.concatenate([self.pairs_.action[hit], unseen_rows])
+            cols = np.concatenate([self.pairs_.object[hit], unseen_cols])
+            order = np.lexsort((cols, rows))
+            rows, cols = rows[order], cols[order]
+        starts = np.searchsorted(rows, np.arange(n_actions + 1))
+        result = [cols[starts[i] : starts[i + 1]].astype(np.int64) for i in range(n_actions)]
+        self.__dict__["_required_cache"] = result
+        return result
+
+    def _unseen_required(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The pairs a sparse KB does not store whose prior alone makes them required.
+
+        A required pair's mass above the *required* threshold is the largest of
+        three, so at least 1/3. Under a Beta prior of fixed concentration that
+        mass grows with the prior mean, so only pairs whose logit
+        ``c + u_a + v_o`` reaches the point where it is 1/3 can be required:
+        those few are found by binary search over the sorted object effects
+        and then decided exactly. No other pair is touched.
+        """
+        empty = np.zeros(0, np.int64)
+        if self.decision_rule is DecisionRule.THESIS:
+            return empty, empty  # a pair with no episodes is not required under the thesis rule
+        n_actions, n_objects = len(self.actions), len(self.objects)
+        flat, hierarchical = self.flat_prior, self.hierarchical_prior_
+        if flat is not None:
+            one = decide_pairs(
+                np.zeros(1, np.int64),
+                np.zeros(1, np.int64),
+                None,
+                (np.full(1, flat.alpha), np.full(1, flat.beta)),
+                None,
+                self.decision_rule,
+                self.thresholds,
+                episodes_needed=False,
+            )
+            if one.labels[0] != Label.REQUIRED.code:
+                return empty, empty
+            candidates = [np.arange(n_objects, dtype=np.int64)] * n_actions
+        else:
+            assert hierarchical is not None
+            threshold = _required_logit(hierarchical.concentration, self.thresholds.required)
+            if threshold is None:
+                return empty, empty
+            effects = hierarchical.object_effects
+            by_effect = np.argsort(effects, kind="stable").astype(np.int64)
+            sorted_effects = effects[by_effect]
+            # A small margin: the exact decision below has the last word.
+            needed = threshold - hierarchical.intercept - hierarchical.action_effects - 1e-6
+            first = np.searchsorted(sorted_effects, needed)
+            candidates = [by_effect[first[i] :] for i in range(n_actions)]
+        rows = np.concatenate(
+            [np.full(len(c), i, np.int64) for i, c in enumerate(candidates)] or [empty]
+        )
+        cols = np.concatenate(candidates or [empty]).astype(np.int64)
+        if rows.size == 0:
+            return empty, empty
+        unseen = self.pair_counts_.find(rows, cols) < 0
+        rows, cols = rows[unseen], cols[unseen]
+        values = self.pair_values(rows, cols, episodes_needed=False)
+        hit = values.labels == Label.REQUIRED.code
+        return rows[hit], cols[hit]
 
     def actions_for(self, observed: Observed, *, closed_world: bool = False) -> ActionsForObjects:
         """The posterior over actions given the objects in view.
@@ -670,16 +1207,14 @@ class KnowledgeBase:
         probability = np.exp(normalise_log_scores(scores_row)[0])
         log_score = scores_row[0]
         given = set(columns)
-        required_code = Label.REQUIRED.code
+        required = self._required_by_action()
         scores = [
             ActionScore(
                 action=self.actions[i],
                 probability=float(probability[i]),
                 log_score=float(log_score[i]),
                 required_missing=tuple(
-                    self.objects[j]
-                    for j in np.flatnonzero(self.labels_[i] == required_code)
-                    if j not in given
+                    self.objects[j] for j in required[i].tolist() if j not in given
                 ),
             )
             for i in range(len(self.actions))
@@ -760,9 +1295,16 @@ class KnowledgeBase:
         then by how many they require; actions matching none are left out.
         """
         columns = list(dict.fromkeys(self.object_index(o) for o in objects))
+        n_actions = len(self.actions)
+        grid = self.pair_values(
+            np.repeat(np.arange(n_actions, dtype=np.int64), len(columns)),
+            np.tile(np.asarray(columns, np.int64), n_actions),
+            episodes_needed=False,
+        )
+        by_action = grid.labels.reshape(n_actions, len(columns)).tolist()
         matches = []
         for i, action in enumerate(self.actions):
-            codes = self.labels_[i]
+            codes = dict(zip(columns, by_action[i], strict=True))
             required = tuple(self.objects[j] for j in columns if codes[j] == Label.REQUIRED.code)
             optional = tuple(self.objects[j] for j in columns if codes[j] == Label.OPTIONAL.code)
             if required or optional:
@@ -787,17 +1329,35 @@ class KnowledgeBase:
             and _same_optional(self.type_counts_, other.type_counts_)
             and _same_optional(self.size_counts_, other.size_counts_)
         )
-        if not same_settings or not self.counts_.equals(other.counts_):
+        mine, theirs = self._evidence_pairs(), other._evidence_pairs()
+        if not same_settings or not mine.equals(theirs):
             return False
-        if self.counts_.unmeasured != other.counts_.unmeasured:
+        if mine.unmeasured != theirs.unmeasured:
             return False
         return self.nonzero_pseudo_counts() == other.nonzero_pseudo_counts() and _taxonomy_links(
             self
         ) == _taxonomy_links(other)
 
+    def _evidence_pairs(self) -> PairCounts:
+        """The counts of the pairs with at least one episode, in either layout."""
+        if self.layout_ == "dense":
+            return PairCounts.from_table(self.counts_)
+        pairs = self.pair_counts_
+        return pairs.take(np.flatnonzero(pairs.episodes > 0))
+
     def nonzero_pseudo_counts(self) -> PseudoCounts:
         """The per-pair pseudo-counts in effect (pairs with any)."""
         check_is_fitted(self)
+        if self.pairs_ is not None:
+            values = self.pairs_
+            keep = np.flatnonzero((values.pseudo_alpha != 0) | (values.pseudo_beta != 0))
+            return {
+                (self.actions[int(values.action[p])], self.objects[int(values.object[p])]): (
+                    float(values.pseudo_alpha[p]),
+                    float(values.pseudo_beta[p]),
+                )
+                for p in keep.tolist()
+            }
         result: PseudoCounts = {}
         for i, j in zip(
             *np.nonzero((self.pseudo_alpha_ != 0) | (self.pseudo_beta_ != 0)), strict=False
@@ -811,7 +1371,7 @@ class KnowledgeBase:
     def __repr__(self) -> str:
         fitted = (
             f", {len(self.actions)} actions x {len(self.objects)} objects"
-            if hasattr(self, "counts_")
+            if _is_fitted(self)
             else ", not fitted"
         )
         return f"KnowledgeBase(rule={self.rule!r}, prior={str(self.prior)!r}{fitted})"
@@ -848,8 +1408,13 @@ def check_is_fitted(kb: KnowledgeBase) -> None:
     ...     print(error)
     this KnowledgeBase is not fitted yet: call fit(episodes) first
     """
-    if not hasattr(kb, "counts_"):
+    if not _is_fitted(kb):
         raise NotFittedError("this KnowledgeBase is not fitted yet: call fit(episodes) first")
+
+
+def _is_fitted(kb: KnowledgeBase) -> bool:
+    # Read the instance dict: a sparse KB's dense views must not be built to answer this.
+    return "_names" in vars(kb)
 
 
 def _deprecated(old: str, new: str) -> None:
@@ -872,10 +1437,41 @@ def _taxonomy_links(kb: KnowledgeBase) -> list[tuple[str, str]]:
     return sorted(taxonomy.links()) if taxonomy is not None else []
 
 
-def _as_evidence(data: Evidence) -> tuple[CountTable, EpisodeSet | None]:
+def _required_logit(concentration: float, required: float) -> float | None:
+    """The prior logit below which a zero-count pair's mass above *required* is
+    under 1/3 (so it cannot be required); ``None`` when it never reaches 1/3."""
+    from scipy import special
+
+    def mass(logit: float) -> float:
+        mean = float(special.expit(logit))
+        alpha, beta = concentration * mean, concentration * (1.0 - mean)
+        return float(special.betainc(beta, alpha, 1.0 - required))
+
+    low, high = -60.0, 60.0
+    if mass(high) < 1.0 / 3.0:
+        return None
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        if mass(middle) < 1.0 / 3.0:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+def _without_needed(values: PairValues) -> PairValues:
+    """*values* with no episodes-to-decide figures (as a fresh computation without them)."""
+    return replace(values, episodes_needed=np.zeros(len(values)))
+
+
+def _as_pairs(counts: CountTable | PairCounts) -> PairCounts:
+    return counts if isinstance(counts, PairCounts) else PairCounts.from_table(counts)
+
+
+def _as_evidence(data: Evidence) -> tuple[CountTable | PairCounts, EpisodeSet | None]:
     if isinstance(data, EpisodeSet):
         return data.counts(), data
-    if isinstance(data, CountTable):
+    if isinstance(data, (CountTable, PairCounts)):
         return data, None
     paths = [data] if isinstance(data, (str, os.PathLike)) else list(data)
     table = load_tables(paths)

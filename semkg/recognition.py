@@ -65,7 +65,7 @@ from __future__ import annotations
 import zlib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,6 +78,8 @@ __all__ = [
     "ACTION_PRIORS",
     "SIZE_SMOOTHING",
     "ActionScorer",
+    "DenseColumns",
+    "InvolvementColumns",
     "Observations",
     "SizeModel",
     "Temperatures",
@@ -282,15 +284,81 @@ def fit_size_model(
     return SizeModel(np.asarray(correction, np.float64), np.asarray(beyond, np.float64))
 
 
-class ActionScorer:
-    """Log tables of one fitted KB, ready to score observations.
+class DenseColumns:
+    """The log involvement tables of every pair, as ``(A, O)`` arrays.
 
     Parameters
     ----------
     involvement
         ``(A, O)`` predictive involvement probability ``p``.
     type_probability
-        ``(A, O, 8)`` predictive type probabilities (type 0 = ``1 - p``).
+        ``(A, O, 8)`` predictive type probabilities (type 0 = ``1 - p``), or a
+        function computing them on the first typed query.
+    """
+
+    def __init__(
+        self,
+        involvement: FloatArray,
+        type_probability: FloatArray | Callable[[], FloatArray],
+    ) -> None:
+        with np.errstate(divide="ignore"):
+            self.log_involved_table = np.log(involvement)
+            self.log_not_involved_table = np.log1p(-involvement)
+        self._type_probability = type_probability
+        self._log_type: FloatArray | None = None
+        self.n_actions = int(involvement.shape[0])
+        self.total_not_involved = self.log_not_involved_table.sum(axis=1)
+
+    @property
+    def log_type_table(self) -> FloatArray:
+        """``(A, O, 8)`` log type probabilities, computed on the first typed query
+        (eight numbers per pair: large KBs asked by names never pay for them)."""
+        if self._log_type is None:
+            table = self._type_probability
+            table = table() if callable(table) else table
+            with np.errstate(divide="ignore"):
+                self._log_type = np.log(table)
+        return self._log_type
+
+    def log_involved(self, obj: IntArray) -> FloatArray:
+        """``(A, len(obj))`` ``log p`` of the given objects."""
+        return self.log_involved_table[:, obj]
+
+    def log_not_involved(self, obj: IntArray) -> FloatArray:
+        """``(A, len(obj))`` ``log (1 - p)`` of the given objects."""
+        return self.log_not_involved_table[:, obj]
+
+    def log_type(self, obj: IntArray, kind: IntArray) -> FloatArray:
+        """``(A, len(obj))`` log probability of each given object's type."""
+        flat = self.log_type_table.reshape(self.n_actions, -1)
+        return flat[:, obj * 8 + kind]
+
+
+class InvolvementColumns(Protocol):
+    """What the scorer reads of a KB: log involvement terms of the given objects
+    (:class:`DenseColumns`, or a sparse KB's columns computed on demand)."""
+
+    n_actions: int
+    total_not_involved: FloatArray
+
+    def log_involved(self, obj: IntArray) -> FloatArray: ...
+
+    def log_not_involved(self, obj: IntArray) -> FloatArray: ...
+
+    def log_type(self, obj: IntArray, kind: IntArray) -> FloatArray: ...
+
+
+class ActionScorer:
+    """Log tables of one fitted KB, ready to score observations.
+
+    Parameters
+    ----------
+    involvement
+        ``(A, O)`` predictive involvement probability ``p``, or the
+        :class:`InvolvementColumns` of a sparse KB.
+    type_probability
+        ``(A, O, 8)`` predictive type probabilities (type 0 = ``1 - p``), or a
+        function computing them; ignored when *involvement* is columns.
     log_prior
         ``(A,)`` log prior over actions.
     temperatures
@@ -301,47 +369,34 @@ class ActionScorer:
 
     def __init__(
         self,
-        involvement: FloatArray,
-        type_probability: FloatArray | Callable[[], FloatArray],
+        involvement: FloatArray | InvolvementColumns,
+        type_probability: FloatArray | Callable[[], FloatArray] | None,
         log_prior: FloatArray,
         temperatures: Temperatures,
         sizes: SizeModel | None = None,
     ) -> None:
-        with np.errstate(divide="ignore"):
-            self.log_involved = np.log(involvement)
-            self.log_not_involved = np.log1p(-involvement)
-        self._type_probability = type_probability
-        self._log_type: FloatArray | None = None
-        self.total_not_involved = self.log_not_involved.sum(axis=1)
+        if isinstance(involvement, np.ndarray):
+            if type_probability is None:
+                raise ValueError("dense involvement needs its type probabilities")
+            involvement = DenseColumns(involvement, type_probability)
+        self.columns: InvolvementColumns = involvement
         self.log_prior = log_prior
         self.temperatures = temperatures
         self.sizes = sizes
 
-    @property
-    def log_type(self) -> FloatArray:
-        """``(A, O, 8)`` log type probabilities, computed on the first typed query
-        (eight numbers per pair: large KBs asked by names never pay for them)."""
-        if self._log_type is None:
-            table = self._type_probability
-            table = table() if callable(table) else table
-            with np.errstate(divide="ignore"):
-                self._log_type = np.log(table)
-        return self._log_type
-
     def log_likelihood(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` log-likelihood of every observation (untempered)."""
-        n_actions = self.log_involved.shape[0]
+        columns = self.columns
+        n_actions = columns.n_actions
         typed = batch.kind >= 0
         # One (A, entries) table of each entry's log term, then a sparse sum per row.
-        terms = self.log_involved[:, batch.obj]
+        terms = columns.log_involved(batch.obj)
         if typed.any():
             terms = np.where(
-                typed[None, :],
-                self.log_type.reshape(n_actions, -1)[:, batch.obj * 8 + np.maximum(batch.kind, 0)],
-                terms,
+                typed[None, :], columns.log_type(batch.obj, np.maximum(batch.kind, 0)), terms
             )
         if closed_world:
-            terms = terms - self.log_not_involved[:, batch.obj]
+            terms = terms - columns.log_not_involved(batch.obj)
         from scipy import sparse  # on first use: keeps it off the import path
 
         summing = sparse.csr_matrix(
@@ -350,7 +405,7 @@ class ActionScorer:
         )
         loglik = np.asarray(summing @ terms.T, np.float64).reshape(batch.count, n_actions)
         if closed_world:
-            loglik = loglik + self.total_not_involved[None, :]
+            loglik = loglik + columns.total_not_involved[None, :]
             if self.sizes is not None:
                 sizes = np.bincount(batch.row, minlength=batch.count).astype(np.intp)
                 loglik = loglik + self.sizes.of(sizes)

@@ -1,0 +1,282 @@
+"""The sparse layout of a knowledge base: pairs with evidence stored, the rest from the prior.
+
+A pair no episode showed together (the object never present where the
+action was done) has zero counts, so its posterior is its prior: under the
+hierarchical prior ``Beta(kappa mu, kappa (1 - mu))`` with
+``logit mu = c + u_a + v_o`` (:mod:`semkg.hierarchy`), under a flat prior
+the same Beta for every pair. A sparse KB therefore stores the pairs with
+evidence (or with pseudo-counts) as :class:`~semkg.pairs.PairValues` and
+computes any other pair when asked, through the same decision path
+(:func:`semkg.stats.decide`) as a stored one: label, confidence, mean and
+interval come out exactly as a dense KB would hold them.
+
+The one quantity that concerns every pair is the closed world's sum of
+``log(1 - p)`` per action (:mod:`semkg.recognition`); it is computed once,
+a block of actions at a time, so memory stays bounded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import special
+
+from semkg.episodes import CRITERIA
+from semkg.hierarchy import HierarchicalPrior
+from semkg.involvement_types import TypeModel, type_probabilities
+from semkg.pairs import PairCounts, PairValues
+from semkg.priors import Prior
+from semkg.stats import DecisionRule, Thresholds, decide
+
+__all__ = [
+    "BLOCK_CELLS",
+    "PairPrior",
+    "SparseColumns",
+    "decide_pairs",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Pairs computed at a time when a pass must visit every pair (bounds memory).
+BLOCK_CELLS = 4_000_000
+
+
+class PairPrior:
+    """Each pair's prior ``(alpha0, beta0)`` before pseudo-counts, for any pairs.
+
+    Parameters
+    ----------
+    flat
+        The flat prior, or ``None`` for the hierarchical one.
+    hierarchical
+        The fitted hierarchical prior (when *flat* is ``None``).
+    """
+
+    def __init__(self, flat: Prior | None, hierarchical: HierarchicalPrior | None) -> None:
+        if flat is None and hierarchical is None:
+            raise ValueError("a pair prior needs a flat or a hierarchical prior")
+        self.flat = flat
+        self.hierarchical = hierarchical
+
+    def of(self, action: IntArray, obj: IntArray) -> tuple[FloatArray, FloatArray]:
+        """``(alpha0, beta0)`` of the given pairs, as the dense ``(A, O)`` prior has them."""
+        if self.flat is not None:
+            shape = np.shape(action)
+            return np.full(shape, self.flat.alpha), np.full(shape, self.flat.beta)
+        h = self.hierarchical
+        assert h is not None
+        # (c + u_a) + v_o, in the order HierarchicalPrior.mean() adds them.
+        mean = special.expit(h.intercept + h.action_effects[action] + h.object_effects[obj])
+        return h.concentration * mean, h.concentration * (1.0 - mean)
+
+    def block(self, first: int, last: int, n_objects: int) -> tuple[FloatArray, FloatArray]:
+        """``(last - first, O)`` prior of actions ``first..last-1`` against every object."""
+        if self.flat is not None:
+            shape = (last - first, n_objects)
+            return np.full(shape, self.flat.alpha), np.full(shape, self.flat.beta)
+        h = self.hierarchical
+        assert h is not None
+        mean = special.expit(
+            h.intercept + h.action_effects[first:last, None] + h.object_effects[None, :]
+        )
+        return h.concentration * mean, h.concentration * (1.0 - mean)
+
+
+def decide_pairs(
+    action: IntArray,
+    obj: IntArray,
+    counts: dict[str, IntArray] | None,
+    base: tuple[FloatArray, FloatArray],
+    pseudo: tuple[FloatArray, FloatArray] | None,
+    rule: DecisionRule,
+    thresholds: Thresholds,
+    *,
+    episodes_needed: bool = True,
+) -> PairValues:
+    """The :class:`PairValues` of the given pairs (counts ``None``: no episodes).
+
+    The same computation as a dense fit's, entry by entry: the prior is
+    *base* plus *pseudo*, the criteria's prior *base*.
+    """
+    m = np.shape(action)[0]
+    zeros = np.zeros(m, np.int64)
+    c = counts or {}
+    n = c.get("episodes", zeros)
+    k = c.get("involved", zeros)
+    criteria = np.stack([c.get(criterion.value, zeros) for criterion in CRITERIA], axis=-1)
+    pseudo_alpha = pseudo[0] if pseudo is not None else np.zeros(m)
+    pseudo_beta = pseudo[1] if pseudo is not None else np.zeros(m)
+    prior_alpha = base[0] + pseudo_alpha
+    prior_beta = base[1] + pseudo_beta
+    decision = decide(
+        k,
+        n,
+        criteria,
+        (prior_alpha, prior_beta),
+        rule,
+        thresholds,
+        criterion_prior=base,
+        episodes_needed=episodes_needed,
+    )
+    posterior = decision.posterior
+    return PairValues(
+        action=np.asarray(action, np.int64),
+        object=np.asarray(obj, np.int64),
+        episodes=np.asarray(n, np.int64),
+        involved=np.asarray(k, np.int64),
+        in_hand=np.asarray(criteria[:, 0], np.int64),
+        moved=np.asarray(criteria[:, 1], np.int64),
+        state_changed=np.asarray(criteria[:, 2], np.int64),
+        prior_alpha=prior_alpha,
+        prior_beta=prior_beta,
+        pseudo_alpha=pseudo_alpha,
+        pseudo_beta=pseudo_beta,
+        alpha=posterior.alpha,
+        beta=posterior.beta,
+        mean=np.asarray(posterior.mean(), np.float64),
+        lower=decision.lower,
+        upper=decision.upper,
+        labels=decision.labels,
+        confidence=decision.confidence,
+        masses=decision.masses,
+        undecided=decision.undecided,
+        episodes_needed=decision.episodes_needed,
+    )
+
+
+def presence(episodes: NDArray[np.integer], per_action: FloatArray) -> FloatArray:
+    """Share of the action's episodes with the object present, ``(n + 1/2) / (N_a + 1)``
+    capped at 1 (*per_action* broadcast against *episodes*), as
+    :func:`semkg.recognition.involvement_probability` has it."""
+    share = (np.asarray(episodes, np.float64) + 0.5) / (per_action + 1.0)
+    return np.asarray(np.minimum(share, 1.0), np.float64)
+
+
+class SparseColumns:
+    """The scorer's involvement columns of a sparse KB, computed on demand.
+
+    For the given objects, every action's predictive involvement ``p`` (a
+    stored pair's, or the prior's for the others) and its logs; the closed
+    world's per-action sum over every object is computed once, here, a
+    block of actions at a time.
+
+    Parameters
+    ----------
+    stored, counts
+        The stored pairs' values and counts (aligned).
+    prior
+        Each pair's prior.
+    per_action
+        ``(A,)`` episodes of each action ``N_a``.
+    type_counts, type_model
+        ``(m, 8)`` stored pairs' type counts and the fitted type model
+        (per-episode data), or both ``None``.
+    """
+
+    def __init__(
+        self,
+        stored: PairValues,
+        counts: PairCounts,
+        prior: PairPrior,
+        per_action: IntArray,
+        type_counts: IntArray | None,
+        type_model: TypeModel | None,
+    ) -> None:
+        self.stored = stored
+        self.counts = counts
+        self.prior = prior
+        self.per_action = np.asarray(per_action, np.float64)
+        self.type_counts = type_counts
+        self.type_model = type_model
+        self.n_actions = len(counts.actions)
+        self.n_objects = len(counts.objects)
+        self.stored_involvement = self.stored.mean * presence(
+            self.stored.episodes, self.per_action[self.stored.action]
+        )
+        self.total_not_involved, self.total_log_one_minus_mean = self._totals()
+
+    # -- columns ---------------------------------------------------------------
+
+    def _unseen_mean(self, action: IntArray, obj: IntArray) -> FloatArray:
+        alpha, beta = self.prior.of(action, obj)
+        return np.asarray(alpha / (alpha + beta), np.float64)
+
+    def involvement(self, obj: IntArray) -> FloatArray:
+        """``(A, len(obj))`` predictive involvement probability of the given objects."""
+        obj = np.asarray(obj, np.int64)
+        actions = np.arange(self.n_actions, dtype=np.int64)
+        grid_a = np.repeat(actions[:, None], obj.size, axis=1)
+        grid_o = np.broadcast_to(obj[None, :], grid_a.shape)
+        mean = self._unseen_mean(grid_a, grid_o)
+        table = mean * presence(np.zeros_like(grid_a), self.per_action[:, None])
+        for c, j in enumerate(obj.tolist()):
+            positions = self.counts.column(j)
+            table[self.counts.action[positions], c] = self.stored_involvement[positions]
+        return np.asarray(table, np.float64)
+
+    def log_involved(self, obj: IntArray) -> FloatArray:
+        with np.errstate(divide="ignore"):
+            return np.asarray(np.log(self.involvement(obj)), np.float64)
+
+    def log_not_involved(self, obj: IntArray) -> FloatArray:
+        return np.asarray(np.log1p(-self.involvement(obj)), np.float64)
+
+    def log_type(self, obj: IntArray, kind: IntArray) -> FloatArray:
+        """``(A, len(obj))`` log probability of each given object's type."""
+        obj = np.asarray(obj, np.int64)
+        involvement = self.involvement(obj)
+        shape = involvement.shape
+        involved = np.zeros(shape, np.int64)
+        criteria = np.zeros(shape + (3,), np.int64)
+        types = np.zeros(shape + (8,), np.int64) if self.type_counts is not None else None
+        for c, j in enumerate(obj.tolist()):
+            positions = self.counts.column(j)
+            rows = self.counts.action[positions]
+            involved[rows, c] = self.stored.involved[positions]
+            criteria[rows, c, 0] = self.stored.in_hand[positions]
+            criteria[rows, c, 1] = self.stored.moved[positions]
+            criteria[rows, c, 2] = self.stored.state_changed[positions]
+            if types is not None and self.type_counts is not None:
+                types[rows, c] = self.type_counts[positions]
+        model = (
+            TypeModel(self.type_model.base[:, obj, :], self.type_model.concentration)
+            if self.type_model is not None and types is not None
+            else None
+        )
+        table = type_probabilities(involvement, involved, types, model, criteria)
+        picked = np.take_along_axis(table, np.asarray(kind)[None, :, None], axis=2)[..., 0]
+        with np.errstate(divide="ignore"):
+            return np.asarray(np.log(picked), np.float64)
+
+    # -- every pair, block by block ------------------------------------------------
+
+    def blocks(self) -> Iterator[tuple[int, int, FloatArray, FloatArray]]:
+        """``(first, last, mean, involvement)`` of every action against every
+        object, ``(last - first, O)`` at a time."""
+        step = max(1, BLOCK_CELLS // max(self.n_objects, 1))
+        starts = self.counts.row_starts
+        for first in range(0, self.n_actions, step):
+            last = min(self.n_actions, first + step)
+            alpha, beta = self.prior.block(first, last, self.n_objects)
+            mean = alpha / (alpha + beta)
+            inside = slice(int(starts[first]), int(starts[last]))
+            rows = self.counts.action[inside] - first
+            cols = self.counts.object[inside]
+            mean[rows, cols] = self.stored.mean[inside]
+            share = presence(np.zeros(1, np.int64), self.per_action[first:last, None])
+            table = mean * share
+            table[rows, cols] = self.stored_involvement[inside]
+            yield first, last, np.asarray(mean, np.float64), np.asarray(table, np.float64)
+
+    def _totals(self) -> tuple[FloatArray, FloatArray]:
+        """``(A,)`` sums over every object of ``log(1 - p)`` (the closed world's
+        term) and of ``log(1 - mean)``, summed per row as a dense table is."""
+        not_involved = np.zeros(self.n_actions)
+        one_minus_mean = np.zeros(self.n_actions)
+        for first, last, mean, table in self.blocks():
+            not_involved[first:last] = np.log1p(-table).sum(axis=1)
+            one_minus_mean[first:last] = np.log1p(-mean).sum(axis=1)
+        return not_involved, one_minus_mean
