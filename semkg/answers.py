@@ -6,8 +6,9 @@ CLI, the HTTP server and notebooks print the same thing.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, overload
 
 from semkg.display import actions_html, objects_html, records_frame
 from semkg.stats import Label
@@ -167,6 +168,57 @@ class ObjectsForAction:
         return objects_html(self)
 
 
+class LazyNames(Sequence[str]):
+    """A tuple of names computed when first read.
+
+    :meth:`KnowledgeBase.actions_for` gives every action's required objects
+    that were not seen; on a KB of thousands of actions most of those lists
+    are never read, so each is computed on first use. It compares, hashes,
+    prints and pickles as the tuple it holds.
+    """
+
+    __slots__ = ("_load", "_names")
+
+    def __init__(self, load: Callable[[], tuple[str, ...]]) -> None:
+        self._load: Callable[[], tuple[str, ...]] | None = load
+        self._names: tuple[str, ...] | None = None
+
+    def _value(self) -> tuple[str, ...]:
+        if self._names is None:
+            assert self._load is not None
+            self._names, self._load = tuple(self._load()), None
+        return self._names
+
+    @overload
+    def __getitem__(self, index: int) -> str: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> tuple[str, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> str | tuple[str, ...]:
+        return self._value()[index]
+
+    def __len__(self) -> int:
+        return len(self._value())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._value())
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, (LazyNames, tuple)):
+            return self._value() == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._value())
+
+    def __repr__(self) -> str:
+        return repr(self._value())
+
+    def __reduce__(self) -> tuple[type[tuple[str, ...]], tuple[tuple[str, ...]]]:
+        return (tuple, (self._value(),))
+
+
 @dataclass(frozen=True)
 class ActionScore:
     """One action's line in the answer to *actions for objects*."""
@@ -174,7 +226,7 @@ class ActionScore:
     action: str
     probability: float
     log_score: float
-    required_missing: tuple[str, ...] = field(default=())
+    required_missing: Sequence[str] = field(default=())
 
     def to_dict(self) -> dict[str, Any]:
         return {

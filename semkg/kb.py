@@ -24,6 +24,7 @@ import re
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,7 @@ from numpy.typing import NDArray
 from semkg.answers import (
     ActionScore,
     ActionsForObjects,
+    LazyNames,
     ObjectInvolvement,
     ObjectsForAction,
     PairSummary,
@@ -396,6 +398,7 @@ class KnowledgeBase:
         for name in _DENSE_VIEWS | {"pair_counts_"}:
             self.__dict__.pop(name, None)  # views of an earlier fit
         self.__dict__.pop("_required_cache", None)
+        self.__dict__.pop("_effect_order", None)
         if self._resolve_layout(counts) == "sparse":
             pairs = counts if isinstance(counts, PairCounts) else PairCounts.from_table(counts)
             self._learn_sparse(pairs, episodes, restored)
@@ -1097,42 +1100,36 @@ class KnowledgeBase:
             episodes_needed=False,
         )
 
-    def _required_by_action(self) -> list[NDArray[np.int64]]:
-        """Per action, the sorted indices of its required objects (computed once)."""
-        cached: list[NDArray[np.int64]] | None = self.__dict__.get("_required_cache")
-        if cached is not None:
-            return cached
+    def _required_of(self, i: int) -> NDArray[np.int64]:
+        """The sorted indices of action *i*'s required objects (kept once computed)."""
+        cache: dict[int, NDArray[np.int64]] = self.__dict__.setdefault("_required_cache", {})
+        if i in cache:
+            return cache[i]
         code = Label.REQUIRED.code
-        n_actions = len(self.actions)
         if self.layout_ == "dense":
-            rows, cols = np.nonzero(self.labels_ == code)
+            found = np.flatnonzero(self.labels_[i] == code).astype(np.int64)
         else:
             assert self.pairs_ is not None
-            hit = self.pairs_.labels == code
-            unseen_rows, unseen_cols = self._unseen_required()
-            rows = np.concatenate([self.pairs_.action[hit], unseen_rows])
-            cols = np.concatenate([self.pairs_.object[hit], unseen_cols])
-            order = np.lexsort((cols, rows))
-            rows, cols = rows[order], cols[order]
-        starts = np.searchsorted(rows, np.arange(n_actions + 1))
-        result = [cols[starts[i] : starts[i + 1]].astype(np.int64) for i in range(n_actions)]
-        self.__dict__["_required_cache"] = result
-        return result
+            row = self.pair_counts_.row(i)
+            stored = self.pairs_.object[row][self.pairs_.labels[row] == code]
+            found = np.sort(np.concatenate([stored, self._unseen_required(i)]))
+        cache[i] = found
+        return found
 
-    def _unseen_required(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """The pairs a sparse KB does not store whose prior alone makes them required.
+    def _unseen_required(self, i: int) -> NDArray[np.int64]:
+        """The objects a sparse KB does not store for action *i* whose prior alone
+        makes the pair required.
 
         A required pair's mass above the *required* threshold is the largest of
         three, so at least 1/3. Under a Beta prior of fixed concentration that
-        mass grows with the prior mean, so only pairs whose logit
+        mass grows with the prior mean, so only objects whose logit
         ``c + u_a + v_o`` reaches the point where it is 1/3 can be required:
-        those few are found by binary search over the sorted object effects
-        and then decided exactly. No other pair is touched.
+        those are found by binary search over the sorted object effects and
+        then decided exactly; no other pair is touched.
         """
         empty = np.zeros(0, np.int64)
         if self.decision_rule is DecisionRule.THESIS:
-            return empty, empty  # a pair with no episodes is not required under the thesis rule
-        n_actions, n_objects = len(self.actions), len(self.objects)
+            return empty  # a pair with no episodes is not required under the thesis rule
         flat, hierarchical = self.flat_prior, self.hierarchical_prior_
         if flat is not None:
             one = decide_pairs(
@@ -1146,31 +1143,29 @@ class KnowledgeBase:
                 episodes_needed=False,
             )
             if one.labels[0] != Label.REQUIRED.code:
-                return empty, empty
-            candidates = [np.arange(n_objects, dtype=np.int64)] * n_actions
+                return empty
+            candidates = np.arange(len(self.objects), dtype=np.int64)
         else:
             assert hierarchical is not None
-            threshold = _required_logit(hierarchical.concentration, self.thresholds.required)
+            order = self.__dict__.get("_effect_order")
+            if order is None:
+                threshold = _required_logit(hierarchical.concentration, self.thresholds.required)
+                by_effect = np.argsort(hierarchical.object_effects, kind="stable")
+                order = (threshold, by_effect, hierarchical.object_effects[by_effect])
+                self.__dict__["_effect_order"] = order
+            threshold, by_effect, sorted_effects = order
             if threshold is None:
-                return empty, empty
-            effects = hierarchical.object_effects
-            by_effect = np.argsort(effects, kind="stable").astype(np.int64)
-            sorted_effects = effects[by_effect]
+                return empty
             # A small margin: the exact decision below has the last word.
-            needed = threshold - hierarchical.intercept - hierarchical.action_effects - 1e-6
-            first = np.searchsorted(sorted_effects, needed)
-            candidates = [by_effect[first[i] :] for i in range(n_actions)]
-        rows = np.concatenate(
-            [np.full(len(c), i, np.int64) for i, c in enumerate(candidates)] or [empty]
-        )
-        cols = np.concatenate(candidates or [empty]).astype(np.int64)
-        if rows.size == 0:
-            return empty, empty
-        unseen = self.pair_counts_.find(rows, cols) < 0
-        rows, cols = rows[unseen], cols[unseen]
-        values = self.pair_values(rows, cols, episodes_needed=False)
-        hit = values.labels == Label.REQUIRED.code
-        return rows[hit], cols[hit]
+            needed = threshold - hierarchical.intercept - hierarchical.action_effects[i] - 1e-6
+            candidates = np.sort(by_effect[np.searchsorted(sorted_effects, needed) :])
+        rows = np.full(candidates.size, i, np.int64)
+        unseen = self.pair_counts_.find(rows, candidates) < 0
+        candidates = candidates[unseen]
+        if candidates.size == 0:
+            return empty
+        values = self.pair_values(rows[unseen], candidates, episodes_needed=False)
+        return np.asarray(candidates[values.labels == Label.REQUIRED.code], np.int64)
 
     def actions_for(self, observed: Observed, *, closed_world: bool = False) -> ActionsForObjects:
         """The posterior over actions given the objects in view.
@@ -1206,16 +1201,13 @@ class KnowledgeBase:
         scores_row = self._scorer.log_score(batch, closed_world=closed_world)
         probability = np.exp(normalise_log_scores(scores_row)[0])
         log_score = scores_row[0]
-        given = set(columns)
-        required = self._required_by_action()
+        given = frozenset(columns)
         scores = [
             ActionScore(
                 action=self.actions[i],
                 probability=float(probability[i]),
                 log_score=float(log_score[i]),
-                required_missing=tuple(
-                    self.objects[j] for j in required[i].tolist() if j not in given
-                ),
+                required_missing=LazyNames(partial(self._missing, i, given)),
             )
             for i in range(len(self.actions))
         ]
@@ -1225,6 +1217,11 @@ class KnowledgeBase:
             closed_world=closed_world,
             actions=tuple(scores),
         )
+
+    def _missing(self, i: int, given: frozenset[int]) -> tuple[str, ...]:
+        """Action *i*'s required objects that are not among *given*."""
+        objects = self.objects
+        return tuple(objects[j] for j in self._required_of(i).tolist() if j not in given)
 
     def action_log_posterior(
         self, batch: Observations, *, closed_world: bool = False
