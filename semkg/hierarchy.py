@@ -76,6 +76,10 @@ _PRODUCT_TERMS = 16
 # are running sums over 0..n-1, beyond it gammaln and digamma differences.
 _KAPPA_SUM_TERMS = 4096
 
+# Pairs go through the likelihood in blocks of this many, whose work arrays
+# stay in the processor's cache: at 10^7 pairs, whole-array steps wait on memory.
+_BLOCK = 1 << 15
+
 # The start shrinks each empirical effect by pairs / (pairs + 1 / (this x
 # the penalty's precision)): 4 pairs at the default effect scale.
 _START_SHRINKAGE = 1.0
@@ -159,110 +163,157 @@ class HierarchicalPrior:
 
 @dataclass(frozen=True)
 class _Side:
-    r"""One side of the beta-binomial likelihood over the pairs, laid out
-    for :func:`_rising`.
+    r"""One side of the beta-binomial likelihood, over the pairs it concerns.
 
     A pair contributes :math:`\log\Gamma(x + m) - \log\Gamma(x)` with
-    ``x = a, m = k`` on one side and ``x = b, m = n - k`` on the other; pairs
-    with ``m == 0`` contribute nothing and are left out. The others are in
-    decreasing order of ``m``, with first those whose ``m`` is above
-    :data:`_PRODUCT_TERMS` (or not a whole number).
+    ``x = a, m = k`` on one side and ``x = b, m = n - k`` on the other; a
+    pair with ``m == 0`` contributes nothing to that side and is left out of
+    it. The side's pairs are in decreasing order of ``m``, with first those
+    whose ``m`` is above :data:`_PRODUCT_TERMS` (or not a whole number),
+    in their given order within the same ``m``.
 
     Attributes
     ----------
-    index
-        Positions of the side's pairs among all pairs, or ``None`` when they
-        are the first :attr:`size` pairs themselves.
+    is_a
+        True for the ``a, k`` side, False for the ``b, n - k`` side.
+    rows, cols
+        Action and object position of each of the side's pairs.
     large
         ``m`` of the first ``large.size`` pairs, summed with gammaln.
     ends
         ``ends[i - 1]``: number of pairs with ``m > i``, for ``i = 1, 2, ...``
         while that is above ``large.size``.
-    size
-        Number of pairs with ``m > 0``.
     """
 
-    index: IndexArray | None
+    is_a: bool
+    rows: IndexArray
+    cols: IndexArray
     large: FloatArray
     ends: tuple[int, ...]
-    size: int
+
+    @property
+    def size(self) -> int:
+        """Number of the side's pairs."""
+        return self.rows.size
 
 
-def _side(m: FloatArray, index: IndexArray | None) -> _Side:
-    """The :class:`_Side` of counts ``m``, already in decreasing order of
-    :func:`_sort_key`."""
-    key = _sort_key(m)
+def _side(is_a: bool, rows: IndexArray, cols: IndexArray, m: FloatArray) -> _Side:
+    """The :class:`_Side` of counts ``m`` (0 for pairs not on it)."""
+    on = np.flatnonzero(m > 0)
+    m, rows, cols = m[on], rows[on], cols[on]
+    # Whole counts up to _PRODUCT_TERMS as themselves, the others above.
+    product = (m == np.floor(m)) & (m <= _PRODUCT_TERMS)
+    key = np.where(product, m, _PRODUCT_TERMS + 1.0).astype(np.intp)
+    # A stable sort of small integers: a radix sort, linear in the pairs.
+    order = np.argsort((_PRODUCT_TERMS + 1 - key).astype(np.int16), kind="stable")
+    key, m = key[order], m[order]
     large = int(np.count_nonzero(key > _PRODUCT_TERMS))
-    size = int(np.count_nonzero(m > 0))
     ends = []
     for i in range(1, _PRODUCT_TERMS):
         end = int(np.count_nonzero(key > i))
         if end <= large:
             break
         ends.append(end)
-    return _Side(index, np.ascontiguousarray(m[:large]), tuple(ends), size)
+    return _Side(
+        is_a,
+        np.ascontiguousarray(rows[order], np.intp),
+        np.ascontiguousarray(cols[order], np.intp),
+        np.ascontiguousarray(m[:large]),
+        tuple(ends),
+    )
 
 
-def _sort_key(m: FloatArray) -> FloatArray:
-    """``m`` itself for a whole ``m`` up to :data:`_PRODUCT_TERMS`, above it
-    otherwise: sorting on it puts the gammaln pairs first."""
-    product = (m == np.floor(m)) & (m <= _PRODUCT_TERMS)
-    return np.where(product, m, _PRODUCT_TERMS + 1.0)
+class _Work:
+    """Work space for one block of pairs, allocated once per fit: the
+    search evaluates the likelihood hundreds of times."""
+
+    def __init__(self, size: int) -> None:
+        self.mu, self.x, self.weight, self.deriv, self.prod, self.step = (
+            np.empty(size) for _ in range(6)
+        )
 
 
-def _rising(
-    x: FloatArray, side: _Side, deriv: FloatArray, prod: FloatArray, step: FloatArray
-) -> float:
-    r"""Sum over the side's pairs of :math:`\log\Gamma(x + m) - \log\Gamma(x)`.
+def _side_terms(
+    side: _Side,
+    c: float,
+    u: FloatArray,
+    v: FloatArray,
+    kappa: float,
+    d_u: FloatArray,
+    d_v: FloatArray,
+    work: _Work,
+) -> tuple[float, float]:
+    r"""One side's part of the log likelihood and of its gradient.
 
-    Parameters
-    ----------
-    x
-        The Beta parameter of the side's pairs, in the side's order.
-    side
-        Their counts ``m``.
-    deriv
-        Filled with each pair's :math:`\psi(x + m) - \psi(x)`, the derivative.
-    prod, step
-        Work space at least as long as ``x``.
-
-    Returns
-    -------
-    float
-        The sum.
+    Returns the sum over the side's pairs of
+    :math:`\log\Gamma(x + m) - \log\Gamma(x)` and of ``x D`` with
+    :math:`D = \psi(x + m) - \psi(x)` (its part of the derivative along
+    ``log kappa``), and adds each pair's ``+-kappa mu (1 - mu) D`` (along
+    its logit) into ``d_u`` and ``d_v``. The pairs go in blocks that stay
+    in the processor's cache through every step.
     """
+    value = x_deriv = 0.0
     large = side.large.size
-    value = 0.0
-    if large:
-        # m above _PRODUCT_TERMS: the special functions, per pair before
-        # summing (their values are large and close to each other).
-        head = x[:large]
-        shifted = head + side.large
-        values = special.gammaln(shifted)
-        values -= special.gammaln(head)
-        value = float(values.sum())
-        deriv[:large] = special.digamma(shifted)
-        deriv[:large] -= special.digamma(head)
-    # A whole m: Gamma(x + m) / Gamma(x) = x (x + 1) ... (x + m - 1) =: P, and
-    # psi(x + m) - psi(x) = sum 1 / (x + i) = P' / P. Both run over the pairs
-    # with m > i at step i, a prefix in this order; every term is positive,
-    # so neither rounds worse than a few units in the last place.
-    tail = x[large : side.size]
-    count = tail.size
-    if count:
-        p, d = prod[:count], deriv[large : side.size]
-        np.copyto(p, tail)
-        d.fill(1.0)
-        for i, end in enumerate(side.ends, start=1):
-            e = end - large
-            t, de, pe = step[:e], d[:e], p[:e]
-            np.add(tail[:e], float(i), out=t)
-            np.multiply(de, t, out=de)
-            de += pe
-            pe *= t
-        np.divide(d, p, out=d)
-        value += float(np.log(p, out=p).sum())
-    return value
+    for start in range(0, side.size, _BLOCK):
+        stop = min(start + _BLOCK, side.size)
+        size = stop - start
+        rows, cols = side.rows[start:stop], side.cols[start:stop]
+        mu, x, weight = work.mu[:size], work.x[:size], work.weight[:size]
+        deriv, prod, step = work.deriv[:size], work.prod[:size], work.step[:size]
+        # mu = expit(c + u_a + v_o) = 1 / (1 + exp(-eta)), in place.
+        np.take(u, rows, out=mu)
+        mu += np.take(v, cols, out=x)
+        mu += c
+        np.negative(mu, out=mu)
+        np.exp(mu, out=mu)
+        mu += 1.0
+        np.divide(1.0, mu, out=mu)
+        np.clip(mu, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=mu)
+        # x = kappa mu (a) or kappa (1 - mu) (b); weight = kappa mu (1 - mu).
+        np.subtract(1.0, mu, out=weight)
+        if side.is_a:
+            np.multiply(mu, kappa, out=x)
+            weight *= x
+        else:
+            np.multiply(weight, kappa, out=x)
+            np.multiply(mu, x, out=weight)
+        # The pairs with m above _PRODUCT_TERMS: the special functions, per
+        # pair before summing (their values are large and close to each other).
+        head = min(max(large - start, 0), size)
+        if head:
+            counts = side.large[start : start + head]
+            shifted = np.add(x[:head], counts, out=step[:head])
+            lgamma = special.gammaln(shifted)
+            lgamma -= special.gammaln(x[:head])
+            value += float(lgamma.sum())
+            special.digamma(shifted, out=deriv[:head])
+            deriv[:head] -= special.digamma(x[:head])
+        # A whole m: Gamma(x + m) / Gamma(x) = x (x + 1) ... (x + m - 1) =: P
+        # and psi(x + m) - psi(x) = sum 1 / (x + i) = P' / P. Step i takes the
+        # pairs with m > i, a prefix in this order; every term is positive,
+        # so neither rounds worse than a few units in the last place.
+        if head < size:
+            tail, p, d = x[head:], prod[head:], deriv[head:]
+            np.copyto(p, tail)
+            d.fill(1.0)
+            for i, end in enumerate(side.ends, start=1):
+                e = min(end - start, size) - head
+                if e <= 0:
+                    break
+                t, de, pe = step[:e], d[:e], p[:e]
+                np.add(tail[:e], float(i), out=t)
+                np.multiply(de, t, out=de)
+                de += pe
+                pe *= t
+            np.divide(d, p, out=d)
+            value += float(np.log(p, out=p).sum())
+        x_deriv += float(x @ deriv)
+        deriv *= weight
+        if not side.is_a:
+            np.negative(deriv, out=deriv)
+        np.add.at(d_u, rows, deriv)
+        np.add.at(d_v, cols, deriv)
+    return value, x_deriv
 
 
 class _Likelihood:
@@ -293,19 +344,10 @@ class _Likelihood:
         self.shape = shape
         self.inv_var = 1.0 / effect_scale**2
         k, n = involved, episodes
-        m = n - k
-        # The side with more pairs is laid out in the pairs' own order (a
-        # prefix of it), so only the other side gathers its Beta parameter.
-        self.b_first = np.count_nonzero(m) >= np.count_nonzero(k)
-        first, second = (m, k) if self.b_first else (k, m)
-        order = np.argsort(-_sort_key(first), kind="stable")
-        self.rows = np.ascontiguousarray(action[order], np.intp)
-        self.cols = np.ascontiguousarray(object_[order], np.intp)
-        first, second = first[order], second[order]
-        self.first = _side(first, None)
-        index = np.flatnonzero(second > 0)
-        index = index[np.argsort(-_sort_key(second[index]), kind="stable")]
-        self.second = _side(second[index], index)
+        self.sides = (
+            _side(True, action, object_, k),
+            _side(False, action, object_, n - k),
+        )
         # The concentration's terms: log Gamma(n + kappa) - log Gamma(kappa)
         # and its derivative, once per distinct n.
         distinct, times = np.unique(n, return_counts=True)
@@ -315,18 +357,8 @@ class _Likelihood:
         self.n_other = distinct[~whole]
         self.n_other_times = times[~whole].astype(np.float64)
         self.n_steps = np.arange(int(self.n_summed.max()) if self.n_summed.size else 0, dtype=float)
-        size = self.rows.size
-        self.size = size
-        # Work space, allocated once: the search evaluates hundreds of times.
-        self._mu = np.empty(size)
-        self._a = np.empty(size)
-        self._b = np.empty(size)
-        self._gathered = np.empty(self.second.size)
-        self._deriv_first = np.empty(self.first.size)
-        self._deriv_second = np.empty(self.second.size)
-        work = max(self.first.size, self.second.size)
-        self._prod = np.empty(work)
-        self._step = np.empty(work)
+        self.size = n.size
+        self._work = _Work(min(_BLOCK, max(side.size for side in self.sides)))
 
     def _kappa_terms(self, kappa: float) -> tuple[float, float]:
         """Sum over pairs of log Gamma(n + kappa) - log Gamma(kappa) and of
@@ -353,58 +385,21 @@ class _Likelihood:
         c, log_kappa = float(x[0]), float(x[-1])
         u, v = x[1 : 1 + n_actions], x[1 + n_actions : -1]
         kappa = float(np.exp(log_kappa))
-        mu, a, b = self._mu, self._a, self._b
-        # mu = expit(c + u_a + v_o), built in place (b as scratch).
-        np.take(u, self.rows, out=mu)
-        np.take(v, self.cols, out=b)
-        mu += b
-        mu += c
-        special.expit(mu, out=mu)
-        np.clip(mu, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=mu)
-        np.multiply(mu, kappa, out=a)
-        np.subtract(1.0, mu, out=b)
-        b *= kappa
-        # d a / d eta = kappa mu (1 - mu) = mu b; mu is not needed any more.
-        weight = np.multiply(mu, b, out=mu)
-
-        first_x, second_x = (b, a) if self.b_first else (a, b)
-        second = self.second
-        assert second.index is not None
-        gathered = np.take(second_x, second.index, out=self._gathered)
-        d_first, d_second = self._deriv_first, self._deriv_second
-        value = _rising(first_x, self.first, d_first, self._prod, self._step)
-        value += _rising(gathered, second, d_second, self._prod, self._step)
+        grad = np.zeros_like(x)
+        d_u, d_v = grad[1 : 1 + n_actions], grad[1 + n_actions : -1]
+        value = d_log_kappa = 0.0
+        for side in self.sides:
+            side_value, side_log_kappa = _side_terms(side, c, u, v, kappa, d_u, d_v, self._work)
+            value += side_value
+            d_log_kappa += side_log_kappa
         kappa_value, kappa_derivative = self._kappa_terms(kappa)
         value -= kappa_value
         value -= 0.5 * self.inv_var * (float(u @ u) + float(v @ v))
-
-        # d loglik / d log kappa = a psi-difference(a) + b psi-difference(b) - kappa T.
-        d_log_kappa = (
-            float(first_x[: self.first.size] @ d_first)
-            + float(gathered @ d_second)
-            - kappa * kappa_derivative
-        )
-        # d loglik / d eta = mu b (dA - dB) per pair, with the first side
-        # in place (a prefix) and the second scattered in.
-        sign = -1.0 if self.b_first else 1.0
-        d_eta = a  # a is not needed any more either
-        head = self.first.size
-        np.multiply(weight[:head], d_first, out=d_eta[:head])
-        if sign < 0:
-            np.negative(d_eta[:head], out=d_eta[:head])
-        d_eta[head:] = 0.0
-        scattered = np.take(weight, second.index)
-        scattered *= d_second
-        if sign < 0:
-            d_eta[second.index] += scattered
-        else:
-            d_eta[second.index] -= scattered
-        grad = np.empty_like(x)
-        d_u = np.bincount(self.rows, d_eta, n_actions)
+        # d loglik / d log kappa = sum a D_a + b D_b - kappa (psi(n + kappa) - psi(kappa)).
+        grad[-1] = d_log_kappa - kappa * kappa_derivative
         grad[0] = d_u.sum()
-        grad[1 : 1 + n_actions] = d_u - self.inv_var * u
-        grad[1 + n_actions : -1] = np.bincount(self.cols, d_eta, n_objects) - self.inv_var * v
-        grad[-1] = d_log_kappa
+        d_u -= self.inv_var * u
+        d_v -= self.inv_var * v
         return value, grad
 
 
