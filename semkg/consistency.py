@@ -47,6 +47,7 @@ from semkg.episodes import CountTable
 from semkg.errors import KBIntegrityError
 from semkg.kb import KnowledgeBase
 from semkg.namespace import SEMKG_IRI
+from semkg.pairs import PairCounts
 
 __all__ = [
     "ConsistencyReport",
@@ -155,8 +156,9 @@ def _term(node: object) -> Term:
     return ("I", str(node))  # RDF-star triple terms: never equal to what semkg writes
 
 
-def check_counts(counts: CountTable) -> list[Problem]:
-    """Count problems of a re-derived KB, one line per pair at fault.
+def check_counts(counts: CountTable | PairCounts) -> list[Problem]:
+    """Count problems of a re-derived KB, one line per pair at fault (a
+    sparse KB's stored pairs: every other pair has no episodes).
 
     Examples
     --------
@@ -179,16 +181,23 @@ def check_counts(counts: CountTable) -> list[Problem]:
         | (counts.involved < stacked.max(axis=0))
         | (counts.involved > stacked.sum(axis=0))
     )
-    for i, j in np.argwhere(bad).tolist():
+    places = np.argwhere(bad)
+    if isinstance(counts, PairCounts):
+        rows, cols = counts.action[places[:, 0]].tolist(), counts.object[places[:, 0]].tolist()
+    else:
+        rows, cols = places[:, 0].tolist(), places[:, 1].tolist()
+    for place, i, j in zip(places.tolist(), rows, cols, strict=True):
+        at = tuple(place)
         where = f"action {counts.actions[i]!r}, object {counts.objects[j]!r}"
-        n, k = int(counts.episodes[i, j]), int(counts.involved[i, j])
+        n, k = int(counts.episodes[at]), int(counts.involved[at])
         for name, values in criteria.items():
-            if values[i, j] > n:
-                value = int(values[i, j])
+            if values[at] > n:
+                value = int(values[at])
                 problems.append(Problem(where, f"{name} {value} is above episodes {n}"))
         if k > n:
             problems.append(Problem(where, f"involvedEpisodes {k} is above episodes {n}"))
-        largest, total = int(stacked[:, i, j].max()), int(stacked[:, i, j].sum())
+        column = [int(values[at]) for values in criteria.values()]
+        largest, total = max(column), sum(column)
         if k < largest:
             problems.append(
                 Problem(
@@ -231,7 +240,7 @@ def check_kb(
     """
     from semkg.rdf import kb_ntriples  # the writer; imported here to avoid a cycle
 
-    problems = check_counts(kb.counts_)
+    problems = check_counts(kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_)
     text = "\n".join(kb_ntriples(kb, base=base) if lines is None else lines)
     expected = list(oxigraph_triples(pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES)))
     names = _Names(base)
@@ -276,6 +285,8 @@ def check_read(
         return ConsistencyReport(source=where, problems=(Problem(build, str(err)),))
     quads = list(quads)
     report = _check_quads(kb, quads, base=base, build=build, where=where)
+    if report.problems and kb.layout_ == "sparse":
+        report = _explain_sparse(report, quads, base)
     tbox = any(
         isinstance(q.subject, pyoxigraph.NamedNode) and q.subject.value.startswith(SEMKG_IRI)
         for q in quads
@@ -290,6 +301,55 @@ def check_read(
         )
         return ConsistencyReport(source=where, problems=(hint, *report.problems))
     return report
+
+
+_TOTALS = ("semkg:totalLogNotInvolved", "semkg:totalLogOneMinusMean")
+
+
+def _explain_sparse(
+    report: ConsistencyReport, quads: list[pyoxigraph.Quad | pyoxigraph.Triple], base: str
+) -> ConsistencyReport:
+    """Say first what breaks a file holding only the pairs with evidence
+    (``semkg:pairStorage semkg:EvidencePairs``): a node with neither an
+    episode nor pseudo-counts, and an action whose totals over every
+    object do not follow from its nodes (a pair with evidence lost its node)."""
+    involvement = SEMKG_IRI + "Involvement"
+    episodes, pseudo = SEMKG_IRI + "episodes", (SEMKG_IRI + "pseudoAlpha", SEMKG_IRI + "pseudoBeta")
+    nodes: set[str] = set()
+    empty: set[str] = set()
+    with_pseudo: set[str] = set()
+    for quad in quads:
+        subject, predicate, obj = quad.subject, quad.predicate.value, quad.object
+        if not isinstance(subject, pyoxigraph.NamedNode):
+            continue
+        if predicate == _RDF + "type" and obj == pyoxigraph.NamedNode(involvement):
+            nodes.add(subject.value)
+        elif predicate == episodes and isinstance(obj, pyoxigraph.Literal) and obj.value == "0":
+            empty.add(subject.value)
+        elif predicate in pseudo:
+            with_pseudo.add(subject.value)
+    names = _Names(base)
+    first = [
+        Problem(
+            names.iri(node),
+            "a node without evidence (no episode, no pseudo-counts) in a KB file that holds "
+            "only the pairs with evidence (semkg:pairStorage semkg:EvidencePairs)",
+        )
+        for node in sorted((empty & nodes) - with_pseudo)
+    ]
+    seen: set[str] = set()
+    for problem in report.problems:
+        if problem.path in _TOTALS and problem.where not in seen:
+            seen.add(problem.where)
+            first.append(
+                Problem(
+                    problem.where,
+                    "the action's totals over every object do not follow from its involvement "
+                    "nodes and the prior: is a node of a pair with evidence missing? (this file "
+                    "holds only the pairs with evidence, semkg:EvidencePairs)",
+                )
+            )
+    return ConsistencyReport(source=report.source, problems=(*first, *report.problems))
 
 
 def _check_quads(

@@ -394,7 +394,7 @@ class _Row:
     (indexing lists is much cheaper than numpy scalars)."""
 
     __slots__ = (
-        "labels", "numbers", "objects", "pseudo_alpha", "pseudo_beta", "role_codes",
+        "counts", "doubles", "labels", "objects", "pseudo_alpha", "pseudo_beta", "role_codes",
         "role_confidence", "types", "undecided",
     )  # fmt: skip
 
@@ -410,8 +410,8 @@ class _Row:
         types: NDArray[np.int64] | None,
     ) -> None:
         self.objects = objects
-        self.numbers = [(p, [nt_double(x) for x in values.tolist()]) for p, values in doubles]
-        self.numbers += [(p, [nt_count(x) for x in values.tolist()]) for p, values in counts]
+        self.doubles = [(p, [nt_double(x) for x in values.tolist()]) for p, values in doubles]
+        self.counts = [(p, [nt_count(x) for x in values.tolist()]) for p, values in counts]
         self.labels: list[int] = labels.tolist()
         self.undecided: list[bool] = undecided.tolist()
         self.role_codes: list[int] = roles[0].tolist()
@@ -446,7 +446,8 @@ class _NodeWriter:
         """The nodes of one action's row, each followed by its class axiom if required."""
         a, a_local = nt_iri(action_iri), action_iri[len(self.base) :]
         no_role, required = Role.NONE.code, Label.REQUIRED.code
-        labels, undecided, numbers, types = row.labels, row.undecided, row.numbers, row.types
+        labels, undecided, types = row.labels, row.undecided, row.types
+        numbers = row.doubles + row.counts
         role_codes, role_confidence = row.role_codes, row.role_confidence
         pseudo_alpha, pseudo_beta = row.pseudo_alpha, row.pseudo_beta
         for j, (o, o_local) in enumerate(row.objects):
@@ -466,6 +467,39 @@ class _NodeWriter:
             if pseudo_alpha[j] != 0 or pseudo_beta[j] != 0:
                 yield f"{node} {self.pseudo_alpha_p} {nt_double(pseudo_alpha[j])} ."
                 yield f"{node} {self.pseudo_beta_p} {nt_double(pseudo_beta[j])} ."
+            if labels[j] == required:
+                yield from self.axiom(a, o)
+
+    def stored_nodes(self, action_iri: str, row: _Row) -> Iterator[str]:
+        """As :meth:`nodes`, for a sparse KB's stored pairs: the same triples,
+        those a reader needs first (type, action, object, counts, type counts,
+        pseudo-counts), so that reading semkg's own N-Triples can take them as
+        one block of lines and skip the derived numbers (see the reader)."""
+        a, a_local = nt_iri(action_iri), action_iri[len(self.base) :]
+        no_role, required = Role.NONE.code, Label.REQUIRED.code
+        labels, undecided, types = row.labels, row.undecided, row.types
+        doubles, counts = row.doubles, row.counts
+        role_codes, role_confidence = row.role_codes, row.role_confidence
+        pseudo_alpha, pseudo_beta = row.pseudo_alpha, row.pseudo_beta
+        for j, (o, o_local) in enumerate(row.objects):
+            node = nt_iri(f"{self.base}Involvement_{a_local}_{o_local}")
+            yield f"{node} {_TYPE} {self.node_type} ."
+            yield f"{node} {self.action_p} {a} ."
+            yield f"{node} {self.object_p} {o} ."
+            for predicate, column in counts:
+                yield f"{node} {predicate} {column[j]} ."
+            if types is not None:
+                yield f"{node} {self.types_p} {types[j]} ."
+            if pseudo_alpha[j] != 0 or pseudo_beta[j] != 0:
+                yield f"{node} {self.pseudo_alpha_p} {nt_double(pseudo_alpha[j])} ."
+                yield f"{node} {self.pseudo_beta_p} {nt_double(pseudo_beta[j])} ."
+            yield f"{node} {self.level} {_LEVEL_IRIS[labels[j]]} ."
+            for predicate, column in doubles:
+                yield f"{node} {predicate} {column[j]} ."
+            yield f"{node} {self.undecided_p} {nt_boolean(undecided[j])} ."
+            if role_codes[j] != no_role:
+                yield f"{node} {self.hint_p} {_ROLE_IRIS[role_codes[j]]} ."
+                yield f"{node} {self.hint_confidence_p} {nt_double(role_confidence[j])} ."
             if labels[j] == required:
                 yield from self.axiom(a, o)
 
@@ -517,10 +551,6 @@ def _sparse_pair_lines(
     writer = _NodeWriter(base)
     object_texts = [(nt_iri(o), o[len(base) :]) for o in iris.objects]
     types = _stored_type_counts(kb)
-    unseen_rows, unseen_cols = kb._unseen_required()
-    unseen_order = np.lexsort((unseen_cols, unseen_rows))
-    unseen_rows, unseen_cols = unseen_rows[unseen_order], unseen_cols[unseen_order]
-    unseen_starts = np.searchsorted(unseen_rows, np.arange(len(iris.actions) + 1)).tolist()
     for i, action_iri in enumerate(iris.actions):
         here = pairs.row(i)
         if here.start != here.stop:
@@ -545,9 +575,8 @@ def _sparse_pair_lines(
                 (v.pseudo_alpha, v.pseudo_beta),
                 types[here] if types is not None else None,
             )
-            yield from writer.nodes(action_iri, row)
-        unseen = unseen_cols[unseen_starts[i] : unseen_starts[i + 1]].tolist()
-        for j in unseen:
+            yield from writer.stored_nodes(action_iri, row)
+        for j in np.sort(kb._unseen_required(i)).tolist():
             yield from writer.axiom(nt_iri(action_iri), object_texts[j][0])
 
 
