@@ -66,7 +66,7 @@ from semkg.recognition import (
     involvement_probability,
     normalise_log_scores,
 )
-from semkg.sparse import PairPrior, SparseColumns, decide_pairs
+from semkg.sparse import PairPrior, SparseColumns, complete_pairs, decide_pairs
 from semkg.stats import (
     LABELS,
     BetaPosterior,
@@ -470,7 +470,8 @@ class KnowledgeBase:
             )
         pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
         self.layout_ = "dense"
-        self.pairs_: PairValues | None = None
+        self._pairs_labelled: PairValues | None = None
+        self._pairs_complete: PairValues | None = None
         self._names = (counts.actions, counts.objects)
         hierarchical: HierarchicalPrior | None = None
         if prior is None:
@@ -621,7 +622,9 @@ class KnowledgeBase:
         self._names = (pairs.actions, pairs.objects)
         self.pair_counts_ = pairs
         self._pair_prior = pair_prior
-        self.pairs_ = decide_pairs(
+        # Labels, confidence and means now; intervals and episodes to decide
+        # (most of a decision's cost) when first asked for (see pairs_).
+        self._pairs_labelled = decide_pairs(
             pairs.action,
             pairs.object,
             {name: getattr(pairs, name) for name in COUNT_NAMES},
@@ -629,7 +632,10 @@ class KnowledgeBase:
             pseudo,
             rule,
             thresholds,
+            episodes_needed=False,
+            interval=False,
         )
+        self._pairs_complete = None
         self.episodes_ = episodes
         self._action_positions = {name: i for i, name in enumerate(pairs.actions)}
         self._object_positions = {name: j for j, name in enumerate(pairs.objects)}
@@ -639,7 +645,12 @@ class KnowledgeBase:
             self.type_counts_[pairs.action, pairs.object] if self.type_counts_ is not None else None
         )
         self._columns = SparseColumns(
-            self.pairs_, pairs, pair_prior, self.action_episodes_, stored_types, self.type_model_
+            self._pairs_labelled,
+            pairs,
+            pair_prior,
+            self.action_episodes_,
+            stored_types,
+            self.type_model_,
         )
         self.stored_involvement_ = self._columns.stored_involvement
         self.total_log_not_involved_ = self._columns.total_not_involved
@@ -772,13 +783,11 @@ class KnowledgeBase:
         o = np.asarray(obj, np.int64).ravel()
         if self.layout_ == "dense":
             return self._dense_values(a, o)
-        assert self.pairs_ is not None
         position = self.pair_counts_.find(a, o)
         stored = np.flatnonzero(position >= 0)
         unseen = np.flatnonzero(position < 0)
         if unseen.size == 0:
-            found = self.pairs_.take(position)
-            return found if episodes_needed else _without_needed(found)
+            return self._stored_values(position, episodes_needed)
         fresh = decide_pairs(
             a[unseen],
             o[unseen],
@@ -791,11 +800,32 @@ class KnowledgeBase:
         )
         if stored.size == 0:
             return fresh
-        kept = self.pairs_.take(position[stored])
-        if not episodes_needed:
-            kept = _without_needed(kept)
+        kept = self._stored_values(position[stored], episodes_needed)
         joined = PairValues.concat([kept, fresh])
         return joined.take(np.argsort(np.concatenate([stored, unseen]), kind="stable"))
+
+    @property
+    def pairs_(self) -> PairValues | None:
+        """Sparse layout: the learned values of the stored pairs, aligned with
+        :attr:`pair_counts_` (completed with intervals and episodes to decide
+        on first access); dense layout: ``None``."""
+        check_is_fitted(self)
+        if self._pairs_labelled is None:
+            return None
+        if self._pairs_complete is None:
+            self._pairs_complete = complete_pairs(
+                self._pairs_labelled, self.thresholds, episodes_needed=True
+            )
+        return self._pairs_complete
+
+    def _stored_values(self, position: NDArray[np.int64], episodes_needed: bool) -> PairValues:
+        """The stored pairs at *position*, with their intervals (and episodes to decide)."""
+        if self._pairs_complete is not None:
+            found = self._pairs_complete.take(position)
+            return found if episodes_needed else _without_needed(found)
+        assert self._pairs_labelled is not None
+        labelled = self._pairs_labelled.take(position)
+        return complete_pairs(labelled, self.thresholds, episodes_needed=episodes_needed)
 
     def _dense_values(self, a: NDArray[np.int64], o: NDArray[np.int64]) -> PairValues:
         c = self.counts_
@@ -1109,9 +1139,10 @@ class KnowledgeBase:
         if self.layout_ == "dense":
             found = np.flatnonzero(self.labels_[i] == code).astype(np.int64)
         else:
-            assert self.pairs_ is not None
+            labelled = self._pairs_labelled
+            assert labelled is not None
             row = self.pair_counts_.row(i)
-            stored = self.pairs_.object[row][self.pairs_.labels[row] == code]
+            stored = labelled.object[row][labelled.labels[row] == code]
             found = np.sort(np.concatenate([stored, self._unseen_required(i)]))
         cache[i] = found
         return found
@@ -1345,8 +1376,8 @@ class KnowledgeBase:
     def nonzero_pseudo_counts(self) -> PseudoCounts:
         """The per-pair pseudo-counts in effect (pairs with any)."""
         check_is_fitted(self)
-        if self.pairs_ is not None:
-            values = self.pairs_
+        if self._pairs_labelled is not None:
+            values = self._pairs_labelled
             keep = np.flatnonzero((values.pseudo_alpha != 0) | (values.pseudo_beta != 0))
             return {
                 (self.actions[int(values.action[p])], self.objects[int(values.object[p])]): (

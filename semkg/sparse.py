@@ -18,6 +18,7 @@ a block of actions at a time, so memory stays bounded.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,12 +29,13 @@ from semkg.hierarchy import HierarchicalPrior
 from semkg.involvement_types import TypeModel, type_probabilities
 from semkg.pairs import PairCounts, PairValues
 from semkg.priors import Prior
-from semkg.stats import DecisionRule, Thresholds, decide
+from semkg.stats import DecisionRule, Thresholds, complete_decision, decide
 
 __all__ = [
     "BLOCK_CELLS",
     "PairPrior",
     "SparseColumns",
+    "complete_pairs",
     "decide_pairs",
 ]
 
@@ -95,11 +97,14 @@ def decide_pairs(
     thresholds: Thresholds,
     *,
     episodes_needed: bool = True,
+    interval: bool = True,
 ) -> PairValues:
     """The :class:`PairValues` of the given pairs (counts ``None``: no episodes).
 
     The same computation as a dense fit's, entry by entry: the prior is
-    *base* plus *pseudo*, the criteria's prior *base*.
+    *base* plus *pseudo*, the criteria's prior *base*. Without *interval*
+    (and *episodes_needed*) the interval is NaN, for :func:`complete_pairs`
+    to fill in later.
     """
     m = np.shape(action)[0]
     zeros = np.zeros(m, np.int64)
@@ -120,6 +125,7 @@ def decide_pairs(
         thresholds,
         criterion_prior=base,
         episodes_needed=episodes_needed,
+        interval=interval,
     )
     posterior = decision.posterior
     return PairValues(
@@ -145,6 +151,24 @@ def decide_pairs(
         undecided=decision.undecided,
         episodes_needed=decision.episodes_needed,
     )
+
+
+def complete_pairs(
+    values: PairValues, thresholds: Thresholds, *, episodes_needed: bool
+) -> PairValues:
+    """*values* labelled without interval (and episodes to decide), completed:
+    exactly the numbers :func:`decide_pairs` would have given with them."""
+    lower, upper, needed = complete_decision(
+        values.alpha,
+        values.beta,
+        values.masses,
+        values.undecided,
+        thresholds,
+        episodes_needed=episodes_needed,
+    )
+    if needed is None:
+        return replace(values, lower=lower, upper=upper)
+    return replace(values, lower=lower, upper=upper, episodes_needed=needed)
 
 
 def presence(episodes: NDArray[np.integer], per_action: FloatArray) -> FloatArray:

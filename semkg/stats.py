@@ -42,6 +42,7 @@ __all__ = [
     "PosteriorSummary",
     "Thresholds",
     "bayes_decision",
+    "complete_decision",
     "decide",
     "decided_probability",
     "episodes_needed",
@@ -435,6 +436,7 @@ def decide(
     *,
     criterion_prior: tuple[FloatArray, FloatArray] | None = None,
     episodes_needed: bool = True,
+    interval: bool = True,
 ) -> Decision:
     """The one decision path: counts, prior, rule and thresholds to labels and confidence.
 
@@ -452,6 +454,10 @@ def decide(
         reads (default: *prior*; pseudo-counts concern involvement only).
     episodes_needed
         Whether to search how many more episodes would decide each pair.
+    interval
+        Whether to compute the credible interval (NaN when not; only
+        without *episodes_needed*). Both can be completed later by
+        :func:`complete_decision`, which gives exactly the same numbers.
 
     Notes
     -----
@@ -489,7 +495,10 @@ def decide(
         lower, upper, needed = summary.lower, summary.upper, summary.episodes_needed
     else:
         labels, confidence, masses = bayes_decision(posterior, thresholds)
-        lower, upper = posterior.interval(thresholds.credible)
+        if interval:
+            lower, upper = posterior.interval(thresholds.credible)
+        else:
+            lower = upper = np.full(posterior.shape, np.nan)
         needed = np.zeros(posterior.shape)
     if rule is DecisionRule.THESIS:
         counts = np.asarray(criteria, np.int64)
@@ -522,6 +531,45 @@ def decide(
         undecided=undecided,
         episodes_needed=needed,
     )
+
+
+def complete_decision(
+    alpha: FloatArray,
+    beta: FloatArray,
+    masses: FloatArray,
+    undecided: NDArray[np.bool_],
+    thresholds: Thresholds,
+    *,
+    episodes_needed: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """The credible interval and (if asked) episodes to decide of pairs that
+    :func:`decide` labelled without them: the same numbers it would have given.
+
+    Parameters
+    ----------
+    alpha, beta
+        ``(N,)`` the posteriors.
+    masses, undecided
+        ``(N, 3)`` region masses and ``(N,)`` undecided flags from :func:`decide`.
+
+    Returns
+    -------
+    tuple
+        ``lower``, ``upper`` and ``episodes_needed`` (``None`` when not asked).
+    """
+    a = np.asarray(alpha, np.float64)
+    b = np.asarray(beta, np.float64)
+    tail = (1.0 - thresholds.credible) / 2.0
+    lower = np.asarray(special.betaincinv(a, b, tail), np.float64)
+    upper = np.asarray(special.betaincinv(a, b, 1.0 - tail), np.float64)
+    if not episodes_needed:
+        return lower, upper, None
+    # As summarise(): searched where the bayes confidence (largest mass) is low.
+    needed = np.zeros(a.shape, np.float64)
+    todo = np.flatnonzero(masses.max(axis=-1) < thresholds.decisive)
+    if todo.size:
+        needed[todo] = _search_episodes(a[todo], b[todo], thresholds, 0.5, 1024)
+    return lower, upper, np.where(undecided, np.maximum(needed, 1.0), 0.0)
 
 
 def episodes_needed(
