@@ -13,8 +13,12 @@ its L-BFGS iterations and objective evaluations, the time of the previous
 implementation (:func:`old_fit`, a verbatim copy kept here only for this
 ratio; skipped above ``--old-max``), and the ratio to one numpy pass of
 ``scipy.special.betainc`` over the same pairs (the two region-mass tails of
-each pair's posterior, what deciding a label costs), and the largest
-difference between the old and new hyper-parameters.
+each pair's posterior, what deciding a label costs); then the largest
+difference between the old and new hyper-parameters (log kappa for kappa)
+and how much higher the new fit's penalised log likelihood per pair is (the
+previous objective at both; both searches stop at a relative change of
+1e-11, and the hyper-parameters of rare actions and objects are loosely
+determined, so a stop leaves them 1e-4-1e-3 apart).
 
 Run: ``python benchmarks/bench_hierarchy.py [--large] [--old-max 1000000]``
 (``--large`` adds 10^7 pairs: about 1.5 GB of memory, minutes).
@@ -25,6 +29,7 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from collections.abc import Callable
 from datetime import datetime, timezone
 from typing import Any
 
@@ -72,24 +77,27 @@ def synthetic_pairs(
 
 # ---------------------------------------------------------------------------
 # The previous implementation (semkg.hierarchy before the sparse fit), kept
-# verbatim apart from taking the pairs instead of dense arrays: betaln and
-# digamma per pair per evaluation. Only for the old-vs-new ratio.
+# verbatim apart from taking the pairs instead of dense arrays and the
+# objective being its own function: betaln and digamma per pair per
+# evaluation, L-BFGS-B on the raw hyper-parameters from a flat start. Only
+# for the old-vs-new ratio.
 # ---------------------------------------------------------------------------
 
 _LOG_KAPPA_BOUNDS = (np.log(0.05), np.log(1e4))
 
 
-def old_fit(
+Objective = Callable[[FloatArray], tuple[float, FloatArray]]
+
+
+def old_objective(
     rows: IntArray,
     cols: IntArray,
     k: FloatArray,
     n: FloatArray,
     shape: tuple[int, int],
-    *,
     effect_scale: float = 2.0,
-    tolerance: float = 1e-11,
-) -> tuple[HierarchicalPrior, int]:
-    """The previous fit on the pairs with ``n > 0``; also its iterations."""
+) -> Objective:
+    """The previous objective: minus the penalised log likelihood per pair, and its gradient."""
     n_actions, n_objects = shape
     inv_var = 1.0 / effect_scale**2
 
@@ -116,6 +124,22 @@ def old_fit(
         grad[-1] = d_log_kappa.sum()
         return -value / rows.size, -grad / rows.size
 
+    return objective
+
+
+def old_fit(
+    rows: IntArray,
+    cols: IntArray,
+    k: FloatArray,
+    n: FloatArray,
+    shape: tuple[int, int],
+    *,
+    effect_scale: float = 2.0,
+    tolerance: float = 1e-11,
+) -> tuple[HierarchicalPrior, int]:
+    """The previous fit on the pairs with ``n > 0``; also its iterations."""
+    n_actions, n_objects = shape
+    objective = old_objective(rows, cols, k, n, shape, effect_scale)
     rate = (k.sum() + 0.5) / (n.sum() + 1.0)
     x0 = np.zeros(n_actions + n_objects + 2)
     x0[0] = special.logit(rate)
@@ -130,8 +154,10 @@ def old_fit(
             bounds=bounds,
             options={"maxiter": 1000, "ftol": tolerance, "gtol": 1e-7},
         )
-    c, u, v, log_kappa = unpack(np.asarray(result.x, np.float64))
-    prior = HierarchicalPrior(c, u.copy(), v.copy(), float(np.exp(log_kappa)))
+    x = np.asarray(result.x, np.float64)
+    prior = HierarchicalPrior(
+        float(x[0]), x[1 : 1 + n_actions].copy(), x[1 + n_actions : -1].copy(), float(np.exp(x[-1]))
+    )
     return prior, int(result.nit)
 
 
@@ -177,15 +203,15 @@ def betainc_pass(
     return elapsed
 
 
-def difference(one: HierarchicalPrior, other: HierarchicalPrior) -> float:
-    """Largest absolute difference of the hyper-parameters (log kappa for kappa)."""
-    return float(
-        max(
-            abs(one.intercept - other.intercept),
-            np.max(np.abs(one.action_effects - other.action_effects)),
-            np.max(np.abs(one.object_effects - other.object_effects)),
-            abs(np.log(one.concentration) - np.log(other.concentration)),
-        )
+def parameters(prior: HierarchicalPrior) -> FloatArray:
+    """``(c, u, v, log kappa)``, the vector both fits search over."""
+    return np.concatenate(
+        [
+            [prior.intercept],
+            prior.action_effects,
+            prior.object_effects,
+            [np.log(prior.concentration)],
+        ]
     )
 
 
@@ -206,9 +232,9 @@ def main() -> None:
     )
     print(
         "| pairs | A x O | fit s | iterations | evaluations | old s | old iterations "
-        "| old / new | betainc pass s | fit / betainc | max diff old-new |"
+        "| old / new | betainc pass s | fit / betainc | max diff old-new | gain per pair |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for size in sizes:
         action, object_, k, n, shape = synthetic_pairs(size)
         with _Counting() as counting:
@@ -216,23 +242,30 @@ def main() -> None:
             prior = fit_hierarchical_prior_pairs(action, object_, k, n, shape)
             fit = time.perf_counter() - start
         tail = betainc_pass(prior, action, object_, k, n)
-        old_cells = ["-", "-", "-", "-"]
+        old_cells = ["-", "-", "-", "-", "-"]
         if size <= args.old_max:
             start = time.perf_counter()
             old, old_iterations = old_fit(
                 action, object_, k.astype(np.float64), n.astype(np.float64), shape
             )
             old_time = time.perf_counter() - start
+            # The previous objective (per pair, minimised) at both maxima:
+            # positive when the new fit found the higher likelihood.
+            objective = old_objective(
+                action, object_, k.astype(np.float64), n.astype(np.float64), shape
+            )
+            gain = objective(parameters(old))[0] - objective(parameters(prior))[0]
             old_cells = [
                 f"{old_time:.2f}",
                 str(old_iterations),
                 f"{old_time / fit:.1f}",
-                f"{difference(prior, old):.1e}",
+                f"{np.max(np.abs(parameters(prior) - parameters(old))):.1e}",
+                f"{gain:.1e}",
             ]
         print(
             f"| {size:,} | {shape[0]:,} x {shape[1]:,} | {fit:.2f} | {counting.iterations} "
             f"| {counting.evaluations} | {old_cells[0]} | {old_cells[1]} | {old_cells[2]} "
-            f"| {tail:.2f} | {fit / tail:.1f} | {old_cells[3]} |",
+            f"| {tail:.2f} | {fit / tail:.1f} | {old_cells[3]} | {old_cells[4]} |",
             flush=True,
         )
 

@@ -388,10 +388,12 @@ class _Likelihood:
         grad = np.zeros_like(x)
         d_u, d_v = grad[1 : 1 + n_actions], grad[1 + n_actions : -1]
         value = d_log_kappa = 0.0
-        for side in self.sides:
-            side_value, side_log_kappa = _side_terms(side, c, u, v, kappa, d_u, d_v, self._work)
-            value += side_value
-            d_log_kappa += side_log_kappa
+        # exp(-eta) overflows to inf for a far-off trial point: mu is then 0, as it should.
+        with np.errstate(over="ignore"):
+            for side in self.sides:
+                side_value, side_log_kappa = _side_terms(side, c, u, v, kappa, d_u, d_v, self._work)
+                value += side_value
+                d_log_kappa += side_log_kappa
         kappa_value, kappa_derivative = self._kappa_terms(kappa)
         value -= kappa_value
         value -= 0.5 * self.inv_var * (float(u @ u) + float(v @ v))
@@ -492,8 +494,8 @@ def fit_hierarchical_prior_pairs(
     Raises
     ------
     ValueError
-        When the arrays differ in length, a position is out of range or a
-        count is negative or ``k > n``.
+        When the arrays differ in length, a position is out of range, a
+        count is negative or ``k > n``, or ``start`` is of another shape.
     """
     n_actions, n_objects = int(shape[0]), int(shape[1])
     rows = np.asarray(action).ravel()
@@ -528,6 +530,11 @@ def fit_hierarchical_prior_pairs(
     shape = (n_actions, n_objects)
     inv_var = 1.0 / effect_scale**2
     if start is not None:
+        if start.action_effects.shape != (n_actions,) or start.object_effects.shape != (n_objects,):
+            raise ValueError(
+                f"start has {start.action_effects.size} actions and "
+                f"{start.object_effects.size} objects, the counts {n_actions} and {n_objects}"
+            )
         x0 = np.concatenate(
             [
                 [start.intercept],
@@ -564,6 +571,8 @@ def fit_hierarchical_prior_pairs(
     # machine each costs a thread hand-off, 10-100x the work itself.
     from scipy import optimize  # only when fitting: keeps it off the query path
 
+    # 20 stored steps instead of 10: fewer iterations (each one evaluates
+    # every pair) for a little more work per step on the hyper-parameters.
     with threadpool_limits(limits=1, user_api="blas"):
         result = optimize.minimize(
             objective,
@@ -571,7 +580,7 @@ def fit_hierarchical_prior_pairs(
             jac=True,
             method="L-BFGS-B",
             bounds=bounds,
-            options={"maxiter": 1000, "ftol": tolerance, "gtol": 1e-7},
+            options={"maxiter": 1000, "ftol": tolerance, "gtol": 1e-7, "maxcor": 20},
         )
     x = to_parameters(np.asarray(result.x, np.float64))
     return HierarchicalPrior(

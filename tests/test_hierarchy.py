@@ -3,6 +3,8 @@ the fit against a plain optimisation of that reference, dense against pairs."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -259,3 +261,23 @@ def test_bad_pairs_are_refused(
         fit_hierarchical_prior_pairs(
             np.array(action), np.array(object_), np.array(k), np.array(n), (2, 2)
         )
+
+
+def test_a_start_of_another_shape_is_refused() -> None:
+    start = HierarchicalPrior(0.0, np.zeros(3), np.zeros(2), 2.0)
+    with pytest.raises(ValueError, match="start has 3 actions"):
+        fit_hierarchical_prior(np.ones((2, 2)), np.full((2, 2), 3.0), start=start)
+
+
+def test_far_off_means_neither_warn_nor_break_the_likelihood() -> None:
+    """Logits beyond the range of exp give the clipped means, without warnings."""
+    rng = np.random.default_rng(8)
+    pairs = random_pairs(rng, 6, 8, 30, rate=0.5)
+    x = random_point(rng, pairs[-1], 1.0)
+    x[1:4] = [800.0, -800.0, 1e6]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        value, grad = likelihood(pairs)(x)
+        expected, expected_grad = reference(x, pairs)
+    assert value == pytest.approx(expected, rel=1e-10)
+    np.testing.assert_allclose(grad, expected_grad, rtol=1e-10, atol=1e-6)
