@@ -17,7 +17,8 @@ a block of actions at a time, so memory stays bounded.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -277,30 +278,54 @@ class SparseColumns:
 
     # -- every pair, block by block ------------------------------------------------
 
-    def blocks(self) -> Iterator[tuple[int, int, FloatArray, FloatArray]]:
-        """``(first, last, mean, involvement)`` of every action against every
-        object, ``(last - first, O)`` at a time."""
-        step = max(1, BLOCK_CELLS // max(self.n_objects, 1))
-        starts = self.counts.row_starts
-        for first in range(0, self.n_actions, step):
-            last = min(self.n_actions, first + step)
+    def _prior_mean_block(self, first: int, last: int) -> FloatArray:
+        """``(last - first, O)`` prior mean of actions ``first..last-1`` against every object."""
+        h = self.prior.hierarchical
+        if h is None:
             alpha, beta = self.prior.block(first, last, self.n_objects)
-            mean = alpha / (alpha + beta)
-            inside = slice(int(starts[first]), int(starts[last]))
-            rows = self.counts.action[inside] - first
-            cols = self.counts.object[inside]
-            mean[rows, cols] = self.stored.mean[inside]
-            share = presence(np.zeros(1, np.int64), self.per_action[first:last, None])
-            table = mean * share
-            table[rows, cols] = self.stored_involvement[inside]
-            yield first, last, np.asarray(mean, np.float64), np.asarray(table, np.float64)
+            return np.asarray(alpha / (alpha + beta), np.float64)
+        # One buffer, updated in place: this pass visits every pair.
+        mean = np.add.outer(h.intercept + h.action_effects[first:last], h.object_effects)
+        special.expit(mean, out=mean)
+        return np.asarray(mean, np.float64)
+
+    def _block_totals(self, first: int, last: int) -> tuple[FloatArray, FloatArray]:
+        """Sums over every object of ``log(1 - p)`` and ``log(1 - mean)`` for a block of actions."""
+        starts = self.counts.row_starts
+        inside = slice(int(starts[first]), int(starts[last]))
+        rows = self.counts.action[inside] - first
+        cols = self.counts.object[inside]
+        mean = self._prior_mean_block(first, last)
+        mean[rows, cols] = self.stored.mean[inside]
+        work = np.negative(mean)
+        np.log1p(work, out=work)
+        one_minus_mean = work.sum(axis=1)
+        share = presence(np.zeros(1, np.int64), self.per_action[first:last, None])
+        np.multiply(mean, share, out=work)
+        work[rows, cols] = self.stored_involvement[inside]
+        np.negative(work, out=work)
+        np.log1p(work, out=work)
+        return work.sum(axis=1), one_minus_mean
 
     def _totals(self) -> tuple[FloatArray, FloatArray]:
         """``(A,)`` sums over every object of ``log(1 - p)`` (the closed world's
-        term) and of ``log(1 - mean)``, summed per row as a dense table is."""
+        term) and of ``log(1 - mean)``: the one computation of a sparse KB
+        that visits every pair, a block of actions at a time on every core
+        (NumPy releases the GIL), so its memory stays bounded."""
         not_involved = np.zeros(self.n_actions)
         one_minus_mean = np.zeros(self.n_actions)
-        for first, last, mean, table in self.blocks():
-            not_involved[first:last] = np.log1p(-table).sum(axis=1)
-            one_minus_mean[first:last] = np.log1p(-mean).sum(axis=1)
+        step = max(1, BLOCK_CELLS // max(self.n_objects, 1))
+        firsts = range(0, self.n_actions, step)
+        workers = min(len(firsts), os.cpu_count() or 1, 8)
+
+        def run(first: int) -> None:
+            last = min(self.n_actions, first + step)
+            not_involved[first:last], one_minus_mean[first:last] = self._block_totals(first, last)
+
+        if workers <= 1:
+            for first in firsts:
+                run(first)
+        else:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                list(pool.map(run, firsts))
         return not_involved, one_minus_mean
