@@ -10,6 +10,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy import optimize, special
 
+from semkg import hierarchy
 from semkg.hierarchy import (
     HierarchicalPrior,
     _Likelihood,
@@ -96,6 +97,22 @@ def test_likelihood_equals_the_betaln_digamma_reference(rate: float, spread: flo
         assert value == pytest.approx(expected, rel=1e-10)
         scale = np.max(np.abs(expected_grad))
         np.testing.assert_allclose(grad, expected_grad, rtol=1e-10, atol=1e-10 * scale)
+
+
+@pytest.mark.parametrize("block", [1, 7, 64])
+def test_likelihood_is_the_same_in_blocks_of_any_size(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Blocks that split the gammaln pairs and each count's run give the
+    reference numbers too."""
+    monkeypatch.setattr(hierarchy, "_BLOCK", block)
+    rng = np.random.default_rng(block)
+    pairs = random_pairs(rng, 9, 11, 90, rate=0.4, large=0.3)
+    x = random_point(rng, pairs[-1], 1.0)
+    value, grad = likelihood(pairs)(x)
+    expected, expected_grad = reference(x, pairs)
+    assert value == pytest.approx(expected, rel=1e-10)
+    np.testing.assert_allclose(grad, expected_grad, rtol=1e-10, atol=1e-12)
 
 
 def test_likelihood_takes_counts_that_are_not_whole() -> None:
@@ -226,12 +243,13 @@ def test_warm_start_reaches_the_same_maximum() -> None:
 
 
 def test_pair_parameters_are_the_dense_ones_at_those_pairs() -> None:
+    """Bit for bit: a sparse KB and a dense one give a pair the same prior."""
     rng = np.random.default_rng(7)
     prior = HierarchicalPrior(-0.7, rng.normal(0, 1, 5), rng.normal(0, 1, 7), 3.5)
     rows, cols = rng.integers(0, 5, 40), rng.integers(0, 7, 40)
-    np.testing.assert_allclose(prior.pair_mean(rows, cols), prior.mean()[rows, cols], rtol=1e-15)
-    np.testing.assert_allclose(prior.pair_alpha(rows, cols), prior.alpha()[rows, cols], rtol=1e-15)
-    np.testing.assert_allclose(prior.pair_beta(rows, cols), prior.beta()[rows, cols], rtol=1e-15)
+    np.testing.assert_array_equal(prior.pair_mean(rows, cols), prior.mean()[rows, cols])
+    np.testing.assert_array_equal(prior.pair_alpha(rows, cols), prior.alpha()[rows, cols])
+    np.testing.assert_array_equal(prior.pair_beta(rows, cols), prior.beta()[rows, cols])
     assert prior.pair_mean(rows, cols).shape == (40,)
 
 
