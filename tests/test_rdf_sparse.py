@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 import pyoxigraph
 import pytest
+from rdflib.namespace import RDF
 from scipy import special, stats
 
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import KBIntegrityError, RDFFormatError
 from semkg.kb import KnowledgeBase
-from semkg.namespace import SEMKG_IRI
+from semkg.namespace import SEMKG, SEMKG_IRI
 from semkg.pairs import COUNT_NAMES, PairCounts
 from semkg.rdf import kb_ntriples, read_kb, write_kb
 from semkg.stats import LABELS
@@ -409,3 +410,69 @@ def test_pairs_required_by_their_prior_alone_get_their_axiom(
     back = read_kb(tmp_path / "kb.nt")
     assert back.equals(sparse)
     assert_same_answers(back, dense)
+
+
+# -- reading semkg's own N-Triples by blocks --------------------------------------
+
+
+def _general(path: Path) -> KnowledgeBase:
+    """The KB read with the general parser only."""
+    from semkg.rdf._reader import _index_file, _index_to_kb
+
+    return _index_to_kb(_index_file(path, "nt"))
+
+
+@pytest.mark.parametrize("piece", [None, 3000])
+def test_blocks_read_as_the_general_parser_does(
+    episodes: EpisodeSet, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, piece: int | None
+) -> None:
+    from semkg.rdf import _blocks
+    from semkg.rdf._reader import _index_blocks
+
+    if piece is not None:  # many pieces, each cut before a node
+        monkeypatch.setattr(_blocks, "PIECE", piece)
+    pseudo = {("write", "spoon"): (4.0, 1.0), ("pour water", "jar"): (0.5, 1e-05)}
+    kb = KnowledgeBase(layout="sparse", pseudo_counts=pseudo).fit(episodes)
+    path = write_kb(kb, tmp_path / "kb.nt")
+    index = _index_blocks(path)
+    assert index is not None and index.nodes is not None
+    assert index.nodes.size == len(kb.pair_counts_)  # every node was read as a block
+    assert not index.subjects(RDF.type, SEMKG.Involvement)  # none left to the general parser
+    fast, general = read_kb(path, trust=True), _general(path)
+    assert fast.equals(general) and fast.equals(kb)
+    assert fast.get_params()["pseudo_counts"] == pseudo
+    np.testing.assert_array_equal(fast.type_counts_, general.type_counts_)
+    for name in ("action", "object", *COUNT_NAMES):
+        np.testing.assert_array_equal(
+            getattr(fast.pair_counts_, name), getattr(kb.pair_counts_, name)
+        )
+
+
+def test_another_layout_is_read_by_the_general_parser(episodes: EpisodeSet, tmp_path: Path) -> None:
+    from semkg.rdf._reader import _index_blocks
+
+    kb = KnowledgeBase(layout="sparse").fit(episodes)
+    path = write_kb(kb, tmp_path / "kb.nt")
+    path.write_text("\n".join(sorted(_lines(path))) + "\n")  # as a sorting tool leaves it
+    index = _index_blocks(path)
+    assert index is None or index.nodes is None or index.nodes.size == 0
+    assert read_kb(path, trust=True).equals(kb)
+    # A dense file is read as before.
+    dense = KnowledgeBase(layout="dense").fit(episodes)
+    assert read_kb(write_kb(dense, tmp_path / "dense.nt"), trust=True).equals(dense)
+
+
+def test_a_node_line_the_blocks_do_not_take_is_never_skipped(
+    written: tuple[KnowledgeBase, Path],
+) -> None:
+    _, path = written
+    lines = _lines(path)
+    at = next(
+        i
+        for i, line in enumerate(lines)
+        if "Involvement_PourWater_Jar> " in line and "#episodes>" in line
+    )
+    lines.insert(at + 1, lines[at].replace('"', '"1', 1))  # a second episodes value
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(RDFFormatError, match="values of https://w3id.org/semkg/ontology#episodes"):
+        read_kb(path, trust=True)

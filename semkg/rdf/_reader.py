@@ -25,6 +25,7 @@ from semkg.hierarchy import HierarchicalPrior
 from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
 from semkg.pairs import PairCounts
+from semkg.rdf._blocks import COUNT_ORDER, NodeTable, read_blocks
 from semkg.rdf._shape import parse_size_counts, parse_type_counts, remember_build_time
 from semkg.recognition import Temperatures
 from semkg.taxonomy import Taxonomy
@@ -182,19 +183,45 @@ def _index_file(file: Path, fmt: str, keep: list[pyoxigraph.Quad] | None = None)
     for quad in pyoxigraph.parse(path=str(file), format=OXIGRAPH_FORMATS[fmt]):
         if keep is not None:
             keep.append(quad)  # every triple, for the consistency check
-        predicate = quad.predicate.value
-        if predicate not in _READ:
-            continue
-        subject, obj = quad.subject, quad.object
-        value: object
-        if isinstance(obj, pyoxigraph.Literal):
-            value = literal_value(obj.value, obj.datatype.value)
-        elif isinstance(obj, pyoxigraph.NamedNode):
-            value = _Iri(obj.value)
-        else:
-            value = _Iri(str(obj))
-        key = subject.value if isinstance(subject, pyoxigraph.NamedNode) else str(subject)
-        index.add(key, predicate, value)
+        _add_quad(index, quad)
+    return index
+
+
+def _add_quad(index: _TripleIndex, quad: pyoxigraph.Quad) -> None:
+    predicate = quad.predicate.value
+    if predicate not in _READ:
+        return
+    subject, obj = quad.subject, quad.object
+    value: object
+    if isinstance(obj, pyoxigraph.Literal):
+        value = literal_value(obj.value, obj.datatype.value)
+    elif isinstance(obj, pyoxigraph.NamedNode):
+        value = _Iri(obj.value)
+    else:
+        value = _Iri(str(obj))
+    key = subject.value if isinstance(subject, pyoxigraph.NamedNode) else str(subject)
+    index.add(key, predicate, value)
+
+
+def _index_blocks(file: Path) -> _TripleIndex | None:
+    """The index of a semkg N-Triples file read by blocks (:mod:`semkg.rdf._blocks`):
+    a sparse file's stored nodes as arrays, its other lines parsed as usual.
+    None when the file is not semkg's layout (or holds a dense KB)."""
+    index = _TripleIndex(str(file))
+
+    def feed(text: bytes) -> None:
+        for quad in pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES):
+            _add_quad(index, quad)
+
+    where = str(file)
+    nodes = read_blocks(file, feed, lambda text: parse_type_counts(text, where))
+    if nodes is None:
+        return None
+    if nodes.size:
+        builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
+        if len(builds) != 1 or not _evidence_pairs_only(index, builds[0]):
+            return None  # only a sparse file's nodes are read apart
+    index.nodes = nodes
     return index
 
 
@@ -252,7 +279,7 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     }
     counts: CountTable | PairCounts
     if sparse:
-        nodes = index.nodes if index.nodes is not None else _index_nodes(index, actions, objects)
+        nodes = _index_nodes(index, NodeTable() if index.nodes is None else index.nodes)
         counts, pseudo, type_counts = _stored_pairs(nodes, index.where, actions, objects, shared)
     else:
         arrays, pseudo, type_counts = _pairs(index, actions, objects)
@@ -293,63 +320,12 @@ def _ordered_classes(index: _TripleIndex, kind: URIRef) -> list[tuple[str, str]]
     return [(c, index.text(c, RDFS.label)) for c in classes]
 
 
-_COUNT_PREDICATES = (
-    SEMKG.episodes,
-    SEMKG.graspedEpisodes,
-    SEMKG.movedEpisodes,
-    SEMKG.stateChangedEpisodes,
-    SEMKG.involvedEpisodes,
-)
+_COUNT_PREDICATES = tuple(SEMKG[name] for name in COUNT_ORDER)
 
 #: The :class:`PairCounts` names of :data:`_COUNT_PREDICATES`, in that order.
 _COUNT_NAMES = ("episodes", "in_hand", "moved", "state_changed", "involved")
 
 PseudoCounts = dict[tuple[str, str], tuple[float, float]]
-
-
-class NodeTable:
-    """A sparse file's involvement nodes, gathered as flat lists (a few
-    Python numbers per node, never a dictionary per node).
-
-    Attributes
-    ----------
-    names
-        Each node's IRI, for messages.
-    action, object
-        Each node's action and object position.
-    counts
-        The nodes' counts one after the other, in :data:`_COUNT_PREDICATES` order.
-    pseudo, types
-        ``{node number: value}`` of the nodes with pseudo-counts or type counts.
-    """
-
-    def __init__(self) -> None:
-        self.names: list[str] = []
-        self.action: list[int] = []
-        self.object: list[int] = []
-        self.counts: list[int] = []
-        self.pseudo: dict[int, tuple[float, float]] = {}
-        self.types: dict[int, list[int]] = {}
-
-    def add(
-        self,
-        name: str,
-        action: int,
-        obj: int,
-        counts: list[int],
-        pseudo: tuple[float, float] | None,
-        types: list[int] | None,
-    ) -> None:
-        """Record one node."""
-        number = len(self.names)
-        self.names.append(name)
-        self.action.append(action)
-        self.object.append(obj)
-        self.counts.extend(counts)
-        if pseudo is not None:
-            self.pseudo[number] = pseudo
-        if types is not None:
-            self.types[number] = types
 
 
 def _pairs(
@@ -416,20 +392,9 @@ def _evidence_pairs_only(index: _TripleIndex, build: str) -> bool:
     )
 
 
-def _index_nodes(
-    index: _TripleIndex, actions: list[tuple[str, str]], objects: list[tuple[str, str]]
-) -> NodeTable:
-    """The involvement nodes of an index as a :class:`NodeTable`."""
-    a_index = {iri: i for i, (iri, _) in enumerate(actions)}
-    o_index = {iri: j for j, (iri, _) in enumerate(objects)}
-    table = NodeTable()
+def _index_nodes(index: _TripleIndex, table: NodeTable) -> NodeTable:
+    """*table* with the involvement nodes of *index* added."""
     for node in index.subjects(RDF.type, SEMKG.Involvement):
-        action = index.one(node, SEMKG.action)
-        obj = index.one(node, SEMKG.object)
-        if action not in a_index or obj not in o_index:
-            raise RDFFormatError(
-                f"{index.where}: involvement {node} names an undeclared action or object"
-            )
         pseudo = (
             (index.number(node, SEMKG.pseudoAlpha), index.number(node, SEMKG.pseudoBeta))
             if index.has(node, SEMKG.pseudoAlpha) or index.has(node, SEMKG.pseudoBeta)
@@ -444,8 +409,8 @@ def _index_nodes(
         )
         table.add(
             node,
-            a_index[str(action)],
-            o_index[str(obj)],
+            str(index.one(node, SEMKG.action)),
+            str(index.one(node, SEMKG.object)),
             [index.count(node, predicate) for predicate in _COUNT_PREDICATES],
             pseudo,
             types,
@@ -470,18 +435,27 @@ def _stored_pairs(
         For two nodes of one pair (their counts would otherwise be summed),
         or type counts on some nodes only.
     """
-    action = np.asarray(nodes.action, np.int64)
-    obj = np.asarray(nodes.object, np.int64)
+    objects_at = {iri: j for j, (iri, _) in enumerate(objects)}
+    actions_at = {iri: i for i, (iri, _) in enumerate(actions)}
+    action_of = np.array([actions_at.get(iri, -1) for iri in nodes.iris], np.int64)
+    object_of = np.array([objects_at.get(iri, -1) for iri in nodes.iris], np.int64)
+    action_iri, object_iri, columns = nodes.arrays()
+    action = action_of[action_iri] if action_iri.size else action_iri
+    obj = object_of[object_iri] if object_iri.size else object_iri
+    unknown = np.flatnonzero((action < 0) | (obj < 0))
+    if unknown.size:
+        node = nodes.names.get(int(unknown[0]), "a node")
+        raise RDFFormatError(f"{where}: involvement {node} names an undeclared action or object")
     keys = action * len(objects) + obj
     order = np.argsort(keys, kind="stable")
     twice = np.flatnonzero(np.diff(keys[order]) == 0)
     if twice.size:
         first, second = int(order[twice[0]]), int(order[twice[0] + 1])
+        named = [nodes.names[n] for n in (first, second) if n in nodes.names]
         raise RDFFormatError(
             f"{where}: two involvement nodes for action {actions[action[first]][1]!r} and "
-            f"object {objects[obj[first]][1]!r} ({nodes.names[first]}, {nodes.names[second]})"
+            f"object {objects[obj[first]][1]!r}" + (f" ({', '.join(named)})" if named else "")
         )
-    columns = np.asarray(nodes.counts, np.int64).reshape(-1, len(_COUNT_PREDICATES))
     counts = PairCounts.from_arrays(
         shared["actions"],
         shared["objects"],
@@ -646,8 +620,15 @@ def read_kb(
     if fmt not in OXIGRAPH_FORMATS:
         raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
     quads: list[pyoxigraph.Quad] | None = None if trust else []
+    index = None
+    if trust and fmt == "nt":
+        try:
+            index = _index_blocks(file)
+        except (SyntaxError, ValueError, OSError):
+            index = None  # the general parser says where
     try:
-        index = _index_file(file, fmt, quads)
+        if index is None:
+            index = _index_file(file, fmt, quads)
     except (SyntaxError, ValueError, OSError) as err:
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     try:
