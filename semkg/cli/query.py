@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 from typing import Any
 
-from semkg.answers import ActionsForObjects, ObjectsForAction, ThesisActionMatch
+from semkg.answers import ActionsForObjects, ObjectInvolvement, ObjectsForAction, ThesisActionMatch
 from semkg.cli._common import (
     DEFAULT_STYLES,
     OutputFormat,
     add_format_option,
     add_kb_option,
+    at_least,
     emit_json,
     emit_rows,
 )
@@ -18,11 +20,26 @@ from semkg.cli._relation import register_relation
 from semkg.involvement_types import parse_observed
 from semkg.kb import KnowledgeBase
 from semkg.rdf import read_kb
+from semkg.stats import LABELS, Label
 
-__all__ = ["LABEL_STYLES", "print_actions", "print_objects", "register"]
+__all__ = [
+    "LABEL_STYLES",
+    "TABLE_OBJECTS",
+    "print_actions",
+    "print_objects",
+    "register",
+    "relevant_objects",
+    "remaining_summary",
+]
 
 #: Rich styles of the label cells in tables (the ones every table gets).
 LABEL_STYLES = {"label": DEFAULT_STYLES["label"]}
+
+#: A table of objects-for lists every object when the KB has at most this
+#: many; with more (a large vocabulary is mostly objects an action never
+#: needs) it lists the required, optional and undecided ones, at most this
+#: many, and sums up the rest in one line.
+TABLE_OBJECTS = 100
 
 _QUERY_EXAMPLES = """\
 examples:
@@ -34,6 +51,8 @@ _OBJECTS_EXAMPLES = """\
 examples:
   semkg query objects-for "cut the apple" --kb kb.ttl
   semkg query objects-for cut_the_apple --kb kb.ttl --format json
+  semkg query objects-for "cut the apple" --kb big.nt --limit 50 --offset 50
+  semkg query objects-for "cut the apple" --kb big.nt --all   # every object in the table
 """
 _ACTIONS_EXAMPLES = """\
 examples:
@@ -60,13 +79,36 @@ def register(subparsers: Any) -> None:
         help="objects an action requires, may use, or does not need",
         description=(
             "List every object for ACTION with its label, confidence, posterior mean and "
-            "95% credible interval: required first, then optional, then not required."
+            "95% credible interval: required first, then optional, then not required. "
+            f"On a KB of more than {TABLE_OBJECTS} objects the table lists the required, "
+            "optional and undecided ones and sums up the rest in one line (--all lists every "
+            "object); --limit and --offset choose a page (JSON then adds total, offset and "
+            "label_counts)."
         ),
         epilog=_OBJECTS_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     objects_for.add_argument("action", metavar="ACTION")
     add_kb_option(objects_for)
+    page = objects_for.add_mutually_exclusive_group()
+    page.add_argument(
+        "--limit",
+        type=at_least(1),
+        metavar="N",
+        help="a page of N objects (from --offset), in the order of the whole answer",
+    )
+    page.add_argument(
+        "--all",
+        action="store_true",
+        help=f"list every object in the table, also on a KB of more than {TABLE_OBJECTS} objects",
+    )
+    objects_for.add_argument(
+        "--offset",
+        type=at_least(0),
+        default=0,
+        metavar="K",
+        help="where the page starts, 0 for the first object (default: 0)",
+    )
     add_format_option(objects_for)
     objects_for.set_defaults(func=_run_objects_for)
 
@@ -102,20 +144,83 @@ def register(subparsers: Any) -> None:
     register_relation(questions)
 
 
-def print_objects(answer: ObjectsForAction, fmt: OutputFormat) -> None:
-    """Print the answer to objects-for in *fmt*."""
+def print_objects(
+    answer: ObjectsForAction,
+    fmt: OutputFormat,
+    *,
+    shown: tuple[ObjectInvolvement, ...] | None = None,
+) -> None:
+    """Print the answer to objects-for in *fmt*.
+
+    Parameters
+    ----------
+    answer
+        The answer, a page of it (``limit``/``offset``) or the whole.
+    fmt
+        The output format.
+    shown
+        The objects of *answer* the table lists (default: all of them); a
+        table that lists fewer than the KB's objects ends with one line
+        counting the others by label.
+    """
     if fmt is OutputFormat.JSON:
         emit_json(answer.to_dict())
         return
-    rows = [o.to_dict() for o in answer.objects]
+    listed = answer.objects if shown is None else shown
+    title = f"objects for {answer.action!r} (rule {answer.rule})"
+    if answer.total is not None and listed:
+        title += f", objects {answer.offset + 1:,}-{answer.offset + len(listed):,}"
+        title += f" of {answer.total:,}"
     emit_rows(
-        rows,
+        [o.to_dict() for o in listed],
         ("object", "label", "confidence", "mean", "interval", "episodes", "involved", "undecided"),
         fmt,
-        title=f"objects for {answer.action!r} (rule {answer.rule})",
+        title=title,
         styles=LABEL_STYLES,
         drop=("involved", "episodes", "interval", "mean"),
     )
+    if fmt is OutputFormat.TABLE:
+        rest = remaining_summary(answer, listed)
+        if rest:
+            print(rest)
+
+
+def remaining_summary(answer: ObjectsForAction, listed: tuple[ObjectInvolvement, ...]) -> str:
+    """One line counting, by label, the objects of the action not in *listed*
+    (empty when there are none), e.g. ``"99,950 more objects: 12 optional,
+    99,938 not required"``.
+
+    *answer* is the whole answer, or a page of it carrying its label counts.
+    """
+    if answer.label_counts is not None:
+        counts = dict(answer.label_counts)
+    else:
+        counts = {label.value: 0 for label in LABELS}
+        for o in answer.objects:
+            counts[o.label.value] += 1
+    for o in listed:
+        counts[o.label.value] -= 1
+    rest = sum(counts.values())
+    if rest <= 0:
+        return ""
+    parts = [
+        f"{counts[label.value]:,} {label.value.replace('_', ' ')}"
+        for label in LABELS
+        if counts[label.value]
+    ]
+    noun = "object" if rest == 1 else "objects"
+    return f"{rest:,} more {noun}: {', '.join(parts)}"
+
+
+def relevant_objects(answer: ObjectsForAction) -> tuple[ObjectInvolvement, ...]:
+    """The objects a table lists by default: every one on a KB of at most
+    :data:`TABLE_OBJECTS` objects, else the required, optional and
+    undecided ones (the first :data:`TABLE_OBJECTS` of them, in the
+    answer's order)."""
+    if len(answer.objects) <= TABLE_OBJECTS:
+        return answer.objects
+    relevant = (o for o in answer.objects if o.label is not Label.NOT_REQUIRED or o.undecided)
+    return tuple(itertools.islice(relevant, TABLE_OBJECTS))
 
 
 def print_actions(answer: ActionsForObjects, fmt: OutputFormat) -> None:
@@ -153,7 +258,15 @@ def _load(args: argparse.Namespace) -> KnowledgeBase:
 
 
 def _run_objects_for(args: argparse.Namespace) -> int:
-    print_objects(_load(args).objects_for(args.action), OutputFormat(args.format))
+    kb = _load(args)
+    fmt = OutputFormat(args.format)
+    if args.limit is not None or args.offset > 0:
+        print_objects(kb.objects_for(args.action, limit=args.limit, offset=args.offset), fmt)
+        return 0
+    answer = kb.objects_for(args.action)
+    # Only a table is cut short: JSON and CSV are data, and hold every object.
+    table = fmt is OutputFormat.TABLE and not args.all
+    print_objects(answer, fmt, shown=relevant_objects(answer) if table else None)
     return 0
 
 

@@ -42,7 +42,7 @@ from semkg.kb import KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import PREFIXES
 from semkg.serve._load import Snapshot, file_stamp, load_dataset, load_snapshot
-from semkg.serve._openapi import openapi_document
+from semkg.serve._openapi import MAX_PAGE, openapi_document
 from semkg.serve._protocol import (
     QueryForm,
     QueryRequest,
@@ -231,11 +231,36 @@ def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, An
     return endpoint
 
 
+def _count(request: Request, key: str, minimum: int) -> int | None:
+    """The integer query parameter *key* (None when absent), at least *minimum*."""
+    raw = request.query_params.get(key)
+    if raw is None:
+        return None
+    text = raw.strip()
+    # Digits only, and few enough of them that any page is a plain slice.
+    if not text.isascii() or not text.isdigit() or len(text) > len(str(MAX_PAGE)):
+        raise Refusal(400, f"query parameter {key!r} must be a whole number, found {raw!r}")
+    value = int(text)
+    if not minimum <= value <= MAX_PAGE:
+        raise Refusal(
+            400, f"query parameter {key!r} must be from {minimum} to {MAX_PAGE}, found {value}"
+        )
+    return value
+
+
 def _objects(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
     action = request.query_params.get("action", "").strip()
     if not action:
         raise Refusal(400, "missing query parameter 'action'")
-    return kb.objects_for(action).to_dict()
+    limit = _count(request, "limit", 1)
+    offset = _count(request, "offset", 0)
+    if limit is None and offset is None:
+        return kb.objects_for(action).to_dict()
+    # Either one asks for a page, which carries the totals: offset alone is
+    # every object from there on.
+    if limit is None:
+        limit = max(len(kb.objects), 1)
+    return kb.objects_for(action, limit=limit, offset=offset or 0).to_dict()
 
 
 def _actions(request: Request, kb: KnowledgeBase) -> dict[str, Any]:

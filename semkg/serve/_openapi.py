@@ -6,7 +6,11 @@ from typing import Any
 
 from semkg import __version__
 
-__all__ = ["openapi_document"]
+__all__ = ["MAX_PAGE", "openapi_document"]
+
+#: Largest ``limit`` and ``offset`` of ``/objects`` (a page beyond the
+#: objects is empty; larger numbers are refused, not clamped).
+MAX_PAGE = 1_000_000_000
 
 _ERROR = {
     "description": "refused; the message says why (unknown names suggest the nearest)",
@@ -64,6 +68,22 @@ _SCHEMAS: dict[str, Any] = {
                         "involved": {"type": "integer"},
                         "undecided": {"type": "boolean"},
                     },
+                },
+            },
+            "total": {
+                "type": "integer",
+                "description": "a page (limit or offset given): the action's objects in all",
+            },
+            "offset": {
+                "type": "integer",
+                "description": "a page: the position of its first object in the whole answer",
+            },
+            "label_counts": {
+                "type": "object",
+                "description": "a page: the action's objects per label, over the whole answer",
+                "required": ["required", "optional", "not_required"],
+                "properties": {
+                    name: {"type": "integer"} for name in ("required", "optional", "not_required")
                 },
             },
         },
@@ -200,13 +220,30 @@ def openapi_document() -> dict[str, Any]:
             "get": {
                 "summary": "Objects for an action (required first)",
                 "operationId": "objectsFor",
+                "description": "Every object of the action, or a page of them with limit "
+                "and offset (the answer then also says how many objects there are in all "
+                "and how many carry each label).",
                 "parameters": [
                     {
                         "name": "action",
                         "in": "query",
                         "required": True,
                         "schema": {"type": "string", "minLength": 1},
-                    }
+                    },
+                    {
+                        "name": "limit",
+                        "in": "query",
+                        "required": False,
+                        "schema": {"type": "integer", "minimum": 1, "maximum": MAX_PAGE},
+                        "description": "a page of this many objects (default: every object)",
+                    },
+                    {
+                        "name": "offset",
+                        "in": "query",
+                        "required": False,
+                        "schema": {"type": "integer", "minimum": 0, "maximum": MAX_PAGE},
+                        "description": "position of the page's first object (default: 0)",
+                    },
                 ],
                 "responses": {
                     "200": _json({"$ref": ref + "ObjectsForAction"}, "the objects of the action"),

@@ -1,0 +1,404 @@
+"""A sparse knowledge base at scale: fit, write, read, ask and serve.
+
+A synthetic vocabulary of 10^4 actions x 10^5 objects (10^9 pairs) of which
+10^7 have evidence, drawn from semkg's own hierarchical model: object
+effects ``v_o``, action effects ``u_a``, ``logit mu = c + u_a + v_o``,
+each pair's rate ``theta ~ Beta(kappa mu, kappa (1 - mu))`` and its
+involved count ``k ~ Binomial(n, theta)`` over ``n`` episodes; which pairs
+have evidence follows a skewed popularity of actions and objects (numpy
+Generator, seeded).
+
+Every step goes through the public API at its defaults, each in a fresh
+child process whose peak resident memory (``VmHWM``) is printed beside its
+time:
+
+1. ``numpy bound``: the least any fit must do, one numpy pass over the
+   evidence arrays computing each pair's posterior (its prior from the
+   generating hyper-parameters, plus the counts) and the Beta masses of the
+   three label regions (two ``scipy.special.betainc`` calls per pair);
+2. ``fit``: ``KnowledgeBase().fit(pairs)`` (``layout="auto"`` picks the
+   sparse layout), then ``write_kb(kb, "kb.nt")``;
+3. ``read``: ``read_kb("kb.nt")``, then ``kb.objects_for(action)`` as a
+   page of 20 and whole, and ``kb.actions_for`` of three objects, closed
+   and open world (first call and the median of five more);
+4. ``serve``: ``semkg serve kb.nt --no-store-cache`` started, and the time
+   until ``/objects`` first answers (its memory is the server process's).
+
+Run::
+
+    python benchmarks/bench_sparse.py                 # 10^7 pairs (many minutes)
+    python benchmarks/bench_sparse.py --pairs 1e6     # a quick run
+    python benchmarks/bench_sparse.py --pairs 1e6 --skip-serve --keep /tmp/sparse
+
+Goals printed against the measured figures: the fit within 10x of the numpy
+bound, every step's peak memory under 4 GB, ``actions_for`` in the closed
+world under 50 ms, reading the file back under 60 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import special
+
+#: Goals: fit / numpy bound, peak bytes of any step, closed-world seconds, read seconds.
+FIT_RATIO_GOAL = 10.0
+MEMORY_GOAL = 4e9
+CLOSED_WORLD_GOAL = 0.050
+READ_GOAL = 60.0
+
+#: The generating hyper-parameters: intercept, spread of the effects, concentration.
+INTERCEPT = -3.0
+ACTION_SPREAD = 0.7
+OBJECT_SPREAD = 1.2
+CONCENTRATION = 5.0
+#: Label thresholds of the default bayes rule (required >= 0.9 > optional >= 0.3).
+REQUIRED, OPTIONAL = 0.9, 0.3
+SERVE_TIMEOUT = 3600.0
+
+
+# -- the synthetic evidence -------------------------------------------------
+
+
+def synthetic_evidence(n_actions: int, n_objects: int, m: int, seed: int) -> dict[str, np.ndarray]:
+    """*m* distinct pairs with counts drawn from the hierarchical model."""
+    rng = np.random.default_rng(seed)
+    action_effect = rng.normal(0.0, ACTION_SPREAD, n_actions)
+    object_effect = rng.normal(0.0, OBJECT_SPREAD, n_objects)
+    # Popularity: a few actions and objects appear with many partners
+    # (Zipf-like weights over a random ranking), most with few.
+    action_weight = 1.0 / (1.0 + rng.permutation(n_actions)) ** 0.5
+    object_weight = 1.0 / (1.0 + rng.permutation(n_objects)) ** 0.8
+    action_weight /= action_weight.sum()
+    object_weight /= object_weight.sum()
+    keys = np.zeros(0, np.int64)
+    while keys.size < m:
+        draw = int((m - keys.size) * 1.3) + 16
+        a = rng.choice(n_actions, draw, p=action_weight)
+        o = rng.choice(n_objects, draw, p=object_weight)
+        keys = np.unique(np.concatenate([keys, a.astype(np.int64) * n_objects + o]))
+    keys = np.sort(rng.choice(keys, m, replace=False))
+    action, obj = keys // n_objects, keys % n_objects
+    mean = special.expit(INTERCEPT + action_effect[action] + object_effect[obj])
+    theta = rng.beta(CONCENTRATION * mean, CONCENTRATION * (1.0 - mean))
+    episodes = rng.geometric(0.3, m).astype(np.int64)
+    involved = rng.binomial(episodes, theta).astype(np.int64)
+    # Every involvement moved the object; some had it in hand or changed its state.
+    return {
+        "action": action,
+        "object": obj,
+        "episodes": episodes,
+        "involved": involved,
+        "moved": involved.copy(),
+        "in_hand": rng.binomial(involved, 0.6).astype(np.int64),
+        "state_changed": rng.binomial(involved, 0.15).astype(np.int64),
+        "action_effect": action_effect,
+        "object_effect": object_effect,
+    }
+
+
+def load_pairs(folder: Path) -> Any:
+    """The evidence saved in *folder* as :class:`semkg.pairs.PairCounts`."""
+    from semkg.pairs import PairCounts
+
+    data = np.load(folder / "evidence.npz")
+    n_actions, n_objects = data["action_effect"].size, data["object_effect"].size
+    return PairCounts.from_arrays(
+        [f"action {i}" for i in range(n_actions)],
+        [f"object {j}" for j in range(n_objects)],
+        data["action"],
+        data["object"],
+        {
+            name: data[name]
+            for name in ("episodes", "in_hand", "moved", "state_changed", "involved")
+        },
+    )
+
+
+# -- measuring ------------------------------------------------------------------
+
+
+def peak_bytes(pid: int | str = "self") -> int:
+    """Peak resident memory (``VmHWM``) of a process (``ru_maxrss`` off Linux)."""
+    status = Path(f"/proc/{pid}/status")
+    if status.exists():
+        for line in status.read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def timed(func: Any) -> tuple[Any, float]:
+    start = time.perf_counter()
+    result = func()
+    return result, time.perf_counter() - start
+
+
+def repeated(func: Any, times: int = 5) -> tuple[float, float]:
+    """Seconds of the first call and the median of *times* more."""
+    _, first = timed(func)
+    return first, statistics.median(timed(func)[1] for _ in range(times))
+
+
+# -- the steps, each run in a child process ------------------------------------------
+
+
+def step_generate(
+    folder: Path, n_actions: int, n_objects: int, m: int, seed: int
+) -> dict[str, Any]:
+    data, seconds = timed(lambda: synthetic_evidence(n_actions, n_objects, m, seed))
+    np.savez(folder / "evidence.npz", **data)
+    return {"seconds": seconds, "episodes": int(data["episodes"].sum())}
+
+
+def numpy_bound(data: Any) -> np.ndarray:
+    """Each evidence pair's posterior and the Beta masses of the three label regions."""
+    mean = special.expit(
+        INTERCEPT + data["action_effect"][data["action"]] + data["object_effect"][data["object"]]
+    )
+    alpha = CONCENTRATION * mean + data["involved"]
+    beta = CONCENTRATION * (1.0 - mean) + (data["episodes"] - data["involved"])
+    below_optional = special.betainc(alpha, beta, OPTIONAL)
+    below_required = special.betainc(alpha, beta, REQUIRED)
+    masses = np.stack(
+        [1.0 - below_required, below_required - below_optional, below_optional], axis=1
+    )
+    return np.asarray(masses.argmax(axis=1), np.int8)
+
+
+def step_bound(folder: Path) -> dict[str, Any]:
+    loaded = np.load(folder / "evidence.npz")
+    data = {name: loaded[name] for name in loaded.files}
+    _, seconds = timed(lambda: numpy_bound(data))
+    return {"seconds": seconds, "peak": peak_bytes()}
+
+
+def step_fit(folder: Path) -> dict[str, Any]:
+    from semkg import KnowledgeBase
+    from semkg.rdf import write_kb
+
+    pairs, build = timed(lambda: load_pairs(folder))
+    kb, fit = timed(lambda: KnowledgeBase().fit(pairs))
+    after_fit = peak_bytes()
+    path, write = timed(lambda: write_kb(kb, folder / "kb.nt"))
+    return {
+        "pairs_s": build,
+        "fit_s": fit,
+        "write_s": write,
+        "layout": kb.layout_,
+        "stored": len(kb.pair_counts_),
+        "after_fit": after_fit,
+        "peak": peak_bytes(),
+        "file": Path(path).stat().st_size,
+    }
+
+
+def chosen_names(folder: Path) -> tuple[str, list[str]]:
+    """An action with many pairs and three objects seen with it."""
+    data = np.load(folder / "evidence.npz")
+    action = int(np.bincount(data["action"]).argmax())
+    objects = data["object"][data["action"] == action]
+    episodes = data["episodes"][data["action"] == action]
+    top = objects[np.argsort(-episodes, kind="stable")[:3]]
+    return f"action {action}", [f"object {j}" for j in top.tolist()]
+
+
+def step_read(folder: Path) -> dict[str, Any]:
+    from semkg.rdf import read_kb
+
+    action, objects = chosen_names(folder)
+    kb, read = timed(lambda: read_kb(folder / "kb.nt"))
+    after_read = peak_bytes()
+    page_first, page = repeated(lambda: kb.objects_for(action, limit=20))
+    whole_first, whole = repeated(lambda: kb.objects_for(action), times=2)
+    closed_first, closed = repeated(lambda: kb.actions_for(objects, closed_world=True))
+    open_first, open_world = repeated(lambda: kb.actions_for(objects))
+    answer = kb.objects_for(action, limit=20)
+    return {
+        "read_s": read,
+        "layout": kb.layout_,
+        "after_read": after_read,
+        "page": (page_first, page),
+        "whole": (whole_first, whole),
+        "closed": (closed_first, closed),
+        "open": (open_first, open_world),
+        "label_counts": dict(answer.label_counts or ()),
+        "best_closed": kb.actions_for(objects, closed_world=True).best,
+        "peak": peak_bytes(),
+    }
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def step_serve(folder: Path) -> dict[str, Any]:
+    """Start ``semkg serve`` on the file; seconds until /objects first answers."""
+    action, _ = chosen_names(folder)
+    port = free_port()
+    command = [sys.executable, "-m", "semkg", "serve", str(folder / "kb.nt")]
+    command += ["--port", str(port), "--no-store-cache", "--workers", "1"]
+    url = f"http://127.0.0.1:{port}/objects?" + urllib.parse.urlencode(
+        {"action": action, "limit": 20}
+    )
+    start = time.perf_counter()
+    server = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        while True:
+            if server.poll() is not None:
+                said = server.stderr.read().decode() if server.stderr is not None else ""
+                raise RuntimeError(f"semkg serve stopped: {said[-2000:]}")
+            if time.perf_counter() - start > SERVE_TIMEOUT:
+                raise RuntimeError("semkg serve gave no answer in time")
+            try:
+                with urllib.request.urlopen(url, timeout=30) as response:
+                    body = json.load(response)
+                break
+            except (urllib.error.URLError, ConnectionError, TimeoutError):
+                time.sleep(0.2)
+        first = time.perf_counter() - start
+        peak = peak_bytes(server.pid)
+    finally:
+        server.terminate()
+        try:
+            server.wait(30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+    return {"first_answer_s": first, "peak": peak, "objects": len(body["objects"])}
+
+
+STEPS: dict[str, Callable[..., dict[str, Any]]] = {
+    "generate": step_generate,
+    "bound": step_bound,
+    "fit": step_fit,
+    "read": step_read,
+    "serve": step_serve,
+}
+
+
+def run_child(step: str, folder: Path, *extra: str) -> dict[str, Any]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    command = [sys.executable, __file__, "--child", step, str(folder), *extra]
+    done = subprocess.run(command, env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"step {step} failed:\n{done.stderr[-4000:]}")
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
+
+
+# -- the report --------------------------------------------------------------------
+
+
+def mb(size: float) -> str:
+    return f"{size / 1e6:,.0f} MB"
+
+
+def ms(seconds: float) -> str:
+    return f"{seconds * 1e3:,.1f} ms"
+
+
+def verdict(ok: bool) -> str:
+    return "met" if ok else "MISSED"
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        step, where, *extra = sys.argv[2:]
+        print(json.dumps(STEPS[step](Path(where), *map(int, extra))))
+        return
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=float, default=1e7, help="pairs with evidence (1e7)")
+    parser.add_argument("--actions", type=int, default=10_000)
+    parser.add_argument("--objects", type=int, default=100_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--skip-serve", action="store_true", help="do not time semkg serve")
+    parser.add_argument("--keep", type=Path, help="keep the evidence and kb.nt in this folder")
+    args = parser.parse_args()
+    m = int(args.pairs)
+    if args.keep is not None:
+        args.keep.mkdir(parents=True, exist_ok=True)
+        folder = args.keep
+    else:
+        folder = Path(tempfile.mkdtemp(prefix="semkg-bench-sparse-"))
+    print(
+        f"{args.actions:,} actions x {args.objects:,} objects = "
+        f"{args.actions * args.objects:,} pairs, {m:,} with evidence (seed {args.seed})",
+        flush=True,
+    )
+    try:
+        generated = run_child(
+            "generate", folder, str(args.actions), str(args.objects), str(m), str(args.seed)
+        )
+        print(f"generated in {generated['seconds']:.1f} s ({generated['episodes']:,} episodes)")
+        bound = run_child("bound", folder)
+        print(
+            f"numpy bound (posterior + 2 betainc per evidence pair): {bound['seconds']:.2f} s, "
+            f"peak {mb(bound['peak'])}",
+            flush=True,
+        )
+        fit = run_child("fit", folder)
+        ratio = fit["fit_s"] / bound["seconds"]
+        print(
+            f"fit: {fit['fit_s']:.1f} s (layout {fit['layout']}, {fit['stored']:,} pairs stored; "
+            f"PairCounts.from_arrays {fit['pairs_s']:.1f} s), {ratio:.1f}x the numpy bound "
+            f"[goal {FIT_RATIO_GOAL:.0f}x: {verdict(ratio <= FIT_RATIO_GOAL)}]; "
+            f"peak after fit {mb(fit['after_fit'])}",
+            flush=True,
+        )
+        print(
+            f"write_kb kb.nt: {fit['write_s']:.1f} s, {mb(fit['file'])}; fit + write peak "
+            f"{mb(fit['peak'])} [goal < {mb(MEMORY_GOAL)}: {verdict(fit['peak'] < MEMORY_GOAL)}]",
+            flush=True,
+        )
+        read = run_child("read", folder)
+        print(
+            f"read_kb: {read['read_s']:.1f} s (layout {read['layout']}) "
+            f"[goal < {READ_GOAL:.0f} s: {verdict(read['read_s'] < READ_GOAL)}]; peak "
+            f"{mb(read['peak'])} [goal < {mb(MEMORY_GOAL)}: {verdict(read['peak'] < MEMORY_GOAL)}]"
+        )
+        for name, key in (
+            ("objects_for, a page of 20", "page"),
+            ("objects_for, every object", "whole"),
+            ("actions_for 3 objects, open world", "open"),
+            ("actions_for 3 objects, closed world", "closed"),
+        ):
+            first, median = read[key]
+            goal = ""
+            if key == "closed":
+                goal = f" [goal < {ms(CLOSED_WORLD_GOAL)}: {verdict(median < CLOSED_WORLD_GOAL)}]"
+            print(f"  {name}: first {ms(first)}, then median {ms(median)}{goal}")
+        print(f"  labels of the action's objects: {read['label_counts']}", flush=True)
+        if not args.skip_serve:
+            served = run_child("serve", folder)
+            print(
+                f"semkg serve: first /objects answer after {served['first_answer_s']:.1f} s; "
+                f"server peak {mb(served['peak'])} "
+                f"[goal < {mb(MEMORY_GOAL)}: {verdict(served['peak'] < MEMORY_GOAL)}]"
+            )
+    finally:
+        if args.keep is None:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
