@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semkg._columns import Coded, ColumnTable
 from semkg._extras import raise_missing
 from semkg._provenance import file_record
 from semkg.episodes import UNMEASURED_COLUMN, EpisodeSet
@@ -30,6 +31,7 @@ from semkg.errors import EpisodeFormatError
 __all__ = [
     "PARQUET_MAGIC",
     "is_parquet",
+    "parquet_column_table",
     "parquet_columns",
     "read_parquet",
     "read_parquet_episodes",
@@ -151,6 +153,19 @@ def read_parquet(file: Path, data: bytes) -> tuple[list[str], Iterator[tuple[int
             yield r + 1, {h: columns[h].values[int(columns[h].codes[r])] for h in header}
 
     return header, rows()
+
+
+def parquet_column_table(file: Path, data: bytes) -> ColumnTable:
+    """A Parquet table as coded columns (:mod:`semkg._columns`), rows named by
+    position: what :func:`semkg.tables.load_pair_counts` checks."""
+    table = _table(file, data)
+    header = _columns(file, table)
+    columns = {name: _Column(file, table, name) for name in header}
+    return ColumnTable(
+        header,
+        {name: Coded(column.values, column.codes) for name, column in columns.items()},
+        np.arange(1, table.num_rows + 1, dtype=np.int64),
+    )
 
 
 def read_parquet_episodes(file: Path, data: bytes) -> EpisodeSet:

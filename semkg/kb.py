@@ -75,7 +75,7 @@ from semkg.stats import (
     Thresholds,
     decide,
 )
-from semkg.tables import load_tables
+from semkg.tables import load_pair_tables
 from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
 
 __all__ = ["LAYOUTS", "ActionPrior", "KnowledgeBase", "check_is_fitted"]
@@ -354,7 +354,7 @@ class KnowledgeBase:
         ----------
         data
             An :class:`EpisodeSet`, a :class:`CountTable`, or the path(s) of
-            tables to read (see :func:`semkg.tables.load_tables`).
+            tables to read (see :func:`semkg.tables.load_pair_tables`).
         """
         counts, episodes = self._evidence(data)
         self._learn_layout(counts, episodes)
@@ -1502,7 +1502,7 @@ def _as_evidence(data: Evidence) -> tuple[CountTable | PairCounts, EpisodeSet | 
     if isinstance(data, (CountTable, PairCounts)):
         return data, None
     paths = [data] if isinstance(data, (str, os.PathLike)) else list(data)
-    table = load_tables(paths)
+    table = load_pair_tables(paths)
     if isinstance(table, EpisodeSet):
         return table.counts(), table
     return table, None

@@ -23,7 +23,8 @@ vector depends only on its episode and its fold's scorer, so the result
 *equals* the single-process ``KnowledgeBase(...).fit(paths)``
 (:meth:`KnowledgeBase.equals`, and the same RDF). When an input is a
 count table, everything is pooled into counts, as the single-process build
-does.
+does: each worker reads its file as pairs (:class:`~semkg.pairs.PairCounts`,
+no ``(A, O)`` array of a count table) and the driver sums them.
 
 From Python, with a cluster of one's own (``semkg build --workers 2`` or
 ``--scheduler tcp://HOST:PORT`` does the same)::
@@ -47,11 +48,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from semkg._counts import pool_counts
 from semkg._extras import raise_missing
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, ParameterError
 from semkg.involvement_types import fit_type_model
 from semkg.kb import KnowledgeBase, RestoredState
+from semkg.pairs import PairCounts
 from semkg.recognition import (
     ActionScorer,
     FoldStatistics,
@@ -63,7 +66,7 @@ from semkg.recognition import (
     held_out_scores,
     temperatures_from_scores,
 )
-from semkg.tables import expand_inputs, load_table
+from semkg.tables import expand_inputs, load_pair_table
 from semkg.taxonomy import Taxonomy, expand_episodes, load_taxonomy
 
 __all__ = ["PartitionSummary", "connect", "counts_of", "fit_partitioned", "uncalibrated_state"]
@@ -87,10 +90,10 @@ class PartitionSummary:
     rows: int
 
 
-def _summary(table: EpisodeSet | CountTable) -> PartitionSummary:
-    if isinstance(table, CountTable):
+def _summary(table: EpisodeSet | PairCounts) -> PartitionSummary:
+    if isinstance(table, PairCounts):
         return PartitionSummary(
-            False, table.actions, table.objects, (), frozenset(), frozenset(), table.episodes.size
+            False, table.actions, table.objects, (), frozenset(), frozenset(), len(table)
         )
     return PartitionSummary(
         True,
@@ -138,8 +141,8 @@ def _held_out(placed: Placed, scorers: dict[int, ActionScorer]) -> HeldOutScores
     return held_out_scores(*placed, scorers)
 
 
-def _counts(table: EpisodeSet | CountTable) -> CountTable:
-    return table.counts() if isinstance(table, EpisodeSet) else table
+def _counts(table: EpisodeSet | PairCounts) -> PairCounts:
+    return PairCounts.from_table(table.counts()) if isinstance(table, EpisodeSet) else table
 
 
 def counts_of(
@@ -277,7 +280,7 @@ def fit_partitioned(
     taxonomy = _taxonomy(kb)
     # Absolute paths: a remote worker resolves a relative one against its own
     # working directory. The files must be readable at that path on every worker.
-    parts = client.map(load_table, [str(Path(f).resolve()) for f in files], pure=False)
+    parts = client.map(load_pair_table, [str(Path(f).resolve()) for f in files], pure=False)
     try:
         _first_error(parts)
         return _fit(kb, taxonomy, files, parts, client)
@@ -299,11 +302,8 @@ def _fit(
                 "two children were involved in the same episodes "
                 "(see semkg.taxonomy.count_bounds)"
             )
-        tables: list[CountTable] = client.gather(client.map(_counts, parts))
-        pooled = tables[0]
-        for table in tables[1:]:
-            pooled = pooled + table
-        return kb.fit(pooled)
+        tables: list[PairCounts] = client.gather(client.map(_counts, parts))
+        return kb.fit(pool_counts(tables))
     _refuse_shared_episodes(files, summaries)
     grouping = choose_calibration_key(
         set().union(*(s.participants for s in summaries)),

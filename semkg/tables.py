@@ -31,10 +31,19 @@ from typing import Any
 
 import numpy as np
 
-from semkg._parquet import is_parquet, parquet_columns, read_parquet, read_parquet_episodes
+from semkg._columns import ColumnTable, collect_rows, split_csv
+from semkg._counts import check_counts, pool_counts
+from semkg._parquet import (
+    is_parquet,
+    parquet_column_table,
+    parquet_columns,
+    read_parquet,
+    read_parquet_episodes,
+)
 from semkg._provenance import file_record
 from semkg.episodes import CRITERIA, UNMEASURED_COLUMN, CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError
+from semkg.pairs import PairCounts
 
 __all__ = [
     "COUNT_COLUMNS",
@@ -45,6 +54,9 @@ __all__ = [
     "expand_inputs",
     "load_counts",
     "load_episodes",
+    "load_pair_counts",
+    "load_pair_table",
+    "load_pair_tables",
     "load_table",
     "load_tables",
     "read_rows",
@@ -105,6 +117,16 @@ def _read(
         data = _bytes(file)
     if is_parquet(data):
         return (*read_parquet(file, data), file_record(file.name, data))
+    text = _text(file, data)
+    record = file_record(file.name, data)
+    if _is_jsonl(text):
+        return (*_read_jsonl(file, text), record)
+    return (*_read_csv(file, text), record)
+
+
+def _text(file: Path, data: bytes) -> str:
+    """*data* decoded as UTF-8 (a byte order mark dropped); refused when not
+    UTF-8 or holding only blanks."""
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
@@ -112,13 +134,35 @@ def _read(
             f"{file}:{text_line(data, err.start)}: not UTF-8 text (byte "
             f"{data[err.start]:#04x}); save the table as UTF-8"
         ) from None
-    record = file_record(file.name, data)
-    stripped = text.lstrip()
-    if not stripped:
+    if not text.strip():
         raise EpisodeFormatError(f"{file}: the file is empty")
-    if stripped.startswith("{"):
-        return (*_read_jsonl(file, text), record)
-    return (*_read_csv(file, text), record)
+    return text
+
+
+def _is_jsonl(text: str) -> bool:
+    """JSON Lines is told by a first non-blank character ``{``."""
+    return text.lstrip().startswith("{")
+
+
+def _column_table(file: Path, data: bytes) -> ColumnTable:
+    """The rows of a table as coded columns (:mod:`semkg._columns`), read
+    without a Python step per row where the format allows."""
+    if is_parquet(data):
+        return parquet_column_table(file, data)
+    text = _text(file, data)
+    if _is_jsonl(text):
+        return collect_rows(*_read_jsonl(file, text))
+    return _csv_columns(file, text, None)
+
+
+def _csv_columns(
+    file: Path, text: str, read: tuple[list[str], Iterator[tuple[int, dict[str, str]]]] | None
+) -> ColumnTable:
+    """A CSV text as coded columns; *read* is its row reader when already made."""
+    table = split_csv(str(file), text, MAX_FIELD)
+    if table is not None:
+        return table
+    return collect_rows(*(read if read is not None else _read_csv(file, text)))
 
 
 def text_line(data: bytes, offset: int) -> int:
@@ -461,12 +505,16 @@ def _unmeasured(file: Path, line_no: int, text: str, flags: tuple[bool, bool, bo
     return names
 
 
-def load_counts(path: PathLike) -> CountTable:
-    """Read a count table like thesis Fig. 4.6 (CSV or JSON Lines).
+def load_pair_counts(path: PathLike) -> PairCounts:
+    """Read a count table like thesis Fig. 4.6 (CSV, JSON Lines or Parquet)
+    as the pairs it lists, without any ``(A, O)`` array.
 
-    Without an ``involved`` column the number of episodes with any flag is
-    taken as the largest of the three counts (a lower bound), and
-    :attr:`CountTable.involved_estimated` says so.
+    The table is read column by column (see :mod:`semkg._columns`): a CSV
+    file of ten million rows over ten thousand actions and a hundred
+    thousand objects takes seconds and the memory of its rows. Without an
+    ``involved`` column the number of episodes with any flag is taken as
+    the largest of the three counts (a lower bound), and
+    :attr:`PairCounts.involved_estimated` says so.
 
     Raises
     ------
@@ -475,84 +523,60 @@ def load_counts(path: PathLike) -> CountTable:
         a negative number, a count above its ``episodes``, an ``involved``
         below the largest criterion count or above their sum, a duplicate
         action x object row, an action with no episodes, or a file without
-        rows.
+        rows; the message names the first offending line, as a reader going
+        row by row would.
     """
     file = Path(path)
-    header, rows, record = _read(file)
-    if _table_kind(file, header) != "counts":
-        raise EpisodeFormatError(f"{file}:1: this is an episodes table, not a counts table")
-    _check_columns(file, header, COUNT_COLUMNS, COUNT_OPTIONAL_COLUMNS)
-    has_involved = "involved" in header
-    numbers: dict[tuple[str, str], tuple[int, int, int, int, int]] = {}
-    first_line: dict[str, int] = {}
-    for line_no, row in rows:
-        action = _name(file, line_no, "action", row["action"])
-        obj = _name(file, line_no, "object", row["object"])
-        n = _count(file, line_no, "episodes", row["episodes"])
-        ks = [_count(file, line_no, c, row[c]) for c in EPISODE_FLAG_COLUMNS]
-        for column, k in zip(EPISODE_FLAG_COLUMNS, ks, strict=False):
-            if k > n:
-                raise EpisodeFormatError(
-                    f"{file}:{line_no}: column {column!r} is {k}, above the {n} episodes"
-                )
-        if has_involved:
-            involved = _count(file, line_no, "involved", row["involved"])
-            if not max(ks) <= involved <= min(n, sum(ks)):
-                raise EpisodeFormatError(
-                    f"{file}:{line_no}: column 'involved' is {involved}, but it must lie between "
-                    f"the largest criterion count {max(ks)} and min(episodes, sum of counts) "
-                    f"{min(n, sum(ks))}"
-                )
-        else:
-            involved = max(ks)
-        if (action, obj) in numbers:
-            raise EpisodeFormatError(
-                f"{file}:{line_no}: duplicate row for action {action!r} and object {obj!r}"
-            )
-        numbers[(action, obj)] = (n, ks[0], ks[1], ks[2], involved)
-        first_line.setdefault(action, line_no)
-    if not numbers:
-        raise EpisodeFormatError(f"{file}: the table has a header but no rows")
+    data = _bytes(file)
+    return _pair_counts(file, data, _column_table(file, data))
 
-    actions = tuple(dict.fromkeys(a for a, _ in numbers))
-    objects = tuple(dict.fromkeys(o for _, o in numbers))
-    a_index = {a: i for i, a in enumerate(actions)}
-    o_index = {o: j for j, o in enumerate(objects)}
-    arrays = np.zeros((5, len(actions), len(objects)), dtype=np.int64)
-    for (action, obj), values in numbers.items():
-        arrays[:, a_index[action], o_index[obj]] = values
-    for action, i in a_index.items():
-        if not arrays[0, i].any():
-            raise EpisodeFormatError(
-                f"{file}:{first_line[action]}: action {action!r} has no episodes "
-                "(every row of it says episodes = 0)"
-            )
-    return CountTable(
-        actions=actions,
-        objects=objects,
-        episodes=arrays[0],
-        in_hand=arrays[1],
-        moved=arrays[2],
-        state_changed=arrays[3],
-        involved=arrays[4],
-        involved_estimated=not has_involved,
-        sources=(record,),
-    )
+
+def _pair_counts(file: Path, data: bytes, table: ColumnTable) -> PairCounts:
+    if _table_kind(file, table.header) != "counts":
+        raise EpisodeFormatError(f"{file}:1: this is an episodes table, not a counts table")
+    _check_columns(file, table.header, COUNT_COLUMNS, COUNT_OPTIONAL_COLUMNS)
+    return check_counts(file, table, file_record(file.name, data))
+
+
+def load_counts(path: PathLike) -> CountTable:
+    """Read a count table like thesis Fig. 4.6 (CSV, JSON Lines or Parquet)
+    into ``(A, O)`` arrays: :func:`load_pair_counts` as a dense table.
+
+    Without an ``involved`` column the number of episodes with any flag is
+    taken as the largest of the three counts (a lower bound), and
+    :attr:`CountTable.involved_estimated` says so. For large vocabularies
+    use :func:`load_pair_counts`, which keeps only the pairs listed.
+
+    Raises
+    ------
+    EpisodeFormatError
+        As :func:`load_pair_counts`.
+    """
+    return load_pair_counts(path).to_table()
 
 
 def load_table(path: PathLike) -> EpisodeSet | CountTable:
     """Read an episodes or a counts table, whichever its header (or Parquet schema) says."""
+    table = load_pair_table(path)
+    return table.to_table() if isinstance(table, PairCounts) else table
+
+
+def load_pair_table(path: PathLike) -> EpisodeSet | PairCounts:
+    """Read an episodes or a counts table, whichever its header (or Parquet
+    schema) says; a count table as its pairs (:func:`load_pair_counts`)."""
     file = Path(path)
     data = _bytes(file)
     if is_parquet(data):
         header = parquet_columns(file, data)
         if _table_kind(file, header) == "episodes":
             return read_parquet_episodes(file, data)
-        return load_counts(file)
-    header, _ = read_rows(file)
-    if _table_kind(file, header) == "episodes":
+        return _pair_counts(file, data, parquet_column_table(file, data))
+    text = _text(file, data)
+    read = _read_jsonl(file, text) if _is_jsonl(text) else _read_csv(file, text)
+    if _table_kind(file, read[0]) == "episodes":
         return load_episodes(file)
-    return load_counts(file)
+    table = collect_rows(*read) if _is_jsonl(text) else _csv_columns(file, text, read)
+    return _pair_counts(file, data, table)
 
 
 #: The suffixes of the tables a folder given as input contributes.
@@ -598,9 +622,28 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
 
     Episode tables are concatenated (an :class:`EpisodeSet` is kept, so
     per-episode analyses stay possible); as soon as one input is a count
-    table, everything is pooled into a :class:`CountTable`.
+    table, everything is pooled into a :class:`CountTable`. For large
+    vocabularies use :func:`load_pair_tables`, which pools counts as pairs.
 
     *paths* may name folders and patterns (see :func:`expand_inputs`).
+
+    Raises
+    ------
+    EpisodeFormatError
+        For any bad file, or an episode id that occurs in two files.
+    """
+    table = load_pair_tables(paths)
+    return table.to_table() if isinstance(table, PairCounts) else table
+
+
+def load_pair_tables(paths: Sequence[PathLike]) -> EpisodeSet | PairCounts:
+    """Read and pool several tables, counts as pairs (no ``(A, O)`` array).
+
+    As :func:`load_tables`, but as soon as one input is a count table
+    everything is pooled into a :class:`~semkg.pairs.PairCounts`: the
+    union of the names (in order of first appearance, file after file),
+    counts summed per pair. ``KnowledgeBase.fit`` and ``semkg build`` read
+    their inputs this way.
 
     Raises
     ------
@@ -610,15 +653,13 @@ def load_tables(paths: Sequence[PathLike]) -> EpisodeSet | CountTable:
     if not paths:
         raise EpisodeFormatError("no input table given")
     paths = expand_inputs(paths)
-    tables = [load_table(p) for p in paths]
+    tables = [load_pair_table(p) for p in paths]
     episode_sets = [t for t in tables if isinstance(t, EpisodeSet)]
     if len(episode_sets) == len(tables):
         return _pool_episodes(paths, episode_sets)
-    counts: list[CountTable] = [t.counts() if isinstance(t, EpisodeSet) else t for t in tables]
-    pooled = counts[0]
-    for table in counts[1:]:
-        pooled = pooled + table
-    return pooled
+    return pool_counts(
+        [PairCounts.from_table(t.counts()) if isinstance(t, EpisodeSet) else t for t in tables]
+    )
 
 
 def _pool_episodes(paths: Sequence[Path], sets: Sequence[EpisodeSet]) -> EpisodeSet:

@@ -6,10 +6,10 @@ import argparse
 from typing import Any
 
 from semkg.cli._common import add_rule_option, at_least, note
-from semkg.kb import KnowledgeBase
+from semkg.kb import LAYOUTS, KnowledgeBase
 from semkg.namespace import DEFAULT_KB_BASE
 from semkg.rdf import write_kb
-from semkg.tables import load_tables
+from semkg.tables import load_pair_tables
 
 __all__ = ["add_kb_parameters", "kb_from_args", "register", "run"]
 
@@ -23,6 +23,12 @@ examples:
   semkg build days/ -o kb.ttl                                 # every .csv, .jsonl, .parquet
   semkg build 'days/*.parquet' -o kb.ttl --workers 2          # one partition per file
   semkg build days/ -o kb.ttl --scheduler tcp://127.0.0.1:8786
+  semkg build big_counts.csv -o kb.nt --layout sparse       # only the pairs with evidence
+
+large knowledge bases: a count table of millions of pairs gives a sparse KB (--layout auto
+decides by size). Write it as N-Triples (.nt): its lines go straight to the file, about three
+times faster than Turtle, JSON-LD or RDF/XML, which pass through a serialiser (Turtle files
+are smaller).
 """
 
 
@@ -73,6 +79,14 @@ def add_kb_parameters(parser: argparse.ArgumentParser) -> None:
         help="object taxonomy (Turtle rdfs:subClassOf or CSV object,parent): "
         "parent classes get posteriors of their own; needs episodes tables",
     )
+    parser.add_argument(
+        "--layout",
+        choices=LAYOUTS,
+        default="auto",
+        help="how the KB holds its pairs: sparse (only the pairs with evidence; every other "
+        "pair from its prior, same answers), dense (every action x object pair), or auto "
+        "(the default: sparse above a million pairs when at most a quarter have evidence)",
+    )
 
 
 def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
@@ -86,6 +100,7 @@ def kb_from_args(args: argparse.Namespace) -> KnowledgeBase:
         "not_required": args.not_required,
         "decisive": args.decisive,
         "taxonomy": args.taxonomy,
+        "layout": args.layout,
     }
     return KnowledgeBase(**params)
 
@@ -151,16 +166,25 @@ def run(args: argparse.Namespace) -> int:
         with connect(args.scheduler, args.workers) as client:
             kb = fit_partitioned(template, args.inputs, client=client)
     else:
-        kb = template.fit(load_tables(args.inputs))
-    if kb.counts_.involved_estimated:
+        kb = template.fit(load_pair_tables(args.inputs))
+    sparse = kb.layout_ == "sparse"
+    # A sparse KB's pair_counts_ and pairs_ are its stored pairs: no (A, O) array is built.
+    if (kb.pair_counts_ if sparse else kb.counts_).involved_estimated:
         note(
             "warning: a count table has no 'involved' column; it is taken as the largest "
             "criterion count (a lower bound of the episodes with any flag)"
         )
     path = write_kb(kb, args.output, base=args.base)
+    if sparse:
+        assert kb.pairs_ is not None
+        pairs = (
+            f"sparse: {len(kb.pairs_):,} pairs stored, {int(kb.pairs_.undecided.sum())} of them "
+            "undecided; every other pair from its prior"
+        )
+    else:
+        pairs = f"{int(kb.undecided_.sum())} undecided pairs"
     note(
         f"built {len(kb.actions)} actions x {len(kb.objects)} objects from {kb.n_episodes_} "
-        f"episodes (rule {kb.decision_rule.value}, {int(kb.undecided_.sum())} undecided pairs) "
-        f"-> {path}"
+        f"episodes (rule {kb.decision_rule.value}, {pairs}) -> {path}"
     )
     return 0
