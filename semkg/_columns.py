@@ -17,7 +17,7 @@ error are those of the row reader.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Collection, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import repeat
 
@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from semkg.errors import EpisodeFormatError
 
-__all__ = ["Coded", "ColumnTable", "code_values", "collect_rows", "split_csv"]
+__all__ = ["Coded", "ColumnTable", "code_values", "collect_rows", "plain_counts", "split_csv"]
 
 IntArray = NDArray[np.int64]
 
@@ -67,7 +67,9 @@ class ColumnTable:
     header
         The column names, in file order.
     columns
-        One :class:`Coded` column per name of *header*.
+        One :class:`Coded` column per name of *header*, or for a count
+        column whose every value is a count as written (1 to 16 ASCII
+        digits, at most :data:`~semkg.tables.MAX_COUNT`) the ``(R,)`` counts.
     lines
         ``(R,)`` the line each row starts on (for Parquet its position, from 1).
     pending
@@ -76,7 +78,7 @@ class ColumnTable:
     """
 
     header: list[str]
-    columns: dict[str, Coded]
+    columns: dict[str, Coded | IntArray]
     lines: IntArray
     pending: EpisodeFormatError | None = None
 
@@ -123,7 +125,9 @@ def collect_rows(header: list[str], rows: Iterator[tuple[int, dict[str, str]]]) 
     )
 
 
-def split_csv(file: str, text: str, max_field: int) -> ColumnTable | None:
+def split_csv(
+    file: str, text: str, max_field: int, numeric: Collection[str] = ()
+) -> ColumnTable | None:
     """A CSV text as columns, or ``None`` when it needs the csv module.
 
     The text is split here when no value can be quoted (no ``"`` in it) and
@@ -133,7 +137,8 @@ def split_csv(file: str, text: str, max_field: int) -> ColumnTable | None:
     whole text at once gives exactly what the csv module reads record by
     record. The header is the first record with a non-blank value, blank
     records are skipped, and a record of the wrong length is the pending
-    error, as in :func:`semkg.tables.read_rows`.
+    error, as in :func:`semkg.tables.read_rows`. The columns named in
+    *numeric* are returned as counts when all their values are plain counts.
 
     Raises
     ------
@@ -144,17 +149,50 @@ def split_csv(file: str, text: str, max_field: int) -> ColumnTable | None:
         return None
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
-    lines = text.split("\n")
-    if max(map(len, lines)) > max_field:
+    start, offset = 0, 0  # the header's line (from 0) and where it begins
+    while True:
+        stop = text.find("\n", offset)
+        line = text[offset:] if stop < 0 else text[offset:stop]
+        if not _blank(line):
+            break
+        if stop < 0:
+            raise EpisodeFormatError(f"{file}: the file is empty")
+        start, offset = start + 1, stop + 1
+    header = [h.strip() for h in line.split(",")]
+    body = "" if stop < 0 else text[stop + 1 :]
+    records = body.count("\n") + (0 if body.endswith("\n") or not body else 1)
+    arrow = _arrow_columns(header, body, records, max_field, numeric)
+    if arrow is not None:
+        columns, lines_of, pending = arrow, np.arange(records) + start + 2, None
+    else:
+        split = _split_body(file, header, body, start, max_field, numeric)
+        if split is None:
+            return None
+        columns, lines_of, pending = split
+    return _without_blank_rows(header, columns, lines_of, pending)
+
+
+def _arrow_columns(
+    header: list[str], body: str, records: int, max_field: int, numeric: Collection[str]
+) -> list[Coded | IntArray] | None:
+    """The columns of a large *body* of *records* lines, each a record, split
+    by pyarrow when installed (:mod:`semkg._arrowcsv`); else ``None``."""
+    from semkg._arrowcsv import MIN_ROWS, split_with_arrow
+
+    if records < MIN_ROWS:
         return None
-    start = 0
-    while start < len(lines) and _blank(lines[start]):
-        start += 1
-    if start == len(lines):
-        raise EpisodeFormatError(f"{file}: the file is empty")
-    header = [h.strip() for h in lines[start].split(",")]
+    return split_with_arrow(header, body, records, max_field, numeric)
+
+
+def _split_body(
+    file: str, header: list[str], body: str, start: int, max_field: int, numeric: Collection[str]
+) -> tuple[list[Coded | IntArray], IntArray, EpisodeFormatError | None] | None:
+    """The records of *body* split at commas, their lines and the pending
+    error; ``None`` when a line is too long for this (the csv module decides)."""
+    data = body.split("\n")
+    if max(map(len, data)) > max_field:
+        return None
     width = len(header)
-    data = lines[start + 1 :]
     commas = np.fromiter(map(str.count, data, repeat(",")), np.int64, len(data))
     fits = commas == width - 1
     pending: EpisodeFormatError | None = None
@@ -171,19 +209,36 @@ def split_csv(file: str, text: str, max_field: int) -> ColumnTable | None:
     rows = np.flatnonzero(fits[:end])
     kept = [data[i] for i in rows.tolist()] if rows.size != len(data) else data
     values = ",".join(kept).split(",") if kept else []
-    columns = [code_values(values[c::width], strip=True) for c in range(width)]
-    lines_of = rows + start + 2
-    # A record of commas and blanks only is skipped, as the row reader skips it:
-    # every value of it is the empty string.
-    blank = np.ones(rows.size, bool)
+    columns: list[Coded | IntArray] = []
+    for c, name in enumerate(header):
+        counts = plain_counts(values[c::width]) if name in numeric else None
+        columns.append(code_values(values[c::width], strip=True) if counts is None else counts)
+    return columns, rows + start + 2, pending
+
+
+def _without_blank_rows(
+    header: list[str],
+    columns: list[Coded | IntArray],
+    lines_of: IntArray,
+    pending: EpisodeFormatError | None,
+) -> ColumnTable:
+    """The table less its records of commas and blanks only, which the row
+    reader skips: every value of them is the empty string (so there are
+    none when a column is counts)."""
+    blank = np.ones(lines_of.size, bool)
     for column in columns:
+        if not isinstance(column, Coded):
+            blank[:] = False
+            break
         empty = column.values.index("") if "" in column.values else -1
         blank &= column.codes == empty
         if not blank.any():
             break
     if blank.any():
         keep = ~blank
-        columns = [column.select(keep) for column in columns]
+        columns = [
+            column.select(keep) if isinstance(column, Coded) else column[keep] for column in columns
+        ]
         lines_of = lines_of[keep]
     return ColumnTable(
         header,
@@ -191,6 +246,42 @@ def split_csv(file: str, text: str, max_field: int) -> ColumnTable | None:
         lines_of.astype(np.int64),
         pending,
     )
+
+
+#: Largest count a table may hold (:data:`semkg.tables.MAX_COUNT`).
+_MAX_COUNT = 2**53
+_DIGITS_AND_BREAKS = b"0123456789\n"
+_POWERS = 10 ** np.arange(17, dtype=np.int64)
+
+
+def plain_counts(values: Sequence[str]) -> IntArray | None:
+    """*values* as counts when each is 1 to 16 ASCII digits and at most 2^53
+    (what :func:`semkg.tables.load_counts` accepts unchanged), else ``None``.
+
+    One pass over the joined text instead of a check per value: the text
+    must hold digits and line breaks only, no empty value, and then NumPy
+    parses it at once.
+    """
+    if not values:
+        return np.zeros(0, np.int64)
+    text = "\n".join(values)
+    if (
+        not text.isascii()
+        or text.encode("ascii").translate(None, _DIGITS_AND_BREAKS)
+        or "\n\n" in text
+        or text.startswith("\n")
+        or text.endswith("\n")
+    ):
+        return None
+    numbers = np.fromstring(text, dtype=np.int64, sep="\n")
+    if numbers.size != len(values) or int(numbers.max()) > _MAX_COUNT:
+        return None
+    # Each value is as long as its number's digits only without leading
+    # zeros; then none is over 16 digits either (2^53 has 16).
+    digits = np.maximum(np.searchsorted(_POWERS, numbers, side="right"), 1)
+    if int(digits.sum()) + len(values) - 1 != len(text):
+        return None
+    return numbers
 
 
 def _blank(line: str) -> bool:

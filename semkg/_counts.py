@@ -61,8 +61,8 @@ def check_counts(file: Path, table: ColumnTable, source: str) -> PairCounts:
     lines = table.lines
     columns = table.columns
     found: Found = []
-    action = _names(file, lines, "action", columns["action"], 0, found)
-    obj = _names(file, lines, "object", columns["object"], 1, found)
+    action = _names(file, lines, "action", _coded(columns["action"]), 0, found)
+    obj = _names(file, lines, "object", _coded(columns["object"]), 1, found)
     episodes = _numbers(file, lines, "episodes", columns["episodes"], 2, found)
     ks = [
         _numbers(file, lines, name, columns[name], 3 + c, found)
@@ -105,10 +105,13 @@ def check_counts(file: Path, table: ColumnTable, source: str) -> PairCounts:
         involved = largest
     actions, objects = action.values, obj.values
     keys = action.codes * max(len(objects), 1) + obj.codes
-    order = np.argsort(keys, kind="stable")
+    order = np.argsort(keys)  # the pairs' order; ties only between duplicates
     ordered = keys[order]
-    repeat = np.flatnonzero(ordered[1:] == ordered[:-1]) + 1
-    if repeat.size:
+    if (ordered[1:] == ordered[:-1]).any():
+        # A stable order puts each pair's first row first: the rest repeat it.
+        order = np.argsort(keys, kind="stable")
+        ordered = keys[order]
+        repeat = np.flatnonzero(ordered[1:] == ordered[:-1]) + 1
         row = int(order[repeat].min())
         found.append(
             (
@@ -143,6 +146,12 @@ def check_counts(file: Path, table: ColumnTable, source: str) -> PairCounts:
     )
 
 
+def _coded(column: Coded | IntArray) -> Coded:
+    """A name column (never read as counts)."""
+    assert isinstance(column, Coded)
+    return column
+
+
 def _first_row(column: Coded, bad: list[int]) -> int | None:
     """The first row holding one of the *bad* value codes."""
     if not bad:
@@ -175,11 +184,13 @@ def _names(file: Path, lines: IntArray, name: str, column: Coded, rank: int, fou
 
 
 def _numbers(
-    file: Path, lines: IntArray, name: str, column: Coded, rank: int, found: Found
+    file: Path, lines: IntArray, name: str, column: Coded | IntArray, rank: int, found: Found
 ) -> IntArray:
     """*column* as counts (0 where refused); the first refused row goes to *found*."""
     from semkg.tables import _count
 
+    if not isinstance(column, Coded):  # read as plain counts already
+        return column
     numbers = np.zeros(len(column.values), np.int64)
     bad = []
     for c, value in enumerate(column.values):

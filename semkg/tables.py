@@ -159,7 +159,7 @@ def _csv_columns(
     file: Path, text: str, read: tuple[list[str], Iterator[tuple[int, dict[str, str]]]] | None
 ) -> ColumnTable:
     """A CSV text as coded columns; *read* is its row reader when already made."""
-    table = split_csv(str(file), text, MAX_FIELD)
+    table = split_csv(str(file), text, MAX_FIELD, numeric=(*COUNT_COLUMNS[2:], "involved"))
     if table is not None:
         return table
     return collect_rows(*(read if read is not None else _read_csv(file, text)))

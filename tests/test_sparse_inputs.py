@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from semkg import _arrowcsv
 from semkg.cli import main
 from semkg.data import thesis_episodes
 from semkg.episodes import CountTable, write_episodes_csv
@@ -175,6 +176,9 @@ CASES: dict[str, str] = {
     "blank lines skipped, lines still counted": (
         f"\n  \n{HEADER}\n\ncut,knife,1,1,0,0\n,,,,,\n , , ,,, \n\t\ncut,fork,x,0,0,0\n"
     ),
+    "records of blanks only, no empty line": (
+        f"{HEADER}\ncut,knife,1,0,0,0\n,,,,,\n , ,\t, , ,\u3000\ncut,fork,x,0,0,0\n"
+    ),
     "values stripped": f"{HEADER}\n cut , knife ,\t3 , 1,0 ,0\ncut,knife\u3000,1,0,0,0\n",
     "names are case sensitive": f"{HEADER}\ncut,Knife,1,0,0,0\ncut,knife,1,0,0,0\n",
     "involved given": f"{INVOLVED}\ncut,knife,10,3,4,0,5\ncut,fork,2,0,0,0,0\n",
@@ -240,8 +244,19 @@ CASES: dict[str, str] = {
 }
 
 
+@pytest.fixture(params=["core", "pyarrow"])
+def splitter(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """CSV bodies split by the core path, or by pyarrow however small they are."""
+    if request.param == "pyarrow":
+        pytest.importorskip("pyarrow")
+        monkeypatch.setattr(_arrowcsv, "MIN_ROWS", 0)
+    else:
+        monkeypatch.setattr(_arrowcsv, "MIN_ROWS", 2**62)
+    return str(request.param)
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_hand_made_tables_read_as_row_by_row(tmp_path: Path, case: str) -> None:
+def test_hand_made_tables_read_as_row_by_row(tmp_path: Path, case: str, splitter: str) -> None:
     path = tmp_path / "t.csv"
     path.write_bytes(CASES[case].encode("utf-8"))
     old = outcome(row_by_row_counts, path)
@@ -360,7 +375,7 @@ def _random_table(rng: random.Random) -> str:
     return end.join(lines) + (end if rng.random() < 0.8 else "")
 
 
-def test_random_tables_read_as_row_by_row(tmp_path: Path) -> None:
+def test_random_tables_read_as_row_by_row(tmp_path: Path, splitter: str) -> None:
     rng = random.Random(20_261_218)
     path = tmp_path / "t.csv"
     kinds: dict[str, int] = {}
