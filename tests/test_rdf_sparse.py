@@ -476,3 +476,18 @@ def test_a_node_line_the_blocks_do_not_take_is_never_skipped(
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(RDFFormatError, match="values of https://w3id.org/semkg/ontology#episodes"):
         read_kb(path, trust=True)
+
+
+def test_the_store_cache_keeps_a_sparse_kb(episodes: EpisodeSet, tmp_path: Path) -> None:
+    from semkg.serve._load import load_snapshot
+    from semkg.serve._store_cache import StoreCache
+
+    kb = KnowledgeBase(layout="sparse").fit(episodes)
+    path = write_kb(kb, tmp_path / "kb.nt")
+    cache = StoreCache(tmp_path / "cache")
+    first = load_snapshot(path, cache=cache)
+    again = load_snapshot(path, cache=cache)
+    assert (first.reused, again.reused) == (False, True)
+    assert again.kb is not None and again.kb.layout_ == "sparse"
+    assert again.triples == len(_nodes(path))
+    assert_same_answers(again.kb, kb)

@@ -55,6 +55,7 @@ class NodeTable:
 
     def __init__(self) -> None:
         self.iris: dict[str, int] = {}
+        self._by_bytes: dict[bytes, int] = {}  # the same numbers, by UTF-8 bytes
         self.names: dict[int, str] = {}
         self.pseudo: dict[int, tuple[float, float]] = {}
         self.types: dict[int, list[int]] = {}
@@ -125,15 +126,19 @@ class NodeTable:
         self.size += len(actions)
 
     def _numbers(self, iris: list[bytes]) -> IntArray:
-        # IRIs repeat (a node per pair): decode and look each distinct one up once.
-        local: dict[bytes, int] = {}
-        out = np.empty(len(iris), np.int64)
-        for position, iri in enumerate(iris):
-            number = local.get(iri)
-            if number is None:
-                number = local[iri] = self._iri(iri.decode("utf-8"))
-            out[position] = number
-        return out
+        # IRIs repeat (a node per pair): each distinct one is decoded and looked up once.
+        if not iris:
+            return np.zeros(0, np.int64)
+        distinct, inverse = np.unique(np.array(iris, dtype=np.bytes_), return_inverse=True)
+        known = self._by_bytes
+        numbers = np.array(
+            [
+                known[iri] if iri in known else known.setdefault(iri, self._iri(iri.decode()))
+                for iri in distinct.tolist()
+            ],
+            np.int64,
+        )
+        return np.asarray(numbers[inverse.ravel()], np.int64)
 
     def arrays(self) -> tuple[IntArray, IntArray, IntArray]:
         """``(action IRI numbers, object IRI numbers, (m, 5) counts)`` in node order."""
@@ -215,34 +220,44 @@ def read_blocks(
     """
     size = PIECE if piece is None else piece
     table = NodeTable()
-    with file.open("rb") as handle:
-        carry = b""
-        while True:
-            data = handle.read(size)
-            text = carry + data
-            if data:
-                cut = _cut(text)
-                text, carry = text[:cut], text[cut:]
-            elif not text:
-                break
-            if not _piece(text, table, feed, parse_types):
-                return None
-            if not data:
-                break
-    return table
+    # One buffer, refilled in place: a piece is matched where it lies, and
+    # only the unfinished node at its end is moved to the front.
+    buffer = bytearray(size)
+    view = memoryview(buffer)
+    try:
+        with file.open("rb") as handle:
+            filled, ended = 0, False
+            while True:
+                while not ended and filled < size:
+                    got = handle.readinto(view[filled:])
+                    ended = not got
+                    filled += got or 0
+                if not filled:
+                    return table
+                end = filled if ended else _cut(buffer, filled)
+                if not _piece(view[:end], table, feed, parse_types):
+                    return None
+                left = filled - end
+                buffer[:left] = buffer[end:filled]
+                filled = left
+                if ended and not filled:
+                    return table
+    finally:
+        view.release()
 
 
-def _cut(text: bytes) -> int:
-    """Where to cut *text*: before the line holding its last node's first line,
-    or after its last full line."""
-    at = text.rfind(TYPE_TAIL)
-    if at > 0:
-        return text.rfind(b"\n", 0, at) + 1
-    return text.rfind(b"\n") + 1
+def _cut(buffer: bytearray, filled: int) -> int:
+    """Where the piece in ``buffer[:filled]`` ends: before the line holding its
+    last node's first line, or after its last full line (all of it if neither)."""
+    at = buffer.rfind(TYPE_TAIL, 0, filled)
+    cut = buffer.rfind(b"\n", 0, at) + 1 if at > 0 else 0
+    if cut == 0:
+        cut = buffer.rfind(b"\n", 0, filled) + 1
+    return cut or filled
 
 
 def _piece(
-    text: bytes,
+    text: memoryview,
     table: NodeTable,
     feed: Callable[[bytes], None],
     parse_types: Callable[[str], list[int]],
