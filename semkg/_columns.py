@@ -184,36 +184,76 @@ def _arrow_columns(
     return split_with_arrow(header, body, records, max_field, numeric)
 
 
+#: Characters of CSV text split at a time by the core path (about half a
+#: million lines of a count table): the strings of one chunk are dropped
+#: before the next is split, so memory follows the coded columns, not the text.
+CHUNK_CHARACTERS = 1 << 24
+
+
 def _split_body(
     file: str, header: list[str], body: str, start: int, max_field: int, numeric: Collection[str]
 ) -> tuple[list[Coded | IntArray], IntArray, EpisodeFormatError | None] | None:
     """The records of *body* split at commas, their lines and the pending
     error; ``None`` when a line is too long for this (the csv module decides)."""
-    data = body.split("\n")
-    if max(map(len, data)) > max_field:
-        return None
     width = len(header)
-    commas = np.fromiter(map(str.count, data, repeat(",")), np.int64, len(data))
-    fits = commas == width - 1
+    parts: list[list[Coded | IntArray]] = []
+    lines: list[IntArray] = []
     pending: EpisodeFormatError | None = None
-    end = len(data)
-    for index in np.flatnonzero(~fits).tolist():
-        if _blank(data[index]):
-            continue
-        found = int(commas[index]) + 1
-        pending = EpisodeFormatError(
-            f"{file}:{start + index + 2}: expected {width} values, found {found}"
+    first, line = 0, start + 2  # where the chunk begins, and its first line's number
+    while pending is None and first <= len(body):
+        stop = body.find("\n", first + CHUNK_CHARACTERS)
+        stop = len(body) if stop < 0 else stop
+        data = body[first:stop].split("\n")
+        first = stop + 1
+        if max(map(len, data)) > max_field:
+            return None
+        commas = np.fromiter(map(str.count, data, repeat(",")), np.int64, len(data))
+        fits = commas == width - 1
+        end = len(data)
+        for index in np.flatnonzero(~fits).tolist():
+            if _blank(data[index]):
+                continue
+            found = int(commas[index]) + 1
+            pending = EpisodeFormatError(
+                f"{file}:{line + index}: expected {width} values, found {found}"
+            )
+            end = index
+            break
+        rows = np.flatnonzero(fits[:end])
+        kept = [data[i] for i in rows.tolist()] if rows.size != len(data) else data
+        values = ",".join(kept).split(",") if kept else []
+        part: list[Coded | IntArray] = []
+        for c, name in enumerate(header):
+            counts = plain_counts(values[c::width]) if name in numeric else None
+            part.append(code_values(values[c::width], strip=True) if counts is None else counts)
+        parts.append(part)
+        lines.append(rows + line)
+        line += len(data)
+    columns = [_merged([part[c] for part in parts]) for c in range(width)]
+    return columns, np.concatenate(lines), pending
+
+
+def _merged(chunks: list[Coded | IntArray]) -> Coded | IntArray:
+    """One column of consecutive chunks: counts if every chunk is, else coded
+    (values in order of first appearance over the chunks)."""
+    if all(not isinstance(chunk, Coded) for chunk in chunks):
+        return np.concatenate(chunks)  # type: ignore[arg-type]
+    if len(chunks) == 1:
+        return chunks[0]
+    position: dict[str, int] = {}
+    codes = []
+    for chunk in chunks:
+        if not isinstance(chunk, Coded):
+            # Plain counts are written as their numbers are: str() gives the text back.
+            distinct, inverse = np.unique(chunk, return_inverse=True)
+            chunk = Coded([str(v) for v in distinct.tolist()], inverse.astype(np.int64))
+        remap = np.fromiter(
+            (position.setdefault(value, len(position)) for value in chunk.values),
+            np.int64,
+            len(chunk.values),
         )
-        end = index
-        break
-    rows = np.flatnonzero(fits[:end])
-    kept = [data[i] for i in rows.tolist()] if rows.size != len(data) else data
-    values = ",".join(kept).split(",") if kept else []
-    columns: list[Coded | IntArray] = []
-    for c, name in enumerate(header):
-        counts = plain_counts(values[c::width]) if name in numeric else None
-        columns.append(code_values(values[c::width], strip=True) if counts is None else counts)
-    return columns, rows + start + 2, pending
+        codes.append(remap[chunk.codes] if chunk.codes.size else chunk.codes)
+    return Coded(list(position), np.concatenate(codes))
 
 
 def _without_blank_rows(

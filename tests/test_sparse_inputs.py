@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from semkg import _arrowcsv
+from semkg import _arrowcsv, _columns
 from semkg.cli import main
 from semkg.data import thesis_episodes
 from semkg.episodes import CountTable, write_episodes_csv
@@ -244,14 +244,17 @@ CASES: dict[str, str] = {
 }
 
 
-@pytest.fixture(params=["core", "pyarrow"])
+@pytest.fixture(params=["core", "core in chunks of a few lines", "pyarrow"])
 def splitter(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """CSV bodies split by the core path, or by pyarrow however small they are."""
+    """CSV bodies split by the core path (in one chunk or in chunks of about
+    two lines), or by pyarrow however small they are."""
     if request.param == "pyarrow":
         pytest.importorskip("pyarrow")
         monkeypatch.setattr(_arrowcsv, "MIN_ROWS", 0)
     else:
         monkeypatch.setattr(_arrowcsv, "MIN_ROWS", 2**62)
+    if request.param.startswith("core in chunks"):
+        monkeypatch.setattr(_columns, "CHUNK_CHARACTERS", 30)
     return str(request.param)
 
 
