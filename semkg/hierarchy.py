@@ -206,20 +206,17 @@ def _side(is_a: bool, rows: IndexArray, cols: IndexArray, m: FloatArray) -> _Sid
     key = np.where(product, m, _PRODUCT_TERMS + 1.0).astype(np.intp)
     # A stable sort of small integers: a radix sort, linear in the pairs.
     order = np.argsort((_PRODUCT_TERMS + 1 - key).astype(np.int16), kind="stable")
-    key, m = key[order], m[order]
-    large = int(np.count_nonzero(key > _PRODUCT_TERMS))
-    ends = []
-    for i in range(1, _PRODUCT_TERMS):
-        end = int(np.count_nonzero(key > i))
-        if end <= large:
-            break
-        ends.append(end)
+    m = m[order]
+    # above[i]: number of pairs with key > i.
+    above = m.size - np.cumsum(np.bincount(key, minlength=_PRODUCT_TERMS + 2))
+    large = int(above[_PRODUCT_TERMS])
+    ends = tuple(int(end) for end in above[1:_PRODUCT_TERMS] if end > large)
     return _Side(
         is_a,
         np.ascontiguousarray(rows[order], np.intp),
         np.ascontiguousarray(cols[order], np.intp),
         np.ascontiguousarray(m[:large]),
-        tuple(ends),
+        ends,
     )
 
 
@@ -350,12 +347,13 @@ class _Likelihood:
         )
         # The concentration's terms: log Gamma(n + kappa) - log Gamma(kappa)
         # and its derivative, once per distinct n.
-        distinct, times = np.unique(n, return_counts=True)
-        whole = (distinct == np.floor(distinct)) & (distinct <= _KAPPA_SUM_TERMS)
-        self.n_summed = distinct[whole].astype(np.intp)
-        self.n_summed_times = times[whole].astype(np.float64)
-        self.n_other = distinct[~whole]
-        self.n_other_times = times[~whole].astype(np.float64)
+        whole = (n == np.floor(n)) & (n <= _KAPPA_SUM_TERMS)
+        times = np.bincount(n[whole].astype(np.intp))
+        self.n_summed = np.flatnonzero(times).astype(np.intp)
+        self.n_summed_times = times[self.n_summed].astype(np.float64)
+        distinct, times = np.unique(n[~whole], return_counts=True)
+        self.n_other = distinct
+        self.n_other_times = times.astype(np.float64)
         self.n_steps = np.arange(int(self.n_summed.max()) if self.n_summed.size else 0, dtype=float)
         self.size = n.size
         self._work = _Work(min(_BLOCK, max(side.size for side in self.sides)))
