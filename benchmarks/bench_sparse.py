@@ -18,17 +18,21 @@ time:
    three label regions (two ``scipy.special.betainc`` calls per pair);
 2. ``fit``: ``KnowledgeBase().fit(pairs)`` (``layout="auto"`` picks the
    sparse layout), then ``write_kb(kb, "kb.nt")``;
-3. ``read``: ``read_kb("kb.nt")``, then ``kb.objects_for(action)`` as a
-   page of 20 and whole, and ``kb.actions_for`` of three objects, closed
-   and open world (first call and the median of five more);
+3. ``read``: ``read_kb("kb.nt")`` (checked, the default), then
+   ``kb.objects_for(action)`` as a page of 20 and whole, and
+   ``kb.actions_for`` of three objects, closed and open world (first call
+   and the median of five more); ``read-trusted`` the same with
+   ``read_kb("kb.nt", trust=True)``;
 4. ``serve``: ``semkg serve kb.nt --no-store-cache`` started, and the time
-   until ``/objects`` first answers (its memory is the server process's).
+   until ``/objects`` first answers (its memory is the server process's);
+   ``serve-trusted`` the same with ``--trust``.
 
 Run::
 
     python benchmarks/bench_sparse.py                 # 10^7 pairs (many minutes)
     python benchmarks/bench_sparse.py --pairs 1e6     # a quick run
-    python benchmarks/bench_sparse.py --pairs 1e6 --skip-serve --keep /tmp/sparse
+    python benchmarks/bench_sparse.py --pairs 1e6 --keep /tmp/sparse
+    python benchmarks/bench_sparse.py --pairs 1e6 --keep /tmp/sparse --steps read-trusted,serve
 
 Goals printed against the measured figures: the fit within 10x of the numpy
 bound, every step's peak memory under 4 GB, ``actions_for`` in the closed
@@ -72,6 +76,8 @@ CONCENTRATION = 5.0
 #: Label thresholds of the default bayes rule (required >= 0.9 > optional >= 0.3).
 REQUIRED, OPTIONAL = 0.9, 0.3
 SERVE_TIMEOUT = 3600.0
+#: Arrays of the evidence, 8 bytes per pair each: action, object and five counts.
+EVIDENCE_ARRAYS = 7
 
 
 # -- the synthetic evidence -------------------------------------------------
@@ -220,11 +226,11 @@ def chosen_names(folder: Path) -> tuple[str, list[str]]:
     return f"action {action}", [f"object {j}" for j in top.tolist()]
 
 
-def step_read(folder: Path) -> dict[str, Any]:
+def step_read(folder: Path, trust: int = 0) -> dict[str, Any]:
     from semkg.rdf import read_kb
 
     action, objects = chosen_names(folder)
-    kb, read = timed(lambda: read_kb(folder / "kb.nt"))
+    kb, read = timed(lambda: read_kb(folder / "kb.nt", trust=bool(trust)))
     after_read = peak_bytes()
     page_first, page = repeated(lambda: kb.objects_for(action, limit=20))
     whole_first, whole = repeated(lambda: kb.objects_for(action), times=2)
@@ -251,12 +257,13 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def step_serve(folder: Path) -> dict[str, Any]:
+def step_serve(folder: Path, trust: int = 0) -> dict[str, Any]:
     """Start ``semkg serve`` on the file; seconds until /objects first answers."""
     action, _ = chosen_names(folder)
     port = free_port()
     command = [sys.executable, "-m", "semkg", "serve", str(folder / "kb.nt")]
     command += ["--port", str(port), "--no-store-cache", "--workers", "1"]
+    command += ["--trust"] if trust else []
     url = f"http://127.0.0.1:{port}/objects?" + urllib.parse.urlencode(
         {"action": action, "limit": 20}
     )
@@ -292,8 +299,11 @@ STEPS: dict[str, Callable[..., dict[str, Any]]] = {
     "bound": step_bound,
     "fit": step_fit,
     "read": step_read,
+    "read-trusted": lambda folder: step_read(folder, trust=1),
     "serve": step_serve,
+    "serve-trusted": lambda folder: step_serve(folder, trust=1),
 }
+ALL_STEPS = ("generate", "bound", "fit", "read", "read-trusted", "serve", "serve-trusted")
 
 
 def run_child(step: str, folder: Path, *extra: str) -> dict[str, Any]:
@@ -321,60 +331,54 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "MISSED"
 
 
-def main() -> None:
-    if len(sys.argv) > 1 and sys.argv[1] == "--child":
-        step, where, *extra = sys.argv[2:]
-        print(json.dumps(STEPS[step](Path(where), *map(int, extra))))
-        return
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pairs", type=float, default=1e7, help="pairs with evidence (1e7)")
-    parser.add_argument("--actions", type=int, default=10_000)
-    parser.add_argument("--objects", type=int, default=100_000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--skip-serve", action="store_true", help="do not time semkg serve")
-    parser.add_argument("--keep", type=Path, help="keep the evidence and kb.nt in this folder")
-    args = parser.parse_args()
-    m = int(args.pairs)
-    if args.keep is not None:
-        args.keep.mkdir(parents=True, exist_ok=True)
-        folder = args.keep
-    else:
-        folder = Path(tempfile.mkdtemp(prefix="semkg-bench-sparse-"))
-    print(
-        f"{args.actions:,} actions x {args.objects:,} objects = "
-        f"{args.actions * args.objects:,} pairs, {m:,} with evidence (seed {args.seed})",
-        flush=True,
-    )
-    try:
-        generated = run_child(
-            "generate", folder, str(args.actions), str(args.objects), str(m), str(args.seed)
+class Report:
+    """Prints each step's figures beside the numpy bound's: time over the
+    bound's time, peak memory over the bytes of the evidence arrays."""
+
+    def __init__(self, m: int, bound: dict[str, Any] | None) -> None:
+        self.evidence_bytes = EVIDENCE_ARRAYS * 8 * m
+        self.bound_s = bound["seconds"] if bound is not None else None
+
+    def times(self, seconds: float) -> str:
+        if self.bound_s is None:
+            return ""
+        return f" ({seconds / self.bound_s:,.1f}x the bound)"
+
+    def memory(self, peak: float) -> str:
+        ok = verdict(peak < MEMORY_GOAL)
+        return (
+            f"peak {mb(peak)} ({peak / self.evidence_bytes:,.1f}x the evidence arrays) "
+            f"[goal < {mb(MEMORY_GOAL)}: {ok}]"
         )
-        print(f"generated in {generated['seconds']:.1f} s ({generated['episodes']:,} episodes)")
-        bound = run_child("bound", folder)
+
+    def bound(self, bound: dict[str, Any]) -> None:
         print(
-            f"numpy bound (posterior + 2 betainc per evidence pair): {bound['seconds']:.2f} s, "
-            f"peak {mb(bound['peak'])}",
+            f"numpy bound (posterior + 2 betainc per evidence pair): {bound['seconds']:.2f} s; "
+            f"peak {mb(bound['peak'])}; evidence arrays {mb(self.evidence_bytes)}",
             flush=True,
         )
-        fit = run_child("fit", folder)
-        ratio = fit["fit_s"] / bound["seconds"]
+
+    def fit(self, fit: dict[str, Any]) -> None:
+        goal = ""
+        if self.bound_s is not None:
+            ratio = fit["fit_s"] / self.bound_s
+            goal = f" [goal {FIT_RATIO_GOAL:.0f}x: {verdict(ratio <= FIT_RATIO_GOAL)}]"
         print(
-            f"fit: {fit['fit_s']:.1f} s (layout {fit['layout']}, {fit['stored']:,} pairs stored; "
-            f"PairCounts.from_arrays {fit['pairs_s']:.1f} s), {ratio:.1f}x the numpy bound "
-            f"[goal {FIT_RATIO_GOAL:.0f}x: {verdict(ratio <= FIT_RATIO_GOAL)}]; "
-            f"peak after fit {mb(fit['after_fit'])}",
-            flush=True,
+            f"fit: {fit['fit_s']:.1f} s{self.times(fit['fit_s'])}{goal} (layout {fit['layout']},"
+            f" {fit['stored']:,} pairs stored; PairCounts.from_arrays {fit['pairs_s']:.1f} s); "
+            f"{self.memory(fit['after_fit'])}"
         )
         print(
-            f"write_kb kb.nt: {fit['write_s']:.1f} s, {mb(fit['file'])}; fit + write peak "
-            f"{mb(fit['peak'])} [goal < {mb(MEMORY_GOAL)}: {verdict(fit['peak'] < MEMORY_GOAL)}]",
+            f"write_kb kb.nt: {fit['write_s']:.1f} s{self.times(fit['write_s'])}, "
+            f"{mb(fit['file'])}; fit + write {self.memory(fit['peak'])}",
             flush=True,
         )
-        read = run_child("read", folder)
+
+    def read(self, read: dict[str, Any], how: str) -> None:
         print(
-            f"read_kb: {read['read_s']:.1f} s (layout {read['layout']}) "
-            f"[goal < {READ_GOAL:.0f} s: {verdict(read['read_s'] < READ_GOAL)}]; peak "
-            f"{mb(read['peak'])} [goal < {mb(MEMORY_GOAL)}: {verdict(read['peak'] < MEMORY_GOAL)}]"
+            f"read_kb({how}): {read['read_s']:.1f} s{self.times(read['read_s'])} "
+            f"[goal < {READ_GOAL:.0f} s: {verdict(read['read_s'] < READ_GOAL)}] (layout "
+            f"{read['layout']}); {self.memory(read['peak'])}"
         )
         for name, key in (
             ("objects_for, a page of 20", "page"),
@@ -388,13 +392,89 @@ def main() -> None:
                 goal = f" [goal < {ms(CLOSED_WORLD_GOAL)}: {verdict(median < CLOSED_WORLD_GOAL)}]"
             print(f"  {name}: first {ms(first)}, then median {ms(median)}{goal}")
         print(f"  labels of the action's objects: {read['label_counts']}", flush=True)
-        if not args.skip_serve:
-            served = run_child("serve", folder)
-            print(
-                f"semkg serve: first /objects answer after {served['first_answer_s']:.1f} s; "
-                f"server peak {mb(served['peak'])} "
-                f"[goal < {mb(MEMORY_GOAL)}: {verdict(served['peak'] < MEMORY_GOAL)}]"
-            )
+
+    def serve(self, served: dict[str, Any], how: str) -> None:
+        seconds = served["first_answer_s"]
+        print(
+            f"semkg serve{how}: first /objects answer after {seconds:.1f} s"
+            f"{self.times(seconds)}; server {self.memory(served['peak'])}",
+            flush=True,
+        )
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        step, where, *extra = sys.argv[2:]
+        print(json.dumps(STEPS[step](Path(where), *map(int, extra))))
+        return
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=float, default=1e7, help="pairs with evidence (1e7)")
+    parser.add_argument("--actions", type=int, default=10_000)
+    parser.add_argument("--objects", type=int, default=100_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--steps",
+        default=",".join(ALL_STEPS),
+        help=f"steps to run, of {','.join(ALL_STEPS)} (default: all); later steps use the "
+        "files and figures of earlier ones kept with --keep",
+    )
+    parser.add_argument("--keep", type=Path, help="keep the evidence, kb.nt and figures here")
+    parser.add_argument(
+        "--report", action="store_true", help="print the figures kept in --keep, run nothing"
+    )
+    args = parser.parse_args()
+    steps = [step.strip() for step in args.steps.split(",") if step.strip()]
+    unknown = sorted(set(steps) - set(ALL_STEPS))
+    if unknown:
+        parser.error(f"unknown steps {', '.join(unknown)}; choose from {', '.join(ALL_STEPS)}")
+    if args.report and args.keep is None:
+        parser.error("--report needs --keep")
+    m = int(args.pairs)
+    if args.keep is not None:
+        args.keep.mkdir(parents=True, exist_ok=True)
+        folder = args.keep
+    else:
+        folder = Path(tempfile.mkdtemp(prefix="semkg-bench-sparse-"))
+    print(
+        f"{args.actions:,} actions x {args.objects:,} objects = "
+        f"{args.actions * args.objects:,} pairs, {m:,} with evidence (seed {args.seed})",
+        flush=True,
+    )
+
+    def kept(step: str) -> dict[str, Any] | None:
+        saved = folder / f"{step}.json"
+        return json.loads(saved.read_text()) if saved.exists() else None
+
+    def figures(step: str, *extra: str) -> dict[str, Any] | None:
+        """The step's figures: measured now, or with --report those kept."""
+        if args.report:
+            return kept(step)
+        if step not in steps:
+            return None
+        measured = run_child(step, folder, *extra)
+        (folder / f"{step}.json").write_text(json.dumps(measured))
+        return measured
+
+    try:
+        sizes = map(str, (args.actions, args.objects, m, args.seed))
+        generated = figures("generate", *sizes)
+        if generated is not None:
+            print(f"generated in {generated['seconds']:.1f} s ({generated['episodes']:,} episodes)")
+        bound = figures("bound")
+        report = Report(m, bound if bound is not None else kept("bound"))
+        if bound is not None:
+            report.bound(bound)
+        fit = figures("fit")
+        if fit is not None:
+            report.fit(fit)
+        for step, how in (("read", "checked, the default"), ("read-trusted", "trust=True")):
+            read = figures(step)
+            if read is not None:
+                report.read(read, how)
+        for step, how in (("serve", ""), ("serve-trusted", " --trust")):
+            served = figures(step)
+            if served is not None:
+                report.serve(served, how)
     finally:
         if args.keep is None:
             shutil.rmtree(folder, ignore_errors=True)
