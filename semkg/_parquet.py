@@ -10,7 +10,9 @@ Episodes tables are checked and counted column-wise: every rule is tested
 on the distinct values of a column, or with one vectorised pass over the
 rows, so a file of millions of rows is read at the speed of pyarrow; when a
 rule is broken, the earliest offending row is named, as the row-by-row CSV
-reader would.
+reader would. Count tables are handed over as coded columns
+(:func:`parquet_column_table`) and checked as CSV ones are
+(:mod:`semkg._counts`).
 """
 
 from __future__ import annotations

@@ -14,6 +14,11 @@ Bad input is refused with :class:`~semkg.errors.EpisodeFormatError`, whose
 one-line message names the file, the line (the header is line 1) and the
 value at fault. Parquet files (:mod:`semkg._parquet`, the ``parquet``
 extra) have the same columns and rules; their rows are named by position.
+
+Count tables are read column by column as the pairs they list
+(:func:`load_pair_counts`, :func:`load_pair_tables`; :mod:`semkg._counts`),
+without an ``(A, O)`` array; :func:`load_counts` and :func:`load_tables`
+give the dense :class:`~semkg.episodes.CountTable` of the same counts.
 """
 
 from __future__ import annotations
@@ -144,25 +149,28 @@ def _is_jsonl(text: str) -> bool:
     return text.lstrip().startswith("{")
 
 
-def _column_table(file: Path, data: bytes) -> ColumnTable:
-    """The rows of a table as coded columns (:mod:`semkg._columns`), read
-    without a Python step per row where the format allows."""
+def _count_columns(file: Path, data: bytes) -> ColumnTable:
+    """The rows of a count table as coded columns (:mod:`semkg._columns`),
+    read without a Python step per row where the format allows; the header
+    is checked first, as the row reader checks it before any row."""
     if is_parquet(data):
-        return parquet_column_table(file, data)
-    text = _text(file, data)
-    if _is_jsonl(text):
-        return collect_rows(*_read_jsonl(file, text))
-    return _csv_columns(file, text, None)
-
-
-def _csv_columns(
-    file: Path, text: str, read: tuple[list[str], Iterator[tuple[int, dict[str, str]]]] | None
-) -> ColumnTable:
-    """A CSV text as coded columns; *read* is its row reader when already made."""
-    table = split_csv(str(file), text, MAX_FIELD, numeric=(*COUNT_COLUMNS[2:], "involved"))
-    if table is not None:
+        table = parquet_column_table(file, data)
+        _check_count_header(file, table.header)
         return table
-    return collect_rows(*(read if read is not None else _read_csv(file, text)))
+    text = _text(file, data)
+    jsonl = _is_jsonl(text)
+    header, rows = _read_jsonl(file, text) if jsonl else _read_csv(file, text)
+    _check_count_header(file, header)
+    if jsonl:
+        return collect_rows(header, rows)
+    split = split_csv(str(file), text, MAX_FIELD, numeric=(*COUNT_COLUMNS[2:], "involved"))
+    return split if split is not None else collect_rows(header, rows)
+
+
+def _check_count_header(file: Path, header: list[str]) -> None:
+    if _table_kind(file, header) != "counts":
+        raise EpisodeFormatError(f"{file}:1: this is an episodes table, not a counts table")
+    _check_columns(file, header, COUNT_COLUMNS, COUNT_OPTIONAL_COLUMNS)
 
 
 def text_line(data: bytes, offset: int) -> int:
@@ -528,14 +536,7 @@ def load_pair_counts(path: PathLike) -> PairCounts:
     """
     file = Path(path)
     data = _bytes(file)
-    return _pair_counts(file, data, _column_table(file, data))
-
-
-def _pair_counts(file: Path, data: bytes, table: ColumnTable) -> PairCounts:
-    if _table_kind(file, table.header) != "counts":
-        raise EpisodeFormatError(f"{file}:1: this is an episodes table, not a counts table")
-    _check_columns(file, table.header, COUNT_COLUMNS, COUNT_OPTIONAL_COLUMNS)
-    return check_counts(file, table, file_record(file.name, data))
+    return check_counts(file, _count_columns(file, data), file_record(file.name, data))
 
 
 def load_counts(path: PathLike) -> CountTable:
@@ -567,16 +568,13 @@ def load_pair_table(path: PathLike) -> EpisodeSet | PairCounts:
     file = Path(path)
     data = _bytes(file)
     if is_parquet(data):
-        header = parquet_columns(file, data)
-        if _table_kind(file, header) == "episodes":
+        if _table_kind(file, parquet_columns(file, data)) == "episodes":
             return read_parquet_episodes(file, data)
-        return _pair_counts(file, data, parquet_column_table(file, data))
-    text = _text(file, data)
-    read = _read_jsonl(file, text) if _is_jsonl(text) else _read_csv(file, text)
-    if _table_kind(file, read[0]) == "episodes":
-        return load_episodes(file)
-    table = collect_rows(*read) if _is_jsonl(text) else _csv_columns(file, text, read)
-    return _pair_counts(file, data, table)
+    else:
+        header, _ = read_rows(file)
+        if _table_kind(file, header) == "episodes":
+            return load_episodes(file)
+    return check_counts(file, _count_columns(file, data), file_record(file.name, data))
 
 
 #: The suffixes of the tables a folder given as input contributes.
