@@ -151,6 +151,15 @@ def peak_bytes(pid: int | str = "self") -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
+def cpu_seconds(pid: int) -> float:
+    """CPU seconds (user + system) a running process has used so far (Linux; else 0)."""
+    stat = Path(f"/proc/{pid}/stat")
+    if not stat.exists():
+        return 0.0
+    fields = stat.read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def timed(func: Any) -> tuple[Any, float]:
     start = time.perf_counter()
     result = func()
@@ -284,6 +293,7 @@ def step_serve(folder: Path, trust: int = 0) -> dict[str, Any]:
                 time.sleep(0.2)
         first = time.perf_counter() - start
         peak = peak_bytes(server.pid)
+        cpu = cpu_seconds(server.pid)
     finally:
         server.terminate()
         try:
@@ -291,7 +301,12 @@ def step_serve(folder: Path, trust: int = 0) -> dict[str, Any]:
         except subprocess.TimeoutExpired:
             server.kill()
             server.wait()
-    return {"first_answer_s": first, "peak": peak, "objects": len(body["objects"])}
+    return {
+        "first_answer_s": first,
+        "peak": peak,
+        "server_cpu_s": cpu,
+        "objects": len(body["objects"]),
+    }
 
 
 STEPS: dict[str, Callable[..., dict[str, Any]]] = {
@@ -339,6 +354,13 @@ class Report:
         self.evidence_bytes = EVIDENCE_ARRAYS * 8 * m
         self.bound_s = bound["seconds"] if bound is not None else None
 
+    @staticmethod
+    def load(figures: dict[str, Any]) -> str:
+        if "cpu_s" not in figures:
+            return ""
+        cpu = figures.get("server_cpu_s", figures["cpu_s"])
+        return f"  (step: {cpu:,.0f} CPU s in all, load average {figures['load']:.1f})"
+
     def times(self, seconds: float) -> str:
         if self.bound_s is None:
             return ""
@@ -370,7 +392,7 @@ class Report:
         )
         print(
             f"write_kb kb.nt: {fit['write_s']:.1f} s{self.times(fit['write_s'])}, "
-            f"{mb(fit['file'])}; fit + write {self.memory(fit['peak'])}",
+            f"{mb(fit['file'])}; fit + write {self.memory(fit['peak'])}{self.load(fit)}",
             flush=True,
         )
 
@@ -391,13 +413,13 @@ class Report:
             if key == "closed":
                 goal = f" [goal < {ms(CLOSED_WORLD_GOAL)}: {verdict(median < CLOSED_WORLD_GOAL)}]"
             print(f"  {name}: first {ms(first)}, then median {ms(median)}{goal}")
-        print(f"  labels of the action's objects: {read['label_counts']}", flush=True)
+        print(f"  labels of the action's objects: {read['label_counts']}{self.load(read)}")
 
     def serve(self, served: dict[str, Any], how: str) -> None:
         seconds = served["first_answer_s"]
         print(
             f"semkg serve{how}: first /objects answer after {seconds:.1f} s"
-            f"{self.times(seconds)}; server {self.memory(served['peak'])}",
+            f"{self.times(seconds)}; server {self.memory(served['peak'])}{self.load(served)}",
             flush=True,
         )
 
@@ -405,7 +427,11 @@ class Report:
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "--child":
         step, where, *extra = sys.argv[2:]
-        print(json.dumps(STEPS[step](Path(where), *map(int, extra))))
+        measured = STEPS[step](Path(where), *map(int, extra))
+        # On a shared machine the wall-clock times depend on the load: the
+        # process's CPU seconds and the load average say how much.
+        measured.update(cpu_s=time.process_time(), load=os.getloadavg()[0])
+        print(json.dumps(measured))
         return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=float, default=1e7, help="pairs with evidence (1e7)")
