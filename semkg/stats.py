@@ -488,7 +488,8 @@ def decide(
             float(a0.flat[0]), float(b0.flat[0]), np.asarray(involved), np.asarray(episodes)
         )
     else:
-        posterior = BetaPosterior(a0 + k, b0 + n - k)
+        # n - k first: exact in integers, as from_counts has it (b0 may be tiny).
+        posterior = BetaPosterior(a0 + k, b0 + (n - k))
     if episodes_needed:
         summary = summarise(posterior, thresholds)
         labels, confidence, masses = summary.labels, summary.confidence, summary.masses

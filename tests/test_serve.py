@@ -584,7 +584,8 @@ def test_store_cache_serves_the_same_bytes_and_never_an_edited_kb(tmp_path: Path
     again = load_snapshot(path, cache=cache)
     assert (again.cached, again.reused) == (True, True)
     assert again.store_dir == first.store_dir and again.triples == first.triples
-    assert _alpha_sum(again.store_dir) == sums[0]
+    # SPARQL sums in the store's order, numpy pairwise: equal to rounding.
+    assert _alpha_sum(again.store_dir) == pytest.approx(sums[0], rel=1e-12)
     assert again.kb is not None
     _same_answers(again.kb, read_kb(path))
     again.discard()  # a kept store outlives the snapshot
@@ -596,7 +597,7 @@ def test_store_cache_serves_the_same_bytes_and_never_an_edited_kb(tmp_path: Path
     os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
     edited = load_snapshot(path, cache=cache)
     assert not edited.reused and edited.store_dir != first.store_dir
-    assert _alpha_sum(edited.store_dir) == sums[1]
+    assert _alpha_sum(edited.store_dir) == pytest.approx(sums[1], rel=1e-12)
     assert edited.kb is not None
     _same_answers(edited.kb, versions[1])
 
