@@ -10,7 +10,8 @@ peak memory printed (``ru_maxrss``) is that step's::
     python benchmarks/bench_rdf_sparse.py --read /tmp/kb.nt [--check]
 
 Prints the pairs, the file's size and triples, and per step the seconds
-and the peak resident memory.
+and the peak resident memory; a trusted read in two phases, the file's
+parse (the stored nodes by blocks) and the KB's fit from it.
 """
 
 from __future__ import annotations
@@ -66,16 +67,33 @@ def write_step(m: int, actions: int, objects: int, prior: str, target: Path) -> 
     size = target.stat().st_size
     print(f"pairs {len(kb.pair_counts_):,} on {actions:,} x {objects:,} ({prior} prior)")
     print(f"fit   {fitted - start:7.1f} s")
-    print(f"write {done - fitted:7.1f} s  {size / 1e9:.2f} GB  peak {_peak_gb():.2f} GB (fit + write)")
+    print(
+        f"write {done - fitted:7.1f} s  {size / 1e9:.2f} GB  peak {_peak_gb():.2f} GB (fit + write)"
+    )
 
 
 def read_step(target: Path, check: bool) -> None:
-    start = time.perf_counter()
-    kb = read_kb(target, trust=not check)
+    start, cpu = time.perf_counter(), time.process_time()
+    if check:
+        kb = read_kb(target)
+    else:
+        # read_kb(target, trust=True), in its two phases: the file to an
+        # index (the stored nodes by blocks), then the KB fitted from it.
+        from semkg.rdf._reader import _index_blocks, _index_to_kb
+
+        index = _index_blocks(target)
+        assert index is not None, "not read by blocks"
+        parsed = time.perf_counter()
+        print(
+            f"parse      {parsed - start:7.1f} s  ({time.process_time() - cpu:.1f} s of CPU)  "
+            f"peak {_peak_gb():.2f} GB"
+        )
+        kb = _index_to_kb(index)
     elapsed = time.perf_counter() - start
     label = "read+check" if check else "read"
     print(
-        f"{label:10s} {elapsed:7.1f} s  peak {_peak_gb():.2f} GB  "
+        f"{label:10s} {elapsed:7.1f} s  ({time.process_time() - cpu:.1f} s of CPU)  "
+        f"peak {_peak_gb():.2f} GB  "
         f"({len(kb.pair_counts_):,} pairs, layout {kb.layout_})"
     )
 
