@@ -494,6 +494,17 @@ def fit_hierarchical_prior_pairs(
     ValueError
         When the arrays differ in length, a position is out of range, a
         count is negative or ``k > n``, or ``start`` is of another shape.
+
+    Notes
+    -----
+    Each step of the search costs one pass over the pairs: a count of up to
+    16 episodes enters as a finite sum of logarithms (the same number as
+    the Beta functions give, to rounding), larger ones through gammaln and
+    digamma, and the concentration's terms once per distinct ``n``. The
+    search moves each effect in units of its own curvature (an action with
+    few pairs is as easy to place as a common one) and keeps the effects
+    centred, where the maximum has them; 30-50 steps suffice from the
+    empirical start, fewer from ``start``.
     """
     n_actions, n_objects = int(shape[0]), int(shape[1])
     rows = np.asarray(action).ravel()
