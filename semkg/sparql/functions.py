@@ -158,7 +158,7 @@ def _rdflib_wrapper(
 
     def evaluate(*args: object) -> Literal:
         try:
-            numbers = [float(a.toPython()) for a in args]
+            numbers = [float(a.toPython()) for a in args]  # type: ignore[attr-defined]
             if len(numbers) != arity:
                 raise ValueError(f"takes {arity} arguments, got {len(numbers)}")
             return Literal(implementation(*numbers), datatype=URIRef(_XSD_DOUBLE))
@@ -180,9 +180,7 @@ def _oxigraph_wrapper(
         if len(args) != arity:
             return None
         try:
-            value = implementation(
-                *[float(a.value) for a in args if isinstance(a, literal)]
-            )
+            value = implementation(*[float(a.value) for a in args if isinstance(a, literal)])
         except (TypeError, ValueError):
             return None  # an unbound result, as for any SPARQL expression error
         lexical = repr(value) if math.isfinite(value) else _NON_FINITE.get(value, "NaN")
