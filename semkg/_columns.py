@@ -86,23 +86,40 @@ class ColumnTable:
         return int(self.lines.size)
 
 
+class Coder:
+    """Codes for the values of one column, read a chunk of rows at a time.
+
+    A value is coded by its stripped text (two that strip alike share a
+    code), numbered in order of first appearance over all chunks; each
+    distinct raw value is stripped once, when first seen.
+    """
+
+    def __init__(self, *, strip: bool = True) -> None:
+        self.strip = strip
+        self._raw: dict[str, int] = {}
+        self._values: dict[str, int] = {}
+
+    def codes(self, values: Sequence[str]) -> IntArray:
+        """The codes of *values* (a chunk's rows, in order)."""
+        raw = self._raw
+        new = [value for value in dict.fromkeys(values) if value not in raw]
+        known = self._values
+        for value in new:
+            raw[value] = known.setdefault(value.strip() if self.strip else value, len(known))
+        return np.fromiter(map(raw.__getitem__, values), np.int64, len(values))
+
+    @property
+    def values(self) -> list[str]:
+        """The distinct (stripped) values, in order of first appearance."""
+        return list(self._values)
+
+
 def code_values(values: Sequence[str], *, strip: bool = False) -> Coded:
     """*values* as a :class:`Coded` column; with *strip* the values are
-    stripped first (the distinct ones only: two that strip alike become one)."""
-    distinct = dict.fromkeys(values)
-    position = dict(zip(distinct, range(len(distinct)), strict=True))
-    codes = np.fromiter(map(position.__getitem__, values), np.int64, len(values))
-    if not strip:
-        return Coded(list(distinct), codes)
-    stripped: dict[str, int] = {}
-    remap = np.fromiter(
-        (stripped.setdefault(value.strip(), len(stripped)) for value in distinct),
-        np.int64,
-        len(distinct),
-    )
-    if len(stripped) == len(distinct):  # stripping merged nothing: codes stay
-        return Coded(list(stripped), codes)
-    return Coded(list(stripped), remap[codes])
+    stripped first (two that strip alike become one)."""
+    coder = Coder(strip=strip)
+    codes = coder.codes(values)
+    return Coded(coder.values, codes)
 
 
 def collect_rows(header: list[str], rows: Iterator[tuple[int, dict[str, str]]]) -> ColumnTable:
@@ -196,7 +213,9 @@ def _split_body(
     """The records of *body* split at commas, their lines and the pending
     error; ``None`` when a line is too long for this (the csv module decides)."""
     width = len(header)
-    parts: list[list[Coded | IntArray]] = []
+    coders = [Coder() for _ in header]
+    # Per column, each chunk's plain counts (numbers) or codes (coded).
+    parts: list[list[tuple[bool, IntArray]]] = [[] for _ in header]
     lines: list[IntArray] = []
     pending: EpisodeFormatError | None = None
     first, line = 0, start + 2  # where the chunk begins, and its first line's number
@@ -221,39 +240,33 @@ def _split_body(
             break
         rows = np.flatnonzero(fits[:end])
         kept = [data[i] for i in rows.tolist()] if rows.size != len(data) else data
+        del data
         values = ",".join(kept).split(",") if kept else []
-        part: list[Coded | IntArray] = []
+        del kept
         for c, name in enumerate(header):
-            counts = plain_counts(values[c::width]) if name in numeric else None
-            part.append(code_values(values[c::width], strip=True) if counts is None else counts)
-        parts.append(part)
+            column = values[c::width]
+            counts = plain_counts(column) if name in numeric else None
+            parts[c].append((False, coders[c].codes(column)) if counts is None else (True, counts))
         lines.append(rows + line)
-        line += len(data)
-    columns = [_merged([part[c] for part in parts]) for c in range(width)]
+        line += int(commas.size)
+    columns = [_joined(part, coder) for part, coder in zip(parts, coders, strict=True)]
     return columns, np.concatenate(lines), pending
 
 
-def _merged(chunks: list[Coded | IntArray]) -> Coded | IntArray:
-    """One column of consecutive chunks: counts if every chunk is, else coded
-    (values in order of first appearance over the chunks)."""
-    if all(not isinstance(chunk, Coded) for chunk in chunks):
-        return np.concatenate(chunks)  # type: ignore[arg-type]
-    if len(chunks) == 1:
-        return chunks[0]
-    position: dict[str, int] = {}
+def _joined(chunks: list[tuple[bool, IntArray]], coder: Coder) -> Coded | IntArray:
+    """One column of consecutive chunks: counts if every chunk is, else coded."""
+    if all(numbers for numbers, _ in chunks):
+        return np.concatenate([array for _, array in chunks])
     codes = []
-    for chunk in chunks:
-        if not isinstance(chunk, Coded):
-            # Plain counts are written as their numbers are: str() gives the text back.
-            distinct, inverse = np.unique(chunk, return_inverse=True)
-            chunk = Coded([str(v) for v in distinct.tolist()], inverse.astype(np.int64))
-        remap = np.fromiter(
-            (position.setdefault(value, len(position)) for value in chunk.values),
-            np.int64,
-            len(chunk.values),
-        )
-        codes.append(remap[chunk.codes] if chunk.codes.size else chunk.codes)
-    return Coded(list(position), np.concatenate(codes))
+    for numbers, array in chunks:
+        if numbers:
+            # Plain counts are written as their numbers are: str() gives the text
+            # back (these codes are numbered in order of value, not appearance,
+            # which no rule on counts depends on).
+            distinct, inverse = np.unique(array, return_inverse=True)
+            array = coder.codes([str(v) for v in distinct.tolist()])[inverse.ravel()]
+        codes.append(array)
+    return Coded(coder.values, np.concatenate(codes))
 
 
 def _without_blank_rows(
