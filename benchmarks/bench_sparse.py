@@ -17,7 +17,9 @@ time:
    generating hyper-parameters, plus the counts) and the Beta masses of the
    three label regions (two ``scipy.special.betainc`` calls per pair);
 2. ``fit``: ``KnowledgeBase().fit(pairs)`` (``layout="auto"`` picks the
-   sparse layout), then ``write_kb(kb, "kb.nt")``;
+   sparse layout), then ``write_kb(kb, "kb.nt")``
+   (``fit-ask``, not run by default: the fit and the questions below on
+   the fitted KB, without writing a file, for a disk without room for it);
 3. ``read``: ``read_kb("kb.nt")`` (checked, the default), then
    ``kb.objects_for(action)`` as a page of 20 and whole, and
    ``kb.actions_for`` of three objects, closed and open world (first call
@@ -235,27 +237,46 @@ def chosen_names(folder: Path) -> tuple[str, list[str]]:
     return f"action {action}", [f"object {j}" for j in top.tolist()]
 
 
-def step_read(folder: Path, trust: int = 0) -> dict[str, Any]:
-    from semkg.rdf import read_kb
-
+def ask(kb: Any, folder: Path) -> dict[str, Any]:
+    """Time the questions: a page and the whole of objects_for, actions_for open and closed."""
     action, objects = chosen_names(folder)
-    kb, read = timed(lambda: read_kb(folder / "kb.nt", trust=bool(trust)))
-    after_read = peak_bytes()
     page_first, page = repeated(lambda: kb.objects_for(action, limit=20))
     whole_first, whole = repeated(lambda: kb.objects_for(action), times=2)
     closed_first, closed = repeated(lambda: kb.actions_for(objects, closed_world=True))
     open_first, open_world = repeated(lambda: kb.actions_for(objects))
     answer = kb.objects_for(action, limit=20)
     return {
-        "read_s": read,
         "layout": kb.layout_,
-        "after_read": after_read,
         "page": (page_first, page),
         "whole": (whole_first, whole),
         "closed": (closed_first, closed),
         "open": (open_first, open_world),
         "label_counts": dict(answer.label_counts or ()),
         "best_closed": kb.actions_for(objects, closed_world=True).best,
+    }
+
+
+def step_read(folder: Path, trust: int = 0) -> dict[str, Any]:
+    from semkg.rdf import read_kb
+
+    kb, read = timed(lambda: read_kb(folder / "kb.nt", trust=bool(trust)))
+    after_read = peak_bytes()
+    return {"read_s": read, "after_read": after_read, **ask(kb, folder), "peak": peak_bytes()}
+
+
+def step_fit_ask(folder: Path) -> dict[str, Any]:
+    """The fit and the questions on the fitted KB, without a file (where the disk is short)."""
+    from semkg import KnowledgeBase
+
+    pairs, build = timed(lambda: load_pairs(folder))
+    kb, fit = timed(lambda: KnowledgeBase().fit(pairs))
+    after_fit = peak_bytes()
+    return {
+        "pairs_s": build,
+        "fit_s": fit,
+        "stored": len(kb.pair_counts_),
+        "after_fit": after_fit,
+        **ask(kb, folder),
         "peak": peak_bytes(),
     }
 
@@ -313,12 +334,24 @@ STEPS: dict[str, Callable[..., dict[str, Any]]] = {
     "generate": step_generate,
     "bound": step_bound,
     "fit": step_fit,
+    "fit-ask": step_fit_ask,
     "read": step_read,
     "read-trusted": lambda folder: step_read(folder, trust=1),
     "serve": step_serve,
     "serve-trusted": lambda folder: step_serve(folder, trust=1),
 }
-ALL_STEPS = ("generate", "bound", "fit", "read", "read-trusted", "serve", "serve-trusted")
+ALL_STEPS = (
+    "generate",
+    "bound",
+    "fit",
+    "fit-ask",
+    "read",
+    "read-trusted",
+    "serve",
+    "serve-trusted",
+)
+#: The steps run by default (fit-ask repeats the fit, for runs without room for kb.nt).
+DEFAULT_STEPS = ("generate", "bound", "fit", "read", "read-trusted", "serve", "serve-trusted")
 
 
 def run_child(step: str, folder: Path, *extra: str) -> dict[str, Any]:
@@ -396,12 +429,26 @@ class Report:
             flush=True,
         )
 
+    def fit_ask(self, fit: dict[str, Any]) -> None:
+        goal = ""
+        if self.bound_s is not None:
+            ratio = fit["fit_s"] / self.bound_s
+            goal = f" [goal {FIT_RATIO_GOAL:.0f}x: {verdict(ratio <= FIT_RATIO_GOAL)}]"
+        print(
+            f"fit (no file): {fit['fit_s']:.1f} s{self.times(fit['fit_s'])}{goal} (layout "
+            f"{fit['layout']}, {fit['stored']:,} pairs stored); {self.memory(fit['after_fit'])}"
+        )
+        self.questions(fit, f"fit and questions: {self.memory(fit['peak'])}")
+
     def read(self, read: dict[str, Any], how: str) -> None:
         print(
             f"read_kb({how}): {read['read_s']:.1f} s{self.times(read['read_s'])} "
             f"[goal < {READ_GOAL:.0f} s: {verdict(read['read_s'] < READ_GOAL)}] (layout "
             f"{read['layout']}); {self.memory(read['peak'])}"
         )
+        self.questions(read, "")
+
+    def questions(self, read: dict[str, Any], after: str) -> None:
         for name, key in (
             ("objects_for, a page of 20", "page"),
             ("objects_for, every object", "whole"),
@@ -413,7 +460,10 @@ class Report:
             if key == "closed":
                 goal = f" [goal < {ms(CLOSED_WORLD_GOAL)}: {verdict(median < CLOSED_WORLD_GOAL)}]"
             print(f"  {name}: first {ms(first)}, then median {ms(median)}{goal}")
-        print(f"  labels of the action's objects: {read['label_counts']}{self.load(read)}")
+        print(f"  labels of the action's objects: {read['label_counts']}")
+        if after:
+            print(f"  {after}")
+        print(f"{self.load(read)}", flush=True)
 
     def serve(self, served: dict[str, Any], how: str) -> None:
         seconds = served["first_answer_s"]
@@ -440,9 +490,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--steps",
-        default=",".join(ALL_STEPS),
-        help=f"steps to run, of {','.join(ALL_STEPS)} (default: all); later steps use the "
-        "files and figures of earlier ones kept with --keep",
+        default=",".join(DEFAULT_STEPS),
+        help=f"steps to run, of {','.join(ALL_STEPS)} (default: all but fit-ask); later "
+        "steps use the files and figures of earlier ones kept with --keep",
     )
     parser.add_argument("--keep", type=Path, help="keep the evidence, kb.nt and figures here")
     parser.add_argument(
@@ -493,6 +543,9 @@ def main() -> None:
         fit = figures("fit")
         if fit is not None:
             report.fit(fit)
+        asked = figures("fit-ask")
+        if asked is not None:
+            report.fit_ask(asked)
         for step, how in (("read", "checked, the default"), ("read-trusted", "trust=True")):
             read = figures(step)
             if read is not None:
