@@ -491,3 +491,18 @@ def test_the_store_cache_keeps_a_sparse_kb(episodes: EpisodeSet, tmp_path: Path)
     assert again.kb is not None and again.kb.layout_ == "sparse"
     assert again.triples == len(_nodes(path))
     assert_same_answers(again.kb, kb)
+
+
+def test_role_hints_given_for_every_pair_write_the_same_file(table: CountTable) -> None:
+    from semkg.roles import Role, role_hints, stored_role_hints
+
+    kb = KnowledgeBase(layout="sparse", prior="uniform").fit(table)
+    codes, confidence = stored_role_hints(kb)
+    every = role_hints(kb)  # (A, O), from the small KB's dense view
+    pairs = kb.pair_counts_
+    np.testing.assert_array_equal(codes, every.codes[pairs.action, pairs.object])
+    np.testing.assert_array_equal(confidence, every.confidence[pairs.action, pairs.object])
+    assert (codes != Role.NONE.code).any()  # some stored pair has a hint
+    mine = [line for line in kb_ntriples(kb) if "endedAtTime" not in line]
+    given = [line for line in kb_ntriples(kb, roles=every) if "endedAtTime" not in line]
+    assert mine == given
