@@ -71,8 +71,11 @@ def test_unknown_missing_and_extra_values_are_refused() -> None:
 
 
 def test_values_blocks_get_the_rows_and_defaults() -> None:
-    text = find_query("actions_for_objects").bind(objectLabel=["pen", "paper", "pen"])
-    assert text.count('VALUES ?objectLabel { "pen"@en "paper"@en }') == 2
+    query = find_query("actions_for_objects")
+    text = query.bind(objectLabel=["pen", "paper", "pen"])
+    blocks = query.text.count("VALUES ?objectLabel {")
+    assert blocks >= 2
+    assert text.count('VALUES ?objectLabel { "pen"@en "paper"@en }') == blocks
     assert "VALUES ?closedWorld { false }" in text
 
 

@@ -13,6 +13,7 @@ from semkg.cli._common import (
     OutputFormat,
     add_format_option,
     add_trust_option,
+    at_least,
     emit_json,
     emit_rows,
 )
@@ -33,6 +34,8 @@ examples:
       --param objectLabel=paper --param closedWorld=true
   semkg sparql confident_pairs --kb kb.ttl --param rate=0.8 --param credibility=0.95
   semkg sparql my_query.rq --kb kb.jsonld
+  semkg sparql objects_for_action --kb big.nt --param actionLabel="cut the apple" \\
+      --limit 50 --offset 50
   semkg sparql kb_summary --endpoint http://127.0.0.1:7878/query --graph https://example.org/kb
 
 A parameter of type TYPE+ takes several values: repeat --param, or separate
@@ -95,6 +98,19 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="store_true",
         help="with --kb: let the query use SERVICE to fetch from other endpoints "
         "(refused by default)",
+    )
+    parser.add_argument(
+        "--limit",
+        type=at_least(1),
+        metavar="N",
+        help="a page of N rows (from --offset), in the query's order",
+    )
+    parser.add_argument(
+        "--offset",
+        type=at_least(0),
+        default=0,
+        metavar="K",
+        help="skip the first K rows of the answer (default: 0)",
     )
     parser.add_argument("--list", action="store_true", help="list the shipped queries and exit")
     add_trust_option(parser)
@@ -216,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     query = find_query(args.query)
     params = parse_params(query, args.param)
-    text = query.bind(**params)
+    text = query.page(query.bind(**params), limit=args.limit, offset=args.offset)
     backend: Backend
     if args.endpoint:
         backend = EndpointBackend(args.endpoint, default_graph=args.graph, timeout=args.timeout)
@@ -232,7 +248,12 @@ def run(args: argparse.Namespace) -> int:
     result = run_limited(backend, text, args.timeout)
     fmt = OutputFormat(args.format)
     if fmt is OutputFormat.JSON:
-        emit_json({"query": query.name, "backend": result.backend, **result.to_dict()})
+        paged = (
+            {"limit": args.limit, "offset": args.offset}
+            if args.limit is not None or args.offset
+            else {}
+        )
+        emit_json({"query": query.name, "backend": result.backend, **paged, **result.to_dict()})
     elif result.boolean is not None:
         sys.stdout.write(("true" if result.boolean else "false") + "\n")
     else:

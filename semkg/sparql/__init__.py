@@ -151,6 +151,9 @@ def run(
     store: Store,
     query: str | os.PathLike[str] | QueryFile,
     /,
+    *,
+    limit: int | None = None,
+    offset: int = 0,
     **params: ParamValue | Sequence[ParamValue],
 ) -> QueryResult:
     """Run a named query (``"objects_for_action"``) or a ``.rq`` file.
@@ -163,6 +166,9 @@ def run(
     query
         A shipped query name, the path of a ``.rq`` file, or a parsed
         :class:`QueryFile`.
+    limit, offset
+        A page of the answer: *limit* rows from row *offset*, in the
+        query's order (``LIMIT`` / ``OFFSET``; default every row).
     **params
         Values of the query's ``# param`` lines; a list for a parameter of
         type ``TYPE+``.
@@ -176,5 +182,5 @@ def run(
     from semkg.sparql.queryfile import QueryFile, find_query
 
     parsed = query if isinstance(query, QueryFile) else find_query(query)
-    text = parsed.bind(**params)
+    text = parsed.page(parsed.bind(**params), limit=limit, offset=offset)
     return as_backend(store).select(text)

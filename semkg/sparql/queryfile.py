@@ -46,6 +46,7 @@ __all__ = [
     "find_query",
     "format_term",
     "list_queries",
+    "page",
 ]
 
 
@@ -306,6 +307,60 @@ class QueryFile:
         """The query text with every parameter bound as ``VALUES`` rows."""
         return _bind_values(self.text, self.terms(values), self.name)
 
+    def page(self, text: str, *, limit: int | None = None, offset: int = 0) -> str:
+        """*text* (this query, bound) answering one page; see :func:`page`."""
+        return page(text, limit=limit, offset=offset, name=self.name)
+
+
+_PAGE_WORDS = re.compile(r"\b(LIMIT|OFFSET|VALUES)\b", re.IGNORECASE)
+
+
+def page(text: str, *, limit: int | None = None, offset: int = 0, name: str = "query") -> str:
+    """A query text answering *limit* rows from row *offset* of its answer.
+
+    The page is the query's own solution modifier (``LIMIT`` / ``OFFSET``
+    after its ``ORDER BY``), so it is a page of the ordered answer on any
+    engine; a trailing ``VALUES`` block stays last, as the grammar wants.
+
+    Raises
+    ------
+    QueryError
+        For a limit below 1, a negative offset, or a query that has a
+        ``LIMIT`` or ``OFFSET`` of its own.
+
+    Examples
+    --------
+    >>> print(page("SELECT ?s WHERE { ?s ?p ?o } ORDER BY ?s", limit=10, offset=20))
+    SELECT ?s WHERE { ?s ?p ?o } ORDER BY ?s
+    LIMIT 10 OFFSET 20
+    """
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise QueryError(f"query {name}: limit must be an integer of at least 1, found {limit!r}")
+    if isinstance(offset, bool) or not isinstance(offset, int) or offset < 0:
+        raise QueryError(f"query {name}: offset must be an integer of at least 0, found {offset!r}")
+    if limit is None and offset == 0:
+        return text
+    end = _outer_group_end(text)
+    if end is None:
+        raise QueryError(f"query {name}: no WHERE group to page")
+    insert = len(text)
+    tail = _SKIP.sub(lambda m: " " * len(m.group(0)), text[end:])
+    for match in _PAGE_WORDS.finditer(tail):
+        if match.group(1).upper() != "VALUES":
+            raise QueryError(
+                f"query {name}: the query has its own {match.group(1).upper()}; "
+                "page it there instead of with limit/offset"
+            )
+        insert = min(insert, end + match.start())
+    clause = (f"LIMIT {limit} " if limit is not None else "") + (
+        f"OFFSET {offset}" if offset else ""
+    )
+    head = text[:insert].rstrip()
+    # A new line: the last line of the text may be a comment.
+    return f"{head}\n{clause.strip()}\n{text[insert:]}".rstrip() + (
+        "\n" if text.endswith("\n") else ""
+    )
+
 
 def _bind_values(text: str, bound: Mapping[str, list[str]], name: str) -> str:
     if not bound:
@@ -362,6 +417,22 @@ def _outer_group(tokens: Iterable[tuple[int, str]]) -> int | None:
         elif token.upper() == "WHERE" and depth == 0:
             after_where = True
     return first_brace
+
+
+def _outer_group_end(text: str) -> int | None:
+    """Offset just after the closing brace of the outermost WHERE group."""
+    tokens = _structure(text)
+    start = _outer_group(tokens)
+    if start is None:
+        return None
+    depth = 0
+    for offset, token in tokens:
+        if offset < start:
+            continue
+        depth += {"{": 1, "}": -1}.get(token, 0)
+        if depth == 0:
+            return offset + 1
+    return None
 
 
 def list_queries() -> list[str]:
