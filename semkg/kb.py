@@ -143,6 +143,9 @@ class RestoredState:
     temperatures: Temperatures
     action_episodes: NDArray[np.int64]
     size_counts: NDArray[np.int64] | None = None
+    #: A sparse KB's per-action sums over every object of ``log(1 - p)`` and
+    #: ``log(1 - mean)``, as recorded (``None``: computed over every pair).
+    totals: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
 
 class KnowledgeBase:
@@ -651,6 +654,7 @@ class KnowledgeBase:
             self.action_episodes_,
             stored_types,
             self.type_model_,
+            totals=restored.totals if restored is not None else None,
         )
         self.stored_involvement_ = self._columns.stored_involvement
         self.total_log_not_involved_ = self._columns.total_not_involved

@@ -199,6 +199,9 @@ class SparseColumns:
     type_counts, type_model
         ``(m, 8)`` stored pairs' type counts and the fitted type model
         (per-episode data), or both ``None``.
+    totals
+        The per-action sums of ``log(1 - p)`` and ``log(1 - mean)`` over every
+        object when already known (a trusted KB file records them).
     """
 
     def __init__(
@@ -209,6 +212,8 @@ class SparseColumns:
         per_action: IntArray,
         type_counts: IntArray | None,
         type_model: TypeModel | None,
+        *,
+        totals: tuple[FloatArray, FloatArray] | None = None,
     ) -> None:
         self.stored = stored
         self.counts = counts
@@ -221,7 +226,10 @@ class SparseColumns:
         self.stored_involvement = self.stored.mean * presence(
             self.stored.episodes, self.per_action[self.stored.action]
         )
-        self.total_not_involved, self.total_log_one_minus_mean = self._totals()
+        # A KB read from a file may bring the totals its writer computed.
+        self.total_not_involved, self.total_log_one_minus_mean = (
+            self._totals() if totals is None else totals
+        )
 
     # -- columns ---------------------------------------------------------------
 

@@ -222,3 +222,30 @@ def test_dense_views_of_a_huge_sparse_kb_are_refused(monkeypatch: pytest.MonkeyP
         _ = kb.labels_
     # Its own questions still answer.
     assert kb.objects_for("cut the apple").with_label("required")
+
+
+def test_a_trusted_read_takes_the_recorded_totals(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from semkg import read_kb, write_kb
+    from semkg.sparse import SparseColumns
+
+    pairs = PairCounts.from_table(thesis_episodes().counts())
+    kb = KnowledgeBase(layout="sparse").fit(pairs.take(np.arange(0, len(pairs), 2)))
+    path = tmp_path / "kb.nt"
+    write_kb(kb, path)
+    checked = read_kb(path)
+
+    def refuse(self: SparseColumns) -> None:
+        raise AssertionError("a trusted read recomputed the totals over every pair")
+
+    monkeypatch.setattr(SparseColumns, "_totals", refuse)
+    trusted = read_kb(path, trust=True)
+    assert trusted.equals(checked)
+    for closed in (False, True):
+        mine, theirs = (
+            k.actions_for(["knife", "apple"], closed_world=closed) for k in (trusted, kb)
+        )
+        for a, b in zip(mine.actions, theirs.actions, strict=True):
+            assert a.action == b.action
+            assert a.log_score == pytest.approx(b.log_score, rel=1e-12)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote, urlparse
@@ -241,7 +242,7 @@ def graph_to_kb(graph: Graph, *, where: str = "graph", trust: bool = False) -> K
         For a graph whose stored values do not follow from its counts.
     """
     index = _index_graph(graph, where)
-    kb = _index_to_kb(index)
+    kb = _index_to_kb(index, trust=trust)
     if not trust:
         text = graph.serialize(format="nt", encoding="utf-8")
         quads = list(pyoxigraph.parse(text, format=pyoxigraph.RdfFormat.N_TRIPLES))
@@ -263,9 +264,13 @@ def _build(index: _TripleIndex) -> str:
     return builds[0]
 
 
-def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
+def _index_to_kb(index: _TripleIndex, *, trust: bool = False) -> KnowledgeBase:
     """The KB an index describes, built from the parameters it records and
-    fitted to its counts with the learned state it records."""
+    fitted to its counts with the learned state it records.
+
+    Trusted, a sparse KB also takes the closed world's per-action totals the
+    file records instead of recomputing them over every pair (a checked
+    read recomputes them, so that the check compares them with the file)."""
     build = _build(index)
     actions = _ordered_classes(index, SEMKG.Action)
     objects = _ordered_classes(index, SEMKG.Object)
@@ -306,6 +311,8 @@ def _index_to_kb(index: _TripleIndex) -> KnowledgeBase:
     restored = _restored_state(
         index, build, [iri for iri, _ in actions], [iri for iri, _ in objects], type_counts, counts
     )
+    if sparse and trust:
+        restored = replace(restored, totals=_recorded_totals(index, [iri for iri, _ in actions]))
     kb._fit_restored(counts, restored)
     ended = index.all(build, PROV.endedAtTime)
     if len(ended) == 1:
@@ -586,6 +593,20 @@ def _restored_state(
     )
 
 
+def _recorded_totals(
+    index: _TripleIndex, action_iris: Sequence[str]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Per action, the recorded sums over every object of ``log(1 - p)`` and
+    ``log(1 - mean)`` (``None`` unless every action records both)."""
+    wanted = (SEMKG.totalLogNotInvolved, SEMKG.totalLogOneMinusMean)
+    if not all(index.has(a, term) for a in action_iris for term in wanted):
+        return None
+    return (
+        np.array([index.number(a, SEMKG.totalLogNotInvolved) for a in action_iris], np.float64),
+        np.array([index.number(a, SEMKG.totalLogOneMinusMean) for a in action_iris], np.float64),
+    )
+
+
 def _uri_to_path(uri: str) -> str:
     parsed = urlparse(uri)
     return unquote(parsed.path) if parsed.scheme == "file" else uri
@@ -632,7 +653,7 @@ def read_kb(
     except (SyntaxError, ValueError, OSError) as err:
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     try:
-        kb = _index_to_kb(index)
+        kb = _index_to_kb(index, trust=trust)
     except ParameterError as err:
         raise RDFFormatError(f"{file}: the recorded build parameters are refused ({err})") from err
     if quads is not None:
