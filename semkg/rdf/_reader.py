@@ -161,6 +161,9 @@ _READ = _INDEXED | {
         SEMKG.actionPrior,
         SEMKG.involvedEstimated,
         SEMKG.pairStorage,
+        # A sparse KB read trusted takes these instead of a pass over every pair.
+        SEMKG.totalLogNotInvolved,
+        SEMKG.totalLogOneMinusMean,
     )
 }
 
