@@ -40,7 +40,8 @@ from semkg._rdfterms import OXIGRAPH_FORMATS, rdf_file
 from semkg.consistency import check_read, report_lines
 from semkg.errors import RDFFormatError, ValidationError, first_line
 from semkg.namespace import SEMKG_IRI
-from semkg.rdf import PREFIXES, guess_format, read_kb
+from semkg.rdf import PREFIXES, guess_format
+from semkg.rdf._reader import read_kb_to_check
 from semkg.resources import ontology_file
 
 __all__ = [
@@ -210,7 +211,7 @@ def consistency_violations(
     file = Path(path)
     fmt = format or guess_format(file)
     try:
-        kb = read_kb(file, format=fmt, trust=True)
+        kb = read_kb_to_check(file, format=fmt)
     except RDFFormatError as err:
         text = str(err)
         if "cannot parse as RDF" in text or text.endswith("no such file"):

@@ -640,6 +640,19 @@ def read_kb(
         For a KB whose stored values do not follow from its counts (a
         subclass of :class:`RDFFormatError`).
     """
+    return _read(path, format, trust=trust, recorded_totals=trust)
+
+
+def read_kb_to_check(path: str | os.PathLike[str], *, format: str | None = None) -> KnowledgeBase:
+    """The KB a file's counts and parameters give, unchecked and with every
+    derived number recomputed (none taken from the file), for a check to
+    compare with the file (:func:`semkg.validate.consistency_violations`)."""
+    return _read(path, format, trust=True, recorded_totals=False)
+
+
+def _read(
+    path: str | os.PathLike[str], format: str | None, *, trust: bool, recorded_totals: bool
+) -> KnowledgeBase:
     file, fmt = rdf_file(path, format)
     if fmt not in OXIGRAPH_FORMATS:
         raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
@@ -656,7 +669,7 @@ def read_kb(
     except (SyntaxError, ValueError, OSError) as err:
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     try:
-        kb = _index_to_kb(index, trust=trust)
+        kb = _index_to_kb(index, trust=recorded_totals)
     except ParameterError as err:
         raise RDFFormatError(f"{file}: the recorded build parameters are refused ({err})") from err
     if quads is not None:
