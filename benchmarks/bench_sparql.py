@@ -15,9 +15,16 @@ Builds a synthetic KB from a random :class:`semkg.CountTable`, then prints
   relevant-first filter, and a per-pair index triple (an experiment on a copy
   of the vocabulary, not a term semkg writes);
 - the goals of each query, the value now and its ratio to the lower bounds
-  (the bare scan, and the Python API on the KB's numpy arrays).
+  (the bare scan, and the Python API on the KB's numpy arrays);
+- with ``--baseline DIR`` (the ``.rq`` files of another version, e.g. from
+  ``git show``), the same dense cases with those files: same rows, and the
+  time of each against the shipped file;
+- a sparse KB (``--sparse-objects`` objects, ``--sparse-evidence`` of the
+  pairs with episodes, the rest answered from the prior inside the query):
+  the named queries on Oxigraph against the Python API on the same KB.
 
-Run: ``python benchmarks/bench_sparql.py [--objects 1000] [--actions 200] [--runs 20]``.
+Run: ``python benchmarks/bench_sparql.py [--objects 1000] [--actions 200] [--runs 20]
+[--baseline DIR] [--sparse-objects 10000] [--sparse-evidence 0.05] [--sparse-runs 5]``.
 """
 
 from __future__ import annotations
@@ -33,13 +40,16 @@ from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pyoxigraph
 from rdflib import Graph
 from synthetic import synthetic_counts
 
 from semkg import sparql
 from semkg.kb import KnowledgeBase
+from semkg.pairs import PairCounts
 from semkg.rdf import kb_ntriples, write_kb
 
 #: The clock of every timed run: wall time, or with ``--clock cpu`` the CPU
@@ -91,7 +101,13 @@ def _scan(action: str, properties: Sequence[str], tail: str = "") -> str:
 
 def _evaluate(store: pyoxigraph.Store, query: str) -> Callable[[], int]:
     """Evaluation alone: every solution produced, no term converted."""
-    return lambda: sum(1 for _ in store.query(query))
+
+    def evaluate() -> int:
+        solutions = store.query(query)
+        assert isinstance(solutions, pyoxigraph.QuerySolutions)
+        return sum(1 for _ in solutions)
+
+    return evaluate
 
 
 def shape_study(store: pyoxigraph.Store, action: str, runs: int) -> dict[str, float]:
@@ -150,6 +166,16 @@ def main() -> None:
     parser.add_argument("--actions", type=int, default=200)
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--skip-rdflib", action="store_true", help="only Oxigraph (fast)")
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        metavar="DIR",
+        help="also time the dense cases with the .rq files of DIR (another version)",
+    )
+    parser.add_argument("--sparse-objects", type=int, default=10_000)
+    parser.add_argument("--sparse-evidence", type=float, default=0.05)
+    parser.add_argument("--sparse-runs", type=int, default=5)
+    parser.add_argument("--skip-sparse", action="store_true", help="no sparse KB rows")
     parser.add_argument(
         "--clock",
         choices=["wall", "cpu"],
@@ -210,7 +236,7 @@ def main() -> None:
     gc.collect()
     gc.freeze()
     given = ["object 1", f"object {args.objects // 50}", f"object {args.objects * 3 // 10}"]
-    cases: dict[str, tuple[str, dict[str, object], Callable[[], object]]] = {
+    cases: dict[str, Case] = {
         f"objects_for_action ({args.objects:,} rows)": (
             "objects_for_action",
             {"actionLabel": "action 7"},
@@ -254,6 +280,9 @@ def main() -> None:
         rdflib_text = f"{rdflib_ms:10.1f}" if rdflib_ms is not None else f"{'-':>10}"
         print(f"{label:36} {python:10.2f} {medians['oxigraph']:10.2f} {rdflib_text} {ratio:>16}")
 
+    if args.baseline is not None:
+        baseline(args.baseline, backends["oxigraph"], cases, measured, args.runs)
+
     bound = shape_study(oxigraph, "action 7", args.runs)
     indexed = index_experiment(oxigraph, "action 7", args.runs)
     print(f"relevant_objects_for_action with a per-pair index triple: {indexed:.2f} ms")
@@ -282,6 +311,94 @@ def main() -> None:
             f"{label:36} {now:8.2f} {'< ' + str(goal):>8} {'yes' if now < goal else 'no':>4} "
             f"{now / bound['run']:7.1f} {now / row['python']:6.1f} {speedup} {rdflib_goal:>6}"
         )
+    if not args.skip_sparse:
+        sparse_rows(args.actions, args.sparse_objects, args.sparse_evidence, args.sparse_runs)
+
+
+Case = tuple[str, dict[str, Any], Callable[[], object]]
+
+
+def baseline(
+    folder: Path,
+    backend: sparql.Backend,
+    cases: dict[str, Case],
+    measured: dict[str, dict[str, float]],
+    runs: int,
+) -> None:
+    """The dense cases with another version's query files: rows and time."""
+    print(f"\nbaseline query files {folder} on the dense KB (Oxigraph, median of {runs}, ms):")
+    print(f"{'query':36} {'same rows':>9} {'baseline':>9} {'shipped':>9} {'ratio':>6}")
+    for label, (name, params, _) in cases.items():
+        old = sparql.QueryFile.load(folder / f"{name}.rq")
+        same = sparql.rows_equal(
+            sparql.run(backend, old, **params).rows,
+            sparql.run(backend, name, **params).rows,
+            rel=0.0,
+        )
+        before = _median_ms(partial(sparql.run, backend, old, **params), runs)
+        now = _median_ms(partial(sparql.run, backend, name, **params), runs)
+        measured[label]["baseline"] = before
+        print(
+            f"{label:36} {'yes' if same else 'NO':>9} {before:9.2f} {now:9.2f} {now / before:6.2f}"
+        )
+
+
+def sparse_rows(actions: int, objects: int, evidence: float, runs: int) -> None:
+    """The named queries on a sparse KB file, where most pairs have no node."""
+    table = synthetic_counts(actions, objects, seed=1)
+    every = PairCounts.from_table(table)
+    keep = np.random.default_rng(1).random(len(every)) < evidence
+    start = time.perf_counter()
+    kb = KnowledgeBase(layout="sparse").fit(every.take(np.flatnonzero(keep)))
+    fitted = time.perf_counter() - start
+    start = time.perf_counter()
+    backend = sparql.OxigraphBackend(sparql.kb_store(kb))
+    loaded = time.perf_counter() - start
+    print(
+        f"\nsparse KB {actions} actions x {objects:,} objects, {len(kb.pair_counts_):,} pairs "
+        f"with evidence ({evidence:.0%}): fit {fitted:.1f} s, into Oxigraph {loaded:.1f} s "
+        f"({len(backend.store):,} quads)"
+    )
+    given = ["object 1", f"object {objects // 50}", f"object {objects * 3 // 10}"]
+    cases: dict[str, Case] = {
+        f"objects_for_action ({objects:,} rows)": (
+            "objects_for_action",
+            {"actionLabel": "action 7"},
+            partial(kb.objects_for, "action 7"),
+        ),
+        "objects_for_action, a page of 50": (
+            "objects_for_action",
+            {"actionLabel": "action 7", "limit": 50, "offset": 50},
+            partial(kb.objects_for, "action 7", limit=50, offset=50),
+        ),
+        "relevant_objects_for_action": (
+            "relevant_objects_for_action",
+            {"actionLabel": "action 7"},
+            partial(_relevant, kb, "action 7"),
+        ),
+        "required_objects_for_action": (
+            "required_objects_for_action",
+            {"actionLabel": "action 7"},
+            partial(kb.objects_for, "action 7"),
+        ),
+        "actions_for_objects (3 objects)": (
+            "actions_for_objects",
+            {"objectLabel": given},
+            partial(kb.actions_for, given),
+        ),
+        "actions_for_objects closed world": (
+            "actions_for_objects",
+            {"objectLabel": given, "closedWorld": True},
+            partial(kb.actions_for, given, closed_world=True),
+        ),
+    }
+    print(f"median of {runs} runs (ms), Oxigraph through semkg.sparql.run:")
+    print(f"{'query':36} {'rows':>6} {'python API':>10} {'oxigraph':>10} {'x API':>6}")
+    for label, (name, params, api) in cases.items():
+        rows = len(sparql.run(backend, name, **params).rows)
+        now = _median_ms(partial(sparql.run, backend, name, **params), runs)
+        python = _median_ms(api, runs)
+        print(f"{label:36} {rows:6} {python:10.2f} {now:10.2f} {now / python:6.1f}")
 
 
 def _relevant(kb: KnowledgeBase, action: str) -> list[object]:

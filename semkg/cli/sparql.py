@@ -19,7 +19,14 @@ from semkg.cli._common import (
 )
 from semkg.errors import QueryError
 from semkg.rdf import PREFIXES, read_kb
-from semkg.sparql import EndpointBackend, QueryFile, find_query, list_queries, open_kb
+from semkg.sparql import (
+    EndpointBackend,
+    QueryFile,
+    find_query,
+    fit_to_kb,
+    list_queries,
+    open_kb,
+)
 from semkg.sparql.backends import Backend, QueryResult, Value
 from semkg.sparql.guard import guard_query
 
@@ -245,7 +252,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         sys.stderr.write("semkg sparql: error: give --kb FILE or --endpoint URL\n")
         return 2
-    result = run_limited(backend, text, args.timeout)
+    # Parts for sparse KB files only are dropped on other KBs (a subset of
+    # the text judged).
+    result = run_limited(backend, fit_to_kb(query, text, backend), args.timeout)
     fmt = OutputFormat(args.format)
     if fmt is OutputFormat.JSON:
         paged = (

@@ -76,6 +76,7 @@ __all__ = [
     "beta_ppf",
     "beta_sf",
     "find_query",
+    "fit_to_kb",
     "format_term",
     "guard_query",
     "kb_store",
@@ -182,5 +183,28 @@ def run(
     from semkg.sparql.queryfile import QueryFile, find_query
 
     parsed = query if isinstance(query, QueryFile) else find_query(query)
-    text = parsed.page(parsed.bind(**params), limit=limit, offset=offset)
-    return as_backend(store).select(text)
+    backend = as_backend(store)
+    text = fit_to_kb(parsed, parsed.bind(**params), backend)
+    return backend.select(parsed.page(text, limit=limit, offset=offset))
+
+
+#: Whether the KB is a sparse file (nodes for the pairs with evidence only).
+_ASK_SPARSE = (
+    "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
+    "ASK { ?build semkg:pairStorage semkg:EvidencePairs }"
+)
+
+
+def fit_to_kb(query: QueryFile, text: str, backend: Backend) -> str:
+    """The bound *text* of *query* for the KB *backend* holds.
+
+    A named query's ``# sparse begin`` ... ``# sparse end`` parts answer the
+    pairs a sparse KB file has no node for; on any other KB (one ``ASK``
+    tells) they are left out, so a dense file runs only the patterns over
+    its nodes, on any store, with or without semkg's extension functions.
+    """
+    from semkg.sparql.queryfile import without_sparse_parts
+
+    if not query.has_sparse_parts or backend.select(_ASK_SPARSE).boolean:
+        return text
+    return without_sparse_parts(text)

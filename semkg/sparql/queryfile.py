@@ -47,6 +47,7 @@ __all__ = [
     "format_term",
     "list_queries",
     "page",
+    "without_sparse_parts",
 ]
 
 
@@ -307,9 +308,43 @@ class QueryFile:
         """The query text with every parameter bound as ``VALUES`` rows."""
         return _bind_values(self.text, self.terms(values), self.name)
 
+    @property
+    def has_sparse_parts(self) -> bool:
+        """True when the file marks parts that only a sparse KB file needs."""
+        return _SPARSE_PART.search(self.text) is not None
+
     def page(self, text: str, *, limit: int | None = None, offset: int = 0) -> str:
         """*text* (this query, bound) answering one page; see :func:`page`."""
         return page(text, limit=limit, offset=offset, name=self.name)
+
+
+#: A part of a query file only a sparse KB file needs: the lines from
+#: ``# sparse begin`` to ``# sparse end``, both comments (so the whole file
+#: is one valid query that answers dense and sparse files alike).
+_SPARSE_PART = re.compile(
+    r"^[ \t]*# sparse begin\b[^\n]*\n.*?^[ \t]*# sparse end\b[^\n]*(?:\n|$)",
+    re.MULTILINE | re.DOTALL,
+)
+
+
+def without_sparse_parts(text: str) -> str:
+    """*text* without its ``# sparse begin`` ... ``# sparse end`` parts.
+
+    A named query answers the pairs a sparse KB file holds no node for in
+    such parts, with semkg's extension functions; on a dense file they find
+    nothing, so leaving them out gives the same rows, spares the engine
+    planning them, and lets a store without the functions (which may
+    refuse a query naming them) answer.
+
+    Examples
+    --------
+    >>> print(without_sparse_parts("SELECT * WHERE {\n  ?s ?p ?o\n  # sparse begin\n"
+    ...                            "  UNION { ?s ?q ?o }\n  # sparse end\n}"))
+    SELECT * WHERE {
+      ?s ?p ?o
+    }
+    """
+    return _SPARSE_PART.sub("", text)
 
 
 _PAGE_WORDS = re.compile(r"\b(LIMIT|OFFSET|VALUES)\b", re.IGNORECASE)
