@@ -8,7 +8,7 @@ read here instead as columns: a CSV file without quotes is split with a few
 appearance, and one ``int64`` code per row), so the checks of a column run
 once per distinct value and the rest are array operations.
 
-A file with quotes, a value longer than :data:`~semkg.tables.MAX_FIELD`
+A file with quotes, a line longer than :data:`~semkg.tables.MAX_FIELD`
 or JSON Lines goes through the row reader (the one authority on quoting,
 records spanning lines and their errors), and its rows are then coded the
 same way: whatever the path, the values, the line numbers and the first
@@ -148,7 +148,8 @@ def split_csv(
     """A CSV text as columns, or ``None`` when it needs the csv module.
 
     The text is split here when no value can be quoted (no ``"`` in it) and
-    no line is longer than *max_field* characters: then a record is a line
+    no value is longer than *max_field* characters (the core path declines
+    a longer line, pyarrow a longer value): then a record is a line
     (lines end at ``\\n``, ``\\r\\n`` or ``\\r``, as the csv module has them)
     and its values are what lies between its commas, so splitting the
     whole text at once gives exactly what the csv module reads record by
