@@ -373,3 +373,40 @@ def test_cli_pages(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         main([*argv, "--limit", "0"])
     assert exit_info.value.code == 2
     assert "--limit" in capsys.readouterr().err
+
+
+class _PlainOxigraph(sparql.OxigraphBackend):
+    """An Oxigraph store that knows none of semkg's functions (a plain endpoint)."""
+
+    def __init__(self, kb: KnowledgeBase) -> None:
+        super().__init__(sparql.kb_store(kb))
+        self._functions = {}
+
+
+def test_a_store_without_the_functions_answers_a_dense_file_only() -> None:
+    case = Case("hierarchical-bayes")
+    plain_dense, plain_sparse = _PlainOxigraph(case.dense), _PlainOxigraph(case.sparse)
+    params: dict[str, dict[str, Any]] = {
+        "objects_for_action": {"actionLabel": "cut the apple"},
+        "relevant_objects_for_action": {"actionLabel": "cut the apple"},
+        "required_objects_for_action": {"actionLabel": "cut the apple"},
+        "actions_for_objects": {"objectLabel": ["knife"], "closedWorld": True},
+        "relation_between_objects": {"objectALabel": "knife", "objectBLabel": "apple"},
+        "kb_summary": {},
+        "undecided_pairs": {},
+    }
+    for name, values in params.items():
+        query = sparql.find_query(name)
+        text = query.bind(**values)
+        assert query.has_sparse_parts == ("semkg:expit" in text or "semkg:betaCDF" in text)
+        # On a dense file the parts that call the functions are left out.
+        fitted = sparql.fit_to_kb(query, text, plain_dense)
+        assert "semkg:expit" not in fitted and "semkg:betaCDF" not in fitted
+        assert sparql.run(plain_dense, name, **values).rows == (
+            sparql.run(case.dense_backends["oxigraph"], name, **values).rows
+        ), name
+        # On a sparse file they stay, and such a store refuses them.
+        assert sparql.fit_to_kb(query, text, plain_sparse) == text
+        if query.has_sparse_parts:
+            with pytest.raises(QueryError, match="custom function"):
+                sparql.run(plain_sparse, name, **values)
