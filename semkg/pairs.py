@@ -97,13 +97,15 @@ class PairCounts:
         """
         n_objects = len(objects)
         keys = np.asarray(action, np.int64) * n_objects + np.asarray(obj, np.int64)
-        unique, inverse = np.unique(keys, return_inverse=True)
+        order = np.argsort(keys, kind="stable")
+        keys = keys[order]
+        first = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]]) if keys.size else keys
+        unique = keys[first]
+        # Sums of each pair's rows in int64 (exact), in key order.
         summed = {
-            name: np.bincount(
-                inverse.ravel(), np.asarray(counts[name], np.float64), unique.size
-            ).astype(np.int64)
-            if unique.size != keys.size
-            else np.asarray(counts[name], np.int64)[np.argsort(keys, kind="stable")]
+            name: np.add.reduceat(np.asarray(counts[name], np.int64)[order], first)
+            if keys.size
+            else np.zeros(0, np.int64)
             for name in COUNT_NAMES
         }
         return cls(

@@ -249,3 +249,14 @@ def test_a_trusted_read_takes_the_recorded_totals(
         for a, b in zip(mine.actions, theirs.actions, strict=True):
             assert a.action == b.action
             assert a.log_score == pytest.approx(b.log_score, rel=1e-12)
+
+
+def test_pairs_listed_twice_sum_exactly() -> None:
+    big = 2**53
+    counts = {name: np.array([big, 1, 5], np.int64) for name in COUNT_NAMES}
+    pairs = PairCounts.from_arrays(
+        ["a", "b"], ["x", "y"], np.array([1, 1, 0]), np.array([0, 0, 1]), counts
+    )
+    assert pairs.action.tolist() == [0, 1] and pairs.object.tolist() == [1, 0]
+    assert pairs.episodes.tolist() == [5, big + 1]
+    assert (pairs + pairs).episodes.tolist() == [10, 2 * big + 2]
