@@ -37,10 +37,18 @@ if TYPE_CHECKING:
         UnknownNameError,
     )
     from semkg.kb import KnowledgeBase, check_is_fitted
+    from semkg.pairs import PairCounts
     from semkg.priors import Prior, load_pseudo_counts, parse_prior
     from semkg.rdf import graph_to_kb, kb_to_graph, read_kb, write_kb
     from semkg.stats import BetaPosterior, DecisionRule, Label, Thresholds
-    from semkg.tables import load_counts, load_episodes, load_table, load_tables
+    from semkg.tables import (
+        load_counts,
+        load_episodes,
+        load_pair_counts,
+        load_pair_tables,
+        load_table,
+        load_tables,
+    )
     from semkg.taxonomy import Taxonomy, load_taxonomy
 
 #: Public name -> the module defining it. The API is imported on first use,
@@ -66,10 +74,21 @@ _LAZY: dict[str, str] = {
         "semkg.errors",
     ),
     **dict.fromkeys(("KnowledgeBase", "check_is_fitted"), "semkg.kb"),
+    "PairCounts": "semkg.pairs",
     **dict.fromkeys(("Prior", "load_pseudo_counts", "parse_prior"), "semkg.priors"),
     **dict.fromkeys(("graph_to_kb", "kb_to_graph", "read_kb", "write_kb"), "semkg.rdf"),
     **dict.fromkeys(("BetaPosterior", "DecisionRule", "Label", "Thresholds"), "semkg.stats"),
-    **dict.fromkeys(("load_counts", "load_episodes", "load_table", "load_tables"), "semkg.tables"),
+    **dict.fromkeys(
+        (
+            "load_counts",
+            "load_episodes",
+            "load_pair_counts",
+            "load_pair_tables",
+            "load_table",
+            "load_tables",
+        ),
+        "semkg.tables",
+    ),
     **dict.fromkeys(("Taxonomy", "load_taxonomy"), "semkg.taxonomy"),
 }
 
@@ -95,6 +114,7 @@ __all__ = [
     "Label",
     "NotFittedError",
     "ObjectsForAction",
+    "PairCounts",
     "PairSummary",
     "ParameterError",
     "Prior",
@@ -110,6 +130,8 @@ __all__ = [
     "kb_to_graph",
     "load_counts",
     "load_episodes",
+    "load_pair_counts",
+    "load_pair_tables",
     "load_pseudo_counts",
     "load_table",
     "load_tables",
