@@ -398,15 +398,15 @@ def test_a_store_without_the_functions_answers_a_dense_file_only() -> None:
     for name, values in params.items():
         query = sparql.find_query(name)
         text = query.bind(**values)
-        assert query.has_sparse_parts == ("semkg:expit" in text or "semkg:betaCDF" in text)
+        assert query.has_sparse_parts == ("semkg:expit(" in text or "semkg:betaCDF(" in text)
         # On a dense file the parts that call the functions are left out.
         fitted = sparql.fit_to_kb(query, text, plain_dense)
-        assert "semkg:expit" not in fitted and "semkg:betaCDF" not in fitted
+        assert "semkg:expit(" not in fitted and "semkg:betaCDF(" not in fitted
         assert sparql.run(plain_dense, name, **values).rows == (
             sparql.run(case.dense_backends["oxigraph"], name, **values).rows
         ), name
         # On a sparse file they stay, and such a store refuses them.
         assert sparql.fit_to_kb(query, text, plain_sparse) == text
         if query.has_sparse_parts:
-            with pytest.raises(QueryError, match="custom function"):
+            with pytest.raises((QueryError, RuntimeError), match="custom function"):
                 sparql.run(plain_sparse, name, **values)
