@@ -66,18 +66,26 @@ SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
+#: The settings rdflib answers in the default run (both priors, both rules);
+#: the slow run (``-m slow``) gives it every setting. Oxigraph has them all.
+RDFLIB_SETTINGS = ("hierarchical-bayes", "uniform-thesis")
+
+
 class Case:
     """One setting: the dense and sparse KBs and a backend per engine for each."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, engines: tuple[str, ...] | None = None) -> None:
+        if engines is None:
+            engines = ENGINES if name in RDFLIB_SETTINGS else ("oxigraph",)
+        self.engines = engines
         self.name = name
         self.flat = SETTINGS[name]["prior"] != "hierarchical"
         self.thesis = SETTINGS[name]["rule"] == "thesis"
         self.dense = KnowledgeBase(layout="dense", **SETTINGS[name]).fit(COUNTS)
         self.sparse = KnowledgeBase(layout="sparse", **SETTINGS[name]).fit(COUNTS)
         assert (self.dense.layout_, self.sparse.layout_) == ("dense", "sparse")
-        self.dense_backends = {e: sparql.open_kb(self.dense, engine=e) for e in ENGINES}
-        self.sparse_backends = {e: sparql.open_kb(self.sparse, engine=e) for e in ENGINES}
+        self.dense_backends = {e: sparql.open_kb(self.dense, engine=e) for e in engines}
+        self.sparse_backends = {e: sparql.open_kb(self.sparse, engine=e) for e in engines}
 
     def both(self, name: str, **params: Any) -> list[tuple[str, Any, Any]]:
         """Per engine, the rows on the sparse and on the dense file."""
@@ -87,7 +95,7 @@ class Case:
                 sparql.run(self.sparse_backends[engine], name, **params).rows,
                 sparql.run(self.dense_backends[engine], name, **params).rows,
             )
-            for engine in ENGINES
+            for engine in self.engines
         ]
 
     def stored(self, action: str, obj: str) -> bool:
@@ -99,6 +107,23 @@ class Case:
 @pytest.fixture(scope="module", params=list(SETTINGS))
 def case(request: pytest.FixtureRequest) -> Case:
     return Case(request.param)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in SETTINGS if n not in RDFLIB_SETTINGS])
+def test_rdflib_in_every_setting(name: str) -> None:
+    rdflib = Case(name, engines=("rdflib",))
+    for action in rdflib.sparse.actions:
+        for query in ("objects_for_action", "relevant_objects_for_action"):
+            for _, sparse, dense in rdflib.both(query, actionLabel=action):
+                assert sparql.rows_equal(sparse, dense, rel=REL), (query, action)
+    for objects in (["pen", "paper"], ["lighter", "candle", "jar"]):
+        for _, sparse, dense in rdflib.both(
+            "actions_for_objects", objectLabel=objects, closedWorld=True
+        ):
+            assert sparql.rows_equal(sparse, dense, rel=REL), objects
+    for _, sparse, dense in rdflib.both("kb_summary"):
+        assert sparse[0]["pairs"] == dense[0]["pairs"]
 
 
 def _close(x: float, y: float) -> bool:
@@ -329,7 +354,7 @@ def test_prior_functions(engine: str) -> None:
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_paging(engine: str) -> None:
-    case = Case("hierarchical-thesis")
+    case = Case("hierarchical-thesis", engines=ENGINES)
     backend = case.sparse_backends[engine]
     action = case.sparse.actions[1]
     everything = sparql.run(backend, "objects_for_action", actionLabel=action).rows
