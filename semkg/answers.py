@@ -243,6 +243,8 @@ class ActionsForObjects:
     objects: tuple[str, ...]
     closed_world: bool
     actions: tuple[ActionScore, ...]
+    #: With ``actions_for(..., limit=)``: the number of actions in all.
+    total: int | None = None
 
     @property
     def best(self) -> str:
@@ -250,11 +252,14 @@ class ActionsForObjects:
         return self.actions[0].action
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        answer: dict[str, Any] = {
             "objects": list(self.objects),
             "closed_world": self.closed_world,
             "actions": [a.to_dict() for a in self.actions],
         }
+        if self.total is not None:
+            answer["total"] = self.total
+        return answer
 
     def to_frame(self) -> pandas.DataFrame:
         """The actions as a :class:`pandas.DataFrame` indexed by action, most probable first.

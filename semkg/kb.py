@@ -1202,7 +1202,9 @@ class KnowledgeBase:
         values = self.pair_values(rows[unseen], candidates, episodes_needed=False)
         return np.asarray(candidates[values.labels == Label.REQUIRED.code], np.int64)
 
-    def actions_for(self, observed: Observed, *, closed_world: bool = False) -> ActionsForObjects:
+    def actions_for(
+        self, observed: Observed, *, closed_world: bool = False, limit: int | None = None
+    ) -> ActionsForObjects:
         """The posterior over actions given the objects in view.
 
         Parameters
@@ -1217,12 +1219,15 @@ class KnowledgeBase:
         closed_world
             False (default): objects not given are unobserved. True: every
             other object the KB knows was present and not involved.
+        limit
+            Only the *limit* most probable actions (default: every action);
+            the answer then says how many actions there are in all.
 
         Returns
         -------
         ActionsForObjects
-            Every action with its posterior probability, most probable
-            first. The model, its calibration and the action prior are
+            Every action (or the *limit* first) with its posterior
+            probability, most probable first. The model, its calibration and the action prior are
             described in :mod:`semkg.recognition`.
 
         Raises
@@ -1232,25 +1237,34 @@ class KnowledgeBase:
         ParameterError
             For an empty object set or a malformed involvement type.
         """
+        if limit is not None and limit < 1:
+            raise ParameterError(f"limit must be at least 1, found {limit}")
         batch, columns = self._observations([observed])
         scores_row = self._scorer.log_score(batch, closed_world=closed_world)
         probability = np.exp(normalise_log_scores(scores_row)[0])
         log_score = scores_row[0]
         given = frozenset(columns)
-        scores = [
+        actions = self.actions
+        # Most probable first, ties by name (the names' order is their rank).
+        by_name = np.argsort(np.asarray(actions, dtype=object), kind="stable")
+        name_rank = np.empty(len(actions), np.int64)
+        name_rank[by_name] = np.arange(len(actions))
+        order = np.lexsort((name_rank, -probability))
+        chosen = order if limit is None else order[:limit]
+        scores = tuple(
             ActionScore(
-                action=self.actions[i],
+                action=actions[i],
                 probability=float(probability[i]),
                 log_score=float(log_score[i]),
                 required_missing=LazyNames(partial(self._missing, i, given)),
             )
-            for i in range(len(self.actions))
-        ]
-        scores.sort(key=lambda s: (-s.probability, s.action))
+            for i in chosen.tolist()
+        )
         return ActionsForObjects(
             objects=tuple(self.objects[j] for j in columns),
             closed_world=closed_world,
-            actions=tuple(scores),
+            actions=scores,
+            total=len(actions) if limit is not None else None,
         )
 
     def _missing(self, i: int, given: frozenset[int]) -> tuple[str, ...]:

@@ -260,3 +260,14 @@ def test_pairs_listed_twice_sum_exactly() -> None:
     assert pairs.action.tolist() == [0, 1] and pairs.object.tolist() == [1, 0]
     assert pairs.episodes.tolist() == [5, big + 1]
     assert (pairs + pairs).episodes.tolist() == [10, 2 * big + 2]
+
+
+def test_actions_for_gives_the_most_probable_first_on_request() -> None:
+    kb = KnowledgeBase().fit(thesis_episodes())
+    whole = kb.actions_for(["knife", "apple"], closed_world=True)
+    top = kb.actions_for(["knife", "apple"], closed_world=True, limit=2)
+    assert top.actions == whole.actions[:2]
+    assert top.total == len(kb.actions) and whole.total is None
+    assert top.to_dict()["total"] == len(kb.actions) and "total" not in whole.to_dict()
+    with pytest.raises(ParameterError, match="limit must be at least 1"):
+        kb.actions_for(["knife"], limit=0)
