@@ -435,3 +435,28 @@ def test_a_store_without_the_functions_answers_a_dense_file_only() -> None:
         if query.has_sparse_parts:
             with pytest.raises((QueryError, RuntimeError), match="custom function"):
                 sparql.run(plain_sparse, name, **values)
+
+
+def test_cli_leaves_the_sparse_parts_out_on_a_dense_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from semkg.cli import sparql as cli_sparql
+
+    ran: list[str] = []
+    original = cli_sparql.run_limited
+
+    def spy(backend: sparql.Backend, text: str, timeout: float) -> sparql.QueryResult:
+        ran.append(text)
+        return original(backend, text, timeout)
+
+    monkeypatch.setattr(cli_sparql, "run_limited", spy)
+    case = Case("uniform-bayes")
+    answers = []
+    for layout, kb in (("dense", case.dense), ("sparse", case.sparse)):
+        path = write_kb(kb, tmp_path / f"{layout}.nt")
+        argv = ["sparql", "objects_for_action", "--kb", str(path), "--format", "json"]
+        assert main([*argv, "--param", "actionLabel=cut the apple"]) == 0
+        answers.append(json.loads(capsys.readouterr().out)["rows"])
+    dense_text, sparse_text = ran
+    assert "semkg:expit(" not in dense_text and "semkg:expit(" in sparse_text
+    assert sparql.rows_equal(answers[0], answers[1], rel=REL)

@@ -243,18 +243,28 @@ def run(args: argparse.Namespace) -> int:
     backend: Backend
     if args.endpoint:
         backend = EndpointBackend(args.endpoint, default_graph=args.graph, timeout=args.timeout)
+        # Parts for sparse KB files only are dropped on other KBs.
+        text = fit_to_kb(query, text, backend)
     elif args.kb:
         # Judge the query before anything is loaded, and run the text judged.
-        text = guard_query(text, allow_service=args.allow_service, max_bytes=_MAX_QUERY_BYTES).text
+        def judge(candidate: str) -> str:
+            return guard_query(
+                candidate, allow_service=args.allow_service, max_bytes=_MAX_QUERY_BYTES
+            ).text
+
+        judged = judge(text)
         if not args.trust:
             read_kb(args.kb)  # queries return stored values: refuse a KB its counts contradict
         backend = open_kb(args.kb, engine=args.engine)
+        # The judged text has no comments, hence no marks of the parts for
+        # sparse KB files only: those are dropped from the bound text, and the
+        # smaller query judged in turn.
+        fitted = fit_to_kb(query, text, backend)
+        text = judged if fitted == text else judge(fitted)
     else:
         sys.stderr.write("semkg sparql: error: give --kb FILE or --endpoint URL\n")
         return 2
-    # Parts for sparse KB files only are dropped on other KBs (a subset of
-    # the text judged).
-    result = run_limited(backend, fit_to_kb(query, text, backend), args.timeout)
+    result = run_limited(backend, text, args.timeout)
     fmt = OutputFormat(args.format)
     if fmt is OutputFormat.JSON:
         paged = (

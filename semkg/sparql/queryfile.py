@@ -338,8 +338,8 @@ def without_sparse_parts(text: str) -> str:
 
     Examples
     --------
-    >>> print(without_sparse_parts("SELECT * WHERE {\n  ?s ?p ?o\n  # sparse begin\n"
-    ...                            "  UNION { ?s ?q ?o }\n  # sparse end\n}"))
+    >>> print(without_sparse_parts("SELECT * WHERE {\\n  ?s ?p ?o\\n  # sparse begin\\n"
+    ...                            "  UNION { ?s ?q ?o }\\n  # sparse end\\n}"))
     SELECT * WHERE {
       ?s ?p ?o
     }
