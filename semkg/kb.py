@@ -768,6 +768,7 @@ class KnowledgeBase:
         obj: NDArray[np.integer] | Sequence[int],
         *,
         episodes_needed: bool = True,
+        interval: bool = True,
     ) -> PairValues:
         """The learned values of any pairs, given as action and object indices.
 
@@ -781,6 +782,10 @@ class KnowledgeBase:
         episodes_needed
             Whether to search how many more episodes would decide each pair
             (the slowest part; 0 where not computed).
+        interval
+            Whether to compute the credible intervals of a sparse KB's pairs
+            (NaN where not: :func:`semkg.sparse.complete_pairs` adds them);
+            a dense KB always has them.
         """
         check_is_fitted(self)
         a = np.asarray(action, np.int64).ravel()
@@ -791,7 +796,7 @@ class KnowledgeBase:
         stored = np.flatnonzero(position >= 0)
         unseen = np.flatnonzero(position < 0)
         if unseen.size == 0:
-            return self._stored_values(position, episodes_needed)
+            return self._stored_values(position, episodes_needed, interval)
         fresh = decide_pairs(
             a[unseen],
             o[unseen],
@@ -801,10 +806,11 @@ class KnowledgeBase:
             self.decision_rule,
             self.thresholds,
             episodes_needed=episodes_needed,
+            interval=interval or episodes_needed,
         )
         if stored.size == 0:
             return fresh
-        kept = self._stored_values(position[stored], episodes_needed)
+        kept = self._stored_values(position[stored], episodes_needed, interval)
         joined = PairValues.concat([kept, fresh])
         return joined.take(np.argsort(np.concatenate([stored, unseen]), kind="stable"))
 
@@ -822,13 +828,17 @@ class KnowledgeBase:
             )
         return self._pairs_complete
 
-    def _stored_values(self, position: NDArray[np.int64], episodes_needed: bool) -> PairValues:
+    def _stored_values(
+        self, position: NDArray[np.int64], episodes_needed: bool, interval: bool = True
+    ) -> PairValues:
         """The stored pairs at *position*, with their intervals (and episodes to decide)."""
         if self._pairs_complete is not None:
             found = self._pairs_complete.take(position)
             return found if episodes_needed else _without_needed(found)
         assert self._pairs_labelled is not None
         labelled = self._pairs_labelled.take(position)
+        if not (interval or episodes_needed):
+            return labelled
         return complete_pairs(labelled, self.thresholds, episodes_needed=episodes_needed)
 
     def _dense_values(self, a: NDArray[np.int64], o: NDArray[np.int64]) -> PairValues:
@@ -1064,6 +1074,8 @@ class KnowledgeBase:
         order = np.lexsort((np.arange(len(self.objects)), -values.mean, values.labels))
         page = order[offset:] if limit is None else order[offset : offset + limit]
         chosen = values.take(page)
+        if self.layout_ == "sparse":  # the intervals of the page only
+            chosen = complete_pairs(chosen, self.thresholds, episodes_needed=False)
         labels = chosen.labels.tolist()
         confidence = chosen.confidence.tolist()
         mean = chosen.mean.tolist()
@@ -1100,7 +1112,8 @@ class KnowledgeBase:
         )
 
     def _row_values(self, i: int) -> PairValues:
-        """Every object's values for action *i*, in object order (no episodes-to-decide)."""
+        """Every object's values for action *i*, in object order: no episodes to decide,
+        and for a sparse KB no credible intervals (NaN: objects_for adds its page's)."""
         n_objects = len(self.objects)
         if self.layout_ == "dense":
             c = self.counts_
@@ -1132,6 +1145,7 @@ class KnowledgeBase:
             np.full(n_objects, i, np.int64),
             np.arange(n_objects, dtype=np.int64),
             episodes_needed=False,
+            interval=False,
         )
 
     def _required_of(self, i: int) -> NDArray[np.int64]:
