@@ -28,7 +28,7 @@ import pyoxigraph
 from semkg.errors import RDFFormatError
 from semkg.kb import KnowledgeBase
 from semkg.rdf import RDF_FORMATS, guess_format, oxigraph_format, read_kb
-from semkg.serve._store_cache import CachedStore, StoreCache, content_digest, file_digest
+from semkg.serve._store_cache import CachedStore, StoreCache, copy_with_digest, file_digest
 
 __all__ = ["Snapshot", "load_dataset", "load_snapshot"]
 
@@ -128,11 +128,10 @@ def load_snapshot(
             )
     work = Path(tempfile.mkdtemp(prefix="semkg-serve-"))
     try:
-        stamp, data = _read(source)
-        # The entry is named by the bytes it is built from, read just now.
-        digest = content_digest(data) if cache is not None else ""
+        # A private copy, made chunk by chunk (a large KB is never held in
+        # memory whole); the entry is named by the bytes copied just now.
         copy = work / f"kb{source.suffix}"
-        copy.write_bytes(data)
+        stamp, digest = _copy(source, copy)
         try:
             kb = read_kb(copy, format=fmt, trust=trust)
         except RDFFormatError as err:  # name the user's file, not the private copy
@@ -140,7 +139,6 @@ def load_snapshot(
             if "no semkg KB found" in message:
                 message += "; serve other RDF for SPARQL only with --any-rdf"
             raise type(err)(message) from err
-        del data
 
         def build(store_dir: Path) -> int:
             store = pyoxigraph.Store(str(store_dir))
@@ -183,10 +181,11 @@ def load_snapshot(
     )
 
 
-def _read(source: Path) -> tuple[tuple[int, int], bytes]:
-    """The stamp and bytes of *source*; RDFFormatError naming it otherwise."""
+def _copy(source: Path, target: Path) -> tuple[tuple[int, int], str]:
+    """The stamp of *source* and the digest of its bytes, copied to *target*;
+    RDFFormatError naming it otherwise."""
     try:
-        return file_stamp(source), source.read_bytes()
+        return file_stamp(source), copy_with_digest(source, target)
     except OSError as err:
         raise RDFFormatError(f"{source}: cannot read ({err.strerror or err})") from err
 
@@ -226,11 +225,12 @@ def load_dataset(path: str | os.PathLike[str]) -> Snapshot:
     fmt = dataset_format(source)
     work = Path(tempfile.mkdtemp(prefix="semkg-serve-"))
     try:
-        stamp, data = _read(source)
+        copy = work / f"data{source.suffix}"
+        stamp, _ = _copy(source, copy)
         store_dir = work / "store"
         store = pyoxigraph.Store(str(store_dir))
         try:
-            store.bulk_load(data, fmt, base_iri=source.resolve().as_uri())
+            store.bulk_load(path=str(copy), format=fmt, base_iri=source.resolve().as_uri())
         except (SyntaxError, ValueError) as err:
             detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise RDFFormatError(f"{source}: cannot parse as {fmt.name} ({detail})") from err

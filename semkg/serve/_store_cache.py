@@ -102,6 +102,20 @@ def code_stamp() -> str:
     return digest.hexdigest()[:12]
 
 
+def copy_with_digest(source: Path, target: Path) -> str:
+    """Copy *source* to *target* chunk by chunk; the :func:`content_digest` of
+    the bytes copied (the copy's, whatever happens to *source* meanwhile).
+    At most one chunk is held in memory."""
+    digests = []
+    with source.open("rb") as reading, target.open("wb") as writing:
+        while chunk := reading.read(_CHUNK):
+            writing.write(chunk)
+            digests.append(hashlib.sha256(chunk).digest())
+    if not digests:
+        return content_digest(b"")
+    return hashlib.sha256(b"".join(digests)).hexdigest()
+
+
 def file_digest(path: Path) -> str:
     """:func:`content_digest` of a file's bytes, read chunk by chunk.
 
