@@ -238,3 +238,33 @@ def test_http_objects_pages(
         assert [p["name"] for p in parameters] == ["action", "limit", "offset"]
         schema = spec["components"]["schemas"]["ObjectsForAction"]["properties"]
         assert {"total", "offset", "label_counts"} <= set(schema)
+
+
+def test_actions_for_the_most_probable_first(
+    sparse_kb: tuple[Path, KnowledgeBase], capsys: pytest.CaptureFixture[str]
+) -> None:
+    from starlette.testclient import TestClient
+
+    from semkg.serve import create_app
+
+    path, kb = sparse_kb
+    objects = ["object 1", "object 2"]
+    whole = kb.actions_for(objects, closed_world=True).to_dict()["actions"]
+    code, out, _ = _run(
+        capsys, "query", "actions-for", *objects, "--kb", str(path), "--closed-world",
+        "--limit", "3", "--format", "json",
+    )  # fmt: skip
+    assert code == 0
+    payload = json.loads(out)
+    assert payload["actions"] == whole[:3] and payload["total"] == N_ACTIONS
+    code, out, _ = _run(capsys, "query", "actions-for", *objects, "--kb", str(path), "--limit", "4")
+    assert code == 0
+    left = 1.0 - sum(a.probability for a in kb.actions_for(objects, limit=4).actions)
+    assert f"{N_ACTIONS - 4:,} more actions, together probability {left:.3g}" in out
+    with TestClient(create_app(path, workers=1)) as client:
+        answer = client.get("/actions", params={"objects": ",".join(objects), "limit": 2})
+        assert answer.status_code == 200
+        assert answer.json() == kb.actions_for(objects, limit=2).to_dict()
+        assert answer.json()["total"] == N_ACTIONS
+        refused = client.get("/actions", params={"objects": "object 1", "limit": "0"})
+        assert refused.status_code == 400 and "limit" in refused.json()["error"]

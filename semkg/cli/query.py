@@ -138,6 +138,13 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="rank with the thesis's deterministic Algorithm 3 instead",
     )
+    actions_for.add_argument(
+        "--limit",
+        type=at_least(1),
+        metavar="N",
+        help=f"the N most probable actions only (JSON then adds total); a table lists at most "
+        f"{TABLE_OBJECTS} and sums up the rest in one line",
+    )
     add_format_option(actions_for)
     actions_for.set_defaults(func=_run_actions_for)
 
@@ -223,8 +230,11 @@ def relevant_objects(answer: ObjectsForAction) -> tuple[ObjectInvolvement, ...]:
     return tuple(itertools.islice(relevant, TABLE_OBJECTS))
 
 
-def print_actions(answer: ActionsForObjects, fmt: OutputFormat) -> None:
-    """Print the answer to actions-for in *fmt*."""
+def print_actions(
+    answer: ActionsForObjects, fmt: OutputFormat, *, rest: tuple[int, float] | None = None
+) -> None:
+    """Print the answer to actions-for in *fmt*; *rest* is the number and the
+    summed probability of the actions a table leaves out."""
     if fmt is OutputFormat.JSON:
         emit_json(answer.to_dict())
         return
@@ -235,6 +245,9 @@ def print_actions(answer: ActionsForObjects, fmt: OutputFormat) -> None:
         fmt,
         title=f"actions for {', '.join(answer.objects)} ({world} world)",
     )
+    if fmt is OutputFormat.TABLE and rest is not None and rest[0] > 0:
+        noun = "action" if rest[0] == 1 else "actions"
+        print(f"{rest[0]:,} more {noun}, together probability {rest[1]:.3g}")
 
 
 def _print_thesis_actions(
@@ -278,5 +291,14 @@ def _run_actions_for(args: argparse.Namespace) -> int:
         _print_thesis_actions([kb.objects[kb.object_index(o)] for o in args.objects], matches, fmt)
         return 0
     observed = parse_observed(args.objects)
-    print_actions(kb.actions_for(observed, closed_world=args.closed_world), fmt)
+    limit = args.limit
+    table = fmt is OutputFormat.TABLE
+    if table and len(kb.actions) > TABLE_OBJECTS:
+        limit = min(limit or TABLE_OBJECTS, TABLE_OBJECTS)
+    answer = kb.actions_for(observed, closed_world=args.closed_world, limit=limit)
+    rest = None
+    if table and answer.total is not None:
+        shown = sum(a.probability for a in answer.actions)
+        rest = (answer.total - len(answer.actions), max(0.0, 1.0 - shown))
+    print_actions(answer, fmt, rest=rest)
     return 0

@@ -285,7 +285,9 @@ def _objects(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
 def _actions(request: Request, kb: KnowledgeBase) -> dict[str, Any]:
     # "knife:110" gives an involvement type, as on the command line.
     observed = parse_observed(_names(request, "objects"))
-    return kb.actions_for(observed, closed_world=_flag(request, "closed_world")).to_dict()
+    limit = _count(request, "limit", 1)
+    closed = _flag(request, "closed_world")
+    return kb.actions_for(observed, closed_world=closed, limit=limit).to_dict()
 
 
 def _relation(request: Request, kb: KnowledgeBase) -> dict[str, Any]:

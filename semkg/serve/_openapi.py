@@ -106,6 +106,10 @@ _SCHEMAS: dict[str, Any] = {
                     },
                 },
             },
+            "total": {
+                "type": "integer",
+                "description": "with limit: the number of actions in all",
+            },
         },
     },
     "Relation": {
@@ -263,6 +267,13 @@ def openapi_document() -> dict[str, Any]:
                         "in": "query",
                         "required": False,
                         "schema": {"type": "boolean", "default": False},
+                    },
+                    {
+                        "name": "limit",
+                        "in": "query",
+                        "required": False,
+                        "schema": {"type": "integer", "minimum": 1, "maximum": MAX_PAGE},
+                        "description": "the most probable actions only (default: every one)",
                     },
                 ],
                 "responses": {
