@@ -460,3 +460,14 @@ def test_cli_leaves_the_sparse_parts_out_on_a_dense_file(
     dense_text, sparse_text = ran
     assert "semkg:expit(" not in dense_text and "semkg:expit(" in sparse_text
     assert sparql.rows_equal(answers[0], answers[1], rel=REL)
+
+
+def test_an_unknown_extension_function_is_a_query_error() -> None:
+    import pyoxigraph
+
+    from semkg.errors import QueryError
+    from semkg.sparql.backends import OxigraphBackend
+
+    backend = OxigraphBackend(pyoxigraph.Store())
+    with pytest.raises(QueryError, match="is not supported"):
+        backend.select("PREFIX x: <http://example.org/> SELECT (x:f(1) AS ?y) WHERE {}")

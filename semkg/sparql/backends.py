@@ -166,7 +166,8 @@ class OxigraphBackend:
     def select(self, query: str) -> QueryResult:
         try:
             result = self.store.query(query, custom_functions=self._functions)
-        except (SyntaxError, OSError, ValueError) as err:
+        except (SyntaxError, OSError, ValueError, RuntimeError) as err:
+            # RuntimeError: a function Oxigraph does not know, e.g. another tool's extension.
             raise QueryError(f"Oxigraph cannot run the query: {first_line(err)}") from err
         if isinstance(result, pyoxigraph.QueryBoolean):
             return QueryResult((), (), bool(result), self.name)
