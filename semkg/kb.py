@@ -398,6 +398,11 @@ class KnowledgeBase:
         restored: RestoredState | None = None,
     ) -> None:
         """Learn in the layout the parameter asks for these counts."""
+        if self.action_prior not in ACTION_PRIORS:
+            raise ParameterError(
+                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, "
+                f"found {self.action_prior!r}"
+            )
         for name in _DENSE_VIEWS | {"pair_counts_"}:
             self.__dict__.pop(name, None)  # views of an earlier fit
         self.__dict__.pop("_required_cache", None)
@@ -466,11 +471,6 @@ class KnowledgeBase:
         rule = self.decision_rule
         prior = self.flat_prior
         thresholds = self.thresholds
-        if self.action_prior not in ACTION_PRIORS:
-            raise ParameterError(
-                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, "
-                f"found {self.action_prior!r}"
-            )
         pseudo_alpha, pseudo_beta = self._pseudo_arrays(counts)
         self.layout_ = "dense"
         self._pairs_labelled: PairValues | None = None
@@ -601,11 +601,6 @@ class KnowledgeBase:
         rule = self.decision_rule
         prior = self.flat_prior
         thresholds = self.thresholds
-        if self.action_prior not in ACTION_PRIORS:
-            raise ParameterError(
-                f"action_prior must be one of {', '.join(ACTION_PRIORS)}, "
-                f"found {self.action_prior!r}"
-            )
         pairs, pseudo = self._stored_pairs(pairs)
         hierarchical: HierarchicalPrior | None = None
         if prior is None:
