@@ -8,13 +8,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, overload
+from typing import TYPE_CHECKING, Any, TypeVar, overload
 
 from semkg.display import actions_html, objects_html, records_frame
 from semkg.stats import Label
 
 if TYPE_CHECKING:
     import pandas
+
+T = TypeVar("T")
 
 __all__ = [
     "ActionScore",
@@ -168,13 +170,51 @@ class ObjectsForAction:
         return objects_html(self)
 
 
-class LazyNames(Sequence[str]):
-    """A tuple of names computed when first read.
+class _LazyTuple(Sequence[T]):
+    """A tuple whose items are computed when first read; it compares, hashes,
+    prints and pickles as the tuple it holds (subclasses say how it is made)."""
+
+    __slots__ = ()
+
+    def _value(self) -> tuple[T, ...]:
+        raise NotImplementedError
+
+    @overload
+    def __getitem__(self, index: int) -> T: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> tuple[T, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> T | tuple[T, ...]:
+        return self._value()[index]
+
+    def __len__(self) -> int:
+        return len(self._value())
+
+    def __iter__(self) -> Iterator[T]:
+        return iter(self._value())
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, (_LazyTuple, tuple)):
+            return self._value() == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._value())
+
+    def __repr__(self) -> str:
+        return repr(self._value())
+
+    def __reduce__(self) -> tuple[type[tuple[T, ...]], tuple[tuple[T, ...]]]:
+        return (tuple, (self._value(),))
+
+
+class LazyNames(_LazyTuple[str]):
+    """A tuple of names computed, all at once, when first read.
 
     :meth:`KnowledgeBase.actions_for` gives every action's required objects
     that were not seen; on a KB of thousands of actions most of those lists
-    are never read, so each is computed on first use. It compares, hashes,
-    prints and pickles as the tuple it holds.
+    are never read, so each is computed on first use.
     """
 
     __slots__ = ("_load", "_names")
@@ -189,34 +229,49 @@ class LazyNames(Sequence[str]):
             self._names, self._load = tuple(self._load()), None
         return self._names
 
-    @overload
-    def __getitem__(self, index: int) -> str: ...
+
+class LazyItems(_LazyTuple[T]):
+    """A tuple of *length* items, item ``r`` made by ``make(r)`` when first read.
+
+    The actions of an answer over thousands of actions are mostly read only
+    at the top (``best``, the first rows); each line is made when asked for.
+    """
+
+    __slots__ = ("_items", "_make")
+
+    def __init__(self, length: int, make: Callable[[int], T]) -> None:
+        self._make = make
+        self._items: list[T | None] = [None] * length
+
+    def _item(self, r: int) -> T:
+        item = self._items[r]
+        if item is None:
+            item = self._items[r] = self._make(r)
+        return item
+
+    def _value(self) -> tuple[T, ...]:
+        return tuple(self._item(r) for r in range(len(self._items)))
 
     @overload
-    def __getitem__(self, index: slice) -> tuple[str, ...]: ...
+    def __getitem__(self, index: int) -> T: ...
 
-    def __getitem__(self, index: int | slice) -> str | tuple[str, ...]:
-        return self._value()[index]
+    @overload
+    def __getitem__(self, index: slice) -> tuple[T, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> T | tuple[T, ...]:
+        if isinstance(index, slice):
+            return tuple(self._item(r) for r in range(*index.indices(len(self._items))))
+        if index < 0:
+            index += len(self._items)
+        if not 0 <= index < len(self._items):
+            raise IndexError("answer index out of range")
+        return self._item(index)
 
     def __len__(self) -> int:
-        return len(self._value())
+        return len(self._items)
 
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._value())
-
-    def __eq__(self, other: object) -> bool:
-        if isinstance(other, (LazyNames, tuple)):
-            return self._value() == tuple(other)
-        return NotImplemented
-
-    def __hash__(self) -> int:
-        return hash(self._value())
-
-    def __repr__(self) -> str:
-        return repr(self._value())
-
-    def __reduce__(self) -> tuple[type[tuple[str, ...]], tuple[tuple[str, ...]]]:
-        return (tuple, (self._value(),))
+    def __iter__(self) -> Iterator[T]:
+        return (self._item(r) for r in range(len(self._items)))
 
 
 @dataclass(frozen=True)
@@ -242,7 +297,7 @@ class ActionsForObjects:
 
     objects: tuple[str, ...]
     closed_world: bool
-    actions: tuple[ActionScore, ...]
+    actions: Sequence[ActionScore]
     #: With ``actions_for(..., limit=)``: the number of actions in all.
     total: int | None = None
 

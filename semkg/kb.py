@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from semkg.answers import (
     ActionScore,
     ActionsForObjects,
+    LazyItems,
     LazyNames,
     ObjectInvolvement,
     ObjectsForAction,
@@ -1254,21 +1255,30 @@ class KnowledgeBase:
         log_score = scores_row[0]
         given = frozenset(columns)
         actions = self.actions
-        # Most probable first, ties by name (the names' order is their rank).
-        by_name = np.argsort(np.asarray(actions, dtype=object), kind="stable")
-        name_rank = np.empty(len(actions), np.int64)
-        name_rank[by_name] = np.arange(len(actions))
-        order = np.lexsort((name_rank, -probability))
-        chosen = order if limit is None else order[:limit]
-        scores = tuple(
-            ActionScore(
+        rank = self.__dict__.get("_action_name_rank")
+        if rank is None:  # each action's place in name order, for ties
+            rank = np.empty(len(actions), np.int64)
+            rank[np.argsort(np.asarray(actions, dtype=object), kind="stable")] = np.arange(
+                len(actions)
+            )
+            self.__dict__["_action_name_rank"] = rank
+        order = np.lexsort((rank, -probability))
+        chosen = (order if limit is None else order[:limit]).tolist()
+        chosen_probability = probability[chosen].tolist()
+        chosen_log_score = log_score[chosen].tolist()
+
+        def line(r: int) -> ActionScore:
+            i = chosen[r]
+            return ActionScore(
                 action=actions[i],
-                probability=float(probability[i]),
-                log_score=float(log_score[i]),
+                probability=chosen_probability[r],
+                log_score=chosen_log_score[r],
                 required_missing=LazyNames(partial(self._missing, i, given)),
             )
-            for i in chosen.tolist()
-        )
+
+        # Most probable first, ties by name; each line made when read (a KB
+        # of 10^4 actions is mostly asked for its first few).
+        scores = LazyItems(len(chosen), line)
         return ActionsForObjects(
             objects=tuple(self.objects[j] for j in columns),
             closed_world=closed_world,
