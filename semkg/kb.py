@@ -384,11 +384,7 @@ class KnowledgeBase:
             return str(self.layout)
         n_actions, n_objects = counts.shape
         cells = n_actions * n_objects
-        stored = (
-            int(np.count_nonzero(counts.episodes))
-            if isinstance(counts, PairCounts)
-            else int(np.count_nonzero(counts.episodes))
-        )
+        stored = int(np.count_nonzero(counts.episodes))
         sparse = cells > AUTO_SPARSE_PAIRS and stored <= AUTO_SPARSE_DENSITY * cells
         return "sparse" if sparse else "dense"
 
@@ -618,6 +614,9 @@ class KnowledgeBase:
                 )
         pair_prior = PairPrior(prior, hierarchical)
         self.layout_ = "sparse"
+        # Pairs not stored are decided when asked for: by the rule and
+        # thresholds of the fit, whatever the parameters say later.
+        self._fitted_decision = (rule, thresholds)
         self._names = (pairs.actions, pairs.objects)
         self.pair_counts_ = pairs
         self._pair_prior = pair_prior
@@ -799,8 +798,7 @@ class KnowledgeBase:
             None,
             self._pair_prior.of(a[unseen], o[unseen]),
             None,
-            self.decision_rule,
-            self.thresholds,
+            *self._fitted_decision,
             episodes_needed=episodes_needed,
             interval=interval or episodes_needed,
         )
@@ -820,7 +818,7 @@ class KnowledgeBase:
             return None
         if self._pairs_complete is None:
             self._pairs_complete = complete_pairs(
-                self._pairs_labelled, self.thresholds, episodes_needed=True
+                self._pairs_labelled, self._fitted_decision[1], episodes_needed=True
             )
         return self._pairs_complete
 
@@ -835,7 +833,7 @@ class KnowledgeBase:
         labelled = self._pairs_labelled.take(position)
         if not (interval or episodes_needed):
             return labelled
-        return complete_pairs(labelled, self.thresholds, episodes_needed=episodes_needed)
+        return complete_pairs(labelled, self._fitted_decision[1], episodes_needed=episodes_needed)
 
     def _dense_values(self, a: NDArray[np.int64], o: NDArray[np.int64]) -> PairValues:
         c = self.counts_
@@ -1071,7 +1069,7 @@ class KnowledgeBase:
         page = order[offset:] if limit is None else order[offset : offset + limit]
         chosen = values.take(page)
         if self.layout_ == "sparse":  # the intervals of the page only
-            chosen = complete_pairs(chosen, self.thresholds, episodes_needed=False)
+            chosen = complete_pairs(chosen, self._fitted_decision[1], episodes_needed=False)
         labels = chosen.labels.tolist()
         confidence = chosen.confidence.tolist()
         mean = chosen.mean.tolist()
@@ -1173,9 +1171,10 @@ class KnowledgeBase:
         then decided exactly; no other pair is touched.
         """
         empty = np.zeros(0, np.int64)
-        if self.decision_rule is DecisionRule.THESIS:
+        rule, thresholds = self._fitted_decision
+        if rule is DecisionRule.THESIS:
             return empty  # a pair with no episodes is not required under the thesis rule
-        flat, hierarchical = self.flat_prior, self.hierarchical_prior_
+        flat, hierarchical = self._pair_prior.flat, self._pair_prior.hierarchical
         if flat is not None:
             one = decide_pairs(
                 np.zeros(1, np.int64),
@@ -1183,8 +1182,8 @@ class KnowledgeBase:
                 None,
                 (np.full(1, flat.alpha), np.full(1, flat.beta)),
                 None,
-                self.decision_rule,
-                self.thresholds,
+                rule,
+                thresholds,
                 episodes_needed=False,
             )
             if one.labels[0] != Label.REQUIRED.code:
@@ -1194,7 +1193,7 @@ class KnowledgeBase:
             assert hierarchical is not None
             order = self.__dict__.get("_effect_order")
             if order is None:
-                threshold = _required_logit(hierarchical.concentration, self.thresholds.required)
+                threshold = _required_logit(hierarchical.concentration, thresholds.required)
                 by_effect = np.argsort(hierarchical.object_effects, kind="stable")
                 order = (threshold, by_effect, hierarchical.object_effects[by_effect])
                 self.__dict__["_effect_order"] = order

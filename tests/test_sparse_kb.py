@@ -271,3 +271,29 @@ def test_actions_for_gives_the_most_probable_first_on_request() -> None:
     assert top.to_dict()["total"] == len(kb.actions) and "total" not in whole.to_dict()
     with pytest.raises(ParameterError, match="limit must be at least 1"):
         kb.actions_for(["knife"], limit=0)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{"rule": "thesis"}, {"required": 0.6, "not_required": 0.1}, {"credible": 0.5},
+     {"prior": "9,1"}],
+)  # fmt: skip
+def test_parameters_set_after_fit_change_nothing_until_the_next_fit(
+    changes: dict[str, Any],
+) -> None:
+    pairs = PairCounts.from_table(thesis_episodes().counts())
+    dropped = pairs.take(np.flatnonzero(np.arange(len(pairs)) % 2 == 0))
+    dense, sparse = _fit_both(dropped)
+    for kb in (dense, sparse):
+        for name, value in changes.items():
+            setattr(kb, name, value)
+    for action in dense.actions:
+        for obj in dense.objects:
+            assert dense.pair(action, obj) == sparse.pair(action, obj)
+    for closed in (False, True):
+        mine, theirs = (
+            kb.actions_for(["knife", "pen"], closed_world=closed) for kb in (dense, sparse)
+        )
+        assert [a.required_missing for a in mine.actions] == [
+            a.required_missing for a in theirs.actions
+        ]
