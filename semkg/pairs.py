@@ -75,6 +75,33 @@ class PairCounts:
     sources: tuple[str, ...] = ()
     unmeasured: tuple[str, ...] = ()
 
+    def __post_init__(self) -> None:
+        # Lookups (find, row, column) rely on these; from_arrays sorts any input.
+        size = np.shape(self.action)[0] if np.ndim(self.action) == 1 else -1
+        for name in ("action", "object", *COUNT_NAMES):
+            values = np.asarray(getattr(self, name))
+            if values.ndim != 1 or values.shape[0] != size:
+                raise ValueError(
+                    f"PairCounts.{name} must be 1-D with one entry per pair ({size}), "
+                    f"found shape {values.shape}"
+                )
+            if values.dtype != np.int64 or values is not getattr(self, name):
+                object.__setattr__(self, name, values.astype(np.int64, copy=False))
+        n_actions, n_objects = len(self.actions), len(self.objects)
+        if size and (
+            self.action.min() < 0
+            or self.action.max() >= n_actions
+            or self.object.min() < 0
+            or self.object.max() >= n_objects
+        ):
+            raise ValueError("PairCounts holds an action or object index outside its names")
+        keys = self.action * n_objects + self.object
+        if size > 1 and not (keys[1:] > keys[:-1]).all():
+            raise ValueError(
+                "PairCounts pairs must be sorted by action then object, each once: "
+                "build them with PairCounts.from_arrays, which sorts and sums"
+            )
+
     # -- construction --------------------------------------------------------
 
     @classmethod

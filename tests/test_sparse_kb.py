@@ -297,3 +297,18 @@ def test_parameters_set_after_fit_change_nothing_until_the_next_fit(
         assert [a.required_missing for a in mine.actions] == [
             a.required_missing for a in theirs.actions
         ]
+
+
+def test_pair_counts_refuse_unsorted_or_broken_arrays() -> None:
+    counts = {name: np.array([4, 4]) for name in COUNT_NAMES}
+    names = {"actions": ("a", "b"), "objects": ("x", "y")}
+    with pytest.raises(ValueError, match="sorted by action then object"):
+        PairCounts(**names, action=np.array([1, 0]), object=np.array([1, 0]), **counts)
+    with pytest.raises(ValueError, match="outside its names"):
+        PairCounts(**names, action=np.array([0, 2]), object=np.array([0, 0]), **counts)
+    with pytest.raises(ValueError, match="one entry per pair"):
+        PairCounts(**names, action=np.array([0]), object=np.array([0]), **counts)
+    fine = PairCounts.from_arrays(
+        ("a", "b"), ("x", "y"), np.array([1, 0]), np.array([1, 0]), counts
+    )
+    assert fine.action.tolist() == [0, 1] and fine.episodes.dtype == np.int64
