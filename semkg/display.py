@@ -22,6 +22,8 @@ import html
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from semkg.stats import LABELS, Label
 
 if TYPE_CHECKING:
@@ -93,28 +95,45 @@ def kb_html(kb: KnowledgeBase, *, max_actions: int = 40, max_objects: int = 40) 
     max_actions, max_objects
         Larger KBs show their first rows and columns and say how many more.
     """
-    if not hasattr(kb, "counts_"):
+    if "_names" not in vars(kb):  # not fitted (read directly: building views would fit)
         return f"<pre>{_e(repr(kb))}</pre>"
     actions, objects = kb.actions, kb.objects
     n_a, n_o = min(len(actions), max_actions), min(len(objects), max_objects)
     head = "".join(f'<th class="semkg-col">{_e(o)}</th>' for o in objects[:n_o])
+    # The corner's pairs only, in either layout (a sparse KB builds no (A, O) array).
+    corner = kb.pair_values(
+        np.repeat(np.arange(n_a, dtype=np.int64), n_o),
+        np.tile(np.arange(n_o, dtype=np.int64), n_a),
+        episodes_needed=False,
+    )
+    values = zip(
+        corner.labels.tolist(),
+        corner.undecided.tolist(),
+        corner.confidence.tolist(),
+        corner.mean.tolist(),
+        corner.lower.tolist(),
+        corner.upper.tolist(),
+        corner.involved.tolist(),
+        corner.episodes.tolist(),
+        strict=True,
+    )
     rows = []
     for i in range(n_a):
         cells = []
         for j in range(n_o):
-            label = LABELS[int(kb.labels_[i, j])]
-            undecided = bool(kb.undecided_[i, j])
+            code, undecided, confidence, mean, lower, upper, involved, episodes = next(values)
+            label = LABELS[code]
             tip = (
                 f"{actions[i]} × {objects[j]}: {label.value}, confidence "
-                f"{kb.confidence_[i, j]:.2f}, mean {kb.mean_[i, j]:.2f}, 95% "
-                f"[{kb.lower_[i, j]:.2f}, {kb.upper_[i, j]:.2f}], "
-                f"{kb.counts_.involved[i, j]}/{kb.counts_.episodes[i, j]} episodes"
+                f"{confidence:.2f}, mean {mean:.2f}, 95% "
+                f"[{lower:.2f}, {upper:.2f}], "
+                f"{involved}/{episodes} episodes"
             )
             classes = _css_class(label) + (" semkg-undecided" if undecided else "")
             mark = "?" if undecided else ""
             cells.append(
                 f'<td class="{classes}" title="{_e(tip)}">'
-                f"{_SHORT[label]} {kb.confidence_[i, j]:.2f}{mark}</td>"
+                f"{_SHORT[label]} {confidence:.2f}{mark}</td>"
             )
         rows.append(f'<tr><th class="semkg-row">{_e(actions[i])}</th>{"".join(cells)}</tr>')
     more = []

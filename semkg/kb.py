@@ -96,7 +96,7 @@ AUTO_SPARSE_PAIRS = 1_000_000
 AUTO_SPARSE_DENSITY = 0.25
 #: A sparse KB builds ``(A, O)`` arrays (``labels_``, ``mean_``, ...) for code
 #: that asks for them only up to this many pairs.
-DENSE_VIEW_PAIRS = 20_000_000
+DENSE_VIEW_PAIRS = 2_000_000
 
 # The (A, O) attributes a sparse KB computes on first access (see __getattr__).
 _DENSE_VIEWS = frozenset(
@@ -730,12 +730,7 @@ class KnowledgeBase:
         """Build the ``(A, O)`` attributes of a sparse KB (small KBs only)."""
         n_actions, n_objects = self.pair_counts_.shape
         cells = n_actions * n_objects
-        if cells > DENSE_VIEW_PAIRS:
-            raise ParameterError(
-                f"this sparse KB has {n_actions} x {n_objects} = {cells:,} pairs, too many for "
-                f"(A, O) arrays (at most {DENSE_VIEW_PAIRS:,}): use objects_for, actions_for, "
-                "pair, pair_values or the stored pairs (pairs_, pair_counts_)"
-            )
+        self._check_dense_size("(A, O) arrays")
         action, obj = np.divmod(np.arange(cells, dtype=np.int64), max(n_objects, 1))
         values = self.pair_values(action, obj)
         shape = (n_actions, n_objects)
@@ -756,6 +751,17 @@ class KnowledgeBase:
             pseudo_beta_=values.pseudo_beta.reshape(shape),
             involvement_probability_=self._columns.involvement(np.arange(n_objects)),
         )
+
+    def _check_dense_size(self, what: str) -> None:
+        """Refuse to build *what* for every pair of a sparse KB above :data:`DENSE_VIEW_PAIRS`."""
+        n_actions, n_objects = self.pair_counts_.shape
+        cells = n_actions * n_objects
+        if cells > DENSE_VIEW_PAIRS:
+            raise ParameterError(
+                f"this sparse KB has {n_actions:,} x {n_objects:,} = {cells:,} pairs, too many "
+                f"for {what} (at most {DENSE_VIEW_PAIRS:,}): use objects_for, actions_for, "
+                "pair, pair_values or the stored pairs (pairs_, pair_counts_)"
+            )
 
     def pair_values(
         self,
@@ -1037,6 +1043,8 @@ class KnowledgeBase:
         table view without pandas."""
         check_is_fitted(self)
         n_actions, n_objects = len(self.actions), len(self.objects)
+        if self.layout_ == "sparse":
+            self._check_dense_size("one record per pair")
         action, obj = np.divmod(np.arange(n_actions * n_objects, dtype=np.int64), max(n_objects, 1))
         return [summary.to_dict() for summary in self._summaries(self.pair_values(action, obj))]
 

@@ -312,3 +312,11 @@ def test_pair_counts_refuse_unsorted_or_broken_arrays() -> None:
         ("a", "b"), ("x", "y"), np.array([1, 0]), np.array([1, 0]), counts
     )
     assert fine.action.tolist() == [0, 1] and fine.episodes.dtype == np.int64
+
+
+def test_a_sparse_kb_shows_in_a_notebook_without_dense_arrays() -> None:
+    pairs = PairCounts.from_table(thesis_episodes().counts())
+    dropped = pairs.take(np.flatnonzero(np.arange(len(pairs)) % 2 == 0))
+    dense, sparse = _fit_both(dropped)
+    assert sparse._repr_html_() == dense._repr_html_()
+    assert not _DENSE_VIEWS & set(vars(sparse))
