@@ -268,3 +268,10 @@ def test_actions_for_the_most_probable_first(
         assert answer.json()["total"] == N_ACTIONS
         refused = client.get("/actions", params={"objects": "object 1", "limit": "0"})
         assert refused.status_code == 400 and "limit" in refused.json()["error"]
+
+
+def test_answers_are_encoded_as_the_standard_library_reads_them() -> None:
+    from semkg.serve._app import json_bytes
+
+    answer = {"a": np.float64(0.25), "b": [1e-7, np.int64(3), "é"], "c": None}
+    assert json.loads(json_bytes(answer)) == {"a": 0.25, "b": [1e-7, 3, "é"], "c": None}

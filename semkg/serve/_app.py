@@ -20,6 +20,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyoxigraph
 
 from semkg._extras import raise_missing
@@ -181,15 +182,24 @@ def json_bytes(answer: dict[str, Any]) -> bytes:
     orjson (the ``serve`` extra) encodes the answers of large KBs an order
     of magnitude faster than the standard library (0.4 ms instead of 7 ms
     for the objects of an action among 1,000); without it, :mod:`json`
-    gives the same document.
+    gives the same values (numbers may be spelled differently, ``1e-7`` for
+    ``1e-07``). NumPy numbers are encoded as numbers. semkg's answers hold
+    no NaN or infinity; orjson would write one as ``null``.
     """
     try:
         import orjson
     except ImportError:  # pragma: no cover - orjson comes with the serve extra
         return json.dumps(
-            answer, ensure_ascii=False, allow_nan=False, separators=(",", ":")
+            answer, ensure_ascii=False, allow_nan=False, separators=(",", ":"), default=_number
         ).encode("utf-8")
-    return orjson.dumps(answer)
+    return orjson.dumps(answer, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+def _number(value: object) -> object:
+    """A NumPy scalar as the Python number :mod:`json` can encode."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
 def _error(status: int, message: str) -> JSONResponse:
