@@ -223,7 +223,7 @@ class SparseColumns:
         self.type_model = type_model
         self.n_actions = len(counts.actions)
         self.n_objects = len(counts.objects)
-        counts.column_order  # by object, once now rather than on the first question
+        _ = counts.column_order  # by object: once now, not on the first question
         self.stored_involvement = self.stored.mean * presence(
             self.stored.episodes, self.per_action[self.stored.action]
         )
