@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import logging
+import math
 import os
 import socket
 import subprocess
@@ -729,10 +730,14 @@ def test_reload_is_atomic(tmp_path: Path) -> None:
             )
         total = _sparql(url, SUM_ALPHA).queryAndConvert()
         value = float(total["results"]["bindings"][0]["total"]["value"])
-        if value not in expected_sums:
+        # SPARQL sums in the store's order, numpy pairwise: equal to rounding.
+        close = [
+            i for i, want in enumerate(expected_sums) if math.isclose(value, want, rel_tol=1e-12)
+        ]
+        if not close:
             errors.append(f"sparql: sum of alpha {value}")
         else:
-            seen.append(("sparql", expected_sums.index(value), -1))
+            seen.append(("sparql", close[0], -1))
 
     for url in _start(path, "--reload-kb"):
         threads = [threading.Thread(target=client, args=(url,)) for _ in range(4)]
