@@ -71,21 +71,22 @@ class PairPrior:
             return np.full(shape, self.flat.alpha), np.full(shape, self.flat.beta)
         h = self.hierarchical
         assert h is not None
-        # (c + u_a) + v_o, in the order HierarchicalPrior.mean() adds them.
-        mean = special.expit(h.intercept + h.action_effects[action] + h.object_effects[obj])
+        mean = h.pair_mean(action, obj)  # the dense prior's numbers, bit for bit
         return h.concentration * mean, h.concentration * (1.0 - mean)
 
-    def block(self, first: int, last: int, n_objects: int) -> tuple[FloatArray, FloatArray]:
-        """``(last - first, O)`` prior of actions ``first..last-1`` against every object."""
+    def block_mean(self, first: int, last: int, n_objects: int) -> FloatArray:
+        """``(last - first, O)`` prior mean of actions ``first..last-1`` against every object."""
         if self.flat is not None:
-            shape = (last - first, n_objects)
-            return np.full(shape, self.flat.alpha), np.full(shape, self.flat.beta)
+            flat = self.flat.alpha / (self.flat.alpha + self.flat.beta)
+            return np.full((last - first, n_objects), flat)
         h = self.hierarchical
         assert h is not None
-        mean = special.expit(
-            h.intercept + h.action_effects[first:last, None] + h.object_effects[None, :]
+        # One buffer, updated in place: the closed world's pass visits every pair.
+        mean: FloatArray = np.add.outer(
+            h.intercept + h.action_effects[first:last], h.object_effects
         )
-        return h.concentration * mean, h.concentration * (1.0 - mean)
+        special.expit(mean, out=mean)
+        return np.asarray(mean, np.float64)
 
 
 def decide_pairs(
@@ -287,24 +288,13 @@ class SparseColumns:
 
     # -- every pair, block by block ------------------------------------------------
 
-    def _prior_mean_block(self, first: int, last: int) -> FloatArray:
-        """``(last - first, O)`` prior mean of actions ``first..last-1`` against every object."""
-        h = self.prior.hierarchical
-        if h is None:
-            alpha, beta = self.prior.block(first, last, self.n_objects)
-            return np.asarray(alpha / (alpha + beta), np.float64)
-        # One buffer, updated in place: this pass visits every pair.
-        mean = np.add.outer(h.intercept + h.action_effects[first:last], h.object_effects)
-        special.expit(mean, out=mean)
-        return np.asarray(mean, np.float64)
-
     def _block_totals(self, first: int, last: int) -> tuple[FloatArray, FloatArray]:
         """Sums over every object of ``log(1 - p)`` and ``log(1 - mean)`` for a block of actions."""
         starts = self.counts.row_starts
         inside = slice(int(starts[first]), int(starts[last]))
         rows = self.counts.action[inside] - first
         cols = self.counts.object[inside]
-        mean = self._prior_mean_block(first, last)
+        mean = self.prior.block_mean(first, last, self.n_objects)
         mean[rows, cols] = self.stored.mean[inside]
         work = np.negative(mean)
         np.log1p(work, out=work)
