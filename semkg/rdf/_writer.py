@@ -174,18 +174,13 @@ def _action_scores(kb: KnowledgeBase) -> list[list[str]]:
         _p(SEMKG.logActionPrior),
     )
     scores = []
-    sparse = kb.layout_ == "sparse"
-    if sparse:
-        # Sums over every object, computed by the fit a block of actions at a time.
-        totals = kb.total_log_one_minus_mean_.tolist()
-        totals_not = kb.total_log_not_involved_.tolist()
+    # Sums over every object, computed by the fit (in a sparse KB a block of actions at a time).
+    totals = kb.total_log_one_minus_mean_.tolist()
+    totals_not = kb.total_log_not_involved_.tolist()
     for i, n in enumerate(kb.action_episodes_.tolist()):
         row = [
-            f"{total} {nt_double(totals[i] if sparse else np.log1p(-kb.mean_[i]).sum())}",
-            f"{total_not} "
-            + nt_double(
-                totals_not[i] if sparse else np.log1p(-kb.involvement_probability_[i]).sum()
-            ),
+            f"{total} {nt_double(totals[i])}",
+            f"{total_not} {nt_double(totals_not[i])}",
             f"{episodes} {nt_count(n)}",
         ]
         prior = float(kb.action_log_prior_[i])
