@@ -24,7 +24,11 @@ time:
    ``kb.objects_for(action)`` as a page of 20 and whole, and
    ``kb.actions_for`` of three objects, closed and open world (first call
    and the median of five more); ``read-trusted`` the same with
-   ``read_kb("kb.nt", trust=True)``;
+   ``read_kb("kb.nt", trust=True)``, which takes the stored nodes from the
+   node index ``write_kb`` wrote beside the file; ``read-copied`` the same
+   for a copy of the file (another modification time: the file is hashed
+   before its index is used); ``read-text`` the same without the index
+   (every node parsed from the N-Triples);
 4. ``serve``: ``semkg serve kb.nt --no-store-cache`` started, and the time
    until ``/objects`` first answers (its memory is the server process's);
    ``serve-trusted`` the same with ``--trust``.
@@ -264,6 +268,31 @@ def step_read(folder: Path, trust: int = 0) -> dict[str, Any]:
     return {"read_s": read, "after_read": after_read, **ask(kb, folder), "peak": peak_bytes()}
 
 
+def step_read_copied(folder: Path) -> dict[str, Any]:
+    """A trusted read of a copy of the file (another modification time): the
+    node index is used once the file's bytes hash to its recorded digest."""
+    path = folder / "kb.nt"
+    info = path.stat()
+    os.utime(path, ns=(info.st_atime_ns, info.st_mtime_ns + 1))
+    try:
+        return step_read(folder, trust=1)
+    finally:
+        os.utime(path, ns=(info.st_atime_ns, info.st_mtime_ns))
+
+
+def step_read_text(folder: Path) -> dict[str, Any]:
+    """A trusted read with the node index set aside: every node parsed from the text."""
+    from semkg.rdf._nodeindex import index_path
+
+    index = index_path(folder / "kb.nt")
+    aside = index.with_name(index.name + ".aside")
+    index.rename(aside)
+    try:
+        return step_read(folder, trust=1)
+    finally:
+        aside.rename(index)
+
+
 def step_fit_ask(folder: Path) -> dict[str, Any]:
     """The fit and the questions on the fitted KB, without a file (where the disk is short)."""
     from semkg import KnowledgeBase
@@ -337,6 +366,8 @@ STEPS: dict[str, Callable[..., dict[str, Any]]] = {
     "fit-ask": step_fit_ask,
     "read": step_read,
     "read-trusted": lambda folder: step_read(folder, trust=1),
+    "read-copied": step_read_copied,
+    "read-text": step_read_text,
     "serve": step_serve,
     "serve-trusted": lambda folder: step_serve(folder, trust=1),
 }
@@ -347,11 +378,23 @@ ALL_STEPS = (
     "fit-ask",
     "read",
     "read-trusted",
+    "read-copied",
+    "read-text",
     "serve",
     "serve-trusted",
 )
 #: The steps run by default (fit-ask repeats the fit, for runs without room for kb.nt).
-DEFAULT_STEPS = ("generate", "bound", "fit", "read", "read-trusted", "serve", "serve-trusted")
+DEFAULT_STEPS = (
+    "generate",
+    "bound",
+    "fit",
+    "read",
+    "read-trusted",
+    "read-copied",
+    "read-text",
+    "serve",
+    "serve-trusted",
+)
 
 
 def run_child(step: str, folder: Path, *extra: str) -> dict[str, Any]:
@@ -546,7 +589,12 @@ def main() -> None:
         asked = figures("fit-ask")
         if asked is not None:
             report.fit_ask(asked)
-        for step, how in (("read", "checked, the default"), ("read-trusted", "trust=True")):
+        for step, how in (
+            ("read", "checked, the default"),
+            ("read-trusted", "trust=True, node index"),
+            ("read-copied", "trust=True, a copy: node index after hashing the file"),
+            ("read-text", "trust=True, no node index: the text parsed"),
+        ):
             read = figures(step)
             if read is not None:
                 report.read(read, how)

@@ -88,19 +88,27 @@ def test_custom_base_and_bad_base(thesis_kb: KnowledgeBase, tmp_path: Path) -> N
 def test_writing_is_atomic(
     thesis_kb: KnowledgeBase, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    target = tmp_path / "kb.nt"
-    target.write_text("previous content")
     import semkg.rdf._writer
 
     def broken(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
         yield "<a:b> <a:c> <a:d> ."
         raise RuntimeError("disk full")
 
+    # N-Triples are written from the two parts of the lines, other formats from them all.
+    real_parts = semkg.rdf._writer._line_parts
+    monkeypatch.setattr(
+        semkg.rdf._writer,
+        "_line_parts",
+        lambda *args: real_parts(*args)._replace(pairs=broken()),
+    )
     monkeypatch.setattr(semkg.rdf._writer, "kb_ntriples", broken)
-    with pytest.raises(RuntimeError):
-        write_kb(thesis_kb, target)
-    assert target.read_text() == "previous content"
-    assert [p.name for p in tmp_path.iterdir()] == ["kb.nt"]
+    for name in ("kb.nt", "kb.ttl"):
+        target = tmp_path / name
+        target.write_text("previous content")
+        with pytest.raises(RuntimeError):
+            write_kb(thesis_kb, target)
+        assert target.read_text() == "previous content"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kb.nt", "kb.ttl"]
 
 
 def test_unreadable_rdf_is_refused(tmp_path: Path) -> None:

@@ -433,7 +433,8 @@ def test_blocks_read_as_the_general_parser_does(
         monkeypatch.setattr(_blocks, "PIECE", piece)
     pseudo = {("write", "spoon"): (4.0, 1.0), ("pour water", "jar"): (0.5, 1e-05)}
     kb = KnowledgeBase(layout="sparse", pseudo_counts=pseudo).fit(episodes)
-    path = write_kb(kb, tmp_path / "kb.nt")
+    path = write_kb(kb, tmp_path / "kb.nt", node_index=False)  # the text is read
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kb.nt"]
     index = _index_blocks(path)
     assert index is not None and index.nodes is not None
     assert index.nodes.size == len(kb.pair_counts_)  # every node was read as a block

@@ -827,12 +827,17 @@ def test_openapi_finds_no_server_error(server: str) -> None:
 def test_file_digest_reads_what_content_digest_hashes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from semkg.serve import _store_cache
+    from semkg import _digest
 
-    monkeypatch.setattr(_store_cache, "_CHUNK", 1000)  # many chunks, read in parallel
+    monkeypatch.setattr(_digest, "_CHUNK", 1000)  # many chunks, read in parallel
     path = tmp_path / "kb.nt"
     data = bytes(range(256)) * 40 + b"tail"
     path.write_bytes(data)
-    assert _store_cache.file_digest(path) == _store_cache.content_digest(data)
+    assert _digest.file_digest(path) == _digest.content_digest(data)
+    written = _digest.ChunkedDigest()
+    for start in range(0, len(data), 700):  # pieces across chunk ends
+        written.update(data[start : start + 700])
+    assert written.hexdigest() == _digest.content_digest(data)
     path.write_bytes(b"")
-    assert _store_cache.file_digest(path) == _store_cache.content_digest(b"")
+    assert _digest.file_digest(path) == _digest.content_digest(b"")
+    assert _digest.ChunkedDigest().hexdigest() == _digest.content_digest(b"")

@@ -65,6 +65,27 @@ class NodeTable:
         self._one: list[tuple[int, int, list[int]]] = []
         self.size = 0
 
+    @classmethod
+    def of(
+        cls,
+        iris: list[str],
+        action: IntArray,
+        obj: IntArray,
+        counts: IntArray,
+        pseudo: dict[int, tuple[float, float]],
+        types: dict[int, list[int]],
+    ) -> NodeTable:
+        """A table of nodes given as arrays: *action* and *obj* number into
+        *iris*, *counts* is ``(m, 5)`` in :data:`COUNT_ORDER`, *pseudo* and
+        *types* are keyed by node number."""
+        table = cls()
+        table.iris = {iri: number for number, iri in enumerate(iris)}
+        table._action, table._object = [np.asarray(action, np.int64)], [np.asarray(obj, np.int64)]
+        table._counts = [np.asarray(counts, np.int64).reshape(-1, N_COUNTS)]
+        table.pseudo, table.types = dict(pseudo), dict(types)
+        table.size = len(table._action[0])
+        return table
+
     def _iri(self, iri: str) -> int:
         number = self.iris.get(iri)
         if number is None:

@@ -27,6 +27,7 @@ from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
 from semkg.pairs import PairCounts
 from semkg.rdf._blocks import COUNT_ORDER, NodeTable, read_blocks
+from semkg.rdf._nodeindex import read_node_index
 from semkg.rdf._shape import parse_size_counts, parse_type_counts, remember_build_time
 from semkg.recognition import Temperatures
 from semkg.taxonomy import Taxonomy
@@ -225,6 +226,26 @@ def _index_blocks(file: Path) -> _TripleIndex | None:
         builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
         if len(builds) != 1 or not _evidence_pairs_only(index, builds[0]):
             return None  # only a sparse file's nodes are read apart
+    index.nodes = nodes
+    return index
+
+
+def _index_node_index(file: Path) -> _TripleIndex | None:
+    """The index of a sparse semkg N-Triples file whose node index
+    (:mod:`semkg.rdf._nodeindex`) still describes it: the file's first part
+    parsed, its nodes taken from the node index. None without a usable one."""
+    found = read_node_index(file)
+    if found is None:
+        return None
+    nodes, head_bytes = found
+    index = _TripleIndex(str(file))
+    with file.open("rb") as handle:
+        head = handle.read(head_bytes)
+    for quad in pyoxigraph.parse(head, format=pyoxigraph.RdfFormat.N_TRIPLES):
+        _add_quad(index, quad)
+    builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
+    if len(builds) != 1 or not _evidence_pairs_only(index, builds[0]):
+        return None
     index.nodes = nodes
     return index
 
@@ -630,7 +651,11 @@ def read_kb(
     ----------
     trust
         Skip the consistency check (faster on large KBs one has written
-        oneself).
+        oneself). A trusted read of a sparse KB's N-Triples also takes the
+        stored nodes from the node index :func:`write_kb` wrote beside the
+        file (``NAME.nt.semkg-nodes.npz``), when the file is unchanged
+        since (same size and modification time, or else the same content
+        digest); otherwise it parses them.
 
     Raises
     ------
@@ -640,18 +665,23 @@ def read_kb(
         For a KB whose stored values do not follow from its counts (a
         subclass of :class:`RDFFormatError`).
     """
-    return _read(path, format, trust=trust, recorded_totals=trust)
+    return _read(path, format, trust=trust, recorded_totals=trust, node_index=trust)
 
 
 def read_kb_to_check(path: str | os.PathLike[str], *, format: str | None = None) -> KnowledgeBase:
     """The KB a file's counts and parameters give, unchecked and with every
     derived number recomputed (none taken from the file), for a check to
     compare with the file (:func:`semkg.validate.consistency_violations`)."""
-    return _read(path, format, trust=True, recorded_totals=False)
+    return _read(path, format, trust=True, recorded_totals=False, node_index=False)
 
 
 def _read(
-    path: str | os.PathLike[str], format: str | None, *, trust: bool, recorded_totals: bool
+    path: str | os.PathLike[str],
+    format: str | None,
+    *,
+    trust: bool,
+    recorded_totals: bool,
+    node_index: bool,
 ) -> KnowledgeBase:
     file, fmt = rdf_file(path, format)
     if fmt not in OXIGRAPH_FORMATS:
@@ -660,7 +690,7 @@ def _read(
     index = None
     if trust and fmt == "nt":
         try:
-            index = _index_blocks(file)
+            index = (_index_node_index(file) if node_index else None) or _index_blocks(file)
         except (SyntaxError, ValueError, OSError):
             index = None  # the general parser says where
     try:

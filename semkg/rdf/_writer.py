@@ -21,7 +21,7 @@ import os
 from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 import pyoxigraph
@@ -31,6 +31,7 @@ from rdflib.namespace import OWL, PROV, RDF, RDFS
 
 from semkg import __version__
 from semkg._atomic import atomic_write
+from semkg._digest import ChunkedDigest
 from semkg._provenance import source_iri
 from semkg._rdfterms import (
     OXIGRAPH_FORMATS,
@@ -47,6 +48,8 @@ from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
 from semkg.pairs import PairCounts
+from semkg.rdf._blocks import NodeTable
+from semkg.rdf._nodeindex import remove_node_index, write_node_index
 from semkg.rdf._shape import (
     PREFIXES,
     ClassIris,
@@ -113,6 +116,22 @@ def kb_ntriples(
         For a base that is not an absolute IRI ending in ``/`` or ``#``, or
         role hints of another KB.
     """
+    parts = _line_parts(kb, base, roles)
+    return itertools.chain(parts.head, parts.pairs)
+
+
+class _LineParts(NamedTuple):
+    """A KB's N-Triples in two parts: everything but the involvement nodes
+    (classes, taxonomy, build record, size terms), then the nodes and their
+    class axioms; and the class IRIs both use."""
+
+    head: Iterator[str]
+    pairs: Iterator[str]
+    iris: ClassIris
+
+
+def _line_parts(kb: KnowledgeBase, base: str, roles: RoleHints | None) -> _LineParts:
+    """:func:`kb_ntriples`'s lines, as the file's first part and its nodes."""
     check_is_fitted(kb)
     check_base(base)
     if roles is not None and (roles.actions, roles.objects) != (kb.actions, kb.objects):
@@ -125,14 +144,14 @@ def kb_ntriples(
     else:
         pair_lines = _pair_lines(kb, base, iris, role_hints(kb) if roles is None else roles)
     ended = build_time(kb) or datetime.now(timezone.utc).replace(microsecond=0).isoformat()
-    return itertools.chain(
+    head = itertools.chain(
         _class_lines(kb.actions, iris.actions, SEMKG.Action, _action_scores(kb)),
         _class_lines(kb.objects, iris.objects, SEMKG.Object, _object_scores(kb)),
         _taxonomy_lines(kb.taxonomy_, iris),
         _build_lines(kb, base, ended),
         _size_correction_lines(kb, base, iris.actions),
-        pair_lines,
     )
+    return _LineParts(head, pair_lines, iris)
 
 
 def _stored_hints(
@@ -575,6 +594,33 @@ def _sparse_pair_lines(
             yield from writer.axiom(nt_iri(action_iri), object_texts[j][0])
 
 
+def _stored_node_table(kb: KnowledgeBase, iris: ClassIris) -> NodeTable:
+    """A sparse KB's stored nodes as the reader takes them from its N-Triples
+    (:mod:`semkg.rdf._blocks`): the node index written beside the file."""
+    pairs, values = kb.pair_counts_, kb.pairs_
+    assert values is not None
+    counts = np.stack(
+        [pairs.episodes, pairs.in_hand, pairs.moved, pairs.state_changed, pairs.involved], axis=1
+    )  # the order of semkg.rdf._blocks.COUNT_ORDER
+    alpha, beta = values.pseudo_alpha, values.pseudo_beta
+    with_pseudo = np.flatnonzero((alpha != 0) | (beta != 0))
+    types = _stored_type_counts(kb)
+    return NodeTable.of(
+        [*iris.actions, *iris.objects],
+        pairs.action,
+        pairs.object + len(iris.actions),
+        counts,
+        dict(
+            zip(
+                with_pseudo.tolist(),
+                zip(alpha[with_pseudo].tolist(), beta[with_pseudo].tolist(), strict=True),
+                strict=True,
+            )
+        ),
+        {} if types is None else dict(enumerate(types.tolist())),
+    )
+
+
 def _stored_type_counts(kb: KnowledgeBase) -> NDArray[np.int64] | None:
     """``(m, 8)`` involvement type counts of a sparse KB's stored pairs (None without)."""
     types = kb.type_counts_
@@ -649,6 +695,7 @@ def write_kb(
     *,
     format: str | None = None,
     base: str = DEFAULT_KB_BASE,
+    node_index: bool = True,
 ) -> Path:
     """Write the KB as RDF, atomically (temporary file, then rename).
 
@@ -662,6 +709,12 @@ def write_kb(
     format
         ``turtle`` (default for unknown suffixes), ``nt``, ``json-ld`` or
         ``xml``; by default guessed from the file suffix.
+    node_index
+        For a sparse KB written as N-Triples, also write its stored nodes
+        as arrays beside the file (``NAME.nt.semkg-nodes.npz``), which a
+        trusted read of the unchanged file takes instead of parsing them
+        (see :func:`read_kb`). Any other write removes a node index left
+        beside *path*, which would no longer describe it.
 
     Raises
     ------
@@ -674,15 +727,45 @@ def write_kb(
         raise ParameterError(
             f"unknown RDF format {fmt!r}; expected one of {', '.join(OXIGRAPH_FORMATS)}"
         )
-    lines = kb_ntriples(kb, base=base)
     if fmt == "nt":
-        with atomic_write(target) as handle:
-            for batch in iter(lambda: list(itertools.islice(lines, 4096)), []):
-                handle.write("".join(line + "\n" for line in batch))
+        _write_ntriples(kb, target, base, node_index)
         return target
+    remove_node_index(target)
+    lines = kb_ntriples(kb, base=base)
     triples = pyoxigraph.parse(_stream(lines), format=pyoxigraph.RdfFormat.N_TRIPLES)
     with atomic_write(target, binary=True) as handle:
         pyoxigraph.serialize(
             triples, handle, format=OXIGRAPH_FORMATS[fmt], prefixes={**PREFIXES, "kb": base}
         )
     return target
+
+
+def _write_ntriples(kb: KnowledgeBase, target: Path, base: str, node_index: bool) -> None:
+    """Stream the KB's N-Triples to *target*, hashing them as they go, and
+    write (or remove) its node index (:mod:`semkg.rdf._nodeindex`)."""
+    parts = _line_parts(kb, base, None)
+    indexed = node_index and kb.layout_ == "sparse"
+    digest = ChunkedDigest()
+    with atomic_write(target, binary=True) as handle:
+        head_bytes = _write_lines(handle, parts.head, digest)
+        _write_lines(handle, parts.pairs, digest)
+    if indexed:
+        write_node_index(
+            target,
+            _stored_node_table(kb, parts.iris),
+            head_bytes=head_bytes,
+            digest=digest.hexdigest(),
+        )
+    else:
+        remove_node_index(target)
+
+
+def _write_lines(handle: IO[bytes], lines: Iterator[str], digest: ChunkedDigest) -> int:
+    """Write *lines* (each ended by a newline) in batches; the bytes written."""
+    written = 0
+    for batch in iter(lambda: list(itertools.islice(lines, 4096)), []):
+        data = "".join(line + "\n" for line in batch).encode("utf-8")
+        handle.write(data)
+        digest.update(data)
+        written += len(data)
+    return written

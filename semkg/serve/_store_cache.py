@@ -33,21 +33,26 @@ import stat
 import tempfile
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyoxigraph
 
 from semkg import __version__
+from semkg._digest import content_digest, copy_with_digest, file_digest
 from semkg.kb import KnowledgeBase
 
-__all__ = ["CachedStore", "StoreCache", "content_digest", "default_cache_dir"]
+__all__ = [
+    "CachedStore",
+    "StoreCache",
+    "content_digest",
+    "copy_with_digest",
+    "default_cache_dir",
+    "file_digest",
+]
 
 logger = logging.getLogger(__name__)
 
-#: Bytes hashed per task; the chunk digests are hashed again into one.
-_CHUNK = 32 * 1024 * 1024
 #: Entries kept in one cache directory (the least recently used go first).
 DEFAULT_MAX_ENTRIES = 4
 #: A temporary build directory older than this is an interrupted build.
@@ -71,21 +76,6 @@ def default_cache_dir() -> Path:
     return Path(base) / "semkg" / "stores"
 
 
-def content_digest(data: bytes | memoryview) -> str:
-    """SHA-256 over the SHA-256 of each 32 MiB chunk, chunks hashed in parallel.
-
-    Examples
-    --------
-    >>> content_digest(b"abc") == content_digest(b"abc") != content_digest(b"abd")
-    True
-    """
-    view = memoryview(data)
-    chunks = [view[i : i + _CHUNK] for i in range(0, len(view), _CHUNK)] or [view]
-    with ThreadPoolExecutor(max_workers=min(len(chunks), os.cpu_count() or 1)) as pool:
-        digests = list(pool.map(lambda chunk: hashlib.sha256(chunk).digest(), chunks))
-    return hashlib.sha256(b"".join(digests)).hexdigest()
-
-
 @functools.cache
 def code_stamp() -> str:
     """A short hash of the size and modification time of semkg's own modules.
@@ -100,42 +90,6 @@ def code_stamp() -> str:
         info = file.stat()
         digest.update(f"{file.relative_to(package)}:{info.st_size}:{info.st_mtime_ns};".encode())
     return digest.hexdigest()[:12]
-
-
-def copy_with_digest(source: Path, target: Path) -> str:
-    """Copy *source* to *target* chunk by chunk; the :func:`content_digest` of
-    the bytes copied (the copy's, whatever happens to *source* meanwhile).
-    At most one chunk is held in memory."""
-    digests = []
-    with source.open("rb") as reading, target.open("wb") as writing:
-        while chunk := reading.read(_CHUNK):
-            writing.write(chunk)
-            digests.append(hashlib.sha256(chunk).digest())
-    if not digests:
-        return content_digest(b"")
-    return hashlib.sha256(b"".join(digests)).hexdigest()
-
-
-def file_digest(path: Path) -> str:
-    """:func:`content_digest` of a file's bytes, read chunk by chunk.
-
-    Each chunk is read with ``pread`` (not mapped: a file truncated while it
-    is hashed would kill a mapping reader with SIGBUS; here it only gives
-    another digest), in parallel, holding one chunk per thread at a time.
-    """
-    with path.open("rb") as handle:
-        fd = handle.fileno()
-        size = os.fstat(fd).st_size
-        if size == 0:
-            return content_digest(b"")
-
-        def chunk_digest(offset: int) -> bytes:
-            return hashlib.sha256(os.pread(fd, _CHUNK, offset)).digest()
-
-        offsets = range(0, size, _CHUNK)
-        with ThreadPoolExecutor(max_workers=min(len(offsets), os.cpu_count() or 1)) as pool:
-            digests = list(pool.map(chunk_digest, offsets))
-    return hashlib.sha256(b"".join(digests)).hexdigest()
 
 
 def _is_private(directory: Path) -> bool:
