@@ -50,11 +50,13 @@ from semkg.kb import KnowledgeBase
 from semkg.partitioned import counts_of, uncalibrated_state
 from semkg.recognition import (
     FoldStatistics,
+    ObservationIndex,
     Observations,
     calibration_groups,
     choose_calibration_key,
     fold_scorers,
     held_out_scores,
+    observation_indexes,
     temperatures_from_scores,
 )
 from semkg.stats import DecisionRule, Label, decide
@@ -565,6 +567,13 @@ class FoldFitter:
         self.params = params
         self.episodes = episodes
         self._totals: dict[str, tuple[NDArray[np.intp], FoldStatistics]] = {}
+        self._index: dict[bool, ObservationIndex] | None = None
+
+    def _observations(self) -> dict[bool, ObservationIndex]:
+        # Every fold scores the same episodes' observations: found once.
+        if self._index is None:
+            self._index = observation_indexes(self.episodes)
+        return self._index
 
     def _total(self, key: str) -> tuple[NDArray[np.intp], FoldStatistics]:
         if key not in self._totals:
@@ -592,7 +601,9 @@ class FoldFitter:
         if len(stats.folds) >= 2:
             scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))
             # Held-out episodes of the outer fold get no calibration fold (-1).
-            held = held_out_scores(episodes, np.where(train, inner, -1), scorers)
+            held = held_out_scores(
+                episodes, np.where(train, inner, -1), scorers, index=self._observations()
+            )
             calibrated = replace(
                 state,
                 hierarchical_prior=kb.hierarchical_prior_,

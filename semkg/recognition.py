@@ -650,61 +650,153 @@ QUERY_KINDS: tuple[tuple[bool, bool], ...] = (
     (True, True),
 )
 
-#: Episodes scored at a time: bounds the ``(A, entries)`` tables of the scorer.
+#: Observations scored at a time: bounds the ``(A, entries)`` tables of the scorer.
 SCORE_BLOCK = 16_384
 
 
 @dataclass(frozen=True, eq=False)
-class HeldOutScores:
-    """Per held-out episode, the untempered log score of every action.
+class ObservationIndex:
+    """The distinct observations of a set of episodes (by names or with types).
 
-    ``totals[kind]`` is ``(N, A)`` ``log P(a) + log-likelihood`` of the
-    episodes scored for that query kind, ``truth[kind]`` their true action
-    and ``ids[kind]`` their episode ids; rows of different partitions can
-    be pooled in any order (:func:`temperatures_from_scores` sorts by id).
+    Episodes that involved the same objects (with the same types) get the
+    same score from a scorer, so each distinct observation is scored once.
+
+    Attributes
+    ----------
+    codes
+        ``(N,)`` the distinct observation of each episode.
+    sizes
+        ``(N,)`` the number of objects each episode involved.
+    distinct
+        The distinct observations, observation ``c`` for code ``c``.
+    """
+
+    codes: IntArray
+    sizes: IntArray
+    distinct: Observations
+    _starts: IntArray
+
+    @classmethod
+    def of(cls, episodes: EpisodeSet, *, with_types: bool) -> ObservationIndex:
+        """The distinct observations of *episodes* and which one each episode made."""
+        batch = Observations.from_episodes(episodes, with_types=with_types)
+        n = batch.count
+        sizes = np.bincount(batch.row, minlength=n).astype(np.intp)
+        starts = np.zeros(n + 1, np.intp)
+        np.cumsum(sizes, out=starts[1:])
+        # One row per episode: its entries (object, type) as numbers, padded with -1;
+        # entries come in object order, so equal observations give equal rows.
+        width = int(sizes.max()) if n else 0
+        keys = np.full((n, max(width, 1)), -1, np.int64)
+        position = np.arange(batch.row.size) - starts[batch.row]
+        keys[batch.row, position] = batch.obj.astype(np.int64) * 9 + batch.kind + 1
+        rows = keys.view(np.dtype((np.void, keys.shape[1] * 8))).ravel()
+        _, first, codes = np.unique(rows, return_index=True, return_inverse=True)
+        lengths = sizes[first]
+        take = _ranges(starts[first], lengths)
+        distinct = Observations(
+            first.size,
+            np.repeat(np.arange(first.size, dtype=np.intp), lengths),
+            batch.obj[take],
+            batch.kind[take],
+        )
+        offsets = np.zeros(first.size + 1, np.intp)
+        np.cumsum(lengths, out=offsets[1:])
+        return cls(codes.astype(np.intp).ravel(), sizes, distinct, offsets)
+
+    def select(self, codes: IntArray) -> Observations:
+        """The observations of the given codes, in that order."""
+        lengths = self._starts[codes + 1] - self._starts[codes]
+        take = _ranges(self._starts[codes], lengths)
+        return Observations(
+            int(codes.size),
+            np.repeat(np.arange(codes.size, dtype=np.intp), lengths),
+            self.distinct.obj[take],
+            self.distinct.kind[take],
+        )
+
+
+def _ranges(starts: IntArray, lengths: IntArray) -> IntArray:
+    """The positions ``starts[i] .. starts[i] + lengths[i] - 1`` of every ``i``, in order."""
+    nonempty = lengths > 0
+    begin, length = starts[nonempty], lengths[nonempty]
+    if begin.size == 0:
+        return np.zeros(0, np.intp)
+    ends = np.cumsum(length)
+    # Steps of one within a range; at a range's first position, the jump from
+    # the previous range's last.
+    step = np.ones(int(ends[-1]), np.intp)
+    step[0] = begin[0]
+    step[ends[:-1]] = begin[1:] - (begin[:-1] + length[:-1] - 1)
+    return np.asarray(np.cumsum(step), np.intp)
+
+
+def observation_indexes(episodes: EpisodeSet) -> dict[bool, ObservationIndex]:
+    """The :class:`ObservationIndex` of *episodes* by names (False) and with types (True)."""
+    return {typed: ObservationIndex.of(episodes, with_types=typed) for typed in (False, True)}
+
+
+@dataclass(frozen=True, eq=False)
+class HeldOutScores:
+    """The untempered log scores of held-out episodes, one row per distinct observation.
+
+    ``totals[kind]`` is ``(R, A)`` ``log P(a) + log-likelihood`` of the
+    distinct observations scored for that query kind (per calibration
+    fold), ``counts[kind]`` ``(R, A)`` how many held-out episodes of each
+    true action made that observation. Rows of different partitions can be
+    pooled in any order: :func:`temperatures_from_scores` merges equal rows
+    first.
     """
 
     totals: dict[tuple[bool, bool], FloatArray]
-    truth: dict[tuple[bool, bool], IntArray]
-    ids: dict[tuple[bool, bool], NDArray[np.str_]]
+    counts: dict[tuple[bool, bool], NDArray[np.int64]]
 
 
 def held_out_scores(
-    episodes: EpisodeSet, fold: NDArray[np.intp], scorers: dict[int, ActionScorer]
+    episodes: EpisodeSet,
+    fold: NDArray[np.intp],
+    scorers: dict[int, ActionScorer],
+    *,
+    index: dict[bool, ObservationIndex] | None = None,
 ) -> HeldOutScores:
     """Score every episode with the scorer of its fold (fitted without it).
 
     Episodes whose action has no training episode in their fold, or that
-    involve no object, are left out. Each row depends on its episode and
-    its fold's scorer only, so any partition of the episodes gives the same
-    rows.
+    involve no object, are left out. Each distinct observation of a fold is
+    scored once (the score depends on the observation and the fold's
+    scorer only, so any partition of the episodes gives the same rows).
+
+    Parameters
+    ----------
+    index
+        :func:`observation_indexes` of *episodes*, when already made.
     """
-    parts: dict[tuple[bool, bool], list[tuple[FloatArray, IntArray, NDArray[np.str_]]]] = {
+    if index is None:
+        index = observation_indexes(episodes)
+    n_actions = len(episodes.actions)
+    parts: dict[tuple[bool, bool], list[tuple[FloatArray, NDArray[np.int64]]]] = {
         kind: [] for kind in QUERY_KINDS
     }
-    ids_all = np.asarray(episodes.episode_ids, dtype=str)
+    truth_all = episodes.action_index.astype(np.intp)
     for f, scorer in scorers.items():
-        rows = np.flatnonzero(fold == f)
-        for begin in range(0, rows.size, SCORE_BLOCK):
-            chunk = rows[begin : begin + SCORE_BLOCK]
-            mask = np.zeros(len(episodes), bool)
-            mask[chunk] = True
-            held = episodes.select(mask)
-            truth = held.action_index.astype(np.intp)
-            known = np.isfinite(scorer.log_prior[truth])
-            ids = ids_all[chunk]
-            for typed in (False, True):
-                batch = Observations.from_episodes(held, with_types=typed)
-                scored = known & np.isin(np.arange(len(held)), batch.row)
+        candidates = (fold == f) & np.isfinite(scorer.log_prior)[truth_all]
+        for typed in (False, True):
+            observations = index[typed]
+            scored = candidates & (observations.sizes > 0)
+            which, inverse = np.unique(observations.codes[scored], return_inverse=True)
+            cells = inverse.ravel() * n_actions + truth_all[scored]
+            counts = np.bincount(cells, minlength=which.size * n_actions)
+            counts = counts.astype(np.int64).reshape(which.size, n_actions)
+            for begin in range(0, which.size, SCORE_BLOCK):
+                chunk = slice(begin, begin + SCORE_BLOCK)
+                batch = observations.select(which[chunk])
                 for closed in (False, True):
                     loglik = scorer.log_likelihood(batch, closed_world=closed)
                     total = scorer.log_prior[None, :] + loglik
-                    parts[(typed, closed)].append((total[scored], truth[scored], ids[scored]))
-    n_actions = len(episodes.actions)
+                    parts[(typed, closed)].append((total, counts[chunk]))
     return HeldOutScores(
         totals={k: _stack([p[0] for p in v], (0, n_actions), np.float64) for k, v in parts.items()},
-        truth={k: _stack([p[1] for p in v], (0,), np.intp) for k, v in parts.items()},
-        ids={k: _stack([p[2] for p in v], (0,), str) for k, v in parts.items()},
+        counts={k: _stack([p[1] for p in v], (0, n_actions), np.int64) for k, v in parts.items()},
     )
 
 
@@ -717,8 +809,7 @@ def temperatures_from_scores(scores: Sequence[HeldOutScores]) -> Temperatures:
     best = {
         kind: _best_temperature(
             np.concatenate([s.totals[kind] for s in scores]),
-            np.concatenate([s.truth[kind] for s in scores]),
-            np.concatenate([s.ids[kind] for s in scores]),
+            np.concatenate([s.counts[kind] for s in scores]),
         )
         for kind in QUERY_KINDS
     }
@@ -753,29 +844,45 @@ def fit_temperatures(
     return temperatures_from_scores([held_out_scores(episodes, fold, scorers)])
 
 
-def _best_temperature(total: FloatArray, truth: IntArray, ids: NDArray[np.str_]) -> float:
+def _best_temperature(total: FloatArray, counts: NDArray[np.int64]) -> float:
     """The temperature minimising the mean negative log probability of the truth.
 
-    Rows are put in episode-id order first, so that the same episodes given
-    in another order (``partial_fit``, partitions) give exactly the same
-    temperature.
+    Parameters
+    ----------
+    total
+        ``(R, A)`` untempered log scores of the held-out observations.
+    counts
+        ``(R, A)`` held-out episodes of each true action per row.
+
+    Equal rows are merged and put in a fixed order first, so that the same
+    episodes given in another order or split otherwise (``partial_fit``,
+    partitions) give exactly the same temperature.
     """
-    order = np.argsort(ids, kind="stable")
-    total = total[order]
-    truth = truth[order]
-    if truth.size == 0:
+    if total.shape[0] == 0 or not counts.any():
         return 1.0
-    rows = np.arange(truth.size)
+    rows, inverse = np.unique(total, axis=0, return_inverse=True)
+    pooled = np.zeros(rows.shape, np.int64)
+    np.add.at(pooled, inverse.ravel(), counts)
+    weight = pooled.sum(axis=1)
+    keep = weight > 0
+    rows, pooled, weight = rows[keep], pooled[keep], weight[keep].astype(np.float64)
 
     # Actions without training episodes have a -inf prior: probability 0 at
     # any temperature (exp(-inf) = 0). Shifting each row by its maximum
     # leaves the posterior unchanged and keeps exp() in range.
-    total = total - total.max(axis=1, keepdims=True)
-    true_score = total[rows, truth]
+    shifted = rows - rows.max(axis=1, keepdims=True)
+    true = pooled > 0
+    # Sum over episodes of the true action's score (row-major: a fixed order).
+    true_sum = float(shifted[true] @ pooled[true].astype(np.float64))
+    episodes = float(weight.sum())
+    work = np.empty_like(shifted)
 
     def loss(log_t: float) -> float:
-        score = total / np.exp(log_t)
-        return float((np.log(np.exp(score).sum(axis=1)) - true_score / np.exp(log_t)).mean())
+        # The loss at T is a function of L / T: L is shifted once, scaled per T.
+        scale = 1.0 / np.exp(log_t)
+        np.multiply(shifted, scale, out=work)
+        np.exp(work, out=work)
+        return float((weight @ np.log(work.sum(axis=1)) - true_sum * scale) / episodes)
 
     from scipy import optimize  # only when fitting: keeps it off the query path
 

@@ -229,3 +229,88 @@ def test_calibration_fold_is_a_function_of_the_group() -> None:
     part = episodes.select(np.isin(np.arange(len(episodes)), order))
     kept = np.flatnonzero(np.isin(np.arange(len(episodes)), order))
     assert calibration_groups(part, "participant").tolist() == folds[kept].tolist()
+
+
+def _flat_fold_prior(k: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.ones(k.shape), np.ones(k.shape)
+
+
+def test_each_distinct_observation_scored_once_equals_scoring_every_episode() -> None:
+    from collections import Counter
+
+    from semkg.recognition import (
+        FoldStatistics,
+        Observations,
+        fold_scorers,
+        held_out_scores,
+    )
+
+    episodes = thesis_episodes()
+    fold = calibration_groups(episodes)
+    scorers = fold_scorers(FoldStatistics.of(episodes, fold), _flat_fold_prior, "episodes")
+    held = held_out_scores(episodes, fold, scorers)
+    truth = episodes.action_index
+    for typed in (False, True):
+        for closed in (False, True):
+            expected: Counter[tuple[tuple[float, ...], int]] = Counter()
+            for e in range(len(episodes)):
+                scorer = scorers[int(fold[e])]
+                one = episodes.select(np.arange(len(episodes)) == e)
+                batch = Observations.from_episodes(one, with_types=typed)
+                if batch.row.size == 0 or not np.isfinite(scorer.log_prior[truth[e]]):
+                    continue
+                row = scorer.log_prior + scorer.log_likelihood(batch, closed_world=closed)[0]
+                expected[(tuple(row.tolist()), int(truth[e]))] += 1
+            found: Counter[tuple[tuple[float, ...], int]] = Counter()
+            totals, counts = held.totals[(typed, closed)], held.counts[(typed, closed)]
+            for r, a in zip(*np.nonzero(counts), strict=True):
+                found[(tuple(totals[r].tolist()), int(a))] += int(counts[r, a])
+            # The same numbers exactly: a row depends on its observation only.
+            assert found == expected
+            # Fewer rows than episodes: equal observations are scored once.
+            assert totals.shape[0] < sum(expected.values())
+
+
+def _per_episode_temperature(total: np.ndarray, truth: np.ndarray) -> float:
+    """The temperature by the definition: every episode's own row and log loss."""
+    from scipy import optimize
+
+    rows = np.arange(truth.size)
+
+    def loss(log_t: float) -> float:
+        log_p = special.log_softmax(total / np.exp(log_t), axis=1)
+        return float(-log_p[rows, truth].mean())
+
+    bounds = (np.log(0.25), np.log(20.0))
+    result = optimize.minimize_scalar(
+        loss, bounds=bounds, method="bounded", options={"xatol": 1e-5}
+    )
+    return float(np.exp(result.x))
+
+
+def test_the_temperature_of_merged_rows_is_that_of_every_episode() -> None:
+    from semkg.recognition import _best_temperature
+
+    rng = np.random.default_rng(5)
+    distinct = rng.normal(scale=2.0, size=(30, 6))
+    distinct[:, 5] = -np.inf  # an action without training episodes
+    which = rng.integers(0, 30, size=400)
+    # The true action is the row's best one more often than not.
+    best = distinct[:, :5].argmax(axis=1)[which]
+    truth = np.where(rng.random(400) < 0.6, best, rng.integers(0, 5, size=400))
+    total = distinct[which]
+    expected = _per_episode_temperature(total, truth)
+    counts = np.zeros(total.shape, np.int64)
+    counts[np.arange(400), truth] = 1
+    merged = _best_temperature(total, counts)
+    assert 0.3 < merged < 15.0  # not at a bound
+    assert merged == pytest.approx(expected, rel=1e-4)
+    # Any order and grouping of the same episodes: exactly the same temperature.
+    order = rng.permutation(400)
+    assert _best_temperature(total[order], counts[order]) == merged
+    grouped = np.zeros((30, 6), np.int64)
+    np.add.at(grouped, (which, truth), 1)
+    assert _best_temperature(distinct, grouped) == merged
+    halves = np.concatenate([distinct, total[:200]]), np.concatenate([grouped * 0, counts[:200]])
+    assert _best_temperature(halves[0], halves[1]) == _best_temperature(total[:200], counts[:200])
+    assert _best_temperature(total[:0], counts[:0]) == 1.0
