@@ -7,6 +7,7 @@ import json
 import os
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -51,7 +52,7 @@ class _Spy:
         import semkg.rdf._reader as reader
 
         self.calls = 0
-        real = reader.read_blocks
+        real = _blocks.read_blocks
 
         def counted(*args: object, **kwargs: object) -> object:
             self.calls += 1
@@ -178,7 +179,7 @@ def test_a_copy_is_hashed_and_an_edit_of_the_same_size_is_found(
     assert not back.equals(kb)
 
 
-def _meta(path: Path) -> dict[str, object]:
+def _meta(path: Path) -> dict[str, Any]:
     with np.load(index_path(path), allow_pickle=False) as stored:
         meta = json.loads(str(stored["meta"]))
     assert isinstance(meta, dict)
