@@ -184,11 +184,17 @@ def fit_type_model(type_counts: NDArray[np.integer] | FloatArray) -> TypeModel:
     n = counts[rows, cols, 1:]
     m = base[rows, cols, 1:]
     k = involved[rows, cols]
+    # A type a pair never showed adds gammaln(g m) - gammaln(g m), exactly 0:
+    # only the types shown are computed, the sums are the same numbers.
+    shown = n > 0
+    n_shown, m_shown = n[shown], m[shown]
+    terms = np.zeros(n.shape)
 
     def negative_loglik(log_gamma: float) -> float:
         g = np.exp(log_gamma)
         value = special.gammaln(g) - special.gammaln(k + g)
-        value = value + (special.gammaln(n + g * m) - special.gammaln(g * m)).sum(axis=1)
+        terms[shown] = special.gammaln(n_shown + g * m_shown) - special.gammaln(g * m_shown)
+        value = value + terms.sum(axis=1)
         return float(-value.sum())
 
     from scipy import optimize  # only when fitting: keeps it off the query path
