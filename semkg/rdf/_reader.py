@@ -19,9 +19,15 @@ from rdflib import Graph, Literal, URIRef
 from rdflib.namespace import OWL, PROV, RDF, RDFS
 
 from semkg._rdfterms import OXIGRAPH_FORMATS, literal_value, rdf_file
-from semkg.consistency import check_read, kb_base
+from semkg.consistency import check_counts, check_read, kb_base
 from semkg.episodes import CRITERIA, CountTable
-from semkg.errors import KBIntegrityError, ParameterError, RDFFormatError, first_line
+from semkg.errors import (
+    KBIntegrityError,
+    ParameterError,
+    RDFFormatError,
+    SemkgError,
+    first_line,
+)
 from semkg.hierarchy import HierarchicalPrior
 from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
@@ -29,6 +35,7 @@ from semkg.pairs import PairCounts
 from semkg.rdf._blocks import COUNT_ORDER, NodeTable, read_blocks
 from semkg.rdf._nodeindex import read_node_index
 from semkg.rdf._shape import parse_size_counts, parse_type_counts, remember_build_time
+from semkg.rdf._writer import written_as
 from semkg.recognition import Temperatures
 from semkg.taxonomy import Taxonomy
 
@@ -686,6 +693,10 @@ def _read(
     file, fmt = rdf_file(path, format)
     if fmt not in OXIGRAPH_FORMATS:
         raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
+    if not trust:
+        as_written = _read_as_written(file, fmt)
+        if as_written is not None:
+            return as_written
     quads: list[pyoxigraph.Quad] | None = None if trust else []
     index = None
     if trust and fmt == "nt":
@@ -706,3 +717,26 @@ def _read(
         build = _build(index)
         check_read(kb, quads, build=build, where=str(file)).raise_for_problems()
     return kb
+
+
+def _read_as_written(file: Path, fmt: str) -> KnowledgeBase | None:
+    """A checked read of a file holding exactly what semkg's writer emits for
+    the KB its counts and parameters give, in bounded memory.
+
+    The KB is built as a trusted read builds it (every derived number
+    recomputed, none taken from the file), and the writer's output for it
+    is compared with the file byte for byte as it is formatted; no triple
+    of the file is kept. Such a file passes the statement-by-statement
+    check by construction. None when the file differs anywhere or cannot be
+    read this way: the caller then checks it statement by statement, which
+    names the problem.
+    """
+    try:
+        index = (_index_blocks(file) if fmt == "nt" else None) or _index_file(file, fmt, None)
+        kb = _index_to_kb(index, trust=False)
+        base = kb_base(_build(index))
+    except (SyntaxError, ValueError, OSError, SemkgError):
+        return None
+    if check_counts(kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_):
+        return None
+    return kb if written_as(kb, file, fmt, base) else None

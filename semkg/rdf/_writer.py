@@ -21,7 +21,7 @@ import os
 from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import IO, Any, NamedTuple
+from typing import IO, Any, NamedTuple, cast
 
 import numpy as np
 import pyoxigraph
@@ -727,45 +727,88 @@ def write_kb(
         raise ParameterError(
             f"unknown RDF format {fmt!r}; expected one of {', '.join(OXIGRAPH_FORMATS)}"
         )
-    if fmt == "nt":
-        _write_ntriples(kb, target, base, node_index)
-        return target
-    remove_node_index(target)
-    lines = kb_ntriples(kb, base=base)
-    triples = pyoxigraph.parse(_stream(lines), format=pyoxigraph.RdfFormat.N_TRIPLES)
+    indexed = node_index and fmt == "nt" and kb.layout_ == "sparse"
+    digest = ChunkedDigest() if indexed else None
     with atomic_write(target, binary=True) as handle:
-        pyoxigraph.serialize(
-            triples, handle, format=OXIGRAPH_FORMATS[fmt], prefixes={**PREFIXES, "kb": base}
-        )
-    return target
-
-
-def _write_ntriples(kb: KnowledgeBase, target: Path, base: str, node_index: bool) -> None:
-    """Stream the KB's N-Triples to *target*, hashing them as they go, and
-    write (or remove) its node index (:mod:`semkg.rdf._nodeindex`)."""
-    parts = _line_parts(kb, base, None)
-    indexed = node_index and kb.layout_ == "sparse"
-    digest = ChunkedDigest()
-    with atomic_write(target, binary=True) as handle:
-        head_bytes = _write_lines(handle, parts.head, digest)
-        _write_lines(handle, parts.pairs, digest)
-    if indexed:
+        emitted = _emit(kb, handle, fmt, base, digest)
+    if indexed and digest is not None:
         write_node_index(
             target,
-            _stored_node_table(kb, parts.iris),
-            head_bytes=head_bytes,
+            _stored_node_table(kb, emitted.iris),
+            head_bytes=emitted.head_bytes,
             digest=digest.hexdigest(),
         )
     else:
-        remove_node_index(target)
+        remove_node_index(target)  # it would describe the file this one replaced
+    return target
 
 
-def _write_lines(handle: IO[bytes], lines: Iterator[str], digest: ChunkedDigest) -> int:
+class _Emitted(NamedTuple):
+    """What :func:`_emit` wrote: the class IRIs, and the bytes before the
+    first involvement node (N-Triples only; 0 for other formats)."""
+
+    iris: ClassIris
+    head_bytes: int
+
+
+def _emit(
+    kb: KnowledgeBase, handle: IO[bytes], fmt: str, base: str, digest: ChunkedDigest | None
+) -> _Emitted:
+    """Write the KB in format *fmt* to *handle*: N-Triples directly (hashed
+    into *digest*), other formats through Oxigraph's streaming serialiser."""
+    parts = _line_parts(kb, base, None)
+    if fmt == "nt":
+        head_bytes = _write_lines(handle, parts.head, digest)
+        _write_lines(handle, parts.pairs, digest)
+        return _Emitted(parts.iris, head_bytes)
+    lines = itertools.chain(parts.head, parts.pairs)
+    triples = pyoxigraph.parse(_stream(lines), format=pyoxigraph.RdfFormat.N_TRIPLES)
+    pyoxigraph.serialize(
+        triples, handle, format=OXIGRAPH_FORMATS[fmt], prefixes={**PREFIXES, "kb": base}
+    )
+    return _Emitted(parts.iris, 0)
+
+
+class _Differs(Exception):
+    """Raised by :class:`_ComparingSink` at the first byte that differs."""
+
+
+class _ComparingSink:
+    """A binary output that compares what is written to it with a file's
+    bytes instead of storing it (at most one write's bytes in memory)."""
+
+    def __init__(self, reading: IO[bytes]) -> None:
+        self._reading = reading
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        size = len(data)
+        if self._reading.read(size) != data:
+            raise _Differs
+        return size
+
+    def flush(self) -> None:
+        """Nothing is buffered."""
+
+
+def written_as(kb: KnowledgeBase, path: Path, fmt: str, base: str) -> bool:
+    """True when the file at *path* holds exactly the bytes :func:`write_kb`
+    writes for *kb* in format *fmt* under *base*, compared as they are
+    formatted (memory stays that of one action's nodes)."""
+    with path.open("rb") as reading:
+        try:
+            _emit(kb, cast("IO[bytes]", _ComparingSink(reading)), fmt, base, None)
+        except _Differs:
+            return False
+        return reading.read(1) == b""
+
+
+def _write_lines(handle: IO[bytes], lines: Iterator[str], digest: ChunkedDigest | None) -> int:
     """Write *lines* (each ended by a newline) in batches; the bytes written."""
     written = 0
     for batch in iter(lambda: list(itertools.islice(lines, 4096)), []):
         data = "".join(line + "\n" for line in batch).encode("utf-8")
         handle.write(data)
-        digest.update(data)
+        if digest is not None:
+            digest.update(data)
         written += len(data)
     return written
