@@ -371,30 +371,9 @@ STEPS: dict[str, Callable[..., dict[str, Any]]] = {
     "serve": step_serve,
     "serve-trusted": lambda folder: step_serve(folder, trust=1),
 }
-ALL_STEPS = (
-    "generate",
-    "bound",
-    "fit",
-    "fit-ask",
-    "read",
-    "read-trusted",
-    "read-copied",
-    "read-text",
-    "serve",
-    "serve-trusted",
-)
+ALL_STEPS = tuple(STEPS)
 #: The steps run by default (fit-ask repeats the fit, for runs without room for kb.nt).
-DEFAULT_STEPS = (
-    "generate",
-    "bound",
-    "fit",
-    "read",
-    "read-trusted",
-    "read-copied",
-    "read-text",
-    "serve",
-    "serve-trusted",
-)
+DEFAULT_STEPS = tuple(step for step in ALL_STEPS if step != "fit-ask")
 
 
 def run_child(step: str, folder: Path, *extra: str) -> dict[str, Any]:
