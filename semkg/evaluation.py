@@ -44,8 +44,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from semkg.episodes import CRITERIA, EpisodeSet
+from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import ParameterError
+from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
 from semkg.kb import KnowledgeBase
 from semkg.partitioned import counts_of, uncalibrated_state
 from semkg.recognition import (
@@ -59,7 +60,7 @@ from semkg.recognition import (
     observation_indexes,
     temperatures_from_scores,
 )
-from semkg.stats import DecisionRule, Label, decide
+from semkg.stats import DecisionRule, Label, decide, thesis_decision
 
 __all__ = [
     "GROUPINGS",
@@ -382,6 +383,19 @@ def action_calibration(
     return log_loss, brier, ece, table
 
 
+def _thesis_labels(counts: CountTable) -> NDArray[np.int8]:
+    """The labels of ``KnowledgeBase(rule="thesis", prior="uniform").fit(counts)``:
+    the thesis's integer rule on the counts (no prior, no posterior needed)."""
+    thresholds = KnowledgeBase(rule="thesis", prior="uniform").thresholds
+    criteria = np.stack([counts.criterion(c) for c in CRITERIA], axis=-1)
+    return thesis_decision(
+        np.asarray(counts.episodes, np.int64),
+        np.asarray(criteria, np.int64),
+        np.asarray(counts.involved, np.int64),
+        thresholds,
+    )
+
+
 def _bayes_labels(kb: KnowledgeBase) -> NDArray[np.int8]:
     """The bayes rule's labels of *kb*'s posteriors, whichever rule *kb* decides by
     (a thesis-rule estimator's ``labels_`` are the thesis rule's)."""
@@ -471,7 +485,7 @@ def cross_validate(
         held = episodes.select(test)
         kb = fitter.fit(test)
         # Algorithm 3 reads thesis-rule labels, which depend on the counts only.
-        thesis_labels = KnowledgeBase(rule="thesis", prior="uniform").fit(kb.counts_).labels_
+        thesis_labels = _thesis_labels(kb.counts_)
         trained = kb.action_episodes_ > 0
         truth = held.action_index.astype(np.intp)
         truth = np.where(trained[truth], truth, -1)
@@ -568,6 +582,25 @@ class FoldFitter:
         self.episodes = episodes
         self._totals: dict[str, tuple[NDArray[np.intp], FoldStatistics]] = {}
         self._index: dict[bool, ObservationIndex] | None = None
+        self._prior: HierarchicalPrior | None = None
+        self._groups: tuple[tuple[NDArray[Any], NDArray[np.intp]], ...] | None = None
+
+    def _labels_of(self, train: NDArray[np.bool_], which: int) -> set[str]:
+        """The distinct participants (*which* 0) or scenes (1) of the training episodes."""
+        if self._groups is None:
+            self._groups = tuple(
+                np.unique(np.asarray(labels, dtype=object).astype(str), return_inverse=True)
+                for labels in (self.episodes.participants, self.episodes.scenes)
+            )
+        names, codes = self._groups[which]
+        return {str(name) for name in names[np.unique(codes.ravel()[train])]}
+
+    def _full_prior(self, key: str) -> HierarchicalPrior:
+        """The hierarchical prior fitted to all episodes (every fold's start)."""
+        if self._prior is None:
+            counts = counts_of(self._total(key)[1], (self.episodes.actions, self.episodes.objects))
+            self._prior = fit_hierarchical_prior(counts.involved, counts.episodes)
+        return self._prior
 
     def _observations(self) -> dict[bool, ObservationIndex]:
         # Every fold scores the same episodes' observations: found once.
@@ -588,15 +621,19 @@ class FoldFitter:
         if self.params.get("taxonomy") is not None:
             # The taxonomy adds objects per episode set: fit the training set itself.
             return KnowledgeBase(**self.params).fit(episodes.select(train))
-        key = choose_calibration_key(
-            {p for p, keep in zip(episodes.participants, train, strict=True) if keep},
-            {s for s, keep in zip(episodes.scenes, train, strict=True) if keep},
-        )
+        key = choose_calibration_key(*(self._labels_of(train, which) for which in (0, 1)))
         inner, total = self._total(key)
         stats = total - FoldStatistics.of(episodes.select(~train), inner[~train])
         kb = KnowledgeBase(**self.params)
         state = uncalibrated_state(stats)
         counts = counts_of(stats, (episodes.actions, episodes.objects))
+        if kb.flat_prior is None:
+            # Started from the fit on all episodes, a fold's prior reaches the
+            # maximum (to the fit's tolerance) in fewer steps.
+            fitted = fit_hierarchical_prior(
+                counts.involved, counts.episodes, start=self._full_prior(key)
+            )
+            state = replace(state, hierarchical_prior=fitted)
         kb._fit_restored(counts, state)
         if len(stats.folds) >= 2:
             scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))

@@ -844,6 +844,33 @@ def fit_temperatures(
     return temperatures_from_scores([held_out_scores(episodes, fold, scorers)])
 
 
+def _merged_rows(
+    total: FloatArray, counts: NDArray[np.int64]
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """The distinct rows of *total* in an order that depends on their values
+    only, and the summed *counts* of each.
+
+    Rows are ordered by an integer hash of their bits (exact arithmetic, so
+    equal rows get equal keys wherever they are); should two different rows
+    share a key, a lexicographic sort decides instead.
+    """
+    bits = np.ascontiguousarray(total, np.float64).view(np.uint64)
+    rng = np.random.default_rng(0x5E3C6)
+    multipliers = rng.integers(0, 2**63, size=bits.shape[1], dtype=np.uint64) * 2 + 1
+    with np.errstate(over="ignore"):
+        key = ((bits ^ (bits >> np.uint64(29))) * multipliers).sum(axis=1, dtype=np.uint64)
+    order = np.argsort(key, kind="stable")
+    key, bits = key[order], bits[order]
+    tied = np.flatnonzero(key[1:] == key[:-1])
+    if not np.array_equal(bits[tied], bits[tied + 1]):
+        rows, inverse = np.unique(total, axis=0, return_inverse=True)
+        pooled = np.zeros(rows.shape, np.int64)
+        np.add.at(pooled, inverse.ravel(), counts)
+        return rows, pooled
+    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    return total[order[starts]], np.add.reduceat(counts[order], starts, axis=0)
+
+
 def _best_temperature(total: FloatArray, counts: NDArray[np.int64]) -> float:
     """The temperature minimising the mean negative log probability of the truth.
 
@@ -860,9 +887,7 @@ def _best_temperature(total: FloatArray, counts: NDArray[np.int64]) -> float:
     """
     if total.shape[0] == 0 or not counts.any():
         return 1.0
-    rows, inverse = np.unique(total, axis=0, return_inverse=True)
-    pooled = np.zeros(rows.shape, np.int64)
-    np.add.at(pooled, inverse.ravel(), counts)
+    rows, pooled = _merged_rows(total, counts)
     weight = pooled.sum(axis=1)
     keep = weight > 0
     rows, pooled, weight = rows[keep], pooled[keep], weight[keep].astype(np.float64)

@@ -201,21 +201,64 @@ def test_fold_kbs_from_counts_made_once_equal_a_fit_per_fold(
     episodes = thesis_episodes()
     fitter = FoldFitter(params, episodes)
     fold = fold_labels(episodes, groups=groups, folds=5 if groups == "episode" else None)
+    hierarchical = "prior" not in params
     for f in range(int(fold.max()) + 1):
         test = fold == f
         fast = fitter.fit(test)
         reference = KnowledgeBase(**params).fit(episodes.select(~test))
-        assert fast.equals(reference)
+        if hierarchical:
+            # The fold's prior search starts from the fit on all episodes: the
+            # same maximum to the fit's tolerance, not the same last digits.
+            assert fast.hierarchical_prior_ is not None
+            assert reference.hierarchical_prior_ is not None
+            assert _prior_objective(fast, episodes.select(~test)) == pytest.approx(
+                _prior_objective(reference, episodes.select(~test)), rel=1e-9
+            )
+            rtol = 1e-4
+            fast_t, reference_t = fast.temperatures_.to_dict(), reference.temperatures_.to_dict()
+            for kind in ("names_open", "names_closed", "types_open", "types_closed"):
+                assert fast_t[kind] == pytest.approx(reference_t[kind], rel=1e-5)
+            fast.temperatures_ = reference.temperatures_  # compared above
+        else:
+            rtol = 1e-12
+        assert fast.equals(reference)  # settings and evidence
         assert np.array_equal(fast.labels_, reference.labels_)
-        np.testing.assert_allclose(fast.mean_, reference.mean_, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(fast.mean_, reference.mean_, rtol=rtol, atol=0)
         batch = Observations.from_episodes(episodes.select(test), with_types=True)
         for closed in (False, True):
             np.testing.assert_allclose(
-                fast.action_log_posterior(batch, closed_world=closed),
-                reference.action_log_posterior(batch, closed_world=closed),
-                rtol=1e-12,
-                atol=0,
+                np.exp(fast.action_log_posterior(batch, closed_world=closed)),
+                np.exp(reference.action_log_posterior(batch, closed_world=closed)),
+                rtol=rtol,
+                atol=1e-12 if rtol < 1e-6 else 1e-5,
             )
+
+
+def _prior_objective(kb: KnowledgeBase, episodes: EpisodeSet) -> float:
+    """The penalised marginal likelihood the prior fit maximises, at *kb*'s prior."""
+    from semkg.hierarchy import EFFECT_SCALE, _Likelihood
+
+    prior = kb.hierarchical_prior_
+    assert prior is not None
+    counts = episodes.counts()
+    rows, cols = np.nonzero(counts.episodes > 0)
+    likelihood = _Likelihood(
+        rows,
+        cols,
+        counts.involved[rows, cols].astype(np.float64),
+        counts.episodes[rows, cols].astype(np.float64),
+        counts.shape,
+        EFFECT_SCALE,
+    )
+    x = np.concatenate(
+        [
+            [prior.intercept],
+            prior.action_effects,
+            prior.object_effects,
+            [np.log(prior.concentration)],
+        ]
+    )
+    return likelihood(x)[0]
 
 
 def test_cross_validate_equals_the_reference_fit_per_fold(
@@ -228,11 +271,13 @@ def test_cross_validate_equals_the_reference_fit_per_fold(
 
     monkeypatch.setattr(evaluation.FoldFitter, "fit", refit)
     reference = cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
+    # Each fold's prior search starts from the fit on all episodes: the same
+    # maximum to the fit's tolerance, every figure the same to 1e-4.
     np.testing.assert_allclose(
         _flattened(thesis_result.to_dict()),
         _flattened(reference.to_dict()),
-        rtol=1e-12,
-        atol=1e-15,
+        rtol=1e-4,
+        atol=1e-8,
     )
 
 
@@ -251,3 +296,15 @@ def test_the_bayes_rows_are_bayes_labels_whatever_the_estimator_rule() -> None:
     }
     assert scores["thesis"] == scores["bayes"]
     assert scores["bayes"]["bayes"] != scores["bayes"]["thesis"]
+
+
+@pytest.mark.parametrize("groups", ["participant", "scene"])
+def test_thesis_labels_are_those_of_a_thesis_rule_fit(groups: str) -> None:
+    from semkg.evaluation import _thesis_labels
+
+    episodes = thesis_episodes()
+    fold = fold_labels(episodes, groups=groups)
+    for f in range(int(fold.max()) + 1):
+        counts = episodes.select(fold != f).counts()
+        reference = KnowledgeBase(rule="thesis", prior="uniform").fit(counts).labels_
+        assert np.array_equal(_thesis_labels(counts), reference)
