@@ -272,3 +272,22 @@ def test_a_failed_write_leaves_the_old_file_and_index(
     assert read_kb(path, trust=True).equals(kb)
     assert not [p for p in path.parent.iterdir() if ".semkg-tmp-" in p.name]
     del writer
+
+
+@pytest.mark.parametrize("where", ["inside a line", "after the nodes"])
+def test_an_index_with_a_wrong_offset_falls_back_to_the_text(
+    written: tuple[KnowledgeBase, Path], monkeypatch: pytest.MonkeyPatch, where: str
+) -> None:
+    kb, path = written
+    target = index_path(path)
+    with np.load(target, allow_pickle=False) as stored:
+        arrays = {name: stored[name] for name in stored.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["head_bytes"] = meta["head_bytes"] - 7 if where == "inside a line" else meta["file_size"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    with target.open("wb") as handle:
+        np.savez(handle, **arrays)
+    assert read_node_index(path) is not None  # the index itself is well formed
+    spy = _Spy(monkeypatch)
+    assert read_kb(path, trust=True).equals(kb)
+    assert spy.calls == 1

@@ -248,11 +248,16 @@ def _index_node_index(file: Path) -> _TripleIndex | None:
     index = _TripleIndex(str(file))
     with file.open("rb") as handle:
         head = handle.read(head_bytes)
-    for quad in pyoxigraph.parse(head, format=pyoxigraph.RdfFormat.N_TRIPLES):
-        _add_quad(index, quad)
+    try:
+        for quad in pyoxigraph.parse(head, format=pyoxigraph.RdfFormat.N_TRIPLES):
+            _add_quad(index, quad)
+    except (SyntaxError, ValueError):
+        return None  # the offset cuts a line: not this file's index after all
     builds = index.subjects(RDF.type, SEMKG.KnowledgeBaseBuild)
     if len(builds) != 1 or not _evidence_pairs_only(index, builds[0]):
         return None
+    if index.subjects(RDF.type, SEMKG.Involvement):
+        return None  # nodes before the offset: they would be counted twice
     index.nodes = nodes
     return index
 
