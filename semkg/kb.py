@@ -885,19 +885,22 @@ class KnowledgeBase:
         return self._type_table
 
     def _fold_prior(
-        self, involved: NDArray[np.int64], episodes: NDArray[np.int64]
+        self,
+        involved: NDArray[np.int64],
+        episodes: NDArray[np.int64],
+        start: HierarchicalPrior | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Each pair's prior as this KB would fit it to other counts (the
-        calibration's cross-validation folds)."""
+        calibration's cross-validation folds); the hierarchical prior's
+        search starts from *start* (default: this KB's prior)."""
         flat = self.flat_prior
         if flat is not None:
             base_alpha = np.full(involved.shape, flat.alpha)
             base_beta = np.full(involved.shape, flat.beta)
         else:
             # Calibration needs the fold's prior, not its last digits: a looser stop.
-            fold = fit_hierarchical_prior(
-                involved, episodes, start=self.hierarchical_prior_, tolerance=1e-8
-            )
+            begin = start if start is not None else self.hierarchical_prior_
+            fold = fit_hierarchical_prior(involved, episodes, start=begin, tolerance=1e-8)
             base_alpha, base_beta = fold.alpha(), fold.beta()
         return base_alpha + self.pseudo_alpha_, base_beta + self.pseudo_beta_
 
