@@ -39,6 +39,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -50,6 +51,7 @@ from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
 from semkg.kb import KnowledgeBase
 from semkg.partitioned import counts_of, uncalibrated_state
 from semkg.recognition import (
+    ActionScorer,
     FoldStatistics,
     ObservationIndex,
     Observations,
@@ -583,6 +585,7 @@ class FoldFitter:
         self._totals: dict[str, tuple[NDArray[np.intp], FoldStatistics]] = {}
         self._index: dict[bool, ObservationIndex] | None = None
         self._prior: HierarchicalPrior | None = None
+        self._shared: dict[tuple[str, int], ActionScorer] = {}
         self._groups: tuple[tuple[NDArray[Any], NDArray[np.intp]], ...] | None = None
 
     def _labels_of(self, train: NDArray[np.bool_], which: int) -> set[str]:
@@ -594,6 +597,35 @@ class FoldFitter:
             )
         names, codes = self._groups[which]
         return {str(name) for name in names[np.unique(codes.ravel()[train])]}
+
+    def _scorers(
+        self,
+        key: str,
+        stats: FoldStatistics,
+        kb: KnowledgeBase,
+        held_folds: NDArray[np.intp],
+    ) -> dict[int, ActionScorer]:
+        """The calibration fold scorers of a KB fitted on *stats*.
+
+        When all held-out episodes lie in one calibration fold, that fold's
+        scorer is fitted on all episodes but the fold's, whichever group
+        is held out: fitted once and kept.
+        """
+        action_prior = str(kb.action_prior)
+        shared = np.unique(held_folds)
+        if shared.size != 1 or int(shared[0]) not in stats.folds:
+            return fold_scorers(stats, kb._fold_prior, action_prior)
+        f = int(shared[0])
+        scorers = fold_scorers(
+            stats, kb._fold_prior, action_prior, folds=[g for g in stats.folds if g != f]
+        )
+        if (key, f) not in self._shared:
+            start = self._full_prior(key) if kb.flat_prior is None else None
+            self._shared[(key, f)] = fold_scorers(
+                self._total(key)[1], partial(kb._fold_prior, start=start), action_prior, folds=[f]
+            )[f]
+        scorers[f] = self._shared[(key, f)]
+        return dict(sorted(scorers.items()))
 
     def _full_prior(self, key: str) -> HierarchicalPrior:
         """The hierarchical prior fitted to all episodes (every fold's start)."""
@@ -623,7 +655,7 @@ class FoldFitter:
             return KnowledgeBase(**self.params).fit(episodes.select(train))
         key = choose_calibration_key(*(self._labels_of(train, which) for which in (0, 1)))
         inner, total = self._total(key)
-        stats = total - FoldStatistics.of(episodes.select(~train), inner[~train])
+        stats = total.without(episodes.select(~train), inner[~train])
         kb = KnowledgeBase(**self.params)
         state = uncalibrated_state(stats)
         counts = counts_of(stats, (episodes.actions, episodes.objects))
@@ -636,7 +668,7 @@ class FoldFitter:
             state = replace(state, hierarchical_prior=fitted)
         kb._fit_restored(counts, state)
         if len(stats.folds) >= 2:
-            scorers = fold_scorers(stats, kb._fold_prior, str(kb.action_prior))
+            scorers = self._scorers(key, stats, kb, inner[~train])
             # Held-out episodes of the outer fold get no calibration fold (-1).
             held = held_out_scores(
                 episodes, np.where(train, inner, -1), scorers, index=self._observations()
@@ -657,9 +689,13 @@ def _ratio(a: float, b: float) -> float:
 def _algorithm3_scores(involved: FloatArray, labels: NDArray[np.int8]) -> FloatArray:
     """Thesis Algorithm 3 as a score: matched objects first, then required ones;
     actions matching none tie at the bottom."""
+    from scipy import sparse  # on first use: keeps it off the import path
+
     req = (labels == Label.REQUIRED.code).astype(np.float64)
     usable = req + (labels == Label.OPTIONAL.code)
-    matched = involved @ usable.T
-    n_required = involved @ req.T
+    # Sums of a few 0/1 terms per episode: exact in any order, sparse is cheapest.
+    rows = sparse.csr_matrix(involved)
+    matched = np.asarray(rows @ usable.T)
+    n_required = np.asarray(rows @ req.T)
     score = matched * (labels.shape[1] + 1) + n_required
     return np.where(matched > 0, score, -1.0)

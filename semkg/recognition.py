@@ -552,6 +552,34 @@ class FoldStatistics:
             per_action.astype(np.int64).reshape(CALIBRATION_FOLDS, n_actions),
         )
 
+    def without(self, episodes: EpisodeSet, fold: NDArray[np.intp]) -> FoldStatistics:
+        """These statistics without those of *episodes*, a subset of them split by *fold*.
+
+        The same numbers as ``self - FoldStatistics.of(episodes, fold)``,
+        made by subtracting the cells the episodes touch from a copy (a
+        cross-validation fold holds out few episodes of many).
+        """
+        n_actions, n_objects = len(episodes.actions), len(episodes.objects)
+        episode, obj = np.nonzero(episodes.present)
+        bits = episodes.flags[episode, obj].astype(np.intp)
+        kinds = bits[:, 0] * 4 + bits[:, 1] * 2 + bits[:, 2]
+        actions = episodes.action_index.astype(np.intp)
+        cells = (fold[episode] * n_actions + actions[episode]) * n_objects + obj
+        types = self.type_counts.copy()
+        np.subtract.at(types.reshape(-1), cells * 8 + kinds, 1)
+        width = self.size_counts.shape[2]
+        sizes = episodes.involved.sum(axis=1).astype(np.intp)
+        if sizes.size and int(sizes.max()) >= width:
+            raise ValueError("the episodes to leave out are not part of these statistics")
+        by_action = fold * n_actions + actions
+        size_counts = self.size_counts.copy()
+        np.subtract.at(size_counts.reshape(-1), by_action * width + sizes, 1)
+        per_action = self.per_action.copy()
+        np.subtract.at(per_action.reshape(-1), by_action, 1)
+        seen = np.flatnonzero(size_counts.sum(axis=(0, 1)))
+        width = int(seen[-1]) + 1 if seen.size else 1
+        return FoldStatistics(types, np.ascontiguousarray(size_counts[:, :, :width]), per_action)
+
     def __add__(self, other: FoldStatistics) -> FoldStatistics:
         """The statistics of both sets of episodes (on the same names)."""
         width = max(self.size_counts.shape[2], other.size_counts.shape[2])
@@ -608,20 +636,25 @@ FoldPrior = Callable[[NDArray[np.int64], NDArray[np.int64]], tuple[FloatArray, F
 
 
 def fold_scorers(
-    stats: FoldStatistics, fold_prior: FoldPrior, action_prior: str
+    stats: FoldStatistics,
+    fold_prior: FoldPrior,
+    action_prior: str,
+    *,
+    folds: Iterable[int] | None = None,
 ) -> dict[int, ActionScorer]:
     """The untempered scorer of every calibration fold, fitted on the other folds.
 
     Each is fitted as the KB is: per-pair prior (*fold_prior*, e.g. the
     hierarchical prior refitted), posterior mean, type model, sizes and
     action prior; the type counts hold ``n`` (all types) and ``k`` (types
-    1-7), so no separate count pass is needed.
+    1-7), so no separate count pass is needed. *folds* chooses some of the
+    folds (default: every fold holding an episode).
     """
     total_types = stats.total_types()
     total_sizes = stats.total_sizes()
     total_per_action = stats.total_per_action()
     scorers: dict[int, ActionScorer] = {}
-    for f in stats.folds:
+    for f in stats.folds if folds is None else folds:
         types = total_types - stats.type_counts[f]
         n = types.sum(axis=-1)
         k = types[..., 1:].sum(axis=-1)
@@ -867,6 +900,8 @@ def _merged_rows(
         pooled = np.zeros(rows.shape, np.int64)
         np.add.at(pooled, inverse.ravel(), counts)
         return rows, pooled
+    if tied.size == 0:
+        return total[order], counts[order]
     starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
     return total[order[starts]], np.add.reduceat(counts[order], starts, axis=0)
 

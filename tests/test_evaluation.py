@@ -207,8 +207,10 @@ def test_fold_kbs_from_counts_made_once_equal_a_fit_per_fold(
         fast = fitter.fit(test)
         reference = KnowledgeBase(**params).fit(episodes.select(~test))
         if hierarchical:
-            # The fold's prior search starts from the fit on all episodes: the
-            # same maximum to the fit's tolerance, not the same last digits.
+            # The fold's prior search starts from the fit on all episodes, and
+            # a calibration fold holding the held-out group is fitted once for
+            # all groups: the same maxima to the fits' tolerance, not the same
+            # last digits.
             assert fast.hierarchical_prior_ is not None
             assert reference.hierarchical_prior_ is not None
             assert _prior_objective(fast, episodes.select(~test)) == pytest.approx(
@@ -217,7 +219,7 @@ def test_fold_kbs_from_counts_made_once_equal_a_fit_per_fold(
             rtol = 1e-4
             fast_t, reference_t = fast.temperatures_.to_dict(), reference.temperatures_.to_dict()
             for kind in ("names_open", "names_closed", "types_open", "types_closed"):
-                assert fast_t[kind] == pytest.approx(reference_t[kind], rel=1e-5)
+                assert fast_t[kind] == pytest.approx(reference_t[kind], rel=1e-4)
             fast.temperatures_ = reference.temperatures_  # compared above
         else:
             rtol = 1e-12
@@ -308,3 +310,19 @@ def test_thesis_labels_are_those_of_a_thesis_rule_fit(groups: str) -> None:
         counts = episodes.select(fold != f).counts()
         reference = KnowledgeBase(rule="thesis", prior="uniform").fit(counts).labels_
         assert np.array_equal(_thesis_labels(counts), reference)
+
+
+def test_algorithm3_scores_count_matched_then_required_objects() -> None:
+    from semkg.evaluation import _algorithm3_scores
+    from semkg.stats import Label
+
+    rng = np.random.default_rng(2)
+    labels = rng.choice([lab.code for lab in Label], size=(4, 9)).astype(np.int8)
+    involved = (rng.random((30, 9)) < 0.3).astype(np.float64)
+    scores = _algorithm3_scores(involved, labels)
+    for e in range(30):
+        for a in range(4):
+            on = involved[e] > 0
+            matched = int(np.isin(labels[a, on], [Label.REQUIRED.code, Label.OPTIONAL.code]).sum())
+            required = int((labels[a, on] == Label.REQUIRED.code).sum())
+            assert scores[e, a] == (matched * 10 + required if matched else -1.0)

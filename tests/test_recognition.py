@@ -314,3 +314,20 @@ def test_the_temperature_of_merged_rows_is_that_of_every_episode() -> None:
     halves = np.concatenate([distinct, total[:200]]), np.concatenate([grouped * 0, counts[:200]])
     assert _best_temperature(halves[0], halves[1]) == _best_temperature(total[:200], counts[:200])
     assert _best_temperature(total[:0], counts[:0]) == 1.0
+
+
+def test_statistics_without_held_out_episodes_equal_the_difference() -> None:
+    from semkg.recognition import FoldStatistics
+
+    episodes = thesis_episodes()
+    fold = calibration_groups(episodes)
+    total = FoldStatistics.of(episodes, fold)
+    for participant in sorted(set(episodes.participants))[:4]:
+        out = np.array([p == participant for p in episodes.participants])
+        fast = total.without(episodes.select(out), fold[out])
+        reference = total - FoldStatistics.of(episodes.select(out), fold[out])
+        kept = FoldStatistics.of(episodes.select(~out), fold[~out])
+        for mine, theirs in ((fast, reference), (fast, kept)):
+            assert np.array_equal(mine.type_counts, theirs.type_counts)
+            assert np.array_equal(mine.size_counts, theirs.size_counts)
+            assert np.array_equal(mine.per_action, theirs.per_action)
