@@ -320,3 +320,18 @@ def test_a_sparse_kb_shows_in_a_notebook_without_dense_arrays() -> None:
     dense, sparse = _fit_both(dropped)
     assert sparse._repr_html_() == dense._repr_html_()
     assert not _DENSE_VIEWS & set(vars(sparse))
+
+
+def test_stored_pairs_completed_in_blocks_are_completed_alike(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from semkg import sparse
+
+    episodes = thesis_episodes()
+    whole = KnowledgeBase(layout="sparse").fit(episodes).pairs_
+    monkeypatch.setattr(sparse, "COMPLETE_BLOCK", 3)  # many blocks, the last one short
+    blocked = KnowledgeBase(layout="sparse").fit(episodes).pairs_
+    assert whole is not None and blocked is not None and len(whole.alpha) > 6
+    for name in ("lower", "upper", "episodes_needed"):
+        np.testing.assert_array_equal(getattr(blocked, name), getattr(whole, name), err_msg=name)
+    assert np.isfinite(blocked.lower).all() and (blocked.episodes_needed > 0).any()

@@ -164,11 +164,13 @@ class NodeTable:
     def arrays(self) -> tuple[IntArray, IntArray, IntArray]:
         """``(action IRI numbers, object IRI numbers, (m, 5) counts)`` in node order."""
         self._flush_one()
-        empty = np.zeros(0, np.int64)
-        action = np.concatenate(self._action) if self._action else empty
-        obj = np.concatenate(self._object) if self._object else empty
-        counts = np.concatenate(self._counts) if self._counts else np.zeros((0, N_COUNTS), np.int64)
-        return action, obj, counts
+        if len(self._action) > 1:  # joined once, and kept joined
+            self._action = [np.concatenate(self._action)]
+            self._object = [np.concatenate(self._object)]
+            self._counts = [np.concatenate(self._counts)]
+        if not self._action:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, N_COUNTS), np.int64)
+        return self._action[0], self._object[0], self._counts[0]
 
 
 def _e(text: str) -> bytes:
