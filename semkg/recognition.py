@@ -531,15 +531,10 @@ class FoldStatistics:
     def of(cls, episodes: EpisodeSet, fold: NDArray[np.intp]) -> FoldStatistics:
         """The statistics of *episodes* split by *fold* (one fold id per episode)."""
         n_actions, n_objects = len(episodes.actions), len(episodes.objects)
-        present = episodes.present
         sizes = episodes.involved.sum(axis=1)
         upto = int(sizes.max()) if len(episodes) else 0
-        episode, obj = np.nonzero(present)
-        bits = episodes.flags[episode, obj].astype(np.intp)
-        kinds = bits[:, 0] * 4 + bits[:, 1] * 2 + bits[:, 2]
-        cells = (fold[episode] * n_actions + episodes.action_index[episode]) * n_objects + obj
         size = CALIBRATION_FOLDS * n_actions * n_objects * 8
-        types = np.bincount(cells * 8 + kinds, minlength=size).astype(np.int64)
+        types = np.bincount(_type_cells(episodes, fold), minlength=size).astype(np.int64)
         by_action = fold * n_actions + episodes.action_index
         size_cells = by_action * (upto + 1) + sizes
         size_counts = np.bincount(
@@ -559,14 +554,10 @@ class FoldStatistics:
         made by subtracting the cells the episodes touch from a copy (a
         cross-validation fold holds out few episodes of many).
         """
-        n_actions, n_objects = len(episodes.actions), len(episodes.objects)
-        episode, obj = np.nonzero(episodes.present)
-        bits = episodes.flags[episode, obj].astype(np.intp)
-        kinds = bits[:, 0] * 4 + bits[:, 1] * 2 + bits[:, 2]
+        n_actions = len(episodes.actions)
         actions = episodes.action_index.astype(np.intp)
-        cells = (fold[episode] * n_actions + actions[episode]) * n_objects + obj
         types = self.type_counts.copy()
-        np.subtract.at(types.reshape(-1), cells * 8 + kinds, 1)
+        np.subtract.at(types.reshape(-1), _type_cells(episodes, fold), 1)
         width = self.size_counts.shape[2]
         sizes = episodes.involved.sum(axis=1).astype(np.intp)
         if sizes.size and int(sizes.max()) >= width:
@@ -620,6 +611,24 @@ class FoldStatistics:
     def total_per_action(self) -> NDArray[np.int64]:
         """``(A,)`` episodes per action of all episodes."""
         return np.asarray(self.per_action.sum(axis=0), np.int64)
+
+
+def _type_cells(episodes: EpisodeSet, fold: NDArray[np.intp]) -> NDArray[np.int64]:
+    """The flat ``(F, A, O, 8)`` cell of every present object of every episode:
+    its fold, action, object and involvement type ``4 in_hand + 2 moved + state_changed``."""
+    n_actions, n_objects = len(episodes.actions), len(episodes.objects)
+    flags = episodes.flags
+    # The type code over all (episode, object) cells at once, 1 byte each:
+    # cheaper than gathering the flags of every present object first.
+    code = (
+        (flags[..., 0].astype(np.int8) << 2)
+        | (flags[..., 1].astype(np.int8) << 1)
+        | flags[..., 2].astype(np.int8)
+    )
+    flat = np.flatnonzero(episodes.present)
+    episode, obj = np.divmod(flat, n_objects)
+    base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * (n_objects * 8)
+    return np.asarray(base[episode] + obj * 8 + code.reshape(-1)[flat], np.int64)
 
 
 def _widen(sizes: NDArray[np.int64], width: int) -> NDArray[np.int64]:
