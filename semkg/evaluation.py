@@ -52,6 +52,7 @@ from semkg.kb import KnowledgeBase
 from semkg.partitioned import counts_of, uncalibrated_state
 from semkg.recognition import (
     ActionScorer,
+    FoldPrior,
     FoldStatistics,
     ObservationIndex,
     Observations,
@@ -586,6 +587,7 @@ class FoldFitter:
         self._index: dict[bool, ObservationIndex] | None = None
         self._prior: HierarchicalPrior | None = None
         self._shared: dict[tuple[str, int], ActionScorer] = {}
+        self._fold_fits: dict[tuple[str, int], HierarchicalPrior] = {}
         self._groups: tuple[tuple[NDArray[Any], NDArray[np.intp]], ...] | None = None
 
     def _labels_of(self, train: NDArray[np.bool_], which: int) -> set[str]:
@@ -609,23 +611,56 @@ class FoldFitter:
 
         When all held-out episodes lie in one calibration fold, that fold's
         scorer is fitted on all episodes but the fold's, whichever group
-        is held out: fitted once and kept.
+        is held out: fitted once and kept. Every fold's prior search starts
+        near its maximum (:meth:`_calibration_prior`).
         """
         action_prior = str(kb.action_prior)
         shared = np.unique(held_folds)
-        if shared.size != 1 or int(shared[0]) not in stats.folds:
-            return fold_scorers(stats, kb._fold_prior, action_prior)
-        f = int(shared[0])
-        scorers = fold_scorers(
-            stats, kb._fold_prior, action_prior, folds=[g for g in stats.folds if g != f]
+        shared_fold = int(shared[0]) if shared.size == 1 else None
+        scorers: dict[int, ActionScorer] = {}
+        for f in stats.folds:
+            if f == shared_fold:
+                if (key, f) not in self._shared:
+                    self._shared[(key, f)] = fold_scorers(
+                        self._total(key)[1],
+                        self._calibration_prior(kb, key, f, shared=True),
+                        action_prior,
+                        folds=[f],
+                    )[f]
+                scorers[f] = self._shared[(key, f)]
+            else:
+                prior = self._calibration_prior(kb, key, f, shared=False)
+                scorers[f] = fold_scorers(stats, prior, action_prior, folds=[f])[f]
+        return scorers
+
+    def _calibration_prior(self, kb: KnowledgeBase, key: str, f: int, *, shared: bool) -> FoldPrior:
+        """*kb*'s prior for calibration fold *f*, its search started near the maximum.
+
+        Leaving out the outer fold's group and the calibration fold's moves
+        the hyper-parameters about as the two do one at a time: the start
+        is the fold KB's prior plus the change from all episodes to all but
+        fold *f* (for the shared fold, that fit itself).
+        """
+        near = kb.hierarchical_prior_
+        if kb.flat_prior is not None or near is None:
+            return kb._fold_prior
+        full = self._full_prior(key)
+        if (key, f) not in self._fold_fits:
+            total = self._total(key)[1]
+            types = total.total_types() - total.type_counts[f]
+            self._fold_fits[(key, f)] = fit_hierarchical_prior(
+                types[..., 1:].sum(axis=-1), types.sum(axis=-1), start=full
+            )
+        without_fold = self._fold_fits[(key, f)]
+        if shared:
+            return partial(kb._fold_prior, start=without_fold)
+        start = HierarchicalPrior(
+            near.intercept + without_fold.intercept - full.intercept,
+            near.action_effects + without_fold.action_effects - full.action_effects,
+            near.object_effects + without_fold.object_effects - full.object_effects,
+            near.concentration * without_fold.concentration / full.concentration,
         )
-        if (key, f) not in self._shared:
-            start = self._full_prior(key) if kb.flat_prior is None else None
-            self._shared[(key, f)] = fold_scorers(
-                self._total(key)[1], partial(kb._fold_prior, start=start), action_prior, folds=[f]
-            )[f]
-        scorers[f] = self._shared[(key, f)]
-        return dict(sorted(scorers.items()))
+        return partial(kb._fold_prior, start=start)
 
     def _full_prior(self, key: str) -> HierarchicalPrior:
         """The hierarchical prior fitted to all episodes (every fold's start)."""
