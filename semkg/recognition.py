@@ -228,13 +228,15 @@ def poisson_binomial_log(probability: FloatArray, upto: int) -> FloatArray:
     log_dist = np.full((n_actions, upto + 1), -np.inf)
     log_dist[:, 0] = 0.0
     with np.errstate(divide="ignore"):
-        log_p = np.log(probability)
-        log_q = np.log1p(-probability)
+        # One contiguous (A, 1) column per object: the loop runs once per object.
+        log_p = np.ascontiguousarray(np.log(probability).T)[:, :, None]
+        log_q = np.ascontiguousarray(np.log1p(-probability).T)[:, :, None]
+    stay = np.empty_like(log_dist)
+    step = np.full_like(log_dist, -np.inf)  # no way to reach m = 0 by a step
     for j in range(probability.shape[1]):
-        stay = log_dist + log_q[:, j : j + 1]
-        step = np.full_like(log_dist, -np.inf)
-        step[:, 1:] = log_dist[:, :-1] + log_p[:, j : j + 1]
-        log_dist = np.logaddexp(stay, step)
+        np.add(log_dist, log_q[j], out=stay)
+        np.add(log_dist[:, :-1], log_p[j], out=step[:, 1:])
+        np.logaddexp(stay, step, out=log_dist)
     return log_dist
 
 
@@ -886,6 +888,10 @@ def fit_temperatures(
     return temperatures_from_scores([held_out_scores(episodes, fold, scorers)])
 
 
+#: Columns of a score row hashed into its sort key (see :func:`_merged_rows`).
+_KEY_COLUMNS = 16
+
+
 def _merged_rows(
     total: FloatArray, counts: NDArray[np.int64]
 ) -> tuple[FloatArray, NDArray[np.int64]]:
@@ -897,10 +903,14 @@ def _merged_rows(
     share a key, a lexicographic sort decides instead.
     """
     bits = np.ascontiguousarray(total, np.float64).view(np.uint64)
+    # A few columns make the key: different rows differ in nearly every column,
+    # and rows whose keys tie are compared whole below.
+    columns = np.unique(np.linspace(0, bits.shape[1] - 1, _KEY_COLUMNS).astype(np.intp))
     rng = np.random.default_rng(0x5E3C6)
-    multipliers = rng.integers(0, 2**63, size=bits.shape[1], dtype=np.uint64) * 2 + 1
+    multipliers = rng.integers(0, 2**63, size=columns.size, dtype=np.uint64) * 2 + 1
+    part = bits[:, columns]
     with np.errstate(over="ignore"):
-        key = ((bits ^ (bits >> np.uint64(29))) * multipliers).sum(axis=1, dtype=np.uint64)
+        key = ((part ^ (part >> np.uint64(29))) * multipliers).sum(axis=1, dtype=np.uint64)
     order = np.argsort(key, kind="stable")
     key, bits = key[order], bits[order]
     tied = np.flatnonzero(key[1:] == key[:-1])
