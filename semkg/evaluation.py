@@ -55,7 +55,6 @@ from semkg.recognition import (
     FoldPrior,
     FoldStatistics,
     ObservationIndex,
-    Observations,
     calibration_groups,
     choose_calibration_key,
     fold_scorers,
@@ -495,14 +494,15 @@ def cross_validate(
         rows = np.flatnonzero(test)
         truth_all[rows] = truth
         for typed in (False, True):
-            batch = Observations.from_episodes(held, with_types=typed)
-            has_objects = np.isin(np.arange(len(held)), batch.row)
-            scored[rows] = has_objects
+            # Each distinct observation is scored once (its row depends on it alone).
+            observations = fitter._observations()[typed]
+            which, inverse = np.unique(observations.codes[rows], return_inverse=True)
+            batch = observations.select(which)
+            scored[rows] = observations.sizes[rows] > 0
             for method, (m_typed, closed) in POSTERIOR_METHODS.items():
                 if m_typed is typed:
-                    posterior[method][rows] = np.exp(
-                        kb.action_log_posterior(batch, closed_world=closed)
-                    )
+                    log_posterior = kb.action_log_posterior(batch, closed_world=closed)
+                    posterior[method][rows] = np.exp(log_posterior)[inverse.ravel()]
         inv = involved[test].astype(np.float64)
         per_action = kb.action_episodes_.astype(np.float64)
         scores = {
