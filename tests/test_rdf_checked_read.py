@@ -98,3 +98,16 @@ def test_a_statement_after_the_last_line_is_found(
     with pytest.raises(KBIntegrityError):
         read_kb(path)
     assert checks.calls == 1
+
+
+def test_a_file_of_another_semkg_version_is_read_by_comparing_the_text(
+    kb: KnowledgeBase, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = write_kb(kb, tmp_path / "kb.nt")
+    text = path.read_text()
+    older = re.sub(r"semkg/software/[^>]+>", "semkg/software/0.0.9>", text)
+    assert older != text
+    path.write_text(older)
+    checks = _Checks(monkeypatch)
+    assert read_kb(path).equals(kb)
+    assert checks.calls == 0

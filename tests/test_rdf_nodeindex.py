@@ -188,7 +188,7 @@ def _meta(path: Path) -> dict[str, Any]:
 
 @pytest.mark.parametrize(
     "damage",
-    ["garbage", "truncated", "version", "shape", "range", "negative", "missing array"],
+    ["empty", "garbage", "truncated", "version", "shape", "range", "negative", "missing array"],
 )
 def test_a_damaged_index_is_ignored(
     written: tuple[KnowledgeBase, Path], monkeypatch: pytest.MonkeyPatch, damage: str
@@ -198,7 +198,9 @@ def test_a_damaged_index_is_ignored(
     with np.load(target, allow_pickle=False) as stored:
         arrays = {name: stored[name] for name in stored.files}
     meta = json.loads(str(arrays["meta"]))
-    if damage == "garbage":
+    if damage == "empty":
+        target.write_bytes(b"")
+    elif damage == "garbage":
         target.write_bytes(b"not an npz file")
     elif damage == "truncated":
         target.write_bytes(target.read_bytes()[:200])
@@ -251,27 +253,68 @@ def test_only_sparse_n_triples_get_an_index_and_rewrites_drop_a_stale_one(
     assert read_kb(path, trust=True).equals(read_kb(tmp_path / "kb.ttl", trust=True))
 
 
-def test_a_failed_write_leaves_the_old_file_and_index(
-    written: tuple[KnowledgeBase, Path], monkeypatch: pytest.MonkeyPatch
+def test_a_failed_index_write_leaves_the_kb_without_an_index(
+    written: tuple[KnowledgeBase, Path],
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
-    import semkg.rdf._writer as writer
-
     kb, path = written
-    before = path.read_bytes(), index_path(path).read_bytes()
 
     def broken(*args: object, **kwargs: object) -> None:
         raise OSError(28, "No space left on device", str(index_path(path)))
 
     monkeypatch.setattr(np, "savez", broken)
-    with pytest.raises(Exception, match="semkg-nodes.npz"):
-        write_kb(kb, path)
+    write_kb(kb, path)  # the KB is complete; its index only makes reading faster
     monkeypatch.undo()
-    # The KB file was replaced by the same bytes; its index is the old one, and
-    # whatever it says, a read gives the file's KB.
-    assert path.read_bytes() == before[0]
+    assert "without its node index" in caplog.text and "no space left" in caplog.text
+    assert not index_path(path).exists()  # neither the new one nor the old
     assert read_kb(path, trust=True).equals(kb)
     assert not [p for p in path.parent.iterdir() if ".semkg-tmp-" in p.name]
-    del writer
+
+
+def test_a_file_replaced_before_its_index_is_written_gets_none(
+    written: tuple[KnowledgeBase, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import semkg.rdf._writer as writer
+
+    kb, path = written
+    other = KnowledgeBase(layout="sparse", prior="uniform").fit(sparse_episodes())
+    elsewhere = write_kb(other, path.with_name("other.nt"), node_index=False)
+    real = writer._stored_node_table
+
+    def replaced_meanwhile(*args: Any) -> Any:
+        os.replace(elsewhere, path)  # another process writes the same path
+        return real(*args)
+
+    monkeypatch.setattr(writer, "_stored_node_table", replaced_meanwhile)
+    write_kb(kb, path)
+    assert not index_path(path).exists()
+    assert read_kb(path, trust=True).equals(other)
+
+
+def test_the_same_file_is_not_hashed_a_renamed_copy_is(
+    written: tuple[KnowledgeBase, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from semkg.rdf import _nodeindex
+
+    kb, path = written
+    hashed: list[Path] = []
+
+    def counted(file: Path) -> str:
+        hashed.append(file)
+        return file_digest(file)
+
+    monkeypatch.setattr(_nodeindex, "file_digest", counted)
+    assert read_kb(path, trust=True).equals(kb) and hashed == []
+    # The same bytes and time under another inode (saved by rename): hashed, then used.
+    info = path.stat()
+    copy = path.with_name("copy.tmp")
+    copy.write_bytes(path.read_bytes())
+    os.utime(copy, ns=(info.st_atime_ns, info.st_mtime_ns))
+    os.replace(copy, path)
+    spy = _Spy(monkeypatch)
+    assert read_kb(path, trust=True).equals(kb)
+    assert hashed == [path] and spy.calls == 0
 
 
 @pytest.mark.parametrize("where", ["inside a line", "after the nodes"])

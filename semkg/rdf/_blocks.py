@@ -14,6 +14,7 @@ another layout is read all the same, only slower.
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -241,14 +242,16 @@ def read_blocks(
         Bytes read at a time (default :data:`PIECE`); a piece is cut before
         its last node's first line.
     """
-    size = PIECE if piece is None else piece
     table = NodeTable()
-    # One buffer, refilled in place: a piece is matched where it lies, and
-    # only the unfinished node at its end is moved to the front.
-    buffer = bytearray(size)
-    view = memoryview(buffer)
-    try:
-        with file.open("rb") as handle:
+    with file.open("rb") as handle:
+        # One buffer, refilled in place: a piece is matched where it lies, and
+        # only the unfinished node at its end is moved to the front. A small
+        # file gets a buffer of its size (allocating the largest costs more
+        # than reading a small KB).
+        size = min(PIECE if piece is None else piece, os.fstat(handle.fileno()).st_size + 1)
+        buffer = bytearray(size)
+        view = memoryview(buffer)
+        try:
             filled, ended = 0, False
             while True:
                 while not ended and filled < size:
@@ -265,8 +268,8 @@ def read_blocks(
                 filled = left
                 if ended and not filled:
                     return table
-    finally:
-        view.release()
+        finally:
+            view.release()
 
 
 def _cut(buffer: bytearray, filled: int) -> int:

@@ -7,21 +7,23 @@ pairs some 40 GB of text, minutes to read however it is parsed. So
 nodes' action and object, counts, pseudo-counts and type counts as arrays
 (exactly what :func:`semkg.rdf._blocks.read_blocks` takes from the text),
 the byte offset where the file's nodes begin, and the file's size,
-modification time and :func:`semkg._digest.content_digest`.
+modification time, inode and device and :func:`semkg._digest.content_digest`.
 
 A trusted read (``read_kb(path, trust=True)``) of the file then parses its
 first part only (classes, build record, prior) and takes the nodes from the
 index, when the index still describes the file:
 
-* the file's size and modification time are those recorded when it was
-  written (the file is untouched since, as a compiled Python module is
-  trusted by its source's size and time), or else
+* it is the same file, untouched: the inode, device, size and modification
+  time recorded when it was written (as a compiled Python module is trusted
+  by its source's size and time; an editor or ``sed -i`` that saves by
+  rename gives another inode), or else
 * its content digest is the recorded one (a copy of the file, read in full
-  once to hash it: still several times faster than parsing).
+  once to hash it: still faster than parsing).
 
 Otherwise, or when the index is unreadable or inconsistent, the index is
-ignored and the file is read as text: the index can make a read faster,
-never different. A checked read never uses it: the check exists for files
+ignored and the file is read as text. So the index changes what a read
+returns only for an edit in place that keeps the file's size and restores
+its modification time to the nanosecond. A checked read never uses it: the check exists for files
 one did not write, and an index beside such a file is no more trustworthy
 than the file. The index holds numbers and IRIs only (``numpy.load`` with
 ``allow_pickle=False``), so reading one runs no code from it.
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -61,25 +64,24 @@ def index_path(file: Path) -> Path:
 def write_node_index(
     file: Path,
     nodes: NodeTable,
+    written: os.stat_result,
     *,
     head_bytes: int,
     digest: str,
 ) -> Path:
-    """Write the node index of *file* (just written, its nodes starting at
-    byte *head_bytes*, its content digest *digest*), atomically.
-
-    The file's size and modification time are taken now: write the index
-    right after the file.
-    """
+    """Write the node index of *file*, atomically: its nodes start at byte
+    *head_bytes*, *written* is the file's status as it was written (size,
+    modification time, inode, device) and *digest* its content digest."""
     action, obj, counts = nodes.arrays()
     iris = sorted(nodes.iris, key=nodes.iris.__getitem__)
     pseudo_at = np.fromiter(nodes.pseudo.keys(), np.int64, len(nodes.pseudo))
     types_at = np.fromiter(nodes.types.keys(), np.int64, len(nodes.types))
-    info = file.stat()
     meta = {
         "version": _VERSION,
-        "file_size": info.st_size,
-        "file_mtime_ns": info.st_mtime_ns,
+        "file_size": written.st_size,
+        "file_mtime_ns": written.st_mtime_ns,
+        "file_inode": written.st_ino,
+        "file_device": written.st_dev,
         "file_digest": digest,
         "head_bytes": head_bytes,
         "nodes": nodes.size,
@@ -115,16 +117,16 @@ def read_node_index(file: Path) -> tuple[NodeTable, int] | None:
         return None
     try:
         with np.load(path, allow_pickle=False) as stored:
-            arrays = {name: stored[name] for name in stored.files}
-        meta = json.loads(str(arrays["meta"]))
-        if not isinstance(meta, dict) or meta.get("version") != _VERSION:
-            _ignored(path, "another layout")
-            return None
-        table = _table(arrays, meta)
-        if not _describes(file, meta):
-            _ignored(path, f"{file.name} changed since it was written")
-            return None
-    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as err:
+            # The small entry first: a stale index is refused before its arrays are read.
+            meta = json.loads(str(stored["meta"]))
+            if not isinstance(meta, dict) or meta.get("version") != _VERSION:
+                _ignored(path, "another layout")
+                return None
+            if not _describes(file, meta):
+                _ignored(path, f"{file.name} changed since it was written")
+                return None
+            table = _table({name: stored[name] for name in stored.files}, meta)
+    except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as err:
         _ignored(path, f"unreadable: {err}")
         return None
     return table, int(meta["head_bytes"])
@@ -132,17 +134,21 @@ def read_node_index(file: Path) -> tuple[NodeTable, int] | None:
 
 def _ignored(path: Path, why: str) -> None:
     logger.info("%s: node index not used (%s); the file is read as text", path, why)
-    return None
 
 
 def _describes(file: Path, meta: dict[str, Any]) -> bool:
-    """True when the file's bytes are those the index was written for."""
+    """True when the file's bytes are those the index was written for: the
+    same file, untouched (same inode, device, size and modification time),
+    or else the same bytes (content digest)."""
     info = file.stat()
     if info.st_size != meta["file_size"]:
         return False
-    if info.st_mtime_ns == meta["file_mtime_ns"]:
-        return True
-    return bool(file_digest(file) == meta["file_digest"])
+    same_file = (info.st_ino, info.st_dev, info.st_mtime_ns) == (
+        meta["file_inode"],
+        meta["file_device"],
+        meta["file_mtime_ns"],
+    )
+    return same_file or bool(file_digest(file) == meta["file_digest"])
 
 
 def _table(arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> NodeTable:

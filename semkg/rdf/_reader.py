@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -42,6 +43,8 @@ from semkg.taxonomy import Taxonomy
 __all__ = ["graph_to_kb", "read_kb"]
 
 _MAX_COUNT = 2**53
+#: A software IRI the consistency check takes (``prov:wasAssociatedWith``).
+_SOFTWARE_FORM = re.compile(r"https://w3id\.org/semkg/software/[^\s<>\"{}|\\^`]+")
 
 
 def _shown(value: object) -> str:
@@ -134,6 +137,7 @@ _READ = _INDEXED | {
     for term in (
         RDFS.label,
         PROV.used,
+        PROV.wasAssociatedWith,
         PROV.endedAtTime,
         SEMKG.position,
         SEMKG.action,
@@ -739,9 +743,16 @@ def _read_as_written(file: Path, fmt: str) -> KnowledgeBase | None:
     try:
         index = (_index_blocks(file) if fmt == "nt" else None) or _index_file(file, fmt, None)
         kb = _index_to_kb(index, trust=False)
-        base = kb_base(_build(index))
+        build = _build(index)
+        base = kb_base(build)
+        if check_counts(kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_):
+            return None
+        # The check takes any semkg software IRI (a file of another version):
+        # the file's own is written in the comparison.
+        software = index.all(build, PROV.wasAssociatedWith)
+        recorded = str(software[0]) if len(software) == 1 else None
+        if recorded is None or not _SOFTWARE_FORM.fullmatch(recorded):
+            recorded = None
+        return kb if written_as(kb, file, fmt, base, recorded) else None
     except (SyntaxError, ValueError, OSError, SemkgError):
         return None
-    if check_counts(kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_):
-        return None
-    return kb if written_as(kb, file, fmt, base) else None

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import io
 import itertools
+import logging
 import os
 from collections.abc import Iterator
 from datetime import datetime, timezone
@@ -44,7 +45,7 @@ from semkg._rdfterms import (
     nt_string,
 )
 from semkg.episodes import CountTable
-from semkg.errors import ParameterError
+from semkg.errors import OutputError, ParameterError
 from semkg.kb import KnowledgeBase, check_is_fitted
 from semkg.namespace import DEFAULT_KB_BASE, SEMKG
 from semkg.pairs import PairCounts
@@ -64,6 +65,11 @@ from semkg.stats import Label
 from semkg.taxonomy import Taxonomy
 
 __all__ = ["kb_ntriples", "kb_to_graph", "new_graph", "ntriples_stream", "write_kb"]
+
+logger = logging.getLogger(__name__)
+
+#: The software every file this semkg writes records (``prov:wasAssociatedWith``).
+SOFTWARE_IRI = f"https://w3id.org/semkg/software/{__version__}"
 
 #: Real numbers to format (float64 in either layout; numpy stubs widen slices).
 _Floats = NDArray[np.floating[Any]]
@@ -130,8 +136,11 @@ class _LineParts(NamedTuple):
     iris: ClassIris
 
 
-def _line_parts(kb: KnowledgeBase, base: str, roles: RoleHints | None) -> _LineParts:
-    """:func:`kb_ntriples`'s lines, as the file's first part and its nodes."""
+def _line_parts(
+    kb: KnowledgeBase, base: str, roles: RoleHints | None, software: str | None = None
+) -> _LineParts:
+    """:func:`kb_ntriples`'s lines, as the file's first part and its nodes
+    (*software*: the IRI of the software to record, by default this semkg's)."""
     check_is_fitted(kb)
     check_base(base)
     if roles is not None and (roles.actions, roles.objects) != (kb.actions, kb.objects):
@@ -148,7 +157,7 @@ def _line_parts(kb: KnowledgeBase, base: str, roles: RoleHints | None) -> _LineP
         _class_lines(kb.actions, iris.actions, SEMKG.Action, _action_scores(kb)),
         _class_lines(kb.objects, iris.objects, SEMKG.Object, _object_scores(kb)),
         _taxonomy_lines(kb.taxonomy_, iris),
-        _build_lines(kb, base, ended),
+        _build_lines(kb, base, ended, software or SOFTWARE_IRI),
         _size_correction_lines(kb, base, iris.actions),
     )
     return _LineParts(head, pair_lines, iris)
@@ -248,7 +257,7 @@ def _taxonomy_lines(taxonomy: Taxonomy | None, iris: ClassIris) -> Iterator[str]
         yield f"{nt_iri(iris.by_name[child])} {_SUBCLASS} {nt_iri(iris.by_name[parent])} ."
 
 
-def _build_lines(kb: KnowledgeBase, base: str, ended: str) -> Iterator[str]:
+def _build_lines(kb: KnowledgeBase, base: str, ended: str, software_iri: str) -> Iterator[str]:
     """The KB's provenance: the record, the build activity and its parameters."""
     record, build = nt_iri(base + "knowledgeBase"), nt_iri(base + "build")
     counts, thresholds = _held_counts(kb), kb.thresholds
@@ -258,7 +267,7 @@ def _build_lines(kb: KnowledgeBase, base: str, ended: str) -> Iterator[str]:
     yield f"{build} {_TYPE} {_p(PROV.Activity)} ."
     yield f"{build} {_TYPE} {_p(SEMKG.KnowledgeBaseBuild)} ."
     yield f'{build} {_p(PROV.endedAtTime)} "{ended}"^^<{XSD}dateTime> .'
-    software = nt_iri(f"https://w3id.org/semkg/software/{__version__}")
+    software = nt_iri(software_iri)
     yield f"{build} {_p(PROV.wasAssociatedWith)} {software} ."
     yield f"{build} {_p(SEMKG.decisionRule)} {nt_string(kb.decision_rule.value)} ."
     yield f"{build} {_p(SEMKG.requiredThreshold)} {nt_double(thresholds.required)} ."
@@ -727,20 +736,37 @@ def write_kb(
         raise ParameterError(
             f"unknown RDF format {fmt!r}; expected one of {', '.join(OXIGRAPH_FORMATS)}"
         )
-    indexed = node_index and fmt == "nt" and kb.layout_ == "sparse"
-    digest = ChunkedDigest() if indexed else None
+    digest = ChunkedDigest() if node_index and fmt == "nt" and kb.layout_ == "sparse" else None
     with atomic_write(target, binary=True) as handle:
         emitted = _emit(kb, handle, fmt, base, digest)
-    if indexed and digest is not None:
-        write_node_index(
-            target,
-            _stored_node_table(kb, emitted.iris),
-            head_bytes=emitted.head_bytes,
-            digest=digest.hexdigest(),
-        )
-    else:
-        remove_node_index(target)  # it would describe the file this one replaced
+        handle.flush()
+        # The file's identity as written (a rename keeps its inode and time).
+        written = os.fstat(handle.fileno())
+    remove_node_index(target)  # it describes the file this one replaced
+    if digest is not None:
+        _write_index(target, written, _stored_node_table(kb, emitted.iris), emitted, digest)
     return target
+
+
+def _write_index(
+    target: Path,
+    written: os.stat_result,
+    nodes: NodeTable,
+    emitted: _Emitted,
+    digest: ChunkedDigest,
+) -> None:
+    """Write the node index of *target*, unless another file took its place
+    since; a failure to write it leaves the KB file without one (the KB is
+    complete: the index only makes reading it faster)."""
+    try:
+        now = target.stat()
+        if (now.st_ino, now.st_dev) != (written.st_ino, written.st_dev):
+            return
+        write_node_index(
+            target, nodes, written, head_bytes=emitted.head_bytes, digest=digest.hexdigest()
+        )
+    except OutputError as err:
+        logger.warning("%s; the KB is written, without its node index", err)
 
 
 class _Emitted(NamedTuple):
@@ -752,11 +778,16 @@ class _Emitted(NamedTuple):
 
 
 def _emit(
-    kb: KnowledgeBase, handle: IO[bytes], fmt: str, base: str, digest: ChunkedDigest | None
+    kb: KnowledgeBase,
+    handle: IO[bytes],
+    fmt: str,
+    base: str,
+    digest: ChunkedDigest | None,
+    software: str | None = None,
 ) -> _Emitted:
     """Write the KB in format *fmt* to *handle*: N-Triples directly (hashed
     into *digest*), other formats through Oxigraph's streaming serialiser."""
-    parts = _line_parts(kb, base, None)
+    parts = _line_parts(kb, base, None, software)
     if fmt == "nt":
         head_bytes = _write_lines(handle, parts.head, digest)
         _write_lines(handle, parts.pairs, digest)
@@ -790,13 +821,16 @@ class _ComparingSink:
         """Nothing is buffered."""
 
 
-def written_as(kb: KnowledgeBase, path: Path, fmt: str, base: str) -> bool:
+def written_as(
+    kb: KnowledgeBase, path: Path, fmt: str, base: str, software: str | None = None
+) -> bool:
     """True when the file at *path* holds exactly the bytes :func:`write_kb`
-    writes for *kb* in format *fmt* under *base*, compared as they are
-    formatted (memory stays that of one action's nodes)."""
+    writes for *kb* in format *fmt* under *base* (recording *software* as
+    the software that wrote it), compared as they are formatted: no more
+    than one action's lines are held."""
     with path.open("rb") as reading:
         try:
-            _emit(kb, cast("IO[bytes]", _ComparingSink(reading)), fmt, base, None)
+            _emit(kb, cast("IO[bytes]", _ComparingSink(reading)), fmt, base, None, software)
         except _Differs:
             return False
         return reading.read(1) == b""
