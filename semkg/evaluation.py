@@ -565,12 +565,20 @@ class FoldFitter:
     """The KB of each cross-validation fold, from counts made once.
 
     ``fit(test)`` equals ``KnowledgeBase(**params).fit(episodes.select(~test))``
-    (to rounding, see ``tests/test_evaluation.py``) but counts nothing per
-    fold: the per-calibration-fold sufficient statistics of all episodes
-    (:class:`~semkg.recognition.FoldStatistics`) are made once per grouping,
-    and a fold's are the total minus those of its held-out episodes. The
-    calibration folds are a function of each episode's group label, so
-    they are the ones a fit on the training episodes alone would use.
+    (the same counts; under the hierarchical prior, the same prior maxima
+    to the fits' tolerance, see ``tests/test_evaluation.py``) but counts
+    nothing per fold: the per-calibration-fold sufficient statistics of all
+    episodes (:class:`~semkg.recognition.FoldStatistics`) are made once per
+    grouping, and a fold's are the total minus those of its held-out
+    episodes. The calibration folds are a function of each episode's group
+    label, so they are the ones a fit on the training episodes alone would
+    use.
+
+    Work shared between folds is done once: the distinct observations of
+    the episodes (each scored once per scorer), the prior fitted to all
+    episodes (where every fold's prior search starts) and, when the
+    held-out episodes lie in one calibration fold, that fold's scorer
+    (fitted on all episodes but the fold's, whichever group is held out).
 
     Parameters
     ----------
