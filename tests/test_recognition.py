@@ -331,3 +331,32 @@ def test_statistics_without_held_out_episodes_equal_the_difference() -> None:
             assert np.array_equal(mine.type_counts, theirs.type_counts)
             assert np.array_equal(mine.size_counts, theirs.size_counts)
             assert np.array_equal(mine.per_action, theirs.per_action)
+
+
+@pytest.mark.parametrize("typed", [False, True])
+def test_observation_index_names_each_distinct_observation_once(typed: bool) -> None:
+    from semkg.recognition import ObservationIndex, Observations
+
+    episodes = thesis_episodes()
+    index = ObservationIndex.of(episodes, with_types=typed)
+    batch = Observations.from_episodes(episodes, with_types=typed)
+
+    def entries(obs: Observations, r: int) -> list[tuple[int, int]]:
+        on = obs.row == r
+        return list(zip(obs.obj[on].tolist(), obs.kind[on].tolist(), strict=True))
+
+    seen: dict[int, list[tuple[int, int]]] = {}
+    for e in range(len(episodes)):
+        mine = entries(batch, e)
+        code = int(index.codes[e])
+        # Equal observations share a code, different ones do not.
+        assert seen.setdefault(code, mine) == mine
+        assert index.sizes[e] == len(mine)
+    assert len(seen) == index.distinct.count < len(episodes)
+    codes = np.array(sorted(seen)[::-1], np.intp)
+    chosen = index.select(codes)
+    assert chosen.count == codes.size
+    for r, code in enumerate(codes.tolist()):
+        assert entries(chosen, r) == seen[code]
+    empty = ObservationIndex.of(episodes.select(np.zeros(len(episodes), bool)), with_types=typed)
+    assert empty.codes.size == 0 and empty.select(np.zeros(0, np.intp)).count == 0
