@@ -1,0 +1,82 @@
+"""Time of ``semkg evaluate`` on EPIC-KITCHENS-100 (leave one participant out, 32 folds).
+
+Runs the command as a user does, in a fresh interpreter, and prints its wall
+time, its CPU time (user + system, from the child's resource usage) and the
+share of a core it got, against the goal of 3 s of wall time. With
+``--profile``, it then runs the same cross-validation in this process under
+cProfile and prints the functions that took the most time, cumulatively.
+
+Run: ``python benchmarks/bench_evaluate.py [--data ../shared/data] [--profile]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import platform
+import pstats
+import resource
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+GOAL_SECONDS = 3.0
+
+
+def timed(command: list[str]) -> tuple[float, float]:
+    """Wall and CPU seconds of *command* (its output discarded)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def profile(segments: Path, lines: int) -> None:
+    """cProfile of the cross-validation the command runs, top *lines* by cumulative time."""
+    from semkg import KnowledgeBase
+    from semkg.datasets import load_dataset
+    from semkg.episodes import EpisodeSet
+    from semkg.evaluation import cross_validate
+
+    episodes = load_dataset([segments], kind="auto")
+    assert isinstance(episodes, EpisodeSet)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    cross_validate(KnowledgeBase(), episodes, groups="participant")
+    profiler.disable()
+    pstats.Stats(profiler).sort_stats("cumulative").print_stats(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path("../shared/data"))
+    parser.add_argument("--profile", action="store_true", help="also print a cProfile table")
+    parser.add_argument("--lines", type=int, default=30, help="rows of the cProfile table")
+    args = parser.parse_args()
+    segments = args.data / "epic100" / "segments.csv"
+    if not segments.is_file():
+        sys.exit(f"{segments}: no EPIC-KITCHENS-100 segments (see --data)")
+    load = os.getloadavg()[0]
+    wall, cpu = timed([sys.executable, "-m", "semkg", "evaluate", str(segments)])
+    print(
+        f"# {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after"
+    )
+    print(f"{'command':<40} {'wall s':>7} {'CPU s':>7} {'core':>5} {'goal s':>7}")
+    print(
+        f"{'semkg evaluate segments.csv':<40} {wall:>7.1f} {cpu:>7.1f} "
+        f"{cpu / wall:>5.0%} {GOAL_SECONDS:>7.1f}"
+    )
+    if args.profile:
+        profile(segments, args.lines)
+
+
+if __name__ == "__main__":
+    main()
