@@ -194,9 +194,9 @@ def _table(arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> NodeTable:
         raise ValueError("counts must not be negative")
     return NodeTable.of(
         [str(iri) for iri in iris.tolist()],
-        action.astype(np.int64),
-        obj.astype(np.int64),
-        counts.astype(np.int64),
+        action.astype(np.int64, copy=False),
+        obj.astype(np.int64, copy=False),
+        counts.astype(np.int64, copy=False),
         {
             int(n): (float(a), float(b))
             for n, (a, b) in zip(pseudo_at.tolist(), pseudo.tolist(), strict=True)

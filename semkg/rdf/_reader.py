@@ -326,6 +326,9 @@ def _index_to_kb(index: _TripleIndex, *, trust: bool = False) -> KnowledgeBase:
     if sparse:
         nodes = _index_nodes(index, NodeTable() if index.nodes is None else index.nodes)
         counts, pseudo, type_counts = _stored_pairs(nodes, index.where, actions, objects, shared)
+        # The counts hold the nodes now: the table goes before the fit needs its memory.
+        del nodes
+        index.nodes = None
     else:
         arrays, pseudo, type_counts = _pairs(index, actions, objects)
         counts = CountTable(
