@@ -32,6 +32,7 @@ __all__ = [
     "DEFAULT_STYLES",
     "OutputFormat",
     "Progress",
+    "add_dataset_inputs",
     "add_format_option",
     "add_kb_option",
     "add_rule_option",
@@ -322,3 +323,23 @@ def emit_rows(
             cells.append(f"[{style}]{escape(text)}[/]" if style else escape(text))
         table.add_row(*cells)
     console.print(table)
+
+
+def add_dataset_inputs(parser: argparse.ArgumentParser) -> None:
+    """The ``INPUT...`` and ``--dataset`` arguments of commands that read any dataset."""
+    # Imported here: the commands that read no dataset do not load its readers.
+    from semkg.datasets import DatasetKind
+
+    parser.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="episodes tables (or folders of them), EPIC segments, ALFRED subgoals, "
+        "traj_data.json files or a folder holding them",
+    )
+    parser.add_argument(
+        "--dataset",
+        choices=[k.value for k in DatasetKind],
+        default="auto",
+        help="input kind (default: detected from each file)",
+    )

@@ -8,6 +8,7 @@ from typing import Any
 
 from semkg.cli._common import (
     OutputFormat,
+    add_dataset_inputs,
     add_format_option,
     add_rule_option,
     at_least,
@@ -16,14 +17,14 @@ from semkg.cli._common import (
     progress_bar,
 )
 from semkg.confounds import Correction, Factor, detection_limit, find_confounds
-from semkg.datasets import DatasetKind, load_dataset
+from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
 from semkg.kb import KnowledgeBase
 from semkg.planning import recording_plan, undecided_pairs
 from semkg.taxonomy import load_taxonomy
 
-__all__ = ["add_dataset_inputs", "analysis", "register", "run"]
+__all__ = ["analysis", "register", "run"]
 
 _EXAMPLES = """\
 examples:
@@ -149,23 +150,6 @@ def analysis(
         is not None
     ]
     return payload, limits
-
-
-def add_dataset_inputs(parser: argparse.ArgumentParser) -> None:
-    """The ``INPUT...`` and ``--dataset`` arguments of commands that read any dataset."""
-    parser.add_argument(
-        "inputs",
-        nargs="+",
-        metavar="INPUT",
-        help="episodes tables (or folders of them), EPIC segments, ALFRED subgoals, "
-        "traj_data.json files or a folder holding them",
-    )
-    parser.add_argument(
-        "--dataset",
-        choices=[k.value for k in DatasetKind],
-        default="auto",
-        help="input kind (default: detected from each file)",
-    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,13 +8,13 @@ from typing import Any
 
 from semkg.cli._common import (
     OutputFormat,
+    add_dataset_inputs,
     add_format_option,
     at_least,
     emit_json,
     emit_rows,
     progress_bar,
 )
-from semkg.cli.analyze import add_dataset_inputs
 from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
