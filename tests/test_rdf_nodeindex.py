@@ -74,6 +74,17 @@ def _same_nodes(got: _blocks.NodeTable, want: _blocks.NodeTable) -> None:
     assert got.types == want.types
 
 
+def _arrays(index: Path) -> dict[str, Any]:
+    """The arrays of a node index, to damage."""
+    with np.load(index, allow_pickle=False) as stored:
+        return {name: stored[name] for name in stored.files}
+
+
+def _save(index: Path, arrays: dict[str, Any]) -> None:
+    with index.open("wb") as handle:
+        np.savez(handle, **arrays)
+
+
 def test_the_index_holds_what_the_text_gives(written: tuple[KnowledgeBase, Path]) -> None:
     kb, path = written
     assert index_path(path).name == "kb.nt" + INDEX_SUFFIX
@@ -131,12 +142,10 @@ def _lie_in_index(path: Path) -> None:
     """Rewrite the index with one more episode on its first node (as a
     hand-made index could): only a read that uses it sees the difference."""
     target = index_path(path)
-    with np.load(target, allow_pickle=False) as stored:
-        arrays = {name: stored[name] for name in stored.files}
+    arrays = _arrays(target)
     arrays["counts"][0, 0] += 1
     info = path.stat()
-    with target.open("wb") as handle:
-        np.savez(handle, **arrays)
+    _save(target, arrays)
     os.utime(path, ns=(info.st_atime_ns, info.st_mtime_ns))
 
 
@@ -195,8 +204,7 @@ def test_a_damaged_index_is_ignored(
 ) -> None:
     kb, path = written
     target = index_path(path)
-    with np.load(target, allow_pickle=False) as stored:
-        arrays = {name: stored[name] for name in stored.files}
+    arrays = _arrays(target)
     meta = json.loads(str(arrays["meta"]))
     if damage == "empty":
         target.write_bytes(b"")
@@ -216,8 +224,7 @@ def test_a_damaged_index_is_ignored(
         elif damage == "missing array":
             del arrays["types"]
         arrays["meta"] = np.array(json.dumps(meta))
-        with target.open("wb") as handle:
-            np.savez(handle, **arrays)
+        _save(target, arrays)
     assert read_node_index(path) is None
     spy = _Spy(monkeypatch)
     assert read_kb(path, trust=True).equals(kb)
@@ -227,11 +234,9 @@ def test_a_damaged_index_is_ignored(
 def test_an_index_of_pickled_objects_is_not_loaded(written: tuple[KnowledgeBase, Path]) -> None:
     kb, path = written
     target = index_path(path)
-    with np.load(target, allow_pickle=False) as stored:
-        arrays = {name: stored[name] for name in stored.files}
+    arrays = _arrays(target)
     arrays["iris"] = np.array([object()], dtype=object)
-    with target.open("wb") as handle:
-        np.savez(handle, **arrays)
+    _save(target, arrays)
     assert read_node_index(path) is None
     assert read_kb(path, trust=True).equals(kb)
 
@@ -323,13 +328,11 @@ def test_an_index_with_a_wrong_offset_falls_back_to_the_text(
 ) -> None:
     kb, path = written
     target = index_path(path)
-    with np.load(target, allow_pickle=False) as stored:
-        arrays = {name: stored[name] for name in stored.files}
+    arrays = _arrays(target)
     meta = json.loads(str(arrays["meta"]))
     meta["head_bytes"] = meta["head_bytes"] - 7 if where == "inside a line" else meta["file_size"]
     arrays["meta"] = np.array(json.dumps(meta))
-    with target.open("wb") as handle:
-        np.savez(handle, **arrays)
+    _save(target, arrays)
     assert read_node_index(path) is not None  # the index itself is well formed
     spy = _Spy(monkeypatch)
     assert read_kb(path, trust=True).equals(kb)
