@@ -104,8 +104,13 @@ def write_node_index(
 
 
 def remove_node_index(file: Path) -> None:
-    """Remove the node index of *file*, if any (the file was written without one)."""
-    index_path(file).unlink(missing_ok=True)
+    """Remove the node index of *file*, if any. One that cannot be removed is
+    left with a warning: it describes another file, so no read uses it."""
+    path = index_path(file)
+    try:
+        path.unlink(missing_ok=True)
+    except OSError as err:
+        logger.warning("%s: an old node index cannot be removed (%s)", path, err.strerror)
 
 
 def read_node_index(file: Path) -> tuple[NodeTable, int] | None:

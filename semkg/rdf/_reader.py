@@ -664,7 +664,9 @@ def read_kb(
     Unless *trust* is true, the KB is then checked (:mod:`semkg.consistency`):
     every stored node and number must be what semkg writes for the counts
     and parameters the file records, so no reader of the file can get an
-    answer the counts do not support.
+    answer the counts do not support. A file semkg wrote is compared with
+    the writer's output for those counts byte for byte, none of its triples
+    kept; any other file statement by statement.
 
     Parameters
     ----------
@@ -672,9 +674,9 @@ def read_kb(
         Skip the consistency check (faster on large KBs one has written
         oneself). A trusted read of a sparse KB's N-Triples also takes the
         stored nodes from the node index :func:`write_kb` wrote beside the
-        file (``NAME.nt.semkg-nodes.npz``), when the file is unchanged
-        since (same size and modification time, or else the same content
-        digest); otherwise it parses them.
+        file (``NAME.nt.semkg-nodes.npz``), when it is the same file,
+        untouched (same inode, size and modification time), or a copy with
+        the same content digest; otherwise it parses them.
 
     Raises
     ------

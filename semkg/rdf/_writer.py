@@ -722,8 +722,9 @@ def write_kb(
         For a sparse KB written as N-Triples, also write its stored nodes
         as arrays beside the file (``NAME.nt.semkg-nodes.npz``), which a
         trusted read of the unchanged file takes instead of parsing them
-        (see :func:`read_kb`). Any other write removes a node index left
-        beside *path*, which would no longer describe it.
+        (see :func:`read_kb`). Every write first removes the node index
+        an earlier write left beside *path*, which would describe another
+        file.
 
     Raises
     ------
@@ -767,6 +768,8 @@ def _write_index(
         )
     except OutputError as err:
         logger.warning("%s; the KB is written, without its node index", err)
+    except OSError as err:  # the file went away meanwhile
+        logger.warning("%s: %s; the KB's node index is not written", target, err.strerror)
 
 
 class _Emitted(NamedTuple):
