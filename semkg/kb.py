@@ -74,6 +74,7 @@ from semkg.stats import (
     DecisionRule,
     Label,
     Thresholds,
+    complete_decision,
     decide,
 )
 from semkg.tables import load_pair_tables
@@ -99,6 +100,9 @@ AUTO_SPARSE_DENSITY = 0.25
 DENSE_VIEW_PAIRS = 2_000_000
 
 # The (A, O) attributes a sparse KB computes on first access (see __getattr__).
+#: A dense KB's attributes computed on first access (see ``_complete_dense``).
+_DEFERRED_DENSE = frozenset({"lower_", "upper_", "episodes_needed_"})
+
 _DENSE_VIEWS = frozenset(
     {
         "counts_",
@@ -494,8 +498,13 @@ class KnowledgeBase:
             rule,
             thresholds,
             criterion_prior=(base_alpha, base_beta),
+            # Completed on first access (_complete_dense): many fits (the
+            # calibration's folds) never read them.
+            episodes_needed=False,
+            interval=False,
         )
         posterior = decision.posterior
+        self._fitted_decision = (rule, thresholds)
 
         self.counts_ = counts
         self.episodes_ = episodes
@@ -511,10 +520,7 @@ class KnowledgeBase:
         self.confidence_ = decision.confidence
         self.masses_ = decision.masses
         self.undecided_ = decision.undecided
-        self.episodes_needed_ = decision.episodes_needed
         self.mean_ = np.asarray(posterior.mean(), np.float64)
-        self.lower_ = decision.lower
-        self.upper_ = decision.upper
         self._learn_recognition(counts, episodes, restored)
 
     def _recognition_inputs(
@@ -724,7 +730,29 @@ class KnowledgeBase:
             table = state["counts_"]
             state[name] = PairCounts.from_table(table, keep=np.ones(table.shape, bool))
             return state[name]
+        if layout == "dense" and name in _DEFERRED_DENSE:
+            self._complete_dense()
+            return state[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _complete_dense(self) -> None:
+        """A dense KB's credible intervals and episodes to decide, computed
+        with the thresholds of its fit: the numbers :func:`decide` gives."""
+        shape = self.labels_.shape
+        lower, upper, needed = complete_decision(
+            self.posterior_.alpha.ravel(),
+            self.posterior_.beta.ravel(),
+            self.masses_.reshape(-1, 3),
+            self.undecided_.ravel(),
+            self._fitted_decision[1],
+            episodes_needed=True,
+        )
+        assert needed is not None
+        self.__dict__.update(
+            lower_=lower.reshape(shape),
+            upper_=upper.reshape(shape),
+            episodes_needed_=needed.reshape(shape),
+        )
 
     def _materialise(self) -> None:
         """Build the ``(A, O)`` attributes of a sparse KB (small KBs only)."""

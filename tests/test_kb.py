@@ -318,3 +318,33 @@ def test_a_fitted_kb_pickles_and_answers_the_same() -> None:
             asked, closed_world=closed_world
         )
     assert "not fitted" in repr(pickle.loads(pickle.dumps(KnowledgeBase())))
+
+
+@pytest.mark.parametrize("rule", ["bayes", "thesis"])
+def test_intervals_and_episodes_to_decide_computed_on_access_are_those_of_the_fit(
+    rule: str,
+) -> None:
+    import pickle
+
+    from semkg.episodes import CRITERIA
+    from semkg.stats import decide
+
+    kb = KnowledgeBase(layout="dense", rule=rule, decisive=0.95).fit(thesis_episodes())
+    assert "lower_" not in vars(kb)  # not computed by the fit
+    counts = kb.counts_
+    eager = decide(
+        counts.involved,
+        counts.episodes,
+        np.stack([counts.criterion(c) for c in CRITERIA], axis=-1),
+        (kb.prior_alpha_, kb.prior_beta_),
+        DecisionRule(rule),
+        kb.thresholds,
+        criterion_prior=(kb.prior_alpha_ - kb.pseudo_alpha_, kb.prior_beta_ - kb.pseudo_beta_),
+    )
+    kb.decisive = 0.5  # a parameter set after the fit: the fit's thresholds count
+    again = pickle.loads(pickle.dumps(kb))
+    for got in (kb, again):
+        np.testing.assert_array_equal(got.lower_, eager.lower)
+        np.testing.assert_array_equal(got.upper_, eager.upper)
+        np.testing.assert_array_equal(got.episodes_needed_, eager.episodes_needed)
+    assert (eager.episodes_needed > 0).any() and np.isfinite(eager.lower).all()
