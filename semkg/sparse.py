@@ -155,34 +155,19 @@ def decide_pairs(
     )
 
 
-#: Stored pairs completed at a time by :func:`complete_pairs`.
-COMPLETE_BLOCK = 1 << 17
-
-
 def complete_pairs(
     values: PairValues, thresholds: Thresholds, *, episodes_needed: bool
 ) -> PairValues:
     """*values* labelled without interval (and episodes to decide), completed:
-    exactly the numbers :func:`decide_pairs` would have given with them.
-
-    The pairs are completed a block at a time: the search for episodes to
-    decide sums a predictive over up to a thousand outcomes per pair, which
-    over every stored pair at once would hold gigabytes."""
-    size = len(values.alpha)
-    lower, upper = np.empty(size), np.empty(size)
-    needed = np.empty(size) if episodes_needed else None
-    for start in range(0, size, COMPLETE_BLOCK):
-        block = slice(start, start + COMPLETE_BLOCK)
-        lower[block], upper[block], block_needed = complete_decision(
-            values.alpha[block],
-            values.beta[block],
-            values.masses[block],
-            values.undecided[block],
-            thresholds,
-            episodes_needed=episodes_needed,
-        )
-        if needed is not None and block_needed is not None:
-            needed[block] = block_needed
+    exactly the numbers :func:`decide_pairs` would have given with them."""
+    lower, upper, needed = complete_decision(
+        values.alpha,
+        values.beta,
+        values.masses,
+        values.undecided,
+        thresholds,
+        episodes_needed=episodes_needed,
+    )
     if needed is None:
         return replace(values, lower=lower, upper=upper)
     return replace(values, lower=lower, upper=upper, episodes_needed=needed)

@@ -534,6 +534,12 @@ def decide(
     )
 
 
+#: Pairs completed at a time by :func:`complete_decision`: the search for
+#: episodes to decide sums a predictive over up to a thousand outcomes per
+#: pair, which over millions of pairs at once would hold gigabytes.
+COMPLETE_BLOCK = 1 << 17
+
+
 def complete_decision(
     alpha: FloatArray,
     beta: FloatArray,
@@ -545,6 +551,9 @@ def complete_decision(
 ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """The credible interval and (if asked) episodes to decide of pairs that
     :func:`decide` labelled without them: the same numbers it would have given.
+
+    The pairs are completed :data:`COMPLETE_BLOCK` at a time (each pair's
+    numbers depend on that pair alone).
 
     Parameters
     ----------
@@ -560,6 +569,26 @@ def complete_decision(
     """
     a = np.asarray(alpha, np.float64)
     b = np.asarray(beta, np.float64)
+    lower, upper = np.empty(a.shape), np.empty(a.shape)
+    needed = np.empty(a.shape) if episodes_needed else None
+    for start in range(0, a.shape[0], COMPLETE_BLOCK):
+        rows = slice(start, start + COMPLETE_BLOCK)
+        lower[rows], upper[rows], block_needed = _complete_block(
+            a[rows], b[rows], masses[rows], undecided[rows], thresholds, episodes_needed
+        )
+        if needed is not None and block_needed is not None:
+            needed[rows] = block_needed
+    return lower, upper, needed
+
+
+def _complete_block(
+    a: FloatArray,
+    b: FloatArray,
+    masses: FloatArray,
+    undecided: NDArray[np.bool_],
+    thresholds: Thresholds,
+    episodes_needed: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     tail = (1.0 - thresholds.credible) / 2.0
     lower = np.asarray(special.betaincinv(a, b, tail), np.float64)
     upper = np.asarray(special.betaincinv(a, b, 1.0 - tail), np.float64)

@@ -213,6 +213,8 @@ def test_writing_streams(tmp_path: Path) -> None:
         n, k, k, rng.binomial(k, 0.5), k,
     )  # fmt: skip
     kb = KnowledgeBase(prior="uniform").fit(table)
+    # The episodes to decide are the fit's numbers, computed when first read: not the writer's.
+    assert kb.episodes_needed_.shape == table.shape
     for suffix in (".nt", ".ttl"):
         tracemalloc.start()
         try:

@@ -325,11 +325,11 @@ def test_a_sparse_kb_shows_in_a_notebook_without_dense_arrays() -> None:
 def test_stored_pairs_completed_in_blocks_are_completed_alike(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from semkg import sparse
+    from semkg import stats
 
     episodes = thesis_episodes()
     whole = KnowledgeBase(layout="sparse").fit(episodes).pairs_
-    monkeypatch.setattr(sparse, "COMPLETE_BLOCK", 3)  # many blocks, the last one short
+    monkeypatch.setattr(stats, "COMPLETE_BLOCK", 3)  # many blocks, the last one short
     blocked = KnowledgeBase(layout="sparse").fit(episodes).pairs_
     assert whole is not None and blocked is not None and len(whole.alpha) > 6
     for name in ("lower", "upper", "episodes_needed"):
