@@ -235,34 +235,7 @@ def main() -> None:
     # collector from walking them during every timed run of either engine.
     gc.collect()
     gc.freeze()
-    given = ["object 1", f"object {args.objects // 50}", f"object {args.objects * 3 // 10}"]
-    cases: dict[str, Case] = {
-        f"objects_for_action ({args.objects:,} rows)": (
-            "objects_for_action",
-            {"actionLabel": "action 7"},
-            partial(kb.objects_for, "action 7"),
-        ),
-        "relevant_objects_for_action": (
-            "relevant_objects_for_action",
-            {"actionLabel": "action 7"},
-            partial(_relevant, kb, "action 7"),
-        ),
-        "required_objects_for_action": (
-            "required_objects_for_action",
-            {"actionLabel": "action 7"},
-            partial(kb.objects_for, "action 7"),
-        ),
-        "actions_for_objects (3 objects)": (
-            "actions_for_objects",
-            {"objectLabel": given},
-            partial(kb.actions_for, given),
-        ),
-        "actions_for_objects closed world": (
-            "actions_for_objects",
-            {"objectLabel": given, "closedWorld": True},
-            partial(kb.actions_for, given, closed_world=True),
-        ),
-    }
+    cases = query_cases(kb, args.objects)
     print(f"\nmedian of {args.runs} runs (ms), through semkg.sparql.run:")
     print(
         f"{'query':36} {'python API':>10} {'oxigraph':>10} {'rdflib':>10} {'rdflib/oxigraph':>16}"
@@ -343,6 +316,50 @@ def baseline(
         )
 
 
+def query_cases(kb: KnowledgeBase, objects: int, *, page: bool = False) -> dict[str, Case]:
+    """The named queries timed, each with its parameters and the Python call
+    that answers the same question (*page*: also a page of 50 objects)."""
+    given = ["object 1", f"object {objects // 50}", f"object {objects * 3 // 10}"]
+    cases: dict[str, Case] = {
+        f"objects_for_action ({objects:,} rows)": (
+            "objects_for_action",
+            {"actionLabel": "action 7"},
+            partial(kb.objects_for, "action 7"),
+        ),
+    }
+    if page:
+        cases["objects_for_action, a page of 50"] = (
+            "objects_for_action",
+            {"actionLabel": "action 7", "limit": 50, "offset": 50},
+            partial(kb.objects_for, "action 7", limit=50, offset=50),
+        )
+    cases.update(
+        {
+            "relevant_objects_for_action": (
+                "relevant_objects_for_action",
+                {"actionLabel": "action 7"},
+                partial(_relevant, kb, "action 7"),
+            ),
+            "required_objects_for_action": (
+                "required_objects_for_action",
+                {"actionLabel": "action 7"},
+                partial(kb.objects_for, "action 7"),
+            ),
+            "actions_for_objects (3 objects)": (
+                "actions_for_objects",
+                {"objectLabel": given},
+                partial(kb.actions_for, given),
+            ),
+            "actions_for_objects closed world": (
+                "actions_for_objects",
+                {"objectLabel": given, "closedWorld": True},
+                partial(kb.actions_for, given, closed_world=True),
+            ),
+        }
+    )
+    return cases
+
+
 def sparse_rows(actions: int, objects: int, evidence: float, runs: int) -> None:
     """The named queries on a sparse KB file, where most pairs have no node."""
     table = synthetic_counts(actions, objects, seed=1)
@@ -359,39 +376,7 @@ def sparse_rows(actions: int, objects: int, evidence: float, runs: int) -> None:
         f"with evidence ({evidence:.0%}): fit {fitted:.1f} s, into Oxigraph {loaded:.1f} s "
         f"({len(backend.store):,} quads)"
     )
-    given = ["object 1", f"object {objects // 50}", f"object {objects * 3 // 10}"]
-    cases: dict[str, Case] = {
-        f"objects_for_action ({objects:,} rows)": (
-            "objects_for_action",
-            {"actionLabel": "action 7"},
-            partial(kb.objects_for, "action 7"),
-        ),
-        "objects_for_action, a page of 50": (
-            "objects_for_action",
-            {"actionLabel": "action 7", "limit": 50, "offset": 50},
-            partial(kb.objects_for, "action 7", limit=50, offset=50),
-        ),
-        "relevant_objects_for_action": (
-            "relevant_objects_for_action",
-            {"actionLabel": "action 7"},
-            partial(_relevant, kb, "action 7"),
-        ),
-        "required_objects_for_action": (
-            "required_objects_for_action",
-            {"actionLabel": "action 7"},
-            partial(kb.objects_for, "action 7"),
-        ),
-        "actions_for_objects (3 objects)": (
-            "actions_for_objects",
-            {"objectLabel": given},
-            partial(kb.actions_for, given),
-        ),
-        "actions_for_objects closed world": (
-            "actions_for_objects",
-            {"objectLabel": given, "closedWorld": True},
-            partial(kb.actions_for, given, closed_world=True),
-        ),
-    }
+    cases = query_cases(kb, objects, page=True)
     print(f"median of {runs} runs (ms), Oxigraph through semkg.sparql.run:")
     print(f"{'query':36} {'rows':>6} {'python API':>10} {'oxigraph':>10} {'x API':>6}")
     for label, (name, params, api) in cases.items():
