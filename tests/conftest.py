@@ -130,3 +130,21 @@ def write(path: Path, text: str) -> Path:
     """Write *text* (dedented by the caller) and return the path."""
     path.write_text(text, encoding="utf-8")
     return path
+
+
+@pytest.fixture(scope="module")
+def dask_client() -> Iterator[object]:
+    """A dask client of a ``LocalCluster`` of two thread workers on 127.0.0.1,
+    for the module; tests without the ``distributed`` extra are skipped."""
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            processes=False,
+            host="127.0.0.1",
+            protocol="tcp",
+            dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        yield client

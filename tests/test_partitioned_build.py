@@ -10,7 +10,6 @@ import csv
 import json
 import re
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -33,21 +32,6 @@ pq = pytest.importorskip("pyarrow.parquet")
 from semkg.partitioned import fit_partitioned  # noqa: E402  (after the skips)
 
 Rows = list[dict[str, str]]
-
-
-@pytest.fixture(scope="module")
-def client() -> Iterator[object]:
-    with (
-        distributed.LocalCluster(
-            n_workers=2,
-            processes=False,
-            host="127.0.0.1",
-            protocol="tcp",
-            dashboard_address=None,
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        yield client
 
 
 @pytest.fixture(scope="module")
@@ -107,10 +91,10 @@ def without_times(path: Path) -> str:
     ids=["defaults", "flat-prior", "taxonomy-pseudo-counts"],
 )
 def test_partitioned_equals_single_process(
-    client: object, files: list[Path], tmp_path: Path, params: dict[str, object]
+    dask_client: object, files: list[Path], tmp_path: Path, params: dict[str, object]
 ) -> None:
     single = KnowledgeBase(**params).fit(files)
-    parted = fit_partitioned(KnowledgeBase(**params), files, client=client)
+    parted = fit_partitioned(KnowledgeBase(**params), files, client=dask_client)
     assert single.temperatures_.source == "cross-validation"
     assert parted.equals(single)
     assert parted.temperatures_ == single.temperatures_
@@ -122,7 +106,7 @@ def test_partitioned_equals_single_process(
 
 
 def test_partitioned_unchanged_by_file_order_of_rows(
-    client: object, rows: Rows, tmp_path: Path
+    dask_client: object, rows: Rows, tmp_path: Path
 ) -> None:
     # Rows shuffled inside the files: same KB as the single process on the same files.
     chunks = split_by_episode(rows, 3)
@@ -131,24 +115,28 @@ def test_partitioned_unchanged_by_file_order_of_rows(
         write_table(tmp_path / f"s{i}.parquet", [chunk[j] for j in rng.permutation(len(chunk))])
         for i, chunk in enumerate(chunks)
     ]
-    assert fit_partitioned(KnowledgeBase(), files, client=client).equals(KnowledgeBase().fit(files))
+    assert fit_partitioned(KnowledgeBase(), files, client=dask_client).equals(
+        KnowledgeBase().fit(files)
+    )
 
 
-def test_count_tables_are_pooled_like_the_single_process(client: object, files: list[Path]) -> None:
+def test_count_tables_are_pooled_like_the_single_process(
+    dask_client: object, files: list[Path]
+) -> None:
     inputs = [*files[:2], DATA / "fig4_6_counts.csv"]
     single = KnowledgeBase().fit(inputs)
-    parted = fit_partitioned(KnowledgeBase(), inputs, client=client)
+    parted = fit_partitioned(KnowledgeBase(), inputs, client=dask_client)
     assert parted.equals(single) and parted.episodes_ is None
 
 
 def test_errors_are_the_single_process_errors(
-    client: object, rows: Rows, files: list[Path], tmp_path: Path
+    dask_client: object, rows: Rows, files: list[Path], tmp_path: Path
 ) -> None:
     shared = write_table(tmp_path / "again.parquet", rows[:3])
     with pytest.raises(EpisodeFormatError) as single:
         load_tables([*files, shared])
     with pytest.raises(EpisodeFormatError) as parted:
-        fit_partitioned(KnowledgeBase(), [*files, shared], client=client)
+        fit_partitioned(KnowledgeBase(), [*files, shared], client=dask_client)
     assert str(parted.value) == str(single.value)
     assert "occurs in more than one input" in str(single.value)
 
@@ -156,17 +144,17 @@ def test_errors_are_the_single_process_errors(
     bad[4]["moved"] = "yes"
     broken = write_table(tmp_path / "broken.csv", bad)
     with pytest.raises(EpisodeFormatError, match=r"broken\.csv:6: column 'moved'") as err:
-        fit_partitioned(KnowledgeBase(), [files[0], broken, shared], client=client)
+        fit_partitioned(KnowledgeBase(), [files[0], broken, shared], client=dask_client)
     assert "found 'yes'" in str(err.value)
 
 
 def test_cli_scheduler_writes_the_single_process_kb(
-    client: object, files: list[Path], tmp_path: Path
+    dask_client: object, files: list[Path], tmp_path: Path
 ) -> None:
     folder = files[0].parent
     single, parted = tmp_path / "single.ttl", tmp_path / "parted.ttl"
     assert main(["build", str(folder), "-o", str(single)]) == 0
-    address = client.scheduler.address  # type: ignore[attr-defined]
+    address = dask_client.scheduler.address  # type: ignore[attr-defined]
     assert main(["build", str(folder / "part*"), "-o", str(parted), "--scheduler", address]) == 0
     assert without_times(parted) == without_times(single)
 
@@ -296,7 +284,7 @@ def test_folders_and_patterns(files: list[Path], tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("blank", [("participant",), ("participant", "scene")])
 def test_other_calibration_groups(
-    client: object, rows: Rows, tmp_path: Path, blank: tuple[str, ...]
+    dask_client: object, rows: Rows, tmp_path: Path, blank: tuple[str, ...]
 ) -> None:
     # Without participants the folds go by scene, without both by episode.
     changed = [dict(r, **dict.fromkeys(blank, "")) for r in rows]
@@ -306,4 +294,4 @@ def test_other_calibration_groups(
     ]
     single = KnowledgeBase().fit(files)
     assert single.temperatures_.source == "cross-validation"
-    assert fit_partitioned(KnowledgeBase(), files, client=client).equals(single)
+    assert fit_partitioned(KnowledgeBase(), files, client=dask_client).equals(single)

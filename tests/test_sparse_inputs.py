@@ -529,22 +529,11 @@ def test_cli_auto_layout_goes_sparse_for_a_large_table(
     np.testing.assert_array_equal(kb.pair_values(a, o).mean, fitted.pair_values(a, o).mean)
 
 
-def test_partitioned_count_tables_are_pooled_pairs(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")
+def test_partitioned_count_tables_are_pooled_pairs(tmp_path: Path, dask_client: object) -> None:
     from semkg.partitioned import fit_partitioned
 
     files = [_big_table(tmp_path / f"day{i}.csv", 40, 60, 200, seed=i) for i in range(3)]
-    with (
-        distributed.LocalCluster(
-            n_workers=2,
-            processes=False,
-            host="127.0.0.1",
-            protocol="tcp",
-            dashboard_address=None,
-        ) as cluster,
-        distributed.Client(cluster) as client,
-    ):
-        kb = fit_partitioned(KnowledgeBase(layout="sparse"), files, client=client)
+    kb = fit_partitioned(KnowledgeBase(layout="sparse"), files, client=dask_client)
     single = KnowledgeBase(layout="sparse").fit(files)
     assert kb.equals(single) and kb.layout_ == "sparse"
     expected = (
