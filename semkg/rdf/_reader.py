@@ -707,10 +707,11 @@ def _read(
     file, fmt = rdf_file(path, format)
     if fmt not in OXIGRAPH_FORMATS:
         raise RDFFormatError(f"{file}: unknown RDF format {fmt!r}")
+    built: KnowledgeBase | None = None
     if not trust:
-        as_written = _read_as_written(file, fmt)
-        if as_written is not None:
-            return as_written
+        built, as_written = _read_as_written(file, fmt)
+        if built is not None and as_written:
+            return built
     quads: list[pyoxigraph.Quad] | None = None if trust else []
     index = None
     if trust and fmt == "nt":
@@ -724,7 +725,8 @@ def _read(
     except (SyntaxError, ValueError, OSError) as err:
         raise RDFFormatError(f"{file}: cannot parse as RDF ({first_line(err)})") from err
     try:
-        kb = _index_to_kb(index, trust=recorded_totals)
+        # A checked read that built the KB already only needs the file's statements now.
+        kb = built if built is not None else _index_to_kb(index, trust=recorded_totals)
     except ParameterError as err:
         raise RDFFormatError(f"{file}: the recorded build parameters are refused ({err})") from err
     if quads is not None:
@@ -733,7 +735,7 @@ def _read(
     return kb
 
 
-def _read_as_written(file: Path, fmt: str) -> KnowledgeBase | None:
+def _read_as_written(file: Path, fmt: str) -> tuple[KnowledgeBase | None, bool]:
     """A checked read of a file holding exactly what semkg's writer emits for
     the KB its counts and parameters give, in bounded memory.
 
@@ -741,23 +743,29 @@ def _read_as_written(file: Path, fmt: str) -> KnowledgeBase | None:
     recomputed, none taken from the file), and the writer's output for it
     is compared with the file byte for byte as it is formatted; no triple
     of the file is kept. Such a file passes the statement-by-statement
-    check by construction. None when the file differs anywhere or cannot be
-    read this way: the caller then checks it statement by statement, which
-    names the problem.
+    check by construction.
+
+    Returns
+    -------
+    tuple
+        The KB built (None when it could not be) and whether the file is
+        what the writer emits for it. Otherwise the caller checks the file
+        statement by statement, which names the problem.
     """
+    kb: KnowledgeBase | None = None
     try:
         index = (_index_blocks(file) if fmt == "nt" else None) or _index_file(file, fmt, None)
         kb = _index_to_kb(index, trust=False)
         build = _build(index)
         base = kb_base(build)
         if check_counts(kb.pair_counts_ if kb.layout_ == "sparse" else kb.counts_):
-            return None
+            return kb, False
         # The check takes any semkg software IRI (a file of another version):
         # the file's own is written in the comparison.
         software = index.all(build, PROV.wasAssociatedWith)
         recorded = str(software[0]) if len(software) == 1 else None
         if recorded is None or not _SOFTWARE_FORM.fullmatch(recorded):
             recorded = None
-        return kb if written_as(kb, file, fmt, base, recorded) else None
+        return kb, written_as(kb, file, fmt, base, recorded)
     except (SyntaxError, ValueError, OSError, SemkgError):
-        return None
+        return kb, False
