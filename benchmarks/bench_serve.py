@@ -19,7 +19,15 @@ through the server: the lower bound). It also times the start of the server
 until ``/health`` answers: on a new store cache (load and keep) and on a
 restart (the kept store opened), and ends with each goal beside its value.
 
-Run: ``python benchmarks/bench_serve.py [--requests 400] [--skip-large]``.
+It also times, in this process, the answer of a computed ``/objects`` on the
+large KB as the server computes it (``objects_for``, ``to_dict`` and the JSON
+encoding of 1,000 objects).
+
+Run: ``python benchmarks/bench_serve.py [--requests 400] [--skip-large]``;
+``--keep DIR`` keeps the KB files and stores in *DIR* for the next run (the
+first load of the large KB takes minutes), ``--only /objects`` measures only
+the endpoints named so (and ``/health``, the baseline), ``--answers
+evaluated`` only the server that keeps no answers.
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
@@ -45,6 +53,8 @@ from synthetic import synthetic_counts
 
 import semkg
 from semkg import sparql
+from semkg.kb import KnowledgeBase
+from semkg.serve._app import json_bytes
 from semkg.serve._load import load_snapshot
 from semkg.serve._store_cache import StoreCache
 
@@ -88,8 +98,36 @@ def _server(kb: Path, *options: str) -> Iterator[str]:
 
 
 def _large_kb(path: Path, actions: int = 200, objects: int = 1000) -> Path:
+    if path.exists():  # kept from an earlier run (--keep)
+        return path
     counts = synthetic_counts(actions, objects)
     return semkg.write_kb(semkg.KnowledgeBase().fit(counts), path)
+
+
+def _best_ms(work: Callable[[], object], repeat: int = 7, number: int = 50) -> float:
+    """The fastest of *repeat* rounds of *number* calls, in ms of CPU per call."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        for _ in range(number):
+            work()
+        best = min(best, (time.process_time() - t0) / number)
+    return best * 1000
+
+
+def _answer_cpu(kb: KnowledgeBase, action: str) -> None:
+    """Print the CPU of a computed ``/objects`` answer, piece by piece, in this process."""
+    answer = kb.objects_for(action)
+    as_dict = answer.to_dict()
+    total = _best_ms(lambda: json_bytes(kb.objects_for(action).to_dict()))
+    print(
+        f"# computed /objects answer in-process ({len(answer.objects):,} objects, CPU per "
+        f"answer, fastest of 7 x 50): objects_for {_best_ms(lambda: kb.objects_for(action)):.2f}"
+        f" ms, to_dict {_best_ms(lambda: kb.objects_for(action).to_dict()):.2f} ms with it, "
+        f"JSON {_best_ms(lambda: json_bytes(as_dict)):.2f} ms alone; all three {total:.2f} ms; "
+        f"reading .objects {_best_ms(lambda: kb.objects_for(action).objects):.2f} ms",
+        flush=True,
+    )
 
 
 def _load(
@@ -164,11 +202,14 @@ def _rows(
     requests: int,
     cache: str,
     heavy: int,
+    only: Sequence[str] = (),
 ) -> list[dict[str, object]]:
-    """Measure every endpoint with 1 and 8 clients; print and return the rows."""
+    """Measure every endpoint (those starting with one of *only*, when given, and
+    ``/health``) with 1 and 8 clients; print and return the rows."""
     json_accept = {"Accept": "application/sparql-results+json"}
     bind = sparql.find_query
-    cases = [
+    Case = tuple[str, str, list[dict[str, str]], dict[str, str], int]
+    cases: list[Case] = [
         ("/health", "/health", [{}], {}, requests),
         ("/objects", "/objects", [{"action": actions[0]}], {}, requests),
         ("/objects, each request another action", "/objects",
@@ -180,13 +221,21 @@ def _rows(
          [{"query": bind("relevant_objects_for_action").bind(actionLabel=actions[0])}],
          json_accept, heavy),
     ]  # fmt: skip
+    if only:
+        cases = [c for c in cases if c[0] == "/health" or c[0].startswith(tuple(only))]
     rows: list[dict[str, object]] = []
     for clients in (1, 8):
         baseline = None
         for label, route, params, headers, count in cases:
             r = _load(url, route, params, headers, count, clients)
             baseline = baseline or r["p50"]
-            row = {"kb": name, "endpoint": label, "clients": clients, "answers": cache, **r}
+            row: dict[str, object] = {
+                "kb": name,
+                "endpoint": label,
+                "clients": clients,
+                "answers": cache,
+                **r,
+            }
             rows.append(row)
             print(
                 f"| {name} | {label} | {cache} | {clients} | {r['rps']:.0f} | {r['p50']:.2f} | "
@@ -196,22 +245,10 @@ def _rows(
     return rows
 
 
-def _main(folder: Path) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--requests", type=int, default=400, help="requests per measurement")
-    parser.add_argument(
-        "--evaluated-requests",
-        type=int,
-        default=100,
-        help="requests per measurement of SPARQL evaluated on the large KB (slow)",
-    )
-    parser.add_argument("--skip-large", action="store_true", help="only the thesis KB")
-    args = parser.parse_args()
+def _main(folder: Path, args: argparse.Namespace) -> int:
     thesis_kb = semkg.KnowledgeBase().fit(semkg.thesis_episodes())
     thesis = semkg.write_kb(thesis_kb, folder / "thesis.ttl")
-    kbs = [("thesis 5 x 11", thesis, list(thesis_kb.actions))]
+    kbs = [] if args.skip_thesis else [("thesis 5 x 11", thesis, list(thesis_kb.actions))]
     if not args.skip_large:
         t0 = time.perf_counter()
         kbs.append(
@@ -241,20 +278,26 @@ def _main(folder: Path) -> int:
         # kept store and KB opened, or loaded and kept.
         kept = StoreCache(folder / "stores-direct")
         t0 = time.perf_counter()
-        load_snapshot(path, cache=kept)
-        cold = time.perf_counter() - t0
+        earlier = load_snapshot(path, cache=kept).reused  # kept by an earlier run (--keep)
+        cold = float("nan") if earlier else time.perf_counter() - t0
         t0 = time.perf_counter()
-        if not load_snapshot(path, cache=kept).reused:
+        snapshot = load_snapshot(path, cache=kept)
+        if not snapshot.reused:
             raise RuntimeError("the kept store was not reused")
         loads[name] = (cold, time.perf_counter() - t0)
+        large = name.startswith("200")
+        if large and snapshot.kb is not None:
+            _answer_cpu(snapshot.kb, actions[0])
+        snapshot.discard()
         cache = ("--store-cache", str(folder / "stores-direct"))
         starts[name] = _started(path, *cache)
-        large = name.startswith("200")
-        with _server(path, *cache) as url:
-            rows += _rows(name, url, actions, args.requests, "kept", args.requests)
-        with _server(path, *cache, "--answer-cache-bytes", "0") as url:
-            heavy = args.evaluated_requests if large else args.requests
-            rows += _rows(name, url, actions, args.requests, "evaluated", heavy)
+        if args.answers in ("both", "kept"):
+            with _server(path, *cache) as url:
+                rows += _rows(name, url, actions, args.requests, "kept", args.requests, args.only)
+        if args.answers in ("both", "evaluated"):
+            with _server(path, *cache, "--answer-cache-bytes", "0") as url:
+                heavy = args.evaluated_requests if large else args.requests
+                rows += _rows(name, url, actions, args.requests, "evaluated", heavy, args.only)
     print("\n# KB load (load_snapshot): new store cache (load and keep) / restart (kept store)")
     for name, (cold, warm) in loads.items():
         print(f"#   {name}: {cold:.2f} s / {warm:.2f} s (goal on a restart: < 3 s)")
@@ -280,14 +323,57 @@ def _goals(rows: list[dict[str, object]], starts: dict[str, tuple[float, float]]
             )
         if r["endpoint"] == "/objects":
             print(f"#   /objects, answers {r['answers']}: {r['rps']:.0f} req/s | >= 500 req/s")
-    print(f"#   KB load before serving, restart: {starts['200 x 1,000'][1]:.2f} s | < 3 s")
+    if "200 x 1,000" in starts:
+        print(f"#   KB load before serving, restart: {starts['200 x 1,000'][1]:.2f} s | < 3 s")
 
 
-def main() -> int:
-    """Run the benchmark in a temporary folder (KBs and kept stores), removed after."""
+def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--requests", type=int, default=400, help="requests per measurement")
+    parser.add_argument(
+        "--evaluated-requests",
+        type=int,
+        default=100,
+        help="requests per measurement of SPARQL evaluated on the large KB (slow)",
+    )
+    parser.add_argument("--skip-large", action="store_true", help="only the thesis KB")
+    parser.add_argument("--skip-thesis", action="store_true", help="only the large KB")
+    parser.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="measure only the endpoints starting so, e.g. /objects (repeatable; "
+        "/health is always measured)",
+    )
+    parser.add_argument(
+        "--answers",
+        choices=("both", "kept", "evaluated"),
+        default="both",
+        help="the server keeping repeated answers (its default), the one keeping none, or both",
+    )
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        metavar="DIR",
+        help="keep the KB files and stores in DIR and reuse them in the next run "
+        "(default: a temporary folder, removed after)",
+    )
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark in a temporary folder (KBs and kept stores), removed after,
+    or in the folder given with ``--keep``, kept for the next run."""
+    args = _arguments(argv)
+    if args.keep is not None:
+        args.keep.mkdir(parents=True, exist_ok=True)
+        return _main(args.keep, args)
     folder = Path(tempfile.mkdtemp(prefix="semkg-bench-serve-"))
     try:
-        return _main(folder)
+        return _main(folder, args)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
