@@ -36,7 +36,8 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import os
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from enum import Enum
 from functools import partial
@@ -77,6 +78,7 @@ __all__ = [
     "action_calibration",
     "calibration",
     "cross_validate",
+    "default_jobs",
     "fold_labels",
     "split_labels",
     "top_k_credit",
@@ -432,6 +434,7 @@ def cross_validate(
     bins: int = 10,
     action_bins: int = 15,
     progress: Callable[[int, int], None] | None = None,
+    jobs: int | None = None,
 ) -> Evaluation:
     """Cross-validate a KB's answers (see the module docstring).
 
@@ -453,6 +456,11 @@ def cross_validate(
     progress
         Called as ``progress(done, total)`` with the folds fitted so far
         (the command line draws its progress bar with it).
+    jobs
+        Processes fitting folds at the same time (default: the processor
+        cores this process may use, see :func:`default_jobs`). Every number
+        of jobs gives exactly the same result; 1 fits the folds here, one
+        after the other.
     """
     if not isinstance(estimator, KnowledgeBase) or not isinstance(episodes, EpisodeSet):
         raise ParameterError(
@@ -460,6 +468,8 @@ def cross_validate(
             "cross_validate(KnowledgeBase(), episodes, groups='participant')"
         )
     params = estimator.get_params()
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ParameterError(f"jobs must be a whole number of at least 1, found {jobs!r}")
     if split is not None:
         fold = split_labels(episodes, split)
         test_folds = [1]
@@ -469,7 +479,6 @@ def cross_validate(
         test_folds = list(range(int(fold.max()) + 1))
         grouping = groups if isinstance(groups, str) else "labels"
     fitter = FoldFitter(params, episodes)
-    involved = episodes.involved
     n_a = len(episodes.actions)
     posterior = {m: np.zeros((len(episodes), n_a)) for m in POSTERIOR_METHODS}
     credits = {m: np.zeros((len(episodes), 2)) for m in Method}
@@ -478,51 +487,22 @@ def cross_validate(
     hits = {"bayes": np.zeros(3), "thesis": np.zeros(3)}  # true pos, predicted, actual
     probabilities: list[FloatArray] = []
     outcomes: list[NDArray[np.bool_]] = []
-    for done, f in enumerate(test_folds):
-        if progress is not None:
-            progress(done, len(test_folds))
-        test = fold == f
-        if not test.any():
+    # Folds are independent: they may run in other processes, and their
+    # outcomes are assembled here in fold order, as a serial run does.
+    for outcome in _fold_outcomes(fitter, fold, test_folds, jobs, progress):
+        if outcome is None:
             continue
-        held = episodes.select(test)
-        kb = fitter.fit(test)
-        # Algorithm 3 reads thesis-rule labels, which depend on the counts only.
-        thesis_labels = _thesis_labels(kb.counts_)
-        trained = kb.action_episodes_ > 0
-        truth = held.action_index.astype(np.intp)
-        truth = np.where(trained[truth], truth, -1)
-        rows = np.flatnonzero(test)
-        truth_all[rows] = truth
-        for typed in (False, True):
-            # Each distinct observation is scored once (its row depends on it alone).
-            observations = fitter._observations()[typed]
-            which, inverse = np.unique(observations.codes[rows], return_inverse=True)
-            batch = observations.select(which)
-            scored[rows] = observations.sizes[rows] > 0
-            for method, (m_typed, closed) in POSTERIOR_METHODS.items():
-                if m_typed is typed:
-                    log_posterior = kb.action_log_posterior(batch, closed_world=closed)
-                    posterior[method][rows] = np.exp(log_posterior)[inverse.ravel()]
-        inv = involved[test].astype(np.float64)
-        per_action = kb.action_episodes_.astype(np.float64)
-        scores = {
-            **{m: posterior[m][rows] for m in POSTERIOR_METHODS},
-            Method.ALGORITHM3: _algorithm3_scores(inv, thesis_labels),
-            Method.MAJORITY: np.broadcast_to(per_action, (len(truth), n_a)).copy(),
-        }
-        for method, score in scores.items():
-            score = np.where(trained[None, :], score, -np.inf)
-            credits[method][rows, 0] = top_k_credit(score, truth, 1)
-            credits[method][rows, 1] = top_k_credit(score, truth, 3)
-        known = truth >= 0
-        action_rows = truth[known]
-        present = held.present[known]
-        actual = held.involved[known]
-        probabilities.append(kb.mean_[action_rows][present])
-        outcomes.append(actual[present])
-        for rule, labels in (("bayes", _bayes_labels(kb)), ("thesis", thesis_labels)):
-            predicted = (labels[action_rows] == Label.REQUIRED.code) & present
-            hits[rule] += [(predicted & actual).sum(), predicted.sum(), actual.sum()]
+        rows = outcome.rows
+        truth_all[rows] = outcome.truth
+        scored[rows] = outcome.scored
+        for method, (distinct, inverse) in outcome.posterior.items():
+            posterior[method][rows] = distinct[inverse]
+        for method, credit in outcome.credits.items():
+            credits[method][rows] = credit
+        probabilities.append(outcome.probabilities)
+        outcomes.append(outcome.outcomes)
+        for rule, counted in outcome.hits.items():
+            hits[rule] += counted
     if progress is not None:
         progress(len(test_folds), len(test_folds))
     evaluated = np.isin(fold, test_folds) & scored
@@ -561,6 +541,162 @@ def cross_validate(
     )
 
 
+@dataclass(frozen=True, eq=False)
+class _FoldOutcome:
+    """What one held-out fold adds to the evaluation (see :func:`_fold_outcome`).
+
+    ``posterior[method]`` holds the posterior rows of the fold's distinct
+    observations and the row of each held-out episode; ``hits[rule]`` the
+    true positives, predicted and actual required objects.
+    """
+
+    rows: NDArray[np.intp]
+    truth: NDArray[np.intp]
+    scored: NDArray[np.bool_]
+    posterior: dict[Method, tuple[FloatArray, NDArray[np.intp]]]
+    credits: dict[Method, FloatArray]
+    probabilities: FloatArray
+    outcomes: NDArray[np.bool_]
+    hits: dict[str, list[int]]
+
+
+def _fold_outcome(fitter: FoldFitter, test: NDArray[np.bool_]) -> _FoldOutcome | None:
+    """Fit the KB without the episodes where *test* is True and score it on them."""
+    if not test.any():
+        return None
+    episodes = fitter.episodes
+    n_a = len(episodes.actions)
+    kb = fitter.fit(test)
+    # Algorithm 3 reads thesis-rule labels, which depend on the counts only.
+    thesis_labels = _thesis_labels(kb.counts_)
+    trained = kb.action_episodes_ > 0
+    truth = episodes.action_index[test].astype(np.intp)
+    truth = np.where(trained[truth], truth, -1)
+    rows = np.flatnonzero(test)
+    posterior: dict[Method, tuple[FloatArray, NDArray[np.intp]]] = {}
+    scored = np.zeros(rows.size, bool)
+    for typed in (False, True):
+        # Each distinct observation is scored once (its row depends on it alone).
+        observations = fitter._observations()[typed]
+        which, inverse = np.unique(observations.codes[rows], return_inverse=True)
+        batch = observations.select(which)
+        scored = observations.sizes[rows] > 0
+        for method, (m_typed, closed) in POSTERIOR_METHODS.items():
+            if m_typed is typed:
+                log_posterior = kb.action_log_posterior(batch, closed_world=closed)
+                posterior[method] = (np.exp(log_posterior), inverse.ravel())
+    involved = episodes.involved
+    inv = involved[test].astype(np.float64)
+    per_action = kb.action_episodes_.astype(np.float64)
+    scores = {
+        **{m: distinct[inverse] for m, (distinct, inverse) in posterior.items()},
+        Method.ALGORITHM3: _algorithm3_scores(inv, thesis_labels),
+        Method.MAJORITY: np.broadcast_to(per_action, (len(truth), n_a)).copy(),
+    }
+    credits = {}
+    for method, score in scores.items():
+        score = np.where(trained[None, :], score, -np.inf)
+        credit = np.empty((len(truth), 2))
+        credit[:, 0] = top_k_credit(score, truth, 1)
+        credit[:, 1] = top_k_credit(score, truth, 3)
+        credits[method] = credit
+    known = truth >= 0
+    action_rows = truth[known]
+    present = episodes.present[test][known]
+    actual = involved[test][known]
+    hits = {}
+    for rule, labels in (("bayes", _bayes_labels(kb)), ("thesis", thesis_labels)):
+        predicted = (labels[action_rows] == Label.REQUIRED.code) & present
+        hits[rule] = [int((predicted & actual).sum()), int(predicted.sum()), int(actual.sum())]
+    return _FoldOutcome(
+        rows,
+        truth,
+        scored,
+        posterior,
+        credits,
+        kb.mean_[action_rows][present],
+        actual[present],
+        hits,
+    )
+
+
+def _can_fork() -> bool:
+    """Whether this process can fork workers (not where fork is unknown, nor
+    inside a daemonic process such as a pool's worker)."""
+    import multiprocessing
+
+    return (
+        "fork" in multiprocessing.get_all_start_methods()
+        and not multiprocessing.current_process().daemon
+    )
+
+
+def default_jobs() -> int:
+    """The processes :func:`cross_validate` fits folds in by default: the
+    processor cores this process may use (1 where it cannot fork workers)."""
+    if not _can_fork():
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, cores)
+
+
+# The fitter and fold labels forked workers read (set before the pool forks them).
+_WORKER_STATE: tuple[FoldFitter, NDArray[np.intp]] | None = None
+
+
+def _worker_start() -> None:
+    # One process per core: its numerical libraries keep to one thread.
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
+def _worker_outcome(f: int) -> _FoldOutcome | None:
+    assert _WORKER_STATE is not None
+    fitter, fold = _WORKER_STATE
+    return _fold_outcome(fitter, fold == f)
+
+
+def _fold_outcomes(
+    fitter: FoldFitter,
+    fold: NDArray[np.intp],
+    test_folds: list[int],
+    jobs: int | None,
+    progress: Callable[[int, int], None] | None,
+) -> Iterator[_FoldOutcome | None]:
+    """The outcome of every test fold, in fold order, fitted in *jobs* processes."""
+    workers = min(default_jobs() if jobs is None else jobs, len(test_folds))
+    if workers > 1 and not _can_fork():
+        workers = 1  # no workers here: the folds run in this process
+    total = len(test_folds)
+    if workers <= 1:
+        for done, f in enumerate(test_folds):
+            if progress is not None:
+                progress(done, total)
+            yield _fold_outcome(fitter, fold == f)
+        return
+    import multiprocessing
+
+    global _WORKER_STATE
+    # What every fold reads is made once, before the workers inherit it.
+    fitter.prepare([fold == f for f in test_folds])
+    if progress is not None:
+        progress(0, total)
+    _WORKER_STATE = (fitter, fold)
+    try:
+        context = multiprocessing.get_context("fork")
+        with context.Pool(workers, initializer=_worker_start) as pool:
+            for done, outcome in enumerate(pool.imap(_worker_outcome, test_folds), start=1):
+                yield outcome
+                if progress is not None:
+                    progress(done, total)
+    finally:
+        _WORKER_STATE = None
+
+
 class FoldFitter:
     """The KB of each cross-validation fold, from counts made once.
 
@@ -597,6 +733,22 @@ class FoldFitter:
         self._shared: dict[tuple[str, int], ActionScorer] = {}
         self._fold_fits: dict[tuple[str, int], HierarchicalPrior] = {}
         self._groups: tuple[tuple[NDArray[Any], NDArray[np.intp]], ...] | None = None
+
+    def prepare(self, tests: Sequence[NDArray[np.bool_]]) -> None:
+        """Make now what the folds holding out *tests* share, so that
+        processes forked from here inherit it instead of each making it."""
+        if self.params.get("taxonomy") is not None:
+            return
+        _ = self.episodes.involved
+        self._observations()
+        hierarchical = KnowledgeBase(**self.params).flat_prior is None
+        for test in tests:
+            train = ~np.asarray(test, bool)
+            key = choose_calibration_key(*(self._labels_of(train, which) for which in (0, 1)))
+            total = self._total(key)[1]
+            if hierarchical:
+                for f in total.folds:
+                    self._without_fold(key, f)
 
     def _labels_of(self, train: NDArray[np.bool_], which: int) -> set[str]:
         """The distinct participants (*which* 0) or scenes (1) of the training episodes."""
@@ -653,13 +805,7 @@ class FoldFitter:
         if kb.flat_prior is not None or near is None:
             return kb._fold_prior
         full = self._full_prior(key)
-        if (key, f) not in self._fold_fits:
-            total = self._total(key)[1]
-            types = total.total_types() - total.type_counts[f]
-            self._fold_fits[(key, f)] = fit_hierarchical_prior(
-                types[..., 1:].sum(axis=-1), types.sum(axis=-1), start=full
-            )
-        without_fold = self._fold_fits[(key, f)]
+        without_fold = self._without_fold(key, f)
         if shared:
             return partial(kb._fold_prior, start=without_fold)
         start = HierarchicalPrior(
@@ -669,6 +815,16 @@ class FoldFitter:
             near.concentration * without_fold.concentration / full.concentration,
         )
         return partial(kb._fold_prior, start=start)
+
+    def _without_fold(self, key: str, f: int) -> HierarchicalPrior:
+        """The hierarchical prior fitted to all episodes but calibration fold *f*'s."""
+        if (key, f) not in self._fold_fits:
+            total = self._total(key)[1]
+            types = total.total_types() - total.type_counts[f]
+            self._fold_fits[(key, f)] = fit_hierarchical_prior(
+                types[..., 1:].sum(axis=-1), types.sum(axis=-1), start=self._full_prior(key)
+            )
+        return self._fold_fits[(key, f)]
 
     def _full_prior(self, key: str) -> HierarchicalPrior:
         """The hierarchical prior fitted to all episodes (every fold's start)."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -326,3 +328,48 @@ def test_algorithm3_scores_count_matched_then_required_objects() -> None:
             matched = int(np.isin(labels[a, on], [Label.REQUIRED.code, Label.OPTIONAL.code]).sum())
             required = int((labels[a, on] == Label.REQUIRED.code).sum())
             assert scores[e, a] == (matched * 10 + required if matched else -1.0)
+
+
+@pytest.mark.parametrize(
+    ("params", "groups"),
+    [({}, "participant"), ({"prior": "uniform", "rule": "thesis"}, "scene")],
+)
+def test_folds_in_worker_processes_give_exactly_the_serial_result(
+    params: dict[str, Any], groups: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import json
+
+    from semkg import evaluation
+
+    if not evaluation._can_fork():
+        pytest.skip("no worker processes here")
+    episodes = thesis_episodes()
+    seen: list[tuple[int, int]] = []
+    serial = cross_validate(KnowledgeBase(**params), episodes, groups=groups, jobs=1)
+    # Folds fitted in this process are counted: with workers, none may be.
+    here: list[int] = []
+    fold_outcome = evaluation._fold_outcome
+
+    def counted(*args: object) -> object:
+        here.append(1)
+        return fold_outcome(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(evaluation, "_fold_outcome", counted)
+    parallel = cross_validate(
+        KnowledgeBase(**params),
+        episodes,
+        groups=groups,
+        jobs=3,
+        progress=lambda done, total: seen.append((done, total)),
+    )
+    assert here == []
+    # Byte for byte: the same numbers to the last bit (NaN included).
+    assert json.dumps(parallel.to_dict()) == json.dumps(serial.to_dict())
+    assert seen[0] == (0, parallel.folds) and seen[-1] == (parallel.folds, parallel.folds)
+    assert [done for done, _ in seen] == sorted(done for done, _ in seen)
+
+
+def test_jobs_must_be_a_positive_whole_number() -> None:
+    for jobs in (0, -1, 1.5, True):
+        with pytest.raises(ParameterError, match="jobs"):
+            cross_validate(KnowledgeBase(), thesis_episodes(), jobs=jobs)  # type: ignore[arg-type]

@@ -91,6 +91,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--bins", type=at_least(1), default=10, help="reliability bins (default: 10)"
     )
+    parser.add_argument(
+        "--jobs",
+        type=at_least(1),
+        default=None,
+        help="processes fitting folds at once (default: the processor cores available; "
+        "every number gives the same result)",
+    )
     add_format_option(parser)
     parser.set_defaults(func=run)
 
@@ -128,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
             split=args.split,
             bins=args.bins,
             progress=bar,
+            jobs=args.jobs,
         )
     fmt = OutputFormat(args.format)
     payload = result.to_dict()
