@@ -309,9 +309,24 @@ def calibration(
     y = np.asarray(observed, bool).astype(np.float64)
     if p.size == 0:
         return float("nan"), float("nan"), ()
+    return _binned_calibration(p, y, _bin_of(p, bins), bins)
+
+
+def _bin_of(p: FloatArray, bins: int) -> NDArray[np.intp]:
+    """The equal-width bin of every probability (a probability on an edge
+    goes to the lower bin)."""
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    return np.asarray(np.clip(np.digitize(p, edges[1:-1], right=True), 0, bins - 1), np.intp)
+
+
+def _binned_calibration(
+    p: FloatArray, y: FloatArray, which: NDArray[np.intp], bins: int
+) -> tuple[float, float, tuple[ReliabilityBin, ...]]:
+    """:func:`calibration` of forecasts whose bins (:func:`_bin_of`) are known."""
+    if p.size == 0:
+        return float("nan"), float("nan"), ()
     brier = float(np.mean((p - y) ** 2))
     edges = np.linspace(0.0, 1.0, bins + 1)
-    which = np.clip(np.digitize(p, edges[1:-1], right=True), 0, bins - 1)
     count = np.bincount(which, minlength=bins)
     sum_p = np.bincount(which, weights=p, minlength=bins)
     sum_y = np.bincount(which, weights=y, minlength=bins)
@@ -376,14 +391,47 @@ def action_calibration(
     >>> [round(x, 3) for x in action_calibration(p, np.array([0, 1]), bins=2)[:3]]
     [0.511, 0.37, 0.25]
     """
-    rows = np.arange(len(truth))
-    correct_p = np.where(truth >= 0, probabilities[rows, np.maximum(truth, 0)], 0.0)
-    log_loss = float(-np.log(np.maximum(correct_p, 1e-15)).mean())
-    onehot = np.zeros_like(probabilities)
-    onehot[rows[truth >= 0], truth[truth >= 0]] = 1.0
-    brier = float(((probabilities - onehot) ** 2).sum(axis=1).mean())
-    top = probabilities.argmax(axis=1)
-    _, ece, table = calibration(probabilities[rows, top], top == truth, bins=bins)
+    return _action_figures(_ActionRows.of(probabilities, truth, bins), bins)
+
+
+@dataclass(frozen=True, eq=False)
+class _ActionRows:
+    """What :func:`action_calibration` reads of each episode's posterior row:
+    the true action's probability, the row's Brier score, the top-1
+    probability, whether it is the truth, and its reliability bin. Rows of
+    any split of the episodes give the same figures when put back in order."""
+
+    correct: FloatArray
+    brier: FloatArray
+    top: FloatArray
+    hit: NDArray[np.bool_]
+    which: NDArray[np.intp]
+
+    @classmethod
+    def of(cls, probabilities: FloatArray, truth: NDArray[np.intp], bins: int) -> _ActionRows:
+        rows = np.arange(len(truth))
+        correct_p = np.where(truth >= 0, probabilities[rows, np.maximum(truth, 0)], 0.0)
+        onehot = np.zeros_like(probabilities)
+        onehot[rows[truth >= 0], truth[truth >= 0]] = 1.0
+        brier = ((probabilities - onehot) ** 2).sum(axis=1)
+        top = probabilities.argmax(axis=1)
+        top_p = probabilities[rows, top]
+        return cls(correct_p, brier, top_p, top == truth, _bin_of(top_p, bins))
+
+    def take(self, keep: NDArray[np.bool_]) -> _ActionRows:
+        return _ActionRows(
+            self.correct[keep], self.brier[keep], self.top[keep], self.hit[keep], self.which[keep]
+        )
+
+
+def _action_figures(
+    rows: _ActionRows, bins: int
+) -> tuple[float, float, float, tuple[ReliabilityBin, ...]]:
+    """Log loss, Brier score, ECE and reliability table of the rows (see
+    :func:`action_calibration`)."""
+    log_loss = float(-np.log(np.maximum(rows.correct, 1e-15)).mean())
+    brier = float(rows.brier.mean())
+    _, ece, table = _binned_calibration(rows.top, rows.hit.astype(np.float64), rows.which, bins)
     return log_loss, brier, ece, table
 
 
@@ -480,41 +528,58 @@ def cross_validate(
         grouping = groups if isinstance(groups, str) else "labels"
     fitter = FoldFitter(params, episodes)
     n_a = len(episodes.actions)
-    posterior = {m: np.zeros((len(episodes), n_a)) for m in POSTERIOR_METHODS}
+    n_e = len(episodes)
+    posterior = {
+        m: _ActionRows(
+            np.zeros(n_e), np.zeros(n_e), np.zeros(n_e), np.zeros(n_e, bool), np.zeros(n_e, np.intp)
+        )
+        for m in POSTERIOR_METHODS
+    }
     credits = {m: np.zeros((len(episodes), 2)) for m in Method}
     scored = np.zeros(len(episodes), bool)
     truth_all = np.full(len(episodes), -1, np.intp)
     hits = {"bayes": np.zeros(3), "thesis": np.zeros(3)}  # true pos, predicted, actual
     probabilities: list[FloatArray] = []
     outcomes: list[NDArray[np.bool_]] = []
+    object_bins: list[NDArray[np.intp]] = []
     # Folds are independent: they may run in other processes, and their
     # outcomes are assembled here in fold order, as a serial run does.
-    for outcome in _fold_outcomes(fitter, fold, test_folds, jobs, progress):
+    for outcome in _fold_outcomes(fitter, fold, test_folds, jobs, progress, (bins, action_bins)):
         if outcome is None:
             continue
         rows = outcome.rows
         truth_all[rows] = outcome.truth
         scored[rows] = outcome.scored
-        for method, (distinct, inverse) in outcome.posterior.items():
-            posterior[method][rows] = distinct[inverse]
+        for method, figures in outcome.posterior.items():
+            mine = posterior[method]
+            mine.correct[rows] = figures.correct
+            mine.brier[rows] = figures.brier
+            mine.top[rows] = figures.top
+            mine.hit[rows] = figures.hit
+            mine.which[rows] = figures.which
         for method, credit in outcome.credits.items():
             credits[method][rows] = credit
         probabilities.append(outcome.probabilities)
         outcomes.append(outcome.outcomes)
+        object_bins.append(outcome.bins)
         for rule, counted in outcome.hits.items():
             hits[rule] += counted
     if progress is not None:
         progress(len(test_folds), len(test_folds))
     evaluated = np.isin(fold, test_folds) & scored
-    brier, ece, table = calibration(
-        np.concatenate(probabilities), np.concatenate(outcomes), bins=bins
+    predicted = np.concatenate(probabilities)
+    brier, ece, table = _binned_calibration(
+        predicted,
+        np.concatenate(outcomes).astype(np.float64),
+        np.concatenate(object_bins),
+        bins,
     )
     action_scores = []
     for method in Method:
         top1, top3 = credits[method][evaluated].mean(axis=0)
         if method in POSTERIOR_METHODS:
-            log_loss, a_brier, a_ece, reliability = action_calibration(
-                posterior[method][evaluated], truth_all[evaluated], bins=action_bins
+            log_loss, a_brier, a_ece, reliability = _action_figures(
+                posterior[method].take(evaluated), action_bins
             )
             action_scores.append(
                 ActionScores(
@@ -545,22 +610,27 @@ def cross_validate(
 class _FoldOutcome:
     """What one held-out fold adds to the evaluation (see :func:`_fold_outcome`).
 
-    ``posterior[method]`` holds the posterior rows of the fold's distinct
-    observations and the row of each held-out episode; ``hits[rule]`` the
-    true positives, predicted and actual required objects.
+    ``posterior[method]`` holds what the calibration figures read of each
+    held-out episode's posterior row; ``probabilities``, ``outcomes`` and
+    ``bins`` the object predictions, whether each object was involved and
+    its reliability bin; ``hits[rule]`` the true positives, predicted and
+    actual required objects.
     """
 
     rows: NDArray[np.intp]
     truth: NDArray[np.intp]
     scored: NDArray[np.bool_]
-    posterior: dict[Method, tuple[FloatArray, NDArray[np.intp]]]
+    posterior: dict[Method, _ActionRows]
     credits: dict[Method, FloatArray]
     probabilities: FloatArray
     outcomes: NDArray[np.bool_]
+    bins: NDArray[np.intp]
     hits: dict[str, list[int]]
 
 
-def _fold_outcome(fitter: FoldFitter, test: NDArray[np.bool_]) -> _FoldOutcome | None:
+def _fold_outcome(
+    fitter: FoldFitter, test: NDArray[np.bool_], bins: int, action_bins: int
+) -> _FoldOutcome | None:
     """Fit the KB without the episodes where *test* is True and score it on them."""
     if not test.any():
         return None
@@ -573,7 +643,7 @@ def _fold_outcome(fitter: FoldFitter, test: NDArray[np.bool_]) -> _FoldOutcome |
     truth = episodes.action_index[test].astype(np.intp)
     truth = np.where(trained[truth], truth, -1)
     rows = np.flatnonzero(test)
-    posterior: dict[Method, tuple[FloatArray, NDArray[np.intp]]] = {}
+    posterior: dict[Method, FloatArray] = {}
     scored = np.zeros(rows.size, bool)
     for typed in (False, True):
         # Each distinct observation is scored once (its row depends on it alone).
@@ -584,12 +654,12 @@ def _fold_outcome(fitter: FoldFitter, test: NDArray[np.bool_]) -> _FoldOutcome |
         for method, (m_typed, closed) in POSTERIOR_METHODS.items():
             if m_typed is typed:
                 log_posterior = kb.action_log_posterior(batch, closed_world=closed)
-                posterior[method] = (np.exp(log_posterior), inverse.ravel())
+                posterior[method] = np.exp(log_posterior)[inverse.ravel()]
     involved = episodes.involved
     inv = involved[test].astype(np.float64)
     per_action = kb.action_episodes_.astype(np.float64)
     scores = {
-        **{m: distinct[inverse] for m, (distinct, inverse) in posterior.items()},
+        **posterior,
         Method.ALGORITHM3: _algorithm3_scores(inv, thesis_labels),
         Method.MAJORITY: np.broadcast_to(per_action, (len(truth), n_a)).copy(),
     }
@@ -608,14 +678,16 @@ def _fold_outcome(fitter: FoldFitter, test: NDArray[np.bool_]) -> _FoldOutcome |
     for rule, labels in (("bayes", _bayes_labels(kb)), ("thesis", thesis_labels)):
         predicted = (labels[action_rows] == Label.REQUIRED.code) & present
         hits[rule] = [int((predicted & actual).sum()), int(predicted.sum()), int(actual.sum())]
+    predicted = kb.mean_[action_rows][present]
     return _FoldOutcome(
         rows,
         truth,
         scored,
-        posterior,
+        {m: _ActionRows.of(p, truth, action_bins) for m, p in posterior.items()},
         credits,
-        kb.mean_[action_rows][present],
+        predicted,
         actual[present],
+        _bin_of(predicted, bins),
         hits,
     )
 
@@ -644,7 +716,7 @@ def default_jobs() -> int:
 
 
 # The fitter and fold labels forked workers read (set before the pool forks them).
-_WORKER_STATE: tuple[FoldFitter, NDArray[np.intp]] | None = None
+_WORKER_STATE: tuple[FoldFitter, NDArray[np.intp], int, int] | None = None
 
 
 def _worker_start() -> None:
@@ -656,8 +728,8 @@ def _worker_start() -> None:
 
 def _worker_outcome(f: int) -> _FoldOutcome | None:
     assert _WORKER_STATE is not None
-    fitter, fold = _WORKER_STATE
-    return _fold_outcome(fitter, fold == f)
+    fitter, fold, bins, action_bins = _WORKER_STATE
+    return _fold_outcome(fitter, fold == f, bins, action_bins)
 
 
 def _fold_outcomes(
@@ -666,6 +738,7 @@ def _fold_outcomes(
     test_folds: list[int],
     jobs: int | None,
     progress: Callable[[int, int], None] | None,
+    bins: tuple[int, int],
 ) -> Iterator[_FoldOutcome | None]:
     """The outcome of every test fold, in fold order, fitted in *jobs* processes."""
     workers = min(default_jobs() if jobs is None else jobs, len(test_folds))
@@ -676,7 +749,7 @@ def _fold_outcomes(
         for done, f in enumerate(test_folds):
             if progress is not None:
                 progress(done, total)
-            yield _fold_outcome(fitter, fold == f)
+            yield _fold_outcome(fitter, fold == f, *bins)
         return
     import multiprocessing
 
@@ -685,7 +758,7 @@ def _fold_outcomes(
     fitter.prepare([fold == f for f in test_folds])
     if progress is not None:
         progress(0, total)
-    _WORKER_STATE = (fitter, fold)
+    _WORKER_STATE = (fitter, fold, *bins)
     try:
         context = multiprocessing.get_context("fork")
         with context.Pool(workers, initializer=_worker_start) as pool:
