@@ -770,6 +770,37 @@ def _fold_outcomes(
         _WORKER_STATE = None
 
 
+@dataclass(frozen=True, eq=False)
+class _FoldPriors:
+    """What a fold KB's calibration folds fit their priors with, before the
+    KB itself is built: its flat prior (``None``: hierarchical), pseudo-counts,
+    hierarchical prior and action prior."""
+
+    flat: Any
+    pseudo_alpha: FloatArray
+    pseudo_beta: FloatArray
+    near: HierarchicalPrior | None
+    action_prior: str
+
+    def fold_prior(
+        self,
+        involved: NDArray[np.int64],
+        episodes: NDArray[np.int64],
+        start: HierarchicalPrior | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Each pair's prior as the fold KB fits it to other counts: the very
+        fit of ``KnowledgeBase._fold_prior``."""
+        if self.flat is not None:
+            base_alpha = np.full(involved.shape, self.flat.alpha)
+            base_beta = np.full(involved.shape, self.flat.beta)
+        else:
+            # Calibration needs the fold's prior, not its last digits: a looser stop.
+            begin = start if start is not None else self.near
+            fold = fit_hierarchical_prior(involved, episodes, start=begin, tolerance=1e-8)
+            base_alpha, base_beta = fold.alpha(), fold.beta()
+        return base_alpha + self.pseudo_alpha, base_beta + self.pseudo_beta
+
+
 class FoldFitter:
     """The KB of each cross-validation fold, from counts made once.
 
@@ -837,7 +868,7 @@ class FoldFitter:
         self,
         key: str,
         stats: FoldStatistics,
-        kb: KnowledgeBase,
+        fold_kb: _FoldPriors,
         held_folds: NDArray[np.intp],
     ) -> dict[int, ActionScorer]:
         """The calibration fold scorers of a KB fitted on *stats*.
@@ -847,47 +878,50 @@ class FoldFitter:
         is held out: fitted once and kept. Every fold's prior search starts
         near its maximum (:meth:`_calibration_prior`).
         """
-        action_prior = str(kb.action_prior)
+        action_prior = fold_kb.action_prior
         shared = np.unique(held_folds)
         shared_fold = int(shared[0]) if shared.size == 1 else None
-        scorers: dict[int, ActionScorer] = {}
-        for f in stats.folds:
-            if f == shared_fold:
-                if (key, f) not in self._shared:
-                    self._shared[(key, f)] = fold_scorers(
-                        self._total(key)[1],
-                        self._calibration_prior(kb, key, f, shared=True),
-                        action_prior,
-                        folds=[f],
-                    )[f]
-                scorers[f] = self._shared[(key, f)]
-            else:
-                prior = self._calibration_prior(kb, key, f, shared=False)
-                scorers[f] = fold_scorers(stats, prior, action_prior, folds=[f])[f]
-        return scorers
+        if shared_fold is not None and (key, shared_fold) not in self._shared:
+            self._shared[(key, shared_fold)] = fold_scorers(
+                self._total(key)[1],
+                self._calibration_prior(fold_kb, key, shared_fold, shared=True),
+                action_prior,
+                folds=[shared_fold],
+            )[shared_fold]
+        others = [f for f in stats.folds if f != shared_fold]
+        # One call for the other folds: the statistics' totals are summed once.
+        fitted = fold_scorers(
+            stats,
+            {f: self._calibration_prior(fold_kb, key, f, shared=False) for f in others},
+            action_prior,
+            folds=others,
+        )
+        return {f: self._shared[(key, f)] if f == shared_fold else fitted[f] for f in stats.folds}
 
-    def _calibration_prior(self, kb: KnowledgeBase, key: str, f: int, *, shared: bool) -> FoldPrior:
-        """*kb*'s prior for calibration fold *f*, its search started near the maximum.
+    def _calibration_prior(
+        self, fold_kb: _FoldPriors, key: str, f: int, *, shared: bool
+    ) -> FoldPrior:
+        """The fold KB's prior for calibration fold *f*, its search started near the maximum.
 
         Leaving out the outer fold's group and the calibration fold's moves
         the hyper-parameters about as the two do one at a time: the start
         is the fold KB's prior plus the change from all episodes to all but
         fold *f* (for the shared fold, that fit itself).
         """
-        near = kb.hierarchical_prior_
-        if kb.flat_prior is not None or near is None:
-            return kb._fold_prior
+        near = fold_kb.near
+        if fold_kb.flat is not None or near is None:
+            return fold_kb.fold_prior
         full = self._full_prior(key)
         without_fold = self._without_fold(key, f)
         if shared:
-            return partial(kb._fold_prior, start=without_fold)
+            return partial(fold_kb.fold_prior, start=without_fold)
         start = HierarchicalPrior(
             near.intercept + without_fold.intercept - full.intercept,
             near.action_effects + without_fold.action_effects - full.action_effects,
             near.object_effects + without_fold.object_effects - full.object_effects,
             near.concentration * without_fold.concentration / full.concentration,
         )
-        return partial(kb._fold_prior, start=start)
+        return partial(fold_kb.fold_prior, start=start)
 
     def _without_fold(self, key: str, f: int) -> HierarchicalPrior:
         """The hierarchical prior fitted to all episodes but calibration fold *f*'s."""
@@ -938,19 +972,18 @@ class FoldFitter:
                 counts.involved, counts.episodes, start=self._full_prior(key)
             )
             state = replace(state, hierarchical_prior=fitted)
-        kb._fit_restored(counts, state)
         if len(stats.folds) >= 2:
-            scorers = self._scorers(key, stats, kb, inner[~train])
+            # The temperatures first, so the KB is built once, calibrated.
+            fold_kb = _FoldPriors(
+                kb.flat_prior, *kb._pseudo_arrays(counts), state.hierarchical_prior, kb.action_prior
+            )
+            scorers = self._scorers(key, stats, fold_kb, inner[~train])
             # Held-out episodes of the outer fold get no calibration fold (-1).
             held = held_out_scores(
                 episodes, np.where(train, inner, -1), scorers, index=self._observations()
             )
-            calibrated = replace(
-                state,
-                hierarchical_prior=kb.hierarchical_prior_,
-                temperatures=temperatures_from_scores([held]),
-            )
-            kb._learn_recognition(counts, None, calibrated)
+            state = replace(state, temperatures=temperatures_from_scores([held]))
+        kb._fit_restored(counts, state)
         return kb
 
 

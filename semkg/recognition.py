@@ -63,8 +63,9 @@ Without per-episode data ``T = 1``.
 from __future__ import annotations
 
 import zlib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Protocol
 
 import numpy as np
@@ -603,8 +604,15 @@ class FoldStatistics:
         return tuple(int(f) for f in np.flatnonzero(self.per_action.sum(axis=1)))
 
     def total_types(self) -> NDArray[np.int64]:
-        """``(A, O, 8)`` type counts of all episodes."""
-        return np.asarray(self.type_counts.sum(axis=0), np.int64)
+        """``(A, O, 8)`` type counts of all episodes (summed once, read-only)."""
+        return self._total_types
+
+    @cached_property
+    def _total_types(self) -> NDArray[np.int64]:
+        # A fold's KB and its calibration folds each read the total.
+        total = np.asarray(self.type_counts.sum(axis=0), np.int64)
+        total.flags.writeable = False
+        return total
 
     def total_sizes(self) -> NDArray[np.int64]:
         """``(A, M + 1)`` size counts of all episodes."""
@@ -648,7 +656,7 @@ FoldPrior = Callable[[NDArray[np.int64], NDArray[np.int64]], tuple[FloatArray, F
 
 def fold_scorers(
     stats: FoldStatistics,
-    fold_prior: FoldPrior,
+    fold_prior: FoldPrior | Mapping[int, FoldPrior],
     action_prior: str,
     *,
     folds: Iterable[int] | None = None,
@@ -656,10 +664,11 @@ def fold_scorers(
     """The untempered scorer of every calibration fold, fitted on the other folds.
 
     Each is fitted as the KB is: per-pair prior (*fold_prior*, e.g. the
-    hierarchical prior refitted), posterior mean, type model, sizes and
-    action prior; the type counts hold ``n`` (all types) and ``k`` (types
-    1-7), so no separate count pass is needed. *folds* chooses some of the
-    folds (default: every fold holding an episode).
+    hierarchical prior refitted, or one such function per fold), posterior
+    mean, type model, sizes and action prior; the type counts hold ``n``
+    (all types) and ``k`` (types 1-7), so no separate count pass is needed.
+    *folds* chooses some of the folds (default: every fold holding an
+    episode).
     """
     total_types = stats.total_types()
     total_sizes = stats.total_sizes()
@@ -671,7 +680,8 @@ def fold_scorers(
         k = types[..., 1:].sum(axis=-1)
         per_action = total_per_action - stats.per_action[f]
         sizes = total_sizes - _widen(stats.size_counts[f], total_sizes.shape[1])
-        prior_alpha, prior_beta = fold_prior(k, n)
+        prior_of = fold_prior[f] if isinstance(fold_prior, Mapping) else fold_prior
+        prior_alpha, prior_beta = prior_of(k, n)
         rate = (prior_alpha + k) / (prior_alpha + prior_beta + n)
         marginal, probability = involvement_tables(
             rate, n, k, per_action, types, fit_type_model(types)
