@@ -7,11 +7,11 @@ CLI, the HTTP server and notebooks print the same thing.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, TypeVar, overload
 
 from semkg.display import actions_html, objects_html, records_frame
-from semkg.stats import Label
+from semkg.stats import LABELS, Label
 
 if TYPE_CHECKING:
     import pandas
@@ -21,6 +21,7 @@ T = TypeVar("T")
 __all__ = [
     "ActionScore",
     "ActionsForObjects",
+    "ObjectColumns",
     "ObjectInvolvement",
     "ObjectsForAction",
     "PairSummary",
@@ -111,6 +112,73 @@ class ObjectInvolvement:
         }
 
 
+#: The JSON spelling of each label code.
+_LABEL_VALUES: tuple[str, ...] = tuple(label.value for label in LABELS)
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectColumns:
+    """The lines of an answer to *objects for an action*, one list per field.
+
+    A large answer is mostly encoded as JSON at once (a robot asking over
+    HTTP): its lines are kept as columns, and :class:`ObjectInvolvement`
+    rows are made only when :attr:`ObjectsForAction.objects` is read.
+    Every list holds Python values (``tolist()`` of the KB's arrays), row
+    ``r`` of each list describing the same object.
+    """
+
+    object: list[str]
+    #: Label codes, positions in :data:`semkg.stats.LABELS`.
+    label: list[int]
+    confidence: list[float]
+    mean: list[float]
+    lower: list[float]
+    upper: list[float]
+    episodes: list[int]
+    involved: list[int]
+    undecided: list[bool]
+
+    def _zipped(self) -> Iterator[tuple[str, int, float, float, float, float, int, int, bool]]:
+        return zip(
+            self.object,
+            self.label,
+            self.confidence,
+            self.mean,
+            self.lower,
+            self.upper,
+            self.episodes,
+            self.involved,
+            self.undecided,
+            strict=True,
+        )
+
+    def rows(self) -> tuple[ObjectInvolvement, ...]:
+        """The lines as :class:`ObjectInvolvement` values."""
+        labels = LABELS
+        return tuple(
+            ObjectInvolvement(name, labels[c], f, m, (lo, up), e, n, u)
+            for name, c, f, m, lo, up, e, n, u in self._zipped()
+        )
+
+    def records(self) -> list[dict[str, Any]]:
+        """``[row.to_dict() for row in self.rows()]``, without making the rows."""
+        values = _LABEL_VALUES
+        # The keys in the order of ObjectInvolvement.to_dict: the JSON is the same bytes.
+        return [
+            {
+                "object": name,
+                "label": values[c],
+                "confidence": f,
+                "mean": m,
+                "interval": [lo, up],
+                "episodes": e,
+                "involved": n,
+                "undecided": u,
+            }
+            for name, c, f, m, lo, up, e, n, u in self._zipped()
+        ]
+
+
 @dataclass(frozen=True)
 class ObjectsForAction:
     """The objects of an action, required first, then optional, then not
@@ -125,16 +193,65 @@ class ObjectsForAction:
     offset: int = 0
     label_counts: tuple[tuple[str, int], ...] | None = None
 
+    @classmethod
+    def from_columns(
+        cls,
+        action: str,
+        rule: str,
+        columns: ObjectColumns,
+        *,
+        total: int | None = None,
+        offset: int = 0,
+        label_counts: tuple[tuple[str, int], ...] | None = None,
+    ) -> ObjectsForAction:
+        """The answer whose objects are *columns*: their rows are made when
+        :attr:`objects` is first read, and :meth:`to_dict` needs none.
+
+        It equals, hashes, prints and pickles as the answer made with
+        ``objects=columns.rows()``.
+        """
+        answer = cls.__new__(cls)
+        state = answer.__dict__  # a frozen dataclass: fields are set in its __dict__
+        state.update(action=action, rule=rule)
+        state.update(total=total, offset=offset, label_counts=label_counts)
+        state["_columns"] = columns
+        return answer
+
+    if not TYPE_CHECKING:  # a typo elsewhere stays a type error
+
+        def __getattr__(self, name: str) -> Any:
+            # Called only when normal lookup fails: the objects of an answer
+            # made from columns, made on first read and kept.
+            state = self.__dict__
+            if name == "objects" and "_columns" in state:
+                state["objects"] = rows = state["_columns"].rows()
+                return rows
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The fields in their order, as the default pickling of the dataclass
+        # gives them: an answer made from columns pickles as the one made from rows.
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
     def with_label(self, label: Label | str) -> tuple[str, ...]:
         """Names of the objects that carry *label*."""
         wanted = Label(label)
+        columns: ObjectColumns | None = self.__dict__.get("_columns")
+        if columns is not None:
+            code = wanted.code
+            return tuple(
+                name for name, c in zip(columns.object, columns.label, strict=True) if c == code
+            )
         return tuple(o.object for o in self.objects if o.label is wanted)
 
     def to_dict(self) -> dict[str, Any]:
+        columns: ObjectColumns | None = self.__dict__.get("_columns")
         answer: dict[str, Any] = {
             "action": self.action,
             "rule": self.rule,
-            "objects": [o.to_dict() for o in self.objects],
+            "objects": (
+                columns.records() if columns is not None else [o.to_dict() for o in self.objects]
+            ),
         }
         if self.total is not None:
             answer["total"] = self.total
@@ -151,7 +268,7 @@ class ObjectsForAction:
             When pandas is not installed.
         """
         return records_frame(
-            [o.to_dict() for o in self.objects],
+            self.to_dict()["objects"],
             (
                 "object",
                 "label",

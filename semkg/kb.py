@@ -35,7 +35,7 @@ from semkg.answers import (
     ActionsForObjects,
     LazyItems,
     LazyNames,
-    ObjectInvolvement,
+    ObjectColumns,
     ObjectsForAction,
     PairSummary,
     ThesisActionMatch,
@@ -1103,46 +1103,79 @@ class KnowledgeBase:
             raise ParameterError(f"offset must be 0 or more, found {offset}")
         values = self._row_values(i)
         # One lexsort and one tolist per column: this answers robots over
-        # HTTP, so no per-object numpy scalar work.
+        # HTTP, so no per-object numpy scalar work, and the answer keeps
+        # columns (its rows are made only if read).
         order = np.lexsort((np.arange(len(self.objects)), -values.mean, values.labels))
         page = order[offset:] if limit is None else order[offset : offset + limit]
-        chosen = values.take(page)
         if self.layout_ == "sparse":  # the intervals of the page only
-            chosen = complete_pairs(chosen, self._fitted_decision[1], episodes_needed=False)
-        labels = chosen.labels.tolist()
-        confidence = chosen.confidence.tolist()
-        mean = chosen.mean.tolist()
-        lower = chosen.lower.tolist()
-        upper = chosen.upper.tolist()
-        episodes = chosen.episodes.tolist()
-        involved = chosen.involved.tolist()
-        undecided = chosen.undecided.tolist()
-        objects = self.objects  # a checked property: read once, not per row
-        rows = [
-            ObjectInvolvement(
-                object=objects[j],
-                label=LABELS[labels[r]],
-                confidence=confidence[r],
-                mean=mean[r],
-                interval=(lower[r], upper[r]),
-                episodes=episodes[r],
-                involved=involved[r],
-                undecided=undecided[r],
+            chosen = complete_pairs(
+                values.take(page), self._fitted_decision[1], episodes_needed=False
             )
-            for r, j in enumerate(page.tolist())
-        ]
+            gathered = [
+                chosen.labels,
+                chosen.confidence,
+                chosen.mean,
+                chosen.lower,
+                chosen.upper,
+                chosen.episodes,
+                chosen.involved,
+                chosen.undecided,
+            ]
+        else:  # only the columns of the answer, not every field of the pairs
+            gathered = [
+                column[page]
+                for column in (
+                    values.labels,
+                    values.confidence,
+                    values.mean,
+                    values.lower,
+                    values.upper,
+                    values.episodes,
+                    values.involved,
+                    values.undecided,
+                )
+            ]
+        labels, confidence, mean, lower, upper, episodes, involved, undecided = (
+            column.tolist() for column in gathered
+        )
+        columns = ObjectColumns(
+            object=self._object_names(page),
+            label=labels,
+            confidence=confidence,
+            mean=mean,
+            lower=lower,
+            upper=upper,
+            episodes=episodes,
+            involved=involved,
+            undecided=undecided,
+        )
         paged = limit is not None or offset > 0
-        tally = np.bincount(values.labels, minlength=len(LABELS)).tolist()
-        return ObjectsForAction(
-            action=self.actions[i],
-            rule=self.decision_rule.value,
-            objects=tuple(rows),
+        label_counts = None
+        if paged:
+            tally = np.bincount(values.labels, minlength=len(LABELS)).tolist()
+            label_counts = tuple((LABELS[c].value, n) for c, n in enumerate(tally))
+        return ObjectsForAction.from_columns(
+            self.actions[i],
+            self.decision_rule.value,
+            columns,
             total=len(order) if paged else None,
             offset=offset,
-            label_counts=tuple((LABELS[c].value, n) for c, n in enumerate(tally))
-            if paged
-            else None,
+            label_counts=label_counts,
         )
+
+    def _object_names(self, index: NDArray[np.int64]) -> list[str]:
+        """The names of the objects at *index*."""
+        objects = self.objects
+        kept = self.__dict__.get("_object_name_array")
+        # Kept with the tuple it was made from (a new fit makes a new one):
+        # one gather per answer instead of a lookup per object.
+        if kept is None or kept[0] is not objects:
+            kept = self.__dict__["_object_name_array"] = (
+                objects,
+                np.asarray(objects, dtype=object),
+            )
+        found: list[str] = kept[1][index].tolist()
+        return found
 
     def _row_values(self, i: int) -> PairValues:
         """Every object's values for action *i*, in object order: no episodes to decide,
@@ -1293,13 +1326,16 @@ class KnowledgeBase:
         log_score = scores_row[0]
         given = frozenset(columns)
         actions = self.actions
-        rank = self.__dict__.get("_action_name_rank")
-        if rank is None:  # each action's place in name order, for ties
+        kept = self.__dict__.get("_action_name_rank")
+        if kept is None or kept[0] is not actions:
+            # Each action's place in name order, for ties; kept with the
+            # tuple it was made from (a new fit makes a new one).
             rank = np.empty(len(actions), np.int64)
             rank[np.argsort(np.asarray(actions, dtype=object), kind="stable")] = np.arange(
                 len(actions)
             )
-            self.__dict__["_action_name_rank"] = rank
+            kept = self.__dict__["_action_name_rank"] = (actions, rank)
+        rank = kept[1]
         order = np.lexsort((rank, -probability))
         chosen = (order if limit is None else order[:limit]).tolist()
         chosen_probability = probability[chosen].tolist()
