@@ -774,13 +774,15 @@ def _fold_outcomes(
 class _FoldPriors:
     """What a fold KB's calibration folds fit their priors with, before the
     KB itself is built: its flat prior (``None``: hierarchical), pseudo-counts,
-    hierarchical prior and action prior."""
+    hierarchical prior, action prior and type concentration (where the
+    calibration folds' type models start)."""
 
     flat: Any
     pseudo_alpha: FloatArray
     pseudo_beta: FloatArray
     near: HierarchicalPrior | None
     action_prior: str
+    type_concentration: float | None
 
     def fold_prior(
         self,
@@ -895,6 +897,7 @@ class FoldFitter:
             {f: self._calibration_prior(fold_kb, key, f, shared=False) for f in others},
             action_prior,
             folds=others,
+            type_start=fold_kb.type_concentration,
         )
         return {f: self._shared[(key, f)] if f == shared_fold else fitted[f] for f in stats.folds}
 
@@ -975,7 +978,11 @@ class FoldFitter:
         if len(stats.folds) >= 2:
             # The temperatures first, so the KB is built once, calibrated.
             fold_kb = _FoldPriors(
-                kb.flat_prior, *kb._pseudo_arrays(counts), state.hierarchical_prior, kb.action_prior
+                kb.flat_prior,
+                *kb._pseudo_arrays(counts),
+                state.hierarchical_prior,
+                kb.action_prior,
+                state.type_concentration,
             )
             scorers = self._scorers(key, stats, fold_kb, inner[~train])
             # Held-out episodes of the outer fold get no calibration fold (-1).

@@ -63,6 +63,7 @@ FloatArray = NDArray[np.float64]
 TYPE_CODES: tuple[str, ...] = tuple(f"{t:03b}" for t in range(8))
 
 _FLAG_NAMES = ("in_hand", "moved", "state_changed")
+# The concentration's search bounds; a fit from a start returns a bound exactly.
 _LOG_GAMMA_BOUNDS = (np.log(1e-2), np.log(1e4))
 
 
@@ -172,8 +173,22 @@ def base_distribution(type_counts: NDArray[np.integer] | FloatArray) -> FloatArr
     return np.asarray(0.5 * (by_action[:, None, :] + by_object[None, :, :]), np.float64)
 
 
-def fit_type_model(type_counts: NDArray[np.integer] | FloatArray) -> TypeModel:
-    """Fit the base distributions and concentration to ``(A, O, 8)`` type counts."""
+def fit_type_model(
+    type_counts: NDArray[np.integer] | FloatArray, *, start: float | None = None
+) -> TypeModel:
+    """Fit the base distributions and concentration to ``(A, O, 8)`` type counts.
+
+    Parameters
+    ----------
+    type_counts
+        Episodes per pair and involvement type.
+    start
+        A concentration fitted to similar counts (a cross-validation fold
+        of them): Newton's method on ``log gamma`` from there reaches the
+        maximum in a few steps, to about 1e-10 (the default search stops
+        within 1e-6 of it in ``log gamma``); a maximum at a bound of the
+        search is that bound (1e-2 or 1e4) exactly.
+    """
     counts = np.asarray(type_counts, np.float64).copy()
     counts[..., 0] = 0.0
     base = base_distribution(counts)
@@ -188,6 +203,10 @@ def fit_type_model(type_counts: NDArray[np.integer] | FloatArray) -> TypeModel:
     # only the types shown are computed, the sums are the same numbers.
     shown = n > 0
     n_shown, m_shown = n[shown], m[shown]
+    if start is not None:
+        gamma = _newton_concentration(k, n_shown, m_shown, float(start))
+        if gamma is not None:
+            return TypeModel(base, gamma)
     terms = np.zeros(n.shape)
 
     def negative_loglik(log_gamma: float) -> float:
@@ -203,6 +222,54 @@ def fit_type_model(type_counts: NDArray[np.integer] | FloatArray) -> TypeModel:
         negative_loglik, bounds=_LOG_GAMMA_BOUNDS, method="bounded", options={"xatol": 1e-6}
     )
     return TypeModel(base, float(np.exp(result.x)))
+
+
+def _newton_concentration(
+    k: FloatArray, n_shown: FloatArray, m_shown: FloatArray, start: float, steps: int = 12
+) -> float | None:
+    """The Dirichlet-multinomial concentration by Newton's method on ``log gamma``
+    from *start*, or the bound a step crosses where the likelihood still
+    rises towards it; ``None`` where Newton's model has no maximum (the
+    bounded search then decides)."""
+    low, high = _LOG_GAMMA_BOUNDS
+    if not start > 0:
+        return None
+    # The pairs' terms depend on k alone: once per distinct k.
+    distinct, times = np.unique(k, return_counts=True)
+    weights = times.astype(np.float64)
+
+    def derivatives(log_gamma: float) -> tuple[float, float]:
+        """First and second derivative of the log likelihood along log gamma."""
+        g = float(np.exp(log_gamma))
+        x = g * m_shown
+        first = float(
+            weights @ (special.digamma(g) - special.digamma(distinct + g))
+            + m_shown @ (special.digamma(n_shown + x) - special.digamma(x))
+        )
+        second = float(
+            weights @ (special.polygamma(1, g) - special.polygamma(1, distinct + g))
+            + (m_shown * m_shown) @ (special.polygamma(1, n_shown + x) - special.polygamma(1, x))
+        )
+        slope = g * first
+        return slope, slope + g * g * second
+
+    log_gamma = float(np.clip(np.log(start), low, high))
+    for _ in range(steps):
+        slope, curvature = derivatives(log_gamma)
+        if not curvature < 0.0:
+            return None
+        step = -slope / curvature
+        if not low <= log_gamma + step <= high:
+            # The maximum lies beyond a bound: the bound, if the likelihood
+            # rises towards it there.
+            bound = low if log_gamma + step < low else high
+            edge = derivatives(bound)[0]
+            outwards = edge < 0.0 if bound == low else edge > 0.0
+            return (1e-2 if bound == low else 1e4) if outwards else None
+        log_gamma += step
+        if abs(step) < 1e-10:
+            return float(np.exp(log_gamma))
+    return None
 
 
 def type_probabilities(

@@ -660,6 +660,7 @@ def fold_scorers(
     action_prior: str,
     *,
     folds: Iterable[int] | None = None,
+    type_start: float | None = None,
 ) -> dict[int, ActionScorer]:
     """The untempered scorer of every calibration fold, fitted on the other folds.
 
@@ -668,7 +669,8 @@ def fold_scorers(
     mean, type model, sizes and action prior; the type counts hold ``n``
     (all types) and ``k`` (types 1-7), so no separate count pass is needed.
     *folds* chooses some of the folds (default: every fold holding an
-    episode).
+    episode). *type_start* is where each type model's concentration search
+    starts (see :func:`~semkg.involvement_types.fit_type_model`).
     """
     total_types = stats.total_types()
     total_sizes = stats.total_sizes()
@@ -684,7 +686,7 @@ def fold_scorers(
         prior_alpha, prior_beta = prior_of(k, n)
         rate = (prior_alpha + k) / (prior_alpha + prior_beta + n)
         marginal, probability = involvement_tables(
-            rate, n, k, per_action, types, fit_type_model(types)
+            rate, n, k, per_action, types, fit_type_model(types, start=type_start)
         )
         scorers[f] = ActionScorer(
             marginal,

@@ -223,19 +223,33 @@ def test_fold_kbs_from_counts_made_once_equal_a_fit_per_fold(
             for kind in ("names_open", "names_closed", "types_open", "types_closed"):
                 assert fast_t[kind] == pytest.approx(reference_t[kind], rel=1e-4)
             fast.temperatures_ = reference.temperatures_  # compared above
+            posterior_rtol = rtol
         else:
             rtol = 1e-12
+            # The calibration folds' type models start from the fold KB's and
+            # stop within 1e-10 of the maximum (the KB's own search, within
+            # 1e-6): the typed temperatures agree to that tolerance.
+            fast_t, reference_t = fast.temperatures_.to_dict(), reference.temperatures_.to_dict()
+            for kind in ("names_open", "names_closed"):
+                assert fast_t[kind] == reference_t[kind]
+            for kind in ("types_open", "types_closed"):
+                assert fast_t[kind] == pytest.approx(reference_t[kind], rel=1e-6)
+            fast.temperatures_ = reference.temperatures_  # compared above
+            posterior_rtol = 1e-6
         assert fast.equals(reference)  # settings and evidence
         assert np.array_equal(fast.labels_, reference.labels_)
         np.testing.assert_allclose(fast.mean_, reference.mean_, rtol=rtol, atol=0)
-        batch = Observations.from_episodes(episodes.select(test), with_types=True)
-        for closed in (False, True):
-            np.testing.assert_allclose(
-                np.exp(fast.action_log_posterior(batch, closed_world=closed)),
-                np.exp(reference.action_log_posterior(batch, closed_world=closed)),
-                rtol=rtol,
-                atol=1e-12 if rtol < 1e-6 else 1e-5,
-            )
+        for typed in (False, True):
+            batch = Observations.from_episodes(episodes.select(test), with_types=typed)
+            # By names, a flat prior's posteriors are the reference's to rounding.
+            close = posterior_rtol if typed or rtol > 1e-6 else 1e-12
+            for closed in (False, True):
+                np.testing.assert_allclose(
+                    np.exp(fast.action_log_posterior(batch, closed_world=closed)),
+                    np.exp(reference.action_log_posterior(batch, closed_world=closed)),
+                    rtol=close,
+                    atol=1e-12 if close < 1e-6 else 1e-5,
+                )
 
 
 def _prior_objective(kb: KnowledgeBase, episodes: EpisodeSet) -> float:

@@ -360,3 +360,49 @@ def test_observation_index_names_each_distinct_observation_once(typed: bool) -> 
         assert entries(chosen, r) == seen[code]
     empty = ObservationIndex.of(episodes.select(np.zeros(len(episodes), bool)), with_types=typed)
     assert empty.codes.size == 0 and empty.select(np.zeros(0, np.intp)).count == 0
+
+
+def _type_loglik(type_counts: np.ndarray, base: np.ndarray, gamma: float) -> float:
+    """The Dirichlet-multinomial log likelihood of the involved types, written
+    out over every pair with involved episodes (the type model's objective)."""
+    counts = type_counts[..., 1:].astype(np.float64)
+    k = counts.sum(axis=-1)
+    on = k > 0
+    n, m = counts[on], base[..., 1:][on]
+    return float(
+        (special.gammaln(gamma) - special.gammaln(k[on] + gamma)).sum()
+        + (special.gammaln(n + gamma * m) - special.gammaln(gamma * m)).sum()
+    )
+
+
+@pytest.mark.parametrize("start", [0.05, 1.0, 300.0])
+def test_type_model_started_near_reaches_the_searched_maximum(start: float) -> None:
+    episodes = thesis_episodes()
+    types = episodes.type_counts()
+    searched = fit_type_model(types)
+    started = fit_type_model(types, start=start)
+    np.testing.assert_array_equal(started.base, searched.base)
+    # Both are the maximum: the bounded search to 1e-6 in log gamma, Newton closer.
+    assert np.log(started.concentration) == pytest.approx(np.log(searched.concentration), abs=2e-6)
+    grid = np.exp(
+        np.linspace(np.log(started.concentration) - 1e-3, np.log(started.concentration) + 1e-3, 9)
+    )
+    values = [_type_loglik(types, searched.base, g) for g in grid]
+    assert int(np.argmax(values)) == 4  # the middle of the grid: a maximum
+
+
+def test_type_model_at_a_bound_is_the_bound() -> None:
+    # Every pair keeps to one type, different from its action's and object's
+    # usual ones: the likelihood rises as the concentration falls, to the bound.
+    rng = np.random.default_rng(4)
+    types = np.zeros((6, 7, 8), np.int64)
+    for a in range(6):
+        for o in range(7):
+            types[a, o, 1 + (a * 7 + o) % 7] = rng.integers(3, 9)
+    types[..., 0] = 2
+    searched = fit_type_model(types)
+    started = fit_type_model(types, start=1.0)
+    assert searched.concentration == pytest.approx(1e-2, rel=1e-5)
+    assert started.concentration == 1e-2
+    base = searched.base
+    assert _type_loglik(types, base, 1e-2) > _type_loglik(types, base, 1.1e-2)
