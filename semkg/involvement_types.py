@@ -228,9 +228,9 @@ def _newton_concentration(
     k: FloatArray, n_shown: FloatArray, m_shown: FloatArray, start: float, steps: int = 12
 ) -> float | None:
     """The Dirichlet-multinomial concentration by Newton's method on ``log gamma``
-    from *start*, or the bound a step crosses where the likelihood still
-    rises towards it; ``None`` where Newton's model has no maximum (the
-    bounded search then decides)."""
+    from *start*, or a bound where the likelihood rises towards it from
+    *start* on; ``None`` where Newton's model has no maximum or a step
+    leaves the bounds (the bounded search then decides)."""
     low, high = _LOG_GAMMA_BOUNDS
     if not start > 0:
         return None
@@ -238,37 +238,45 @@ def _newton_concentration(
     distinct, times = np.unique(k, return_counts=True)
     weights = times.astype(np.float64)
 
-    def derivatives(log_gamma: float) -> tuple[float, float]:
-        """First and second derivative of the log likelihood along log gamma."""
+    def slope(log_gamma: float) -> float:
+        """Derivative of the log likelihood along log gamma."""
         g = float(np.exp(log_gamma))
         x = g * m_shown
         first = float(
             weights @ (special.digamma(g) - special.digamma(distinct + g))
             + m_shown @ (special.digamma(n_shown + x) - special.digamma(x))
         )
+        return g * first
+
+    def curvature(log_gamma: float, slope_here: float) -> float:
+        """Second derivative of the log likelihood along log gamma."""
+        g = float(np.exp(log_gamma))
+        x = g * m_shown
         second = float(
             weights @ (special.polygamma(1, g) - special.polygamma(1, distinct + g))
             + (m_shown * m_shown) @ (special.polygamma(1, n_shown + x) - special.polygamma(1, x))
         )
-        slope = g * first
-        return slope, slope + g * g * second
+        return slope_here + g * g * second
 
     log_gamma = float(np.clip(np.log(start), low, high))
+    here = slope(log_gamma)
+    # Falling from the lower bound through the start, or rising through the
+    # start to the upper bound: the maximum is that bound.
+    if here < 0.0 and slope(low) < 0.0:
+        return 1e-2
+    if here > 0.0 and slope(high) > 0.0:
+        return 1e4
     for _ in range(steps):
-        slope, curvature = derivatives(log_gamma)
-        if not curvature < 0.0:
+        bend = curvature(log_gamma, here)
+        if not bend < 0.0:
             return None
-        step = -slope / curvature
-        if not low <= log_gamma + step <= high:
-            # The maximum lies beyond a bound: the bound, if the likelihood
-            # rises towards it there.
-            bound = low if log_gamma + step < low else high
-            edge = derivatives(bound)[0]
-            outwards = edge < 0.0 if bound == low else edge > 0.0
-            return (1e-2 if bound == low else 1e4) if outwards else None
+        step = -here / bend
         log_gamma += step
+        if not low <= log_gamma <= high:
+            return None
         if abs(step) < 1e-10:
             return float(np.exp(log_gamma))
+        here = slope(log_gamma)
     return None
 
 
