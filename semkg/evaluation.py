@@ -56,12 +56,14 @@ from semkg.recognition import (
     FoldPrior,
     FoldStatistics,
     ObservationIndex,
+    _ranges,
     calibration_groups,
     choose_calibration_key,
     fold_scorers,
     held_out_scores,
     observation_indexes,
     temperatures_from_scores,
+    type_cells,
 )
 from semkg.stats import DecisionRule, Label, decide, thesis_decision
 
@@ -834,6 +836,7 @@ class FoldFitter:
         self.params = params
         self.episodes = episodes
         self._totals: dict[str, tuple[NDArray[np.intp], FoldStatistics]] = {}
+        self._cells: dict[str, tuple[NDArray[np.int64], NDArray[np.intp]]] = {}
         self._index: dict[bool, ObservationIndex] | None = None
         self._prior: HierarchicalPrior | None = None
         self._shared: dict[tuple[str, int], ActionScorer] = {}
@@ -952,8 +955,17 @@ class FoldFitter:
     def _total(self, key: str) -> tuple[NDArray[np.intp], FoldStatistics]:
         if key not in self._totals:
             fold = calibration_groups(self.episodes, key)
-            self._totals[key] = (fold, FoldStatistics.of(self.episodes, fold))
+            # Every fold subtracts its held-out episodes' cells: made once.
+            self._cells[key] = type_cells(self.episodes, fold)
+            stats = FoldStatistics.of(self.episodes, fold, cells=self._cells[key][0])
+            self._totals[key] = (fold, stats)
         return self._totals[key]
+
+    def _held_out_cells(self, key: str, test: NDArray[np.bool_]) -> NDArray[np.int64]:
+        """The :func:`~semkg.recognition.type_cells` of the episodes where *test* is True."""
+        cells, starts = self._cells[key]
+        held = np.flatnonzero(test)
+        return cells[_ranges(starts[held], starts[held + 1] - starts[held])]
 
     def fit(self, test: NDArray[np.bool_]) -> KnowledgeBase:
         """The KB fitted on the episodes where *test* is False."""
@@ -964,7 +976,9 @@ class FoldFitter:
             return KnowledgeBase(**self.params).fit(episodes.select(train))
         key = choose_calibration_key(*(self._labels_of(train, which) for which in (0, 1)))
         inner, total = self._total(key)
-        stats = total.without(episodes.select(~train), inner[~train])
+        stats = total.without(
+            episodes.select(~train), inner[~train], cells=self._held_out_cells(key, ~train)
+        )
         kb = KnowledgeBase(**self.params)
         state = uncalibrated_state(stats)
         counts = counts_of(stats, (episodes.actions, episodes.objects))

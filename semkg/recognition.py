@@ -91,6 +91,7 @@ __all__ = [
     "involvement_tables",
     "normalise_log_scores",
     "poisson_binomial_log",
+    "type_cells",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -271,11 +272,17 @@ def fit_size_model(
     involvement: FloatArray,
     size_counts: NDArray[np.integer],
     smoothing: float = SIZE_SMOOTHING,
+    *,
+    log_independent: FloatArray | None = None,
 ) -> SizeModel:
-    """The :class:`SizeModel` of ``(A, M + 1)`` episode counts by involved objects."""
+    """The :class:`SizeModel` of ``(A, M + 1)`` episode counts by involved objects.
+
+    *log_independent* is ``poisson_binomial_log(involvement, M)``, when already made.
+    """
     counts = np.asarray(size_counts, np.float64)
     upto = counts.shape[1] - 1
-    log_independent = poisson_binomial_log(involvement, upto)
+    if log_independent is None:
+        log_independent = poisson_binomial_log(involvement, upto)
     episodes = counts.sum(axis=1, keepdims=True)
     with np.errstate(divide="ignore"):
         smoothed = np.logaddexp(np.log(counts), np.log(smoothing) + log_independent) - np.log(
@@ -531,13 +538,24 @@ class FoldStatistics:
     per_action: NDArray[np.int64]
 
     @classmethod
-    def of(cls, episodes: EpisodeSet, fold: NDArray[np.intp]) -> FoldStatistics:
-        """The statistics of *episodes* split by *fold* (one fold id per episode)."""
+    def of(
+        cls,
+        episodes: EpisodeSet,
+        fold: NDArray[np.intp],
+        *,
+        cells: NDArray[np.int64] | None = None,
+    ) -> FoldStatistics:
+        """The statistics of *episodes* split by *fold* (one fold id per episode).
+
+        *cells* are the episodes' :func:`type_cells`, when already made.
+        """
         n_actions, n_objects = len(episodes.actions), len(episodes.objects)
         sizes = episodes.involved.sum(axis=1)
         upto = int(sizes.max()) if len(episodes) else 0
         size = CALIBRATION_FOLDS * n_actions * n_objects * 8
-        types = np.bincount(_type_cells(episodes, fold), minlength=size).astype(np.int64)
+        if cells is None:
+            cells = type_cells(episodes, fold)[0]
+        types = np.bincount(cells, minlength=size).astype(np.int64)
         by_action = fold * n_actions + episodes.action_index
         size_cells = by_action * (upto + 1) + sizes
         size_counts = np.bincount(
@@ -550,17 +568,26 @@ class FoldStatistics:
             per_action.astype(np.int64).reshape(CALIBRATION_FOLDS, n_actions),
         )
 
-    def without(self, episodes: EpisodeSet, fold: NDArray[np.intp]) -> FoldStatistics:
+    def without(
+        self,
+        episodes: EpisodeSet,
+        fold: NDArray[np.intp],
+        *,
+        cells: NDArray[np.int64] | None = None,
+    ) -> FoldStatistics:
         """These statistics without those of *episodes*, a subset of them split by *fold*.
 
         The same numbers as ``self - FoldStatistics.of(episodes, fold)``,
         made by subtracting the cells the episodes touch from a copy (a
-        cross-validation fold holds out few episodes of many).
+        cross-validation fold holds out few episodes of many). *cells* are
+        the episodes' :func:`type_cells`, when already made.
         """
         n_actions = len(episodes.actions)
         actions = episodes.action_index.astype(np.intp)
         types = self.type_counts.copy()
-        np.subtract.at(types.reshape(-1), _type_cells(episodes, fold), 1)
+        if cells is None:
+            cells = type_cells(episodes, fold)[0]
+        np.subtract.at(types.reshape(-1), cells, 1)
         width = self.size_counts.shape[2]
         sizes = episodes.involved.sum(axis=1).astype(np.intp)
         if sizes.size and int(sizes.max()) >= width:
@@ -623,9 +650,13 @@ class FoldStatistics:
         return np.asarray(self.per_action.sum(axis=0), np.int64)
 
 
-def _type_cells(episodes: EpisodeSet, fold: NDArray[np.intp]) -> NDArray[np.int64]:
-    """The flat ``(F, A, O, 8)`` cell of every present object of every episode:
-    its fold, action, object and involvement type ``4 in_hand + 2 moved + state_changed``."""
+def type_cells(
+    episodes: EpisodeSet, fold: NDArray[np.intp]
+) -> tuple[NDArray[np.int64], NDArray[np.intp]]:
+    """The flat ``(F, A, O, 8)`` cell of every present object of every episode
+    (its fold, action, object and involvement type ``4 in_hand + 2 moved +
+    state_changed``), episode by episode, and where each episode's cells
+    start (one more entry: the end)."""
     n_actions, n_objects = len(episodes.actions), len(episodes.objects)
     flags = episodes.flags
     # The type code over all (episode, object) cells at once, 1 byte each:
@@ -638,7 +669,9 @@ def _type_cells(episodes: EpisodeSet, fold: NDArray[np.intp]) -> NDArray[np.int6
     flat = np.flatnonzero(episodes.present)
     episode, obj = np.divmod(flat, n_objects)
     base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * (n_objects * 8)
-    return np.asarray(base[episode] + obj * 8 + code.reshape(-1)[flat], np.int64)
+    starts = np.zeros(len(episodes) + 1, np.intp)
+    np.cumsum(np.bincount(episode, minlength=len(episodes)), out=starts[1:])
+    return np.asarray(base[episode] + obj * 8 + code.reshape(-1)[flat], np.int64), starts
 
 
 def _widen(sizes: NDArray[np.int64], width: int) -> NDArray[np.int64]:
@@ -675,8 +708,9 @@ def fold_scorers(
     total_types = stats.total_types()
     total_sizes = stats.total_sizes()
     total_per_action = stats.total_per_action()
-    scorers: dict[int, ActionScorer] = {}
-    for f in stats.folds if folds is None else folds:
+    chosen = list(stats.folds if folds is None else folds)
+    fitted: list[tuple[FloatArray, FloatArray, NDArray[np.int64], NDArray[np.int64]]] = []
+    for f in chosen:
         types = total_types - stats.type_counts[f]
         n = types.sum(axis=-1)
         k = types[..., 1:].sum(axis=-1)
@@ -688,12 +722,27 @@ def fold_scorers(
         marginal, probability = involvement_tables(
             rate, n, k, per_action, types, fit_type_model(types, start=type_start)
         )
+        fitted.append((marginal, probability, per_action, sizes))
+    if not fitted:
+        return {}
+    # The folds' size distributions in one recursion over the objects (each
+    # action's row is computed alone: the same numbers as fold by fold).
+    n_actions = total_per_action.size
+    independent = poisson_binomial_log(
+        np.concatenate([marginal for marginal, *_ in fitted]), total_sizes.shape[1] - 1
+    )
+    scorers: dict[int, ActionScorer] = {}
+    for i, (f, (marginal, probability, per_action, sizes)) in enumerate(
+        zip(chosen, fitted, strict=True)
+    ):
         scorers[f] = ActionScorer(
             marginal,
             probability,
             action_log_prior(per_action, action_prior),
             Temperatures(),
-            fit_size_model(marginal, sizes),
+            fit_size_model(
+                marginal, sizes, log_independent=independent[i * n_actions : (i + 1) * n_actions]
+            ),
         )
     return scorers
 
@@ -924,9 +973,10 @@ def _merged_rows(
     with np.errstate(over="ignore"):
         key = ((part ^ (part >> np.uint64(29))) * multipliers).sum(axis=1, dtype=np.uint64)
     order = np.argsort(key, kind="stable")
-    key, bits = key[order], bits[order]
+    key = key[order]
     tied = np.flatnonzero(key[1:] == key[:-1])
-    if not np.array_equal(bits[tied], bits[tied + 1]):
+    # Only the rows whose keys tie are compared (most keys are distinct).
+    if not np.array_equal(bits[order[tied]], bits[order[tied + 1]]):
         rows, inverse = np.unique(total, axis=0, return_inverse=True)
         pooled = np.zeros(rows.shape, np.int64)
         np.add.at(pooled, inverse.ravel(), counts)
