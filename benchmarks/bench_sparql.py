@@ -5,15 +5,16 @@ Builds a synthetic KB from a random :class:`semkg.CountTable`, then prints
 - write speed (triples/s) of ``kb_ntriples`` (formatting only), ``write_kb``
   to N-Triples (streamed) and to Turtle (through Oxigraph);
 - load times of the N-Triples file into rdflib and into Oxigraph;
-- medians of 20 runs of ``objects_for_action``, ``relevant_objects_for_action``
+- medians of 20 runs of ``objects_for_action`` (at its default, the relevant
+  objects, and with ``all=true``, every object), ``relevant_objects_for_action``
   and ``actions_for_objects`` (open and closed world) on each engine through
   :func:`semkg.sparql.run` (binding, evaluation, conversion to Python values),
   and their ratio;
 - the shape study behind the named queries: on Oxigraph, a bare scan of one
   action's involvement nodes (the lower bound of any answer about them), then
   the same scan with 1..10 properties read per node, the cost of each, the
-  relevant-first filter, and a per-pair index triple (an experiment on a copy
-  of the vocabulary, not a term semkg writes);
+  relevant-first filter, and the scan of the relevant nodes through
+  ``semkg:relevantFor`` (the lower bound of the default answer);
 - the goals of each query, the value now and its ratio to the lower bounds
   (the bare scan, and the Python API on the KB's numpy arrays);
 - with ``--baseline DIR`` (the ``.rq`` files of another version, e.g. from
@@ -133,31 +134,20 @@ def shape_study(store: pyoxigraph.Store, action: str, runs: int) -> dict[str, fl
         ("level", "undecided"),
         "FILTER (?v0 != semkg:NotRequired || ?v1) ",
     )
-    rows = len(backend.select(relevant).rows)
-    print(
-        f"{'level, undecided, relevant filter':44} {rows:6} "
-        f"{_median_ms(_evaluate(store, relevant), runs):9.2f} "
-        f"{_median_ms(partial(backend.select, relevant), runs):9.2f}"
+    indexed = (
+        f'{_PREFIXES}SELECT * WHERE {{ ?action rdfs:label "{action}"@en . '
+        "?involvement semkg:relevantFor ?action }"
     )
+    for name, query in (
+        ("level, undecided, relevant filter", relevant),
+        ("scan of the relevant nodes (relevantFor)", indexed),
+    ):
+        rows = len(backend.select(query).rows)
+        print(
+            f"{name:44} {rows:6} {_median_ms(_evaluate(store, query), runs):9.2f} "
+            f"{_median_ms(partial(backend.select, query), runs):9.2f}"
+        )
     return bound
-
-
-def index_experiment(store: pyoxigraph.Store, action: str, runs: int) -> float:
-    """relevant_objects_for_action if each relevant node also named its action
-    with one more triple (``semkg:relevantFor``, not part of semkg's vocabulary):
-    the nodes are then found by one index scan instead of a filter over all."""
-    store.update(
-        _PREFIXES + "INSERT { ?i semkg:relevantFor ?a } WHERE { ?i semkg:action ?a ; "
-        "semkg:level ?l ; semkg:undecided ?u . FILTER (?l != semkg:NotRequired || ?u) }"
-    )
-    shipped = sparql.find_query("relevant_objects_for_action").bind(actionLabel=action)
-    indexed = shipped.replace(
-        "?involvement semkg:action ?action ;", "?involvement semkg:relevantFor ?action ;"
-    ).replace("FILTER (?level != semkg:NotRequired || ?undecided)", "")
-    backend = sparql.OxigraphBackend(store)
-    if not sparql.rows_equal(backend.select(indexed).rows, backend.select(shipped).rows):
-        raise RuntimeError("the indexed variant gives other rows")
-    return _median_ms(partial(backend.select, indexed), runs)
 
 
 def main() -> None:
@@ -238,7 +228,7 @@ def main() -> None:
     cases = query_cases(kb, args.objects)
     print(f"\nmedian of {args.runs} runs (ms), through semkg.sparql.run:")
     print(
-        f"{'query':36} {'python API':>10} {'oxigraph':>10} {'rdflib':>10} {'rdflib/oxigraph':>16}"
+        f"{'query':44} {'python API':>10} {'oxigraph':>10} {'rdflib':>10} {'rdflib/oxigraph':>16}"
     )
     measured: dict[str, dict[str, float]] = {}
     for label, (name, params, api) in cases.items():
@@ -251,14 +241,12 @@ def main() -> None:
         rdflib_ms = medians.get("rdflib")
         ratio = f"{rdflib_ms / medians['oxigraph']:.0f}x" if rdflib_ms else "-"
         rdflib_text = f"{rdflib_ms:10.1f}" if rdflib_ms is not None else f"{'-':>10}"
-        print(f"{label:36} {python:10.2f} {medians['oxigraph']:10.2f} {rdflib_text} {ratio:>16}")
+        print(f"{label:44} {python:10.2f} {medians['oxigraph']:10.2f} {rdflib_text} {ratio:>16}")
 
     if args.baseline is not None:
         baseline(args.baseline, backends["oxigraph"], cases, measured, args.runs)
 
     bound = shape_study(oxigraph, "action 7", args.runs)
-    indexed = index_experiment(oxigraph, "action 7", args.runs)
-    print(f"relevant_objects_for_action with a per-pair index triple: {indexed:.2f} ms")
 
     print("\nnow versus goal (Oxigraph, median ms; lower bounds: the bare scan of the")
     print(
@@ -266,11 +254,12 @@ def main() -> None:
         "the Python API on numpy arrays):"
     )
     print(
-        f"{'query':36} {'now':>8} {'goal':>8} {'met':>4} {'x scan':>7} {'x API':>6} "
+        f"{'query':44} {'now':>8} {'goal':>8} {'met':>4} {'x scan':>7} {'x API':>6} "
         f"{'rdflib/ox':>9} {'goal':>6}"
     )
     goals = {
-        f"objects_for_action ({args.objects:,} rows)": 5.0,
+        "objects_for_action": 5.0,
+        f"objects_for_action all=true ({args.objects:,} rows)": 5.0,
         "relevant_objects_for_action": 5.0,
         "actions_for_objects (3 objects)": 5.0,
         "actions_for_objects closed world": 5.0,
@@ -281,7 +270,7 @@ def main() -> None:
         speedup = f"{row['rdflib'] / now:8.0f}x" if "rdflib" in row else f"{'-':>9}"
         rdflib_goal = ">= 20x" if label.startswith(("objects_for", "relevant")) else "-"
         print(
-            f"{label:36} {now:8.2f} {'< ' + str(goal):>8} {'yes' if now < goal else 'no':>4} "
+            f"{label:44} {now:8.2f} {'< ' + str(goal):>8} {'yes' if now < goal else 'no':>4} "
             f"{now / bound['run']:7.1f} {now / row['python']:6.1f} {speedup} {rdflib_goal:>6}"
         )
     if not args.skip_sparse:
@@ -300,7 +289,7 @@ def baseline(
 ) -> None:
     """The dense cases with another version's query files: rows and time."""
     print(f"\nbaseline query files {folder} on the dense KB (Oxigraph, median of {runs}, ms):")
-    print(f"{'query':36} {'same rows':>9} {'baseline':>9} {'shipped':>9} {'ratio':>6}")
+    print(f"{'query':44} {'same rows':>9} {'baseline':>9} {'shipped':>9} {'ratio':>6}")
     for label, (name, params, _) in cases.items():
         old = sparql.QueryFile.load(folder / f"{name}.rq")
         same = sparql.rows_equal(
@@ -312,7 +301,7 @@ def baseline(
         now = _median_ms(partial(sparql.run, backend, name, **params), runs)
         measured[label]["baseline"] = before
         print(
-            f"{label:36} {'yes' if same else 'NO':>9} {before:9.2f} {now:9.2f} {now / before:6.2f}"
+            f"{label:44} {'yes' if same else 'NO':>9} {before:9.2f} {now:9.2f} {now / before:6.2f}"
         )
 
 
@@ -321,16 +310,21 @@ def query_cases(kb: KnowledgeBase, objects: int, *, page: bool = False) -> dict[
     that answers the same question (*page*: also a page of 50 objects)."""
     given = ["object 1", f"object {objects // 50}", f"object {objects * 3 // 10}"]
     cases: dict[str, Case] = {
-        f"objects_for_action ({objects:,} rows)": (
+        "objects_for_action": (
             "objects_for_action",
             {"actionLabel": "action 7"},
+            partial(_relevant, kb, "action 7"),
+        ),
+        f"objects_for_action all=true ({objects:,} rows)": (
+            "objects_for_action",
+            {"actionLabel": "action 7", "all": True},
             partial(kb.objects_for, "action 7"),
         ),
     }
     if page:
-        cases["objects_for_action, a page of 50"] = (
+        cases["objects_for_action all=true, a page of 50"] = (
             "objects_for_action",
-            {"actionLabel": "action 7", "limit": 50, "offset": 50},
+            {"actionLabel": "action 7", "all": True, "limit": 50, "offset": 50},
             partial(kb.objects_for, "action 7", limit=50, offset=50),
         )
     cases.update(
@@ -378,12 +372,12 @@ def sparse_rows(actions: int, objects: int, evidence: float, runs: int) -> None:
     )
     cases = query_cases(kb, objects, page=True)
     print(f"median of {runs} runs (ms), Oxigraph through semkg.sparql.run:")
-    print(f"{'query':36} {'rows':>6} {'python API':>10} {'oxigraph':>10} {'x API':>6}")
+    print(f"{'query':44} {'rows':>6} {'python API':>10} {'oxigraph':>10} {'x API':>6}")
     for label, (name, params, api) in cases.items():
         rows = len(sparql.run(backend, name, **params).rows)
         now = _median_ms(partial(sparql.run, backend, name, **params), runs)
         python = _median_ms(api, runs)
-        print(f"{label:36} {rows:6} {python:10.2f} {now:10.2f} {now / python:6.1f}")
+        print(f"{label:44} {rows:6} {python:10.2f} {now:10.2f} {now / python:6.1f}")
 
 
 def _relevant(kb: KnowledgeBase, action: str) -> list[object]:

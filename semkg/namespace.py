@@ -92,6 +92,7 @@ class SEMKG(DefinedNamespace):
     movedEpisodes: URIRef
     stateChangedEpisodes: URIRef
     undecided: URIRef
+    relevantFor: URIRef
     episodesToDecide: URIRef
     # provenance of a build
     decisionRule: URIRef

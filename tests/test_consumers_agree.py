@@ -173,7 +173,7 @@ def test_sparql_objects_for_action_agrees(fitted: Fitted, engine: str) -> None:
     by_iri = {iri: label for label, iri in LEVELS.items()}
     got: Table = {}
     for action in fitted.kb.actions:
-        rows = sparql.run(store, "objects_for_action", actionLabel=action).rows
+        rows = sparql.run(store, "objects_for_action", actionLabel=action, all=True).rows
         # the query's order is objects_for's
         assert [r["objectLabel"] for r in rows] == [
             o.object for o in fitted.kb.objects_for(action).objects

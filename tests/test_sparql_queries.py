@@ -30,7 +30,7 @@ def store(request: pytest.FixtureRequest, thesis_kb: KnowledgeBase) -> sparql.Ba
 
 
 def test_objects_for_action_rows(store: sparql.Backend) -> None:
-    rows = sparql.run(store, "objects_for_action", actionLabel="cut the apple").rows
+    rows = sparql.run(store, "objects_for_action", actionLabel="cut the apple", all=True).rows
     assert rows[0] == {
         "object": DEFAULT_KB_BASE + "Knife",
         "objectLabel": "knife",
@@ -52,7 +52,7 @@ def test_objects_for_action_rows(store: sparql.Backend) -> None:
 def test_objects_for_action_equals_the_api(
     store: sparql.Backend, thesis_kb: KnowledgeBase, action: str
 ) -> None:
-    rows = sparql.run(store, "objects_for_action", actionLabel=action).rows
+    rows = sparql.run(store, "objects_for_action", actionLabel=action, all=True).rows
     api = thesis_kb.objects_for(action).objects
     assert [r["objectLabel"] for r in rows] == [o.object for o in api]
     for row, obj in zip(rows, api, strict=False):
@@ -78,11 +78,14 @@ def test_objects_for_action_equals_the_api(
 def test_relevant_objects_are_the_full_answer_without_the_decided_tail(
     store: sparql.Backend, action: str
 ) -> None:
-    everything = sparql.run(store, "objects_for_action", actionLabel=action).rows
+    everything = sparql.run(store, "objects_for_action", actionLabel=action, all=True).rows
     relevant = sparql.run(store, "relevant_objects_for_action", actionLabel=action).rows
     kept = [r for r in everything if r["level"] != SEMKG_IRI + "NotRequired" or r["undecided"]]
     assert relevant == tuple(kept)
     assert 0 < len(relevant) < len(everything)
+    # objects_for_action at its default answers the same rows.
+    assert sparql.run(store, "objects_for_action", actionLabel=action).rows == relevant
+    assert sparql.run(store, "objects_for_action", actionLabel=action, all=False).rows == relevant
 
 
 def test_relevant_objects_keep_undecided_not_required_pairs(store: sparql.Backend) -> None:

@@ -128,7 +128,7 @@ def _awkward_kb() -> KnowledgeBase:
 def test_values_with_quotes_braces_and_hashes_stay_values(engine: str) -> None:
     kb = _awkward_kb()
     store = sparql.open_kb(kb, engine=engine)
-    rows = sparql.run(store, "objects_for_action", actionLabel="cut {it} # now").rows
+    rows = sparql.run(store, "objects_for_action", actionLabel="cut {it} # now", all=True).rows
     assert [r["objectLabel"] for r in rows] == ['say "}" # hi', "O'Brien's {knife}"]
     ranked = sparql.run(store, "actions_for_objects", objectLabel=['say "}" # hi']).rows
     assert [r["actionLabel"] for r in ranked] == ["cut {it} # now"]

@@ -78,7 +78,7 @@ def test_endpoint_answers_equal_embedded(
 
 def test_objects_and_actions_equal_the_python_api(pushed: str, thesis_kb: KnowledgeBase) -> None:
     remote = sparql.EndpointBackend(pushed, default_graph=GRAPH)
-    rows = sparql.run(remote, "objects_for_action", actionLabel="light the candle").rows
+    rows = sparql.run(remote, "objects_for_action", actionLabel="light the candle", all=True).rows
     assert [r["objectLabel"] for r in rows] == [
         o.object for o in thesis_kb.objects_for("light the candle").objects
     ]

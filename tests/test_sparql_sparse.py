@@ -25,7 +25,7 @@ from semkg.kb import KnowledgeBase
 from semkg.namespace import SEMKG_IRI
 from semkg.pairs import PairCounts
 from semkg.rdf import write_kb
-from semkg.sparql.queryfile import page
+from semkg.sparql.queryfile import page, without_unindexed_parts
 
 ENGINES = ("rdflib", "oxigraph")
 LEVELS = {
@@ -155,7 +155,7 @@ def test_the_sparse_file_lacks_nodes_and_has_prior_required_pairs(case: Case) ->
 def test_objects_for_action(case: Case) -> None:
     for action in case.sparse.actions:
         api = case.sparse.objects_for(action).objects
-        for engine, sparse, dense in case.both("objects_for_action", actionLabel=action):
+        for engine, sparse, dense in case.both("objects_for_action", actionLabel=action, all=True):
             assert sparql.rows_equal(sparse, dense, rel=REL), (engine, action)
             assert [r["objectLabel"] for r in sparse] == [o.object for o in api]
             for row, obj in zip(sparse, api, strict=True):
@@ -357,16 +357,18 @@ def test_paging(engine: str) -> None:
     case = Case("hierarchical-thesis", engines=ENGINES)
     backend = case.sparse_backends[engine]
     action = case.sparse.actions[1]
-    everything = sparql.run(backend, "objects_for_action", actionLabel=action).rows
+    everything = sparql.run(backend, "objects_for_action", actionLabel=action, all=True).rows
     assert len(everything) == len(case.sparse.objects)
     for limit, offset in ((3, 0), (3, 2), (None, 4), (100, 9)):
         rows = sparql.run(
-            backend, "objects_for_action", limit=limit, offset=offset, actionLabel=action
+            backend, "objects_for_action", limit=limit, offset=offset, actionLabel=action, all=True
         ).rows
         end = None if limit is None else offset + limit
         assert rows == everything[offset:end]
     api = case.sparse.objects_for(action, limit=4, offset=3).objects
-    rows = sparql.run(backend, "objects_for_action", limit=4, offset=3, actionLabel=action).rows
+    rows = sparql.run(
+        backend, "objects_for_action", limit=4, offset=3, actionLabel=action, all=True
+    ).rows
     assert [r["objectLabel"] for r in rows] == [o.object for o in api]
 
 
@@ -431,7 +433,7 @@ def test_a_store_without_the_functions_answers_a_dense_file_only() -> None:
             sparql.run(case.dense_backends["oxigraph"], name, **values).rows
         ), name
         # On a sparse file they stay, and such a store refuses them.
-        assert sparql.fit_to_kb(query, text, plain_sparse) == text
+        assert sparql.fit_to_kb(query, text, plain_sparse) == without_unindexed_parts(text)
         if query.has_sparse_parts:
             with pytest.raises((QueryError, RuntimeError), match="custom function"):
                 sparql.run(plain_sparse, name, **values)

@@ -462,6 +462,7 @@ class _NodeWriter:
             _p(SEMKG.level),
         )
         self.undecided_p, self.types_p = _p(SEMKG.undecided), _p(SEMKG.involvementTypeCounts)
+        self.relevant_p = _p(SEMKG.relevantFor)
         self.hint_p, self.hint_confidence_p = _p(SEMKG.roleHint), _p(SEMKG.roleConfidence)
         self.pseudo_alpha_p, self.pseudo_beta_p = _p(SEMKG.pseudoAlpha), _p(SEMKG.pseudoBeta)
 
@@ -469,6 +470,7 @@ class _NodeWriter:
         """The nodes of one action's row, each followed by its class axiom if required."""
         a, a_local = nt_iri(action_iri), action_iri[len(self.base) :]
         no_role, required = Role.NONE.code, Label.REQUIRED.code
+        not_required = Label.NOT_REQUIRED.code
         labels, undecided, types = row.labels, row.undecided, row.types
         numbers = row.doubles + row.counts
         role_codes, role_confidence = row.role_codes, row.role_confidence
@@ -482,6 +484,8 @@ class _NodeWriter:
             for predicate, column in numbers:
                 yield f"{node} {predicate} {column[j]} ."
             yield f"{node} {self.undecided_p} {nt_boolean(undecided[j])} ."
+            if labels[j] != not_required or undecided[j]:
+                yield f"{node} {self.relevant_p} {a} ."
             if types is not None:
                 yield f"{node} {self.types_p} {types[j]} ."
             if role_codes[j] != no_role:
@@ -500,6 +504,7 @@ class _NodeWriter:
         one block of lines and skip the derived numbers (see the reader)."""
         a, a_local = nt_iri(action_iri), action_iri[len(self.base) :]
         no_role, required = Role.NONE.code, Label.REQUIRED.code
+        not_required = Label.NOT_REQUIRED.code
         labels, undecided, types = row.labels, row.undecided, row.types
         doubles, counts = row.doubles, row.counts
         role_codes, role_confidence = row.role_codes, row.role_confidence
@@ -520,6 +525,8 @@ class _NodeWriter:
             for predicate, column in doubles:
                 yield f"{node} {predicate} {column[j]} ."
             yield f"{node} {self.undecided_p} {nt_boolean(undecided[j])} ."
+            if labels[j] != not_required or undecided[j]:
+                yield f"{node} {self.relevant_p} {a} ."
             if role_codes[j] != no_role:
                 yield f"{node} {self.hint_p} {_ROLE_IRIS[role_codes[j]]} ."
                 yield f"{node} {self.hint_confidence_p} {nt_double(role_confidence[j])} ."

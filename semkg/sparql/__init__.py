@@ -188,10 +188,14 @@ def run(
     return backend.select(parsed.page(text, limit=limit, offset=offset))
 
 
-#: Whether the KB is a sparse file (nodes for the pairs with evidence only).
-_ASK_SPARSE = (
+#: What the KB file is: sparse (nodes for the pairs with evidence only), and
+#: indexed (``semkg:relevantFor`` on its relevant nodes). One query, a row.
+_ASK_KIND = (
     "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
-    "ASK { ?build semkg:pairStorage semkg:EvidencePairs }"
+    "SELECT ?sparse ?indexed WHERE {\n"
+    "  BIND (EXISTS { ?build semkg:pairStorage semkg:EvidencePairs } AS ?sparse)\n"
+    "  BIND (EXISTS { ?node semkg:relevantFor ?action } AS ?indexed)\n"
+    "}"
 )
 
 
@@ -199,12 +203,24 @@ def fit_to_kb(query: QueryFile, text: str, backend: Backend) -> str:
     """The bound *text* of *query* for the KB *backend* holds.
 
     A named query's ``# sparse begin`` ... ``# sparse end`` parts answer the
-    pairs a sparse KB file has no node for; on any other KB (one ``ASK``
-    tells) they are left out, so a dense file runs only the patterns over
-    its nodes, on any store, with or without semkg's extension functions.
+    pairs a sparse KB file has no node for; on any other KB they are left
+    out, so a dense file runs only the patterns over its nodes, on any
+    store, with or without semkg's extension functions. Its ``# unindexed
+    begin`` ... ``# unindexed end`` parts answer a KB file without
+    ``semkg:relevantFor`` (written before semkg stated it); they are left out
+    on any other. Either way the rows are those of the whole file: one small
+    query about the KB tells which parts find nothing.
     """
-    from semkg.sparql.queryfile import without_sparse_parts
+    from semkg.sparql.queryfile import without_sparse_parts, without_unindexed_parts
 
-    if not query.has_sparse_parts or backend.select(_ASK_SPARSE).boolean:
+    if not (query.has_sparse_parts or query.has_unindexed_parts):
         return text
-    return without_sparse_parts(text)
+    kind = backend.select(_ASK_KIND).rows
+    sparse, indexed = (
+        (bool(kind[0].get("sparse")), bool(kind[0].get("indexed"))) if kind else (True, False)
+    )
+    if not sparse:
+        text = without_sparse_parts(text)
+    if indexed:
+        text = without_unindexed_parts(text)
+    return text

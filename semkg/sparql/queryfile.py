@@ -48,6 +48,7 @@ __all__ = [
     "list_queries",
     "page",
     "without_sparse_parts",
+    "without_unindexed_parts",
 ]
 
 
@@ -305,13 +306,31 @@ class QueryFile:
         return bound
 
     def bind(self, **values: ParamValue | Sequence[ParamValue]) -> str:
-        """The query text with every parameter bound as ``VALUES`` rows."""
-        return _bind_values(self.text, self.terms(values), self.name)
+        """The query text with every parameter bound as ``VALUES`` rows.
+
+        A part between ``# if ?name begin`` and ``# if ?name end`` of a
+        boolean parameter bound ``false`` is left out: such a part starts
+        with ``FILTER (?name)`` and finds nothing then, so the rows are those
+        of the whole text, without the engine planning the part (rdflib
+        would read every pattern of it before the filter).
+        """
+        bound = self.terms(values)
+        text = self.text
+        for p in self.parameters:
+            if p.type == "boolean" and bound.get(p.name) == ["false"]:
+                text = _switched_part(p.name).sub("", text)
+        return _bind_values(text, bound, self.name)
 
     @property
     def has_sparse_parts(self) -> bool:
         """True when the file marks parts that only a sparse KB file needs."""
         return _SPARSE_PART.search(self.text) is not None
+
+    @property
+    def has_unindexed_parts(self) -> bool:
+        """True when the file marks parts that only a KB file without
+        ``semkg:relevantFor`` (written before semkg wrote it) needs."""
+        return _UNINDEXED_PART.search(self.text) is not None
 
     def page(self, text: str, *, limit: int | None = None, offset: int = 0) -> str:
         """*text* (this query, bound) answering one page; see :func:`page`."""
@@ -325,6 +344,32 @@ _SPARSE_PART = re.compile(
     r"^[ \t]*# sparse begin\b[^\n]*\n.*?^[ \t]*# sparse end\b[^\n]*(?:\n|$)",
     re.MULTILINE | re.DOTALL,
 )
+
+
+def _switched_part(name: str) -> re.Pattern[str]:
+    """The lines from ``# if ?name begin`` to ``# if ?name end``."""
+    begin, end = (rf"^[ \t]*# if \?{re.escape(name)} {word}\b[^\n]*" for word in ("begin", "end"))
+    return re.compile(rf"{begin}\n.*?{end}(?:\n|$)", re.MULTILINE | re.DOTALL)
+
+
+#: A part only a KB file without ``semkg:relevantFor`` needs: from
+#: ``# unindexed begin`` to ``# unindexed end``.
+_UNINDEXED_PART = re.compile(
+    r"^[ \t]*# unindexed begin\b[^\n]*\n.*?^[ \t]*# unindexed end\b[^\n]*(?:\n|$)",
+    re.MULTILINE | re.DOTALL,
+)
+
+
+def without_unindexed_parts(text: str) -> str:
+    """*text* without its ``# unindexed begin`` ... ``# unindexed end`` parts.
+
+    Such a part answers a KB file written before semkg stated
+    ``semkg:relevantFor`` on the relevant involvement nodes, by reading every
+    node of the action; on any other file it finds nothing (it starts from a
+    ``FILTER NOT EXISTS`` on that property), so leaving it out gives the same
+    rows and spares the engine the part.
+    """
+    return _UNINDEXED_PART.sub("", text)
 
 
 def without_sparse_parts(text: str) -> str:
