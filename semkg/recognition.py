@@ -658,20 +658,18 @@ def type_cells(
     state_changed``), episode by episode, and where each episode's cells
     start (one more entry: the end)."""
     n_actions, n_objects = len(episodes.actions), len(episodes.objects)
-    flags = episodes.flags
-    # The type code over all (episode, object) cells at once, 1 byte each:
-    # cheaper than gathering the flags of every present object first.
-    code = (
-        (flags[..., 0].astype(np.int8) << 2)
-        | (flags[..., 1].astype(np.int8) << 1)
-        | flags[..., 2].astype(np.int8)
-    )
-    flat = np.flatnonzero(episodes.present)
-    episode, obj = np.divmod(flat, n_objects)
+    flags = np.ascontiguousarray(episodes.flags).view(np.uint8)
+    present = episodes.present
+    # The cell of every (episode, object) at once, then those of the present
+    # objects: whole-array steps, no per-entry division.
     base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * (n_objects * 8)
+    fits = CALIBRATION_FOLDS * n_actions * n_objects * 8 < 2**31
+    kind = np.int32 if fits else np.int64
+    cell = base.astype(kind)[:, None] + (np.arange(n_objects, dtype=kind) * 8)[None, :]
+    cell += (flags[..., 0] << 2) | (flags[..., 1] << 1) | flags[..., 2]
     starts = np.zeros(len(episodes) + 1, np.intp)
-    np.cumsum(np.bincount(episode, minlength=len(episodes)), out=starts[1:])
-    return np.asarray(base[episode] + obj * 8 + code.reshape(-1)[flat], np.int64), starts
+    np.cumsum(present.sum(axis=1), out=starts[1:])
+    return np.asarray(cell[present], np.int64), starts
 
 
 def _widen(sizes: NDArray[np.int64], width: int) -> NDArray[np.int64]:
