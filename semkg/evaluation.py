@@ -728,9 +728,18 @@ def _worker_start() -> None:
     threadpool_limits(limits=1)
 
 
-def _worker_outcome(f: int) -> _FoldOutcome | None:
+def _worker_fold_fit(wanted: tuple[str, int]) -> HierarchicalPrior:
+    assert _WORKER_STATE is not None
+    return _WORKER_STATE[0].fold_fit(*wanted)
+
+
+def _worker_outcome(
+    job: tuple[int, dict[tuple[str, int], HierarchicalPrior]],
+) -> _FoldOutcome | None:
     assert _WORKER_STATE is not None
     fitter, fold, bins, action_bins = _WORKER_STATE
+    f, fits = job
+    fitter.add_fold_fits(fits)
     return _fold_outcome(fitter, fold == f, bins, action_bins)
 
 
@@ -756,15 +765,18 @@ def _fold_outcomes(
     import multiprocessing
 
     global _WORKER_STATE
-    # What every fold reads is made once, before the workers inherit it.
-    fitter.prepare([fold == f for f in test_folds])
+    # What every fold reads is made once, before the workers inherit it; the
+    # priors without one calibration fold are fitted by the workers first.
+    wanted = fitter.prepare([fold == f for f in test_folds])
     if progress is not None:
         progress(0, total)
     _WORKER_STATE = (fitter, fold, *bins)
     try:
         context = multiprocessing.get_context("fork")
         with context.Pool(workers, initializer=_worker_start) as pool:
-            for done, outcome in enumerate(pool.imap(_worker_outcome, test_folds), start=1):
+            fits = dict(zip(wanted, pool.map(_worker_fold_fit, wanted, chunksize=1), strict=True))
+            jobs_ = [(f, fits) for f in test_folds]
+            for done, outcome in enumerate(pool.imap(_worker_outcome, jobs_), start=1):
                 yield outcome
                 if progress is not None:
                     progress(done, total)
@@ -843,21 +855,36 @@ class FoldFitter:
         self._fold_fits: dict[tuple[str, int], HierarchicalPrior] = {}
         self._groups: tuple[tuple[NDArray[Any], NDArray[np.intp]], ...] | None = None
 
-    def prepare(self, tests: Sequence[NDArray[np.bool_]]) -> None:
+    def prepare(self, tests: Sequence[NDArray[np.bool_]]) -> list[tuple[str, int]]:
         """Make now what the folds holding out *tests* share, so that
-        processes forked from here inherit it instead of each making it."""
+        processes forked from here inherit it instead of each making it.
+
+        Returns the priors without one calibration fold that the folds
+        will read and that are not made yet (see :meth:`fold_fit`): they
+        can be fitted elsewhere and given back with :meth:`add_fold_fits`.
+        """
         if self.params.get("taxonomy") is not None:
-            return
+            return []
         _ = self.episodes.involved
         self._observations()
         hierarchical = KnowledgeBase(**self.params).flat_prior is None
+        wanted: list[tuple[str, int]] = []
         for test in tests:
             train = ~np.asarray(test, bool)
             key = choose_calibration_key(*(self._labels_of(train, which) for which in (0, 1)))
             total = self._total(key)[1]
             if hierarchical:
-                for f in total.folds:
-                    self._without_fold(key, f)
+                self._full_prior(key)
+                wanted += [(key, f) for f in total.folds if (key, f) not in self._fold_fits]
+        return list(dict.fromkeys(wanted))
+
+    def fold_fit(self, key: str, f: int) -> HierarchicalPrior:
+        """The hierarchical prior of all episodes but calibration fold *f*'s (grouped by *key*)."""
+        return self._without_fold(key, f)
+
+    def add_fold_fits(self, fits: dict[tuple[str, int], HierarchicalPrior]) -> None:
+        """Keep priors :meth:`fold_fit` made elsewhere (the same numbers)."""
+        self._fold_fits.update(fits)
 
     def _labels_of(self, train: NDArray[np.bool_], which: int) -> set[str]:
         """The distinct participants (*which* 0) or scenes (1) of the training episodes."""
