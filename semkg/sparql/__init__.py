@@ -188,14 +188,15 @@ def run(
     return backend.select(parsed.page(text, limit=limit, offset=offset))
 
 
-#: What the KB file is: sparse (nodes for the pairs with evidence only), and
-#: indexed (``semkg:relevantFor`` on its relevant nodes). One query, a row.
-_ASK_KIND = (
+#: Whether the KB is a sparse file (nodes for the pairs with evidence only).
+_ASK_SPARSE = (
     "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
-    "SELECT ?sparse ?indexed WHERE {\n"
-    "  BIND (EXISTS { ?build semkg:pairStorage semkg:EvidencePairs } AS ?sparse)\n"
-    "  BIND (EXISTS { ?node semkg:relevantFor ?action } AS ?indexed)\n"
-    "}"
+    "ASK { ?build semkg:pairStorage semkg:EvidencePairs }"
+)
+#: Whether the KB file states ``semkg:relevantFor`` on its relevant nodes.
+_ASK_INDEXED = (
+    "PREFIX semkg: <https://w3id.org/semkg/ontology#>\n"
+    "ASK { ?involvement semkg:relevantFor ?action }"
 )
 
 
@@ -208,19 +209,14 @@ def fit_to_kb(query: QueryFile, text: str, backend: Backend) -> str:
     store, with or without semkg's extension functions. Its ``# unindexed
     begin`` ... ``# unindexed end`` parts answer a KB file without
     ``semkg:relevantFor`` (written before semkg stated it); they are left out
-    on any other. Either way the rows are those of the whole file: one small
-    query about the KB tells which parts find nothing.
+    on any other. Either way the rows are those of the whole file: one
+    ``ASK`` per kind of part tells whether it can find anything (two small
+    queries rather than one that asks both: rdflib parses them faster).
     """
     from semkg.sparql.queryfile import without_sparse_parts, without_unindexed_parts
 
-    if not (query.has_sparse_parts or query.has_unindexed_parts):
-        return text
-    kind = backend.select(_ASK_KIND).rows
-    sparse, indexed = (
-        (bool(kind[0].get("sparse")), bool(kind[0].get("indexed"))) if kind else (True, False)
-    )
-    if not sparse:
+    if query.has_sparse_parts and not backend.select(_ASK_SPARSE).boolean:
         text = without_sparse_parts(text)
-    if indexed:
+    if query.has_unindexed_parts and backend.select(_ASK_INDEXED).boolean:
         text = without_unindexed_parts(text)
     return text
