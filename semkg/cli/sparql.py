@@ -36,13 +36,15 @@ _EPILOG = """\
 examples:
   semkg sparql --list
   semkg sparql objects_for_action --kb kb.ttl --param actionLabel="cut the apple"
+  semkg sparql objects_for_action --kb kb.ttl --param actionLabel="cut the apple" \\
+      --param all=true
   semkg sparql actions_for_objects --kb kb.ttl --param objectLabel=pen,paper --format json
   semkg sparql actions_for_objects --kb kb.ttl --param objectLabel=pen \\
       --param objectLabel=paper --param closedWorld=true
   semkg sparql confident_pairs --kb kb.ttl --param rate=0.8 --param credibility=0.95
   semkg sparql my_query.rq --kb kb.jsonld
   semkg sparql objects_for_action --kb big.nt --param actionLabel="cut the apple" \\
-      --limit 50 --offset 50
+      --param all=true --limit 50 --offset 50
   semkg sparql kb_summary --endpoint http://127.0.0.1:7878/query --graph https://example.org/kb
 
 A parameter of type TYPE+ takes several values: repeat --param, or separate
