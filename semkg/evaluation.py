@@ -49,13 +49,15 @@ from numpy.typing import NDArray
 from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import ParameterError
 from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
-from semkg.kb import KnowledgeBase
-from semkg.partitioned import counts_of, uncalibrated_state
+from semkg.involvement_types import fit_type_model
+from semkg.kb import KnowledgeBase, RestoredState
+from semkg.partitioned import counts_of
 from semkg.recognition import (
     ActionScorer,
     FoldPrior,
     FoldStatistics,
     ObservationIndex,
+    Temperatures,
     _ranges,
     calibration_groups,
     choose_calibration_key,
@@ -821,8 +823,9 @@ class FoldFitter:
     """The KB of each cross-validation fold, from counts made once.
 
     ``fit(test)`` equals ``KnowledgeBase(**params).fit(episodes.select(~test))``
-    (the same counts; under the hierarchical prior, the same prior maxima
-    to the fits' tolerance, see ``tests/test_evaluation.py``) but counts
+    (the same counts; the same maxima of the hierarchical prior's and the
+    type model's fits to their tolerance, see ``tests/test_evaluation.py``,
+    as their searches start near them) but counts
     nothing per fold: the per-calibration-fold sufficient statistics of all
     episodes (:class:`~semkg.recognition.FoldStatistics`) are made once per
     grouping, and a fold's are the total minus those of its held-out
@@ -831,8 +834,8 @@ class FoldFitter:
     use.
 
     Work shared between folds is done once: the distinct observations of
-    the episodes (each scored once per scorer), the prior fitted to all
-    episodes (where every fold's prior search starts) and, when the
+    the episodes (each scored once per scorer), the prior and type model
+    fitted to all episodes (where every fold's searches start) and, when the
     held-out episodes lie in one calibration fold, that fold's scorer
     (fitted on all episodes but the fold's, whichever group is held out).
 
@@ -851,6 +854,7 @@ class FoldFitter:
         self._cells: dict[str, tuple[NDArray[np.int64], NDArray[np.intp]]] = {}
         self._index: dict[bool, ObservationIndex] | None = None
         self._prior: HierarchicalPrior | None = None
+        self._types: float | None = None
         self._shared: dict[tuple[str, int], ActionScorer] = {}
         self._fold_fits: dict[tuple[str, int], HierarchicalPrior] = {}
         self._groups: tuple[tuple[NDArray[Any], NDArray[np.intp]], ...] | None = None
@@ -873,6 +877,7 @@ class FoldFitter:
             train = ~np.asarray(test, bool)
             key = choose_calibration_key(*(self._labels_of(train, which) for which in (0, 1)))
             total = self._total(key)[1]
+            self._full_types(key)
             if hierarchical:
                 self._full_prior(key)
                 wanted += [(key, f) for f in total.folds if (key, f) not in self._fold_fits]
@@ -966,6 +971,12 @@ class FoldFitter:
             )
         return self._fold_fits[(key, f)]
 
+    def _full_types(self, key: str) -> float:
+        """The type model's concentration fitted to all episodes (every fold's start)."""
+        if self._types is None:
+            self._types = fit_type_model(self._total(key)[1].total_types()).concentration
+        return self._types
+
     def _full_prior(self, key: str) -> HierarchicalPrior:
         """The hierarchical prior fitted to all episodes (every fold's start)."""
         if self._prior is None:
@@ -1007,7 +1018,17 @@ class FoldFitter:
             episodes.select(~train), inner[~train], cells=self._held_out_cells(key, ~train)
         )
         kb = KnowledgeBase(**self.params)
-        state = uncalibrated_state(stats)
+        # The state uncalibrated_state gives, its type model's search started
+        # from the fit on all episodes (the same maximum, to 1e-6 or closer).
+        types = stats.total_types()
+        state = RestoredState(
+            hierarchical_prior=None,
+            type_counts=types,
+            type_concentration=fit_type_model(types, start=self._full_types(key)).concentration,
+            temperatures=Temperatures(),
+            action_episodes=stats.total_per_action(),
+            size_counts=stats.total_sizes(),
+        )
         counts = counts_of(stats, (episodes.actions, episodes.objects))
         if kb.flat_prior is None:
             # Started from the fit on all episodes, a fold's prior reaches the

@@ -907,12 +907,17 @@ def _stack(arrays: list[NDArray[Any]], empty: tuple[int, ...], dtype: Any) -> ND
     return np.concatenate(arrays) if arrays else np.zeros(empty, dtype)
 
 
+def _pooled(arrays: list[NDArray[Any]]) -> NDArray[Any]:
+    """The rows of *arrays* one after the other (one array as it is: no copy)."""
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+
+
 def temperatures_from_scores(scores: Sequence[HeldOutScores]) -> Temperatures:
     """The four temperatures minimising the held-out log loss of the pooled *scores*."""
     best = {
         kind: _best_temperature(
-            np.concatenate([s.totals[kind] for s in scores]),
-            np.concatenate([s.counts[kind] for s in scores]),
+            _pooled([s.totals[kind] for s in scores]),
+            _pooled([s.counts[kind] for s in scores]),
         )
         for kind in QUERY_KINDS
     }
@@ -1004,7 +1009,9 @@ def _best_temperature(total: FloatArray, counts: NDArray[np.int64]) -> float:
     rows, pooled = _merged_rows(total, counts)
     weight = pooled.sum(axis=1)
     keep = weight > 0
-    rows, pooled, weight = rows[keep], pooled[keep], weight[keep].astype(np.float64)
+    if not keep.all():
+        rows, pooled, weight = rows[keep], pooled[keep], weight[keep]
+    weight = weight.astype(np.float64)
 
     # Actions without training episodes have a -inf prior: probability 0 at
     # any temperature (exp(-inf) = 0). Shifting each row by its maximum
