@@ -9,11 +9,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import gc
 import json
 import logging
 import os
 import re
 import threading
+import weakref
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -119,6 +121,9 @@ class _State:
     store_cache: StoreCache | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _count: int = 0
+    #: Generations swapped out and not freed yet (see _settle_heap).
+    _retired: list[weakref.ref[_Generation]] = field(default_factory=list)
+    _settling: threading.Lock = field(default_factory=threading.Lock)
 
     def load(self) -> Snapshot:
         """Read the served file (blocking): a KB, or any RDF with ``any_rdf``."""
@@ -152,15 +157,22 @@ class _State:
         with self._lock:
             old, self.current = self.current, new
             if old is None:
-                return
-            old.retired = True
-            idle = old.users == 0
+                idle = False
+            else:
+                old.retired = True
+                idle = old.users == 0
+                self._retired.append(weakref.ref(old))
         if idle:
+            assert old is not None
             old.dispose()
+        del old  # this frame must not keep the old KB from being freed
+        self._settle_heap()
 
     @contextlib.contextmanager
     def using(self) -> Any:
         """The current generation, kept alive until the block ends."""
+        if self._retired:
+            self._settle_heap()
         with self._lock:
             generation = self.current
             if generation is None:
@@ -174,6 +186,34 @@ class _State:
                 done = generation.retired and generation.users == 0
             if done:
                 generation.dispose()
+
+    def _settle_heap(self) -> None:
+        """While a KB is served, keep it out of the garbage collector's passes.
+
+        A computed answer makes thousands of short-lived dicts and lists, so
+        the collector runs often, and now and then it scans every object the
+        process holds (the KB, Starlette, the store): that took tens of
+        milliseconds, the slowest answers. What a load made is frozen
+        (:func:`gc.freeze`: never scanned again, nor collected). A retired KB
+        refers to itself (its scorer's closure), so only the collector frees
+        it: the heap is frozen again only once no request holds the retired
+        generation any more, after a collection has freed it; nothing is
+        frozen while nothing is served.
+        """
+        if not self._settling.acquire(blocking=False):
+            return  # another thread is at it
+        try:
+            if self.current is None:
+                gc.unfreeze()
+                return
+            self._retired = [ref for ref in self._retired if ref() is not None]
+            if self._retired:
+                return  # a request still holds a retired generation: next time
+            gc.unfreeze()
+            gc.collect()
+            gc.freeze()
+        finally:
+            self._settling.release()
 
 
 def json_bytes(answer: dict[str, Any]) -> bytes:
@@ -231,11 +271,12 @@ def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, An
     def endpoint(request: Request) -> Response:
         # The same request on the same KB has the same answer: the encoded
         # body is kept, errors are not.
-        key = f"{request.url.path}?{request.query_params}"
         try:
             with state.using() as generation:
                 headers = {GENERATION_HEADER: str(generation.number)}
-                body = generation.answers.get(key) if generation.answers is not None else None
+                kept = generation.answers
+                key = f"{request.url.path}?{request.query_params}" if kept is not None else ""
+                body = kept.get(key) if kept is not None else None
                 if body is not None:
                     return Response(body, media_type="application/json", headers=headers)
                 kb = generation.snapshot.kb
@@ -247,8 +288,8 @@ def _answers(state: _State, ask: Callable[[Request, KnowledgeBase], dict[str, An
                     )
                 body = json_bytes(ask(request, kb))
                 response = Response(body, media_type="application/json", headers=headers)
-                if generation.answers is not None:
-                    generation.answers.put(key, body)
+                if kept is not None:
+                    kept.put(key, body)
         except Refusal as refusal:
             return _error(refusal.status, refusal.message)
         except UnknownNameError as err:
