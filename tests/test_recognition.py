@@ -406,3 +406,40 @@ def test_type_model_at_a_bound_is_the_bound() -> None:
     assert started.concentration == 1e-2
     base = searched.base
     assert _type_loglik(types, base, 1e-2) > _type_loglik(types, base, 1.1e-2)
+
+
+def test_fold_statistics_are_each_folds_own_counts() -> None:
+    from semkg.recognition import FoldStatistics, type_cells
+
+    episodes = thesis_episodes()
+    fold = calibration_groups(episodes)
+    stats = FoldStatistics.of(episodes, fold)
+    cells, starts = type_cells(episodes, fold)
+    assert np.array_equal(np.diff(starts), episodes.present.sum(axis=1))
+    assert cells.size == int(episodes.present.sum())
+    for f in stats.folds:
+        mine = episodes.select(fold == f)
+        # Counted directly from the episodes, not from the cells.
+        assert np.array_equal(stats.type_counts[f], mine.type_counts())
+        assert np.array_equal(stats.per_action[f], mine.episodes_per_action())
+        # Each episode's cells are its present objects, in order.
+        first = int(np.flatnonzero(fold == f)[0])
+        objects = (cells[starts[first] : starts[first + 1]] // 8) % len(episodes.objects)
+        assert objects.tolist() == np.flatnonzero(episodes.present[first]).tolist()
+
+
+def test_fold_scorers_fitted_together_equal_each_fitted_alone() -> None:
+    from semkg.recognition import FoldStatistics, fold_scorers
+
+    episodes = thesis_episodes()
+    fold = calibration_groups(episodes)
+    stats = FoldStatistics.of(episodes, fold)
+    together = fold_scorers(stats, _flat_fold_prior, "episodes")
+    assert len(together) >= 2
+    for f, scorer in together.items():
+        alone = fold_scorers(stats, {f: _flat_fold_prior}, "episodes", folds=[f])[f]
+        assert scorer.sizes is not None and alone.sizes is not None
+        # The size model's recursion over all folds at once gives each fold's numbers.
+        assert np.array_equal(scorer.sizes.correction, alone.sizes.correction)
+        assert np.array_equal(scorer.sizes.beyond, alone.sizes.beyond)
+        assert np.array_equal(scorer.log_prior, alone.log_prior)
