@@ -1,12 +1,14 @@
 """Time of ``semkg evaluate`` on EPIC-KITCHENS-100 (leave one participant out, 32 folds).
 
-Runs the command as a user does, in a fresh interpreter, and prints its wall
-time, its CPU time (user + system, from the child's resource usage) and the
-share of a core it got, against the goal of 3 s of wall time. With
-``--profile``, it then runs the same cross-validation in this process under
-cProfile and prints the functions that took the most time, cumulatively.
+Runs the command as a user does, in a fresh interpreter (its folds in as many
+processes as the machine has cores, or ``--jobs``), and prints its wall time,
+its CPU time (user + system of the command and its worker processes, from the
+children's resource usage), the cores' worth it used and the load average,
+against the goal of 3 s of wall time. With ``--profile``, it then runs the same
+cross-validation in this process, one fold after the other, under cProfile and
+prints the functions that took the most time, cumulatively.
 
-Run: ``python benchmarks/bench_evaluate.py [--data ../shared/data] [--profile]``.
+Run: ``python benchmarks/bench_evaluate.py [--data ../shared/data] [--jobs N] [--profile]``.
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ def profile(segments: Path, lines: int) -> None:
     assert isinstance(episodes, EpisodeSet)
     profiler = cProfile.Profile()
     profiler.enable()
-    cross_validate(KnowledgeBase(), episodes, groups="participant")
+    # Worker processes would hide their time from the profiler: one process here.
+    cross_validate(KnowledgeBase(), episodes, groups="participant", jobs=1)
     profiler.disable()
     pstats.Stats(profiler).sort_stats("cumulative").print_stats(lines)
 
@@ -58,22 +61,26 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=Path("../shared/data"))
     parser.add_argument("--profile", action="store_true", help="also print a cProfile table")
     parser.add_argument("--lines", type=int, default=30, help="rows of the cProfile table")
+    parser.add_argument(
+        "--jobs", type=int, default=None, help="semkg evaluate --jobs (default: its default)"
+    )
     args = parser.parse_args()
     segments = args.data / "epic100" / "segments.csv"
     if not segments.is_file():
         sys.exit(f"{segments}: no EPIC-KITCHENS-100 segments (see --data)")
     load = os.getloadavg()[0]
-    wall, cpu = timed([sys.executable, "-m", "semkg", "evaluate", str(segments)])
+    command = [sys.executable, "-m", "semkg", "evaluate", str(segments)]
+    if args.jobs is not None:
+        command += ["--jobs", str(args.jobs)]
+    wall, cpu = timed(command)
     print(
         f"# {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}, "
         f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after"
     )
-    print(f"{'command':<40} {'wall s':>7} {'CPU s':>7} {'core':>5} {'goal s':>7}")
-    print(
-        f"{'semkg evaluate segments.csv':<40} {wall:>7.1f} {cpu:>7.1f} "
-        f"{cpu / wall:>5.0%} {GOAL_SECONDS:>7.1f}"
-    )
+    name = "semkg evaluate segments.csv" + (f" --jobs {args.jobs}" if args.jobs else "")
+    print(f"{'command':<40} {'wall s':>7} {'CPU s':>7} {'cores':>5} {'goal s':>7}")
+    print(f"{name:<40} {wall:>7.2f} {cpu:>7.2f} {cpu / wall:>5.2f} {GOAL_SECONDS:>7.1f}")
     if args.profile:
         profile(segments, args.lines)
 
