@@ -407,6 +407,7 @@ class KnowledgeBase:
         for name in _DENSE_VIEWS | {"pair_counts_"}:
             self.__dict__.pop(name, None)  # views of an earlier fit
         self.__dict__.pop("_required_cache", None)
+        self.__dict__.pop("_required_names", None)
         self.__dict__.pop("_effect_order", None)
         if self._resolve_layout(counts) == "sparse":
             pairs = counts if isinstance(counts, PairCounts) else PairCounts.from_table(counts)
@@ -1362,8 +1363,24 @@ class KnowledgeBase:
 
     def _missing(self, i: int, given: frozenset[int]) -> tuple[str, ...]:
         """Action *i*'s required objects that are not among *given*."""
-        objects = self.objects
-        return tuple(objects[j] for j in self._required_of(i).tolist() if j not in given)
+        cache: dict[int, tuple[frozenset[int], tuple[str, ...]]] = self.__dict__.setdefault(
+            "_required_names", {}
+        )
+        kept = cache.get(i)
+        if kept is None:
+            objects = self.objects
+            index = self._required_of(i).tolist()
+            kept = cache[i] = (frozenset(index), tuple(objects[j] for j in index))
+        required, names = kept
+        # The objects in view are a few: most actions require none of them,
+        # and their answer is the kept tuple.
+        if given.isdisjoint(required):
+            return names
+        return tuple(
+            name
+            for j, name in zip(self._required_of(i).tolist(), names, strict=True)
+            if j not in given
+        )
 
     def action_log_posterior(
         self, batch: Observations, *, closed_world: bool = False

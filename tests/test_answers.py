@@ -214,3 +214,21 @@ def test_actions_for_after_a_refit_ranks_the_new_actions() -> None:
     answer = kb.actions_for(["knife", "apple"])
     assert sorted(a.action for a in answer.actions) == sorted(kb.actions)
     assert answer.best == "cut the apple"
+
+
+@pytest.mark.parametrize("closed_world", [False, True])
+def test_required_missing_is_every_required_object_not_given(
+    kb: KnowledgeBase, closed_world: bool
+) -> None:
+    required = {
+        action: [o for o in kb.objects if kb.label(action, o) is Label.REQUIRED]
+        for action in kb.actions
+    }
+    # Objects some action requires, and one none does, so both paths are taken.
+    needed = sorted({o for names in required.values() for o in names})
+    for given in ([kb.objects[0]], needed[:2] or [kb.objects[-1]], needed[::3] or [kb.objects[1]]):
+        for _ in range(2):  # the second time from what the first kept
+            answer = kb.actions_for(given, closed_world=closed_world)
+            assert {a.action: list(a.required_missing) for a in answer.actions} == {
+                action: [o for o in names if o not in given] for action, names in required.items()
+            }
