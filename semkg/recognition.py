@@ -160,6 +160,24 @@ class Observations:
         out[self.row[self.kind >= 0]] = True
         return out
 
+    @cached_property
+    def summing(self) -> Any:
+        """The ``(count, entries)`` 0/1 sparse matrix summing each observation's
+        entries (in entry order; made once, every query kind sums with it)."""
+        from scipy import sparse  # on first use: keeps it off the import path
+
+        entries = self.row.size
+        if entries == 0 or bool(np.all(self.row[1:] >= self.row[:-1])):
+            # Rows in order: the compressed rows directly, the same matrix.
+            indptr = np.zeros(self.count + 1, np.intp)
+            np.cumsum(np.bincount(self.row, minlength=self.count), out=indptr[1:])
+            return sparse.csr_matrix(
+                (np.ones(entries), np.arange(entries), indptr), shape=(self.count, entries)
+            )
+        return sparse.csr_matrix(
+            (np.ones(entries), (self.row, np.arange(entries))), shape=(self.count, entries)
+        )
+
     @classmethod
     def from_episodes(cls, episodes: EpisodeSet, *, with_types: bool) -> Observations:
         """The involved objects of every episode (with their types if asked)."""
@@ -316,6 +334,8 @@ class DenseColumns:
             self.log_not_involved_table = np.log1p(-involvement)
         self._type_probability = type_probability
         self._log_type: FloatArray | None = None
+        self._by_object: tuple[FloatArray, FloatArray] | None = None
+        self._type_by_object: FloatArray | None = None
         self.n_actions = int(involvement.shape[0])
         self.total_not_involved = self.log_not_involved_table.sum(axis=1)
 
@@ -329,6 +349,29 @@ class DenseColumns:
             with np.errstate(divide="ignore"):
                 self._log_type = np.log(table)
         return self._log_type
+
+    def entry_terms(self, obj: IntArray, kind: IntArray, *, closed_world: bool) -> FloatArray:
+        """``(len(obj), A)`` the scorer's term of each entry: ``log p`` (type
+        ``-1``) or the log probability of its type, less ``log (1 - p)`` in
+        the closed world; the numbers of :meth:`log_involved` and its kin,
+        gathered as rows of the transposed tables (contiguous reads)."""
+        if self._by_object is None:
+            self._by_object = (
+                np.ascontiguousarray(self.log_involved_table.T),
+                np.ascontiguousarray(self.log_not_involved_table.T),
+            )
+        involved, not_involved = self._by_object
+        terms = involved[obj]
+        typed = kind >= 0
+        if typed.any():
+            if self._type_by_object is None:
+                flat = self.log_type_table.reshape(self.n_actions, -1)
+                self._type_by_object = np.ascontiguousarray(flat.T)
+            typed_terms = self._type_by_object[obj * 8 + np.maximum(kind, 0)]
+            terms = np.where(typed[:, None], typed_terms, terms)
+        if closed_world:
+            terms = terms - not_involved[obj]
+        return np.asarray(terms, np.float64)
 
     def log_involved(self, obj: IntArray) -> FloatArray:
         """``(A, len(obj))`` ``log p`` of the given objects."""
@@ -398,22 +441,20 @@ class ActionScorer:
         """``(N, A)`` log-likelihood of every observation (untempered)."""
         columns = self.columns
         n_actions = columns.n_actions
-        typed = batch.kind >= 0
-        # One (A, entries) table of each entry's log term, then a sparse sum per row.
-        terms = columns.log_involved(batch.obj)
-        if typed.any():
-            terms = np.where(
-                typed[None, :], columns.log_type(batch.obj, np.maximum(batch.kind, 0)), terms
-            )
-        if closed_world:
-            terms = terms - columns.log_not_involved(batch.obj)
-        from scipy import sparse  # on first use: keeps it off the import path
-
-        summing = sparse.csr_matrix(
-            (np.ones(batch.row.size), (batch.row, np.arange(batch.row.size))),
-            shape=(batch.count, batch.row.size),
-        )
-        loglik = np.asarray(summing @ terms.T, np.float64).reshape(batch.count, n_actions)
+        # One (entries, A) table of each entry's log term, then a sparse sum per row.
+        if isinstance(columns, DenseColumns):
+            by_entry = columns.entry_terms(batch.obj, batch.kind, closed_world=closed_world)
+        else:
+            typed = batch.kind >= 0
+            terms = columns.log_involved(batch.obj)
+            if typed.any():
+                terms = np.where(
+                    typed[None, :], columns.log_type(batch.obj, np.maximum(batch.kind, 0)), terms
+                )
+            if closed_world:
+                terms = terms - columns.log_not_involved(batch.obj)
+            by_entry = np.ascontiguousarray(terms.T)
+        loglik = np.asarray(batch.summing @ by_entry, np.float64).reshape(batch.count, n_actions)
         if closed_world:
             loglik = loglik + columns.total_not_involved[None, :]
             if self.sizes is not None:
