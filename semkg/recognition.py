@@ -918,10 +918,12 @@ def held_out_scores(
     if index is None:
         index = observation_indexes(episodes)
     n_actions = len(episodes.actions)
-    parts: dict[tuple[bool, bool], list[tuple[FloatArray, NDArray[np.int64]]]] = {
-        kind: [] for kind in QUERY_KINDS
-    }
     truth_all = episodes.action_index.astype(np.intp)
+    # First which rows each fold scores, then every score written in place
+    # (the rows of all folds, one after the other, without a copy).
+    plan: dict[bool, list[tuple[ActionScorer, IntArray, NDArray[np.int64]]]] = {
+        typed: [] for typed in (False, True)
+    }
     for f, scorer in scorers.items():
         candidates = (fold == f) & np.isfinite(scorer.log_prior)[truth_all]
         for typed in (False, True):
@@ -931,16 +933,29 @@ def held_out_scores(
             cells = inverse.ravel() * n_actions + truth_all[scored]
             counts = np.bincount(cells, minlength=which.size * n_actions)
             counts = counts.astype(np.int64).reshape(which.size, n_actions)
+            plan[typed].append((scorer, which, counts))
+    totals: dict[tuple[bool, bool], FloatArray] = {}
+    pooled: dict[tuple[bool, bool], NDArray[np.int64]] = {}
+    for typed, parts in plan.items():
+        rows = sum(which.size for _, which, _ in parts)
+        counts_of_kind = _stack([counts for *_, counts in parts], (0, n_actions), np.int64)
+        for closed in (False, True):
+            totals[(typed, closed)] = np.empty((rows, n_actions))
+            pooled[(typed, closed)] = counts_of_kind
+        observations = index[typed]
+        offset = 0
+        for scorer, which, _ in parts:
             for begin in range(0, which.size, SCORE_BLOCK):
-                chunk = slice(begin, begin + SCORE_BLOCK)
-                batch = observations.select(which[chunk])
+                chunk = which[begin : begin + SCORE_BLOCK]
+                batch = observations.select(chunk)
                 for closed in (False, True):
                     loglik = scorer.log_likelihood(batch, closed_world=closed)
-                    total = scorer.log_prior[None, :] + loglik
-                    parts[(typed, closed)].append((total, counts[chunk]))
+                    out = totals[(typed, closed)][offset : offset + chunk.size]
+                    np.add(scorer.log_prior[None, :], loglik, out=out)
+                offset += chunk.size
     return HeldOutScores(
-        totals={k: _stack([p[0] for p in v], (0, n_actions), np.float64) for k, v in parts.items()},
-        counts={k: _stack([p[1] for p in v], (0, n_actions), np.int64) for k, v in parts.items()},
+        totals={kind: totals[kind] for kind in QUERY_KINDS},
+        counts={kind: pooled[kind] for kind in QUERY_KINDS},
     )
 
 
