@@ -737,12 +737,12 @@ def _worker_fold_fit(wanted: tuple[str, int]) -> HierarchicalPrior:
 
 def _worker_outcome(
     job: tuple[int, dict[tuple[str, int], HierarchicalPrior]],
-) -> _FoldOutcome | None:
+) -> tuple[int, _FoldOutcome | None]:
     assert _WORKER_STATE is not None
     fitter, fold, bins, action_bins = _WORKER_STATE
     f, fits = job
     fitter.add_fold_fits(fits)
-    return _fold_outcome(fitter, fold == f, bins, action_bins)
+    return f, _fold_outcome(fitter, fold == f, bins, action_bins)
 
 
 def _fold_outcomes(
@@ -777,11 +777,20 @@ def _fold_outcomes(
         context = multiprocessing.get_context("fork")
         with context.Pool(workers, initializer=_worker_start) as pool:
             fits = dict(zip(wanted, pool.map(_worker_fold_fit, wanted, chunksize=1), strict=True))
-            jobs_ = [(f, fits) for f in test_folds]
-            for done, outcome in enumerate(pool.imap(_worker_outcome, jobs_), start=1):
-                yield outcome
+            # The largest held-out folds first, so that no worker is left with
+            # a large one at the end; outcomes are yielded in fold order.
+            sizes = np.bincount(fold[fold >= 0], minlength=max(test_folds) + 1)
+            order = sorted(test_folds, key=lambda f: (-int(sizes[f]), f))
+            ready: dict[int, _FoldOutcome | None] = {}
+            position = 0
+            arrived = pool.imap_unordered(_worker_outcome, [(f, fits) for f in order])
+            for done, (f, outcome) in enumerate(arrived, start=1):
+                ready[f] = outcome
                 if progress is not None:
                     progress(done, total)
+                while position < total and test_folds[position] in ready:
+                    yield ready.pop(test_folds[position])
+                    position += 1
     finally:
         _WORKER_STATE = None
 
