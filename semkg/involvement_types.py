@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +54,7 @@ __all__ = [
     "fit_type_model",
     "parse_observed",
     "parse_type",
+    "sum_types",
     "type_code",
     "type_probabilities",
 ]
@@ -152,6 +154,21 @@ class TypeModel:
     concentration: float
 
 
+def sum_types(type_counts: NDArray[Any], types: Sequence[int] = range(8)) -> NDArray[Any]:
+    """``(A, O)`` sum of the given type columns of ``(..., 8)`` counts.
+
+    The columns are added one after the other: for whole counts, the very
+    numbers ``type_counts[..., types].sum(axis=-1)`` gives (any order sums
+    whole numbers exactly), several times faster than a reduction over an
+    axis of eight.
+    """
+    columns = list(types)
+    out = np.array(type_counts[..., columns[0]], copy=True)
+    for t in columns[1:]:
+        out += type_counts[..., t]
+    return out
+
+
 def _pooled(type_counts: FloatArray, axis: int, overall: FloatArray) -> FloatArray:
     """Type distribution of each action (axis=1) or object (axis=0), smoothed
     towards *overall* with one pseudo-episode."""
@@ -189,10 +206,12 @@ def fit_type_model(
         within 1e-6 of it in ``log gamma``); a maximum at a bound of the
         search is that bound (1e-2 or 1e4) exactly.
     """
+    whole = np.issubdtype(np.asarray(type_counts).dtype, np.integer)
     counts = np.asarray(type_counts, np.float64).copy()
     counts[..., 0] = 0.0
     base = base_distribution(counts)
-    involved = counts.sum(axis=-1)
+    # Whole counts: the columns added in turn give the reduction's numbers, sooner.
+    involved = sum_types(counts, range(1, 8)) if whole else counts.sum(axis=-1)
     rows, cols = np.nonzero(involved > 0)
     if rows.size == 0:
         return TypeModel(base, 1.0)

@@ -73,7 +73,7 @@ from numpy.typing import NDArray
 from scipy import special
 
 from semkg.episodes import EpisodeSet
-from semkg.involvement_types import TypeModel, fit_type_model, type_probabilities
+from semkg.involvement_types import TypeModel, fit_type_model, sum_types, type_probabilities
 
 __all__ = [
     "ACTION_PRIORS",
@@ -615,13 +615,15 @@ class FoldStatistics:
         fold: NDArray[np.intp],
         *,
         cells: NDArray[np.int64] | None = None,
+        sizes: NDArray[np.intp] | None = None,
     ) -> FoldStatistics:
         """These statistics without those of *episodes*, a subset of them split by *fold*.
 
         The same numbers as ``self - FoldStatistics.of(episodes, fold)``,
         made by subtracting the cells the episodes touch from a copy (a
         cross-validation fold holds out few episodes of many). *cells* are
-        the episodes' :func:`type_cells`, when already made.
+        the episodes' :func:`type_cells` and *sizes* their numbers of
+        involved objects, when already known.
         """
         n_actions = len(episodes.actions)
         actions = episodes.action_index.astype(np.intp)
@@ -630,7 +632,8 @@ class FoldStatistics:
             cells = type_cells(episodes, fold)[0]
         np.subtract.at(types.reshape(-1), cells, 1)
         width = self.size_counts.shape[2]
-        sizes = episodes.involved.sum(axis=1).astype(np.intp)
+        if sizes is None:
+            sizes = episodes.involved.sum(axis=1).astype(np.intp)
         if sizes.size and int(sizes.max()) >= width:
             raise ValueError("the episodes to leave out are not part of these statistics")
         by_action = fold * n_actions + actions
@@ -751,8 +754,8 @@ def fold_scorers(
     fitted: list[tuple[FloatArray, FloatArray, NDArray[np.int64], NDArray[np.int64]]] = []
     for f in chosen:
         types = total_types - stats.type_counts[f]
-        n = types.sum(axis=-1)
-        k = types[..., 1:].sum(axis=-1)
+        k = sum_types(types, range(1, 8))
+        n = k + types[..., 0]
         per_action = total_per_action - stats.per_action[f]
         sizes = total_sizes - _widen(stats.size_counts[f], total_sizes.shape[1])
         prior_of = fold_prior[f] if isinstance(fold_prior, Mapping) else fold_prior

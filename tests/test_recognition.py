@@ -443,3 +443,19 @@ def test_fold_scorers_fitted_together_equal_each_fitted_alone() -> None:
         assert np.array_equal(scorer.sizes.correction, alone.sizes.correction)
         assert np.array_equal(scorer.sizes.beyond, alone.sizes.beyond)
         assert np.array_equal(scorer.log_prior, alone.log_prior)
+
+
+def test_sum_types_is_the_reduction_over_the_chosen_types() -> None:
+    from semkg.involvement_types import sum_types
+
+    rng = np.random.default_rng(5)
+    counts = rng.integers(0, 1000, (5, 6, 8)).astype(np.int64)
+    for types in (range(8), range(1, 8), (4, 5, 6, 7), (1, 3, 5, 7)):
+        chosen = list(types)
+        assert np.array_equal(sum_types(counts, types), counts[..., chosen].sum(axis=-1))
+        as_float = counts.astype(np.float64)
+        assert np.array_equal(sum_types(as_float, types), as_float[..., chosen].sum(axis=-1))
+    # The input is left as it was.
+    before = counts.copy()
+    sum_types(counts, (0, 1))
+    assert np.array_equal(counts, before)
