@@ -659,8 +659,8 @@ def _fold_outcome(
             if m_typed is typed:
                 log_posterior = kb.action_log_posterior(batch, closed_world=closed)
                 posterior[method] = np.exp(log_posterior)[inverse.ravel()]
-    involved = episodes.involved
-    inv = involved[test].astype(np.float64)
+    held_involved = episodes.involved[rows]
+    inv = held_involved.astype(np.float64)
     per_action = kb.action_episodes_.astype(np.float64)
     scores = {
         **posterior,
@@ -676,8 +676,8 @@ def _fold_outcome(
         credits[method] = credit
     known = truth >= 0
     action_rows = truth[known]
-    present = episodes.present[test][known]
-    actual = involved[test][known]
+    present = episodes.present[rows[known]]
+    actual = held_involved[known]
     hits = {}
     for rule, labels in (("bayes", _bayes_labels(kb)), ("thesis", thesis_labels)):
         predicted = (labels[action_rows] == Label.REQUIRED.code) & present
@@ -908,7 +908,9 @@ class FoldFitter:
                 for labels in (self.episodes.participants, self.episodes.scenes)
             )
         names, codes = self._groups[which]
-        return {str(name) for name in names[np.unique(codes.ravel()[train])]}
+        # Which groups have a training episode: a count per group, no sort.
+        seen = np.bincount(codes.ravel()[train], minlength=len(names))
+        return {str(name) for name in names[np.flatnonzero(seen)]}
 
     def _scorers(
         self,
