@@ -309,8 +309,8 @@ class QueryFile:
         """The query text with every parameter bound as ``VALUES`` rows.
 
         A part between ``# if ?name begin`` and ``# if ?name end`` of a
-        boolean parameter bound ``false`` is left out: such a part starts
-        with ``FILTER (?name)`` and finds nothing then, so the rows are those
+        boolean parameter bound ``false`` is left out: such a part holds
+        ``FILTER (?name)`` and finds nothing then, so the rows are those
         of the whole text, without the engine planning the part (rdflib
         would read every pattern of it before the filter).
         """
