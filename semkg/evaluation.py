@@ -316,15 +316,16 @@ def calibration(
     return _binned_calibration(p, y, _bin_of(p, bins), bins)
 
 
-def _bin_of(p: FloatArray, bins: int) -> NDArray[np.intp]:
+def _bin_of(p: FloatArray, bins: int) -> NDArray[np.integer[Any]]:
     """The equal-width bin of every probability (a probability on an edge
-    goes to the lower bin)."""
+    goes to the lower bin), in a byte where bins allow (folds send them)."""
     edges = np.linspace(0.0, 1.0, bins + 1)
-    return np.asarray(np.clip(np.digitize(p, edges[1:-1], right=True), 0, bins - 1), np.intp)
+    which = np.clip(np.digitize(p, edges[1:-1], right=True), 0, bins - 1)
+    return np.asarray(which, np.uint8 if bins <= 256 else np.intp)
 
 
 def _binned_calibration(
-    p: FloatArray, y: FloatArray, which: NDArray[np.intp], bins: int
+    p: FloatArray, y: FloatArray, which: NDArray[np.integer[Any]], bins: int
 ) -> tuple[float, float, tuple[ReliabilityBin, ...]]:
     """:func:`calibration` of forecasts whose bins (:func:`_bin_of`) are known."""
     if p.size == 0:
@@ -409,7 +410,7 @@ class _ActionRows:
     brier: FloatArray
     top: FloatArray
     hit: NDArray[np.bool_]
-    which: NDArray[np.intp]
+    which: NDArray[np.integer[Any]]
 
     @classmethod
     def of(cls, probabilities: FloatArray, truth: NDArray[np.intp], bins: int) -> _ActionRows:
@@ -545,7 +546,7 @@ def cross_validate(
     hits = {"bayes": np.zeros(3), "thesis": np.zeros(3)}  # true pos, predicted, actual
     probabilities: list[FloatArray] = []
     outcomes: list[NDArray[np.bool_]] = []
-    object_bins: list[NDArray[np.intp]] = []
+    object_bins: list[NDArray[np.integer[Any]]] = []
     # Folds are independent: they may run in other processes, and their
     # outcomes are assembled here in fold order, as a serial run does.
     for outcome in _fold_outcomes(fitter, fold, test_folds, jobs, progress, (bins, action_bins)):
@@ -628,7 +629,7 @@ class _FoldOutcome:
     credits: dict[Method, FloatArray]
     probabilities: FloatArray
     outcomes: NDArray[np.bool_]
-    bins: NDArray[np.intp]
+    bins: NDArray[np.integer[Any]]
     hits: dict[str, list[int]]
 
 
