@@ -13,11 +13,13 @@ For each, it sends a fixed number of requests to
 with 1 and 8 concurrent clients (threads, one keep-alive connection each),
 first on a server at its defaults (repeated answers kept), then on one that
 keeps no answers (``--answer-cache-bytes 0``: every request evaluated), and
-prints requests/s, p50 and p99 latency, errors (any status but 200), and the
+prints requests/s, p50 and p99 latency, errors (any status but 200), the
 ratio of each p50 to that of ``/health`` in the same run (one HTTP round trip
-through the server: the lower bound). It also times the start of the server
-until ``/health`` answers: on a new store cache (load and keep) and on a
-restart (the kept store opened), and ends with each goal beside its value.
+through the server: the lower bound) and the server process's CPU time per
+request (user and system, from ``/proc``, Linux only; its SPARQL workers' not
+counted; the clients share the machine's cores). It also times the start of
+the server until ``/health`` answers: on a new store cache (load and keep) and
+on a restart (the kept store opened), and ends with each goal beside its value.
 
 It also times, in this process, the answer of a computed ``/objects`` on the
 large KB as the server computes it (``objects_for``, ``to_dict`` and the JSON
@@ -65,6 +67,19 @@ def _free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+#: The process id of each running server, by URL (for its CPU time).
+_PIDS: dict[str, int] = {}
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User and system CPU seconds of process *pid* so far (NaN off Linux)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 @contextmanager
 def _server(kb: Path, *options: str) -> Iterator[str]:
     port = _free_port()
@@ -87,8 +102,10 @@ def _server(kb: Path, *options: str) -> Iterator[str]:
             if time.monotonic() > deadline:
                 raise RuntimeError("the server did not come up")
             time.sleep(0.5)
+        _PIDS[url] = process.pid
         yield url
     finally:
+        _PIDS.pop(url, None)
         process.terminate()
         try:
             process.wait(timeout=30)
@@ -160,6 +177,7 @@ def _load(
             latencies.extend(mine)
             errors[0] += failed
 
+    pid = _PIDS.get(url)
     firsts = [sum(per_client[:k]) for k in range(clients)]
     threads = [
         threading.Thread(target=client, args=(first, n))
@@ -169,15 +187,18 @@ def _load(
         thread.start()
     start_gate.wait()
     t0 = time.perf_counter()
+    cpu0 = _cpu_seconds(pid) if pid is not None else float("nan")
     for thread in threads:
         thread.join()
     wall = time.perf_counter() - t0
+    cpu = (_cpu_seconds(pid) if pid is not None else float("nan")) - cpu0
     ms = np.array(latencies) * 1000
     return {
         "rps": requests / wall,
         "p50": float(np.percentile(ms, 50)),
         "p99": float(np.percentile(ms, 99)),
         "errors": errors[0],
+        "server_cpu_ms": cpu / requests * 1000,
     }
 
 
@@ -239,7 +260,8 @@ def _rows(
             rows.append(row)
             print(
                 f"| {name} | {label} | {cache} | {clients} | {r['rps']:.0f} | {r['p50']:.2f} | "
-                f"{r['p99']:.2f} | {r['p50'] / baseline:.1f} | {r['errors']:.0f} |",
+                f"{r['p99']:.2f} | {r['p50'] / baseline:.1f} | {r['server_cpu_ms']:.2f} | "
+                f"{r['errors']:.0f} |",
                 flush=True,
             )
     return rows
@@ -269,9 +291,9 @@ def _main(folder: Path, args: argparse.Namespace) -> int:
     rows: list[dict[str, object]] = []
     print(
         "| KB | endpoint | answers | clients | req/s | p50 ms | p99 ms | p50 / health p50 "
-        "| errors |"
+        "| server CPU ms/request | errors |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     loads: dict[str, tuple[float, float]] = {}
     for name, path, actions in kbs:
         # The KB load alone, as the server does it: bytes hashed, then the
