@@ -304,6 +304,7 @@ def check_read(
 
 
 _TOTALS = ("semkg:totalLogNotInvolved", "semkg:totalLogOneMinusMean")
+_RELEVANT_FOR = SEMKG_IRI + "relevantFor"
 
 
 def _explain_sparse(
@@ -363,6 +364,13 @@ def _check_quads(
     from semkg.rdf import kb_ntriples  # the writer; imported here to avoid a cycle
 
     lines = list(kb_ntriples(kb, base=base))
+    if not any(q.predicate.value == _RELEVANT_FOR for q in quads):
+        # A file written before semkg stated semkg:relevantFor: the statement
+        # only repeats semkg:action on the relevant nodes (an index for
+        # queries, which answer such files too), so its absence as a whole is
+        # no inconsistency; a file that states it must state it exactly.
+        relevant = f"> <{_RELEVANT_FOR}> <"
+        lines = [line for line in lines if relevant not in line]
     # Oxigraph writes the file's triples back as N-Triples in one native
     # call, and the two sorted line lists are compared; lines with blank
     # nodes and the build record's (few) lines are compared term by term.

@@ -175,3 +175,21 @@ def test_the_part_all_switches_on_changes_no_row(thesis_kb: KnowledgeBase, engin
             want = sparql.run(backend, query, actionLabel=action, all=everything).rows
             assert sparql.run(backend, whole, actionLabel=action, all=everything).rows == want
             assert len(want) == len(thesis_kb.objects) if everything else len(want) < 11
+
+
+def test_a_file_without_it_is_read_checked_and_conforms(
+    thesis_kb: KnowledgeBase, tmp_path: Path
+) -> None:
+    # The statement only repeats semkg:action on the relevant nodes: a file
+    # that states it on no node is a consistent KB (read checked, valid).
+    older = _without_index(write_kb(thesis_kb, tmp_path / "kb.nt"), tmp_path / "older.nt")
+    assert read_kb(older).equals(thesis_kb)
+    report = validate_graph(Graph().parse(older, format="nt"), source="older.nt")
+    assert report.conforms, report.lines()
+    # Once one node states it, every relevant node must.
+    text = older.read_text(encoding="utf-8")
+    line = f"<{NODE}> <{SEMKG.relevantFor}> <{DEFAULT_KB_BASE}CutTheApple> .\n"
+    (tmp_path / "one.nt").write_text(text + line, encoding="utf-8")
+    with pytest.raises(KBIntegrityError, match="relevantFor"):
+        read_kb(tmp_path / "one.nt")
+    assert not validate_graph(Graph().parse(tmp_path / "one.nt", format="nt")).conforms
