@@ -698,12 +698,14 @@ def _fold_outcome(
 
 
 def _can_fork() -> bool:
-    """Whether this process can fork workers (not where fork is unknown, nor
-    inside a daemonic process such as a pool's worker)."""
+    """Whether this process can fork workers (not where fork is unknown or
+    unsafe, as on macOS, nor inside a daemonic process such as a pool's worker)."""
     import multiprocessing
+    import sys
 
     return (
         "fork" in multiprocessing.get_all_start_methods()
+        and sys.platform != "darwin"
         and not multiprocessing.current_process().daemon
     )
 
