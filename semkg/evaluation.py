@@ -36,6 +36,7 @@ Examples
 
 from __future__ import annotations
 
+import gc
 import os
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
@@ -776,6 +777,9 @@ def _fold_outcomes(
     if progress is not None:
         progress(0, total)
     _WORKER_STATE = (fitter, fold, *bins)
+    # The workers' garbage collector leaves the inherited objects alone, so
+    # their memory pages stay shared instead of being copied on a first pass.
+    gc.freeze()
     try:
         context = multiprocessing.get_context("fork")
         with context.Pool(workers, initializer=_worker_start) as pool:
@@ -795,6 +799,7 @@ def _fold_outcomes(
                     yield ready.pop(test_folds[position])
                     position += 1
     finally:
+        gc.unfreeze()
         _WORKER_STATE = None
 
 
