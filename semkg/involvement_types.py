@@ -169,10 +169,9 @@ def sum_types(type_counts: NDArray[Any], types: Sequence[int] = range(8)) -> NDA
     return out
 
 
-def _pooled(type_counts: FloatArray, axis: int, overall: FloatArray) -> FloatArray:
-    """Type distribution of each action (axis=1) or object (axis=0), smoothed
+def _smoothed(pooled: FloatArray, overall: FloatArray) -> FloatArray:
+    """Pooled type counts of each action or object as a distribution, smoothed
     towards *overall* with one pseudo-episode."""
-    pooled = type_counts.sum(axis=axis)
     smoothed: FloatArray = (pooled + overall) / (pooled.sum(axis=-1, keepdims=True) + 1.0)
     return smoothed
 
@@ -180,14 +179,29 @@ def _pooled(type_counts: FloatArray, axis: int, overall: FloatArray) -> FloatArr
 def base_distribution(type_counts: NDArray[np.integer] | FloatArray) -> FloatArray:
     """``(A, O, 8)`` base distribution ``m_ao``: the mean of the action's and
     the object's pooled type distributions, each smoothed towards the KB's."""
-    counts = np.asarray(type_counts, np.float64).copy()
+    whole = np.issubdtype(np.asarray(type_counts).dtype, np.integer)
+    counts = np.array(type_counts, np.float64)
     counts[..., 0] = 0.0
-    total = counts.sum(axis=(0, 1))
+    return _base_distribution(counts, whole=whole)
+
+
+def _base_distribution(counts: FloatArray, *, whole: bool) -> FloatArray:
+    """:func:`base_distribution` of float counts whose type 0 is zero already;
+    *whole*: they are whole numbers (then summed in whichever order is fastest:
+    whole numbers sum exactly, to the same numbers)."""
+    if whole:
+        by_action = np.ones(counts.shape[1]) @ counts
+        by_object = counts.sum(axis=0)
+        total = by_object.sum(axis=0)
+    else:
+        by_action = counts.sum(axis=1)
+        by_object = counts.sum(axis=0)
+        total = counts.sum(axis=(0, 1))
     overall = (total + 1.0) / (total.sum() + 7.0)
     overall[0] = 0.0
-    by_action = _pooled(counts, 1, overall)
-    by_object = _pooled(counts, 0, overall)
-    return np.asarray(0.5 * (by_action[:, None, :] + by_object[None, :, :]), np.float64)
+    out = np.add(_smoothed(by_action, overall)[:, None, :], _smoothed(by_object, overall)[None])
+    out *= 0.5
+    return np.asarray(out, np.float64)
 
 
 def fit_type_model(
@@ -207,9 +221,9 @@ def fit_type_model(
         search is that bound (1e-2 or 1e4) exactly.
     """
     whole = np.issubdtype(np.asarray(type_counts).dtype, np.integer)
-    counts = np.asarray(type_counts, np.float64).copy()
+    counts = np.array(type_counts, np.float64)
     counts[..., 0] = 0.0
-    base = base_distribution(counts)
+    base = _base_distribution(counts, whole=whole)
     # Whole counts: the columns added in turn give the reduction's numbers, sooner.
     involved = sum_types(counts, range(1, 8)) if whole else counts.sum(axis=-1)
     rows, cols = np.nonzero(involved > 0)
