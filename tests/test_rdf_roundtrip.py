@@ -19,6 +19,7 @@ from semkg import sparql
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.export import export_kb
 from semkg.kb import KnowledgeBase
+from semkg.namespace import SEMKG_IRI
 from semkg.rdf import kb_to_graph, read_kb, write_kb
 from semkg.taxonomy import Taxonomy, expand_episodes
 from semkg.validate import validate_graph
@@ -169,10 +170,14 @@ def test_engines_agree_with_the_api_on_random_kbs(kb: KnowledgeBase) -> None:
     backends = [sparql.open_kb(kb, engine=e) for e in ("rdflib", "oxigraph")]
     action, obj = kb.actions[0], kb.objects[-1]
     for backend in backends:
-        rows = sparql.run(backend, "objects_for_action", actionLabel=action).rows
+        rows = sparql.run(backend, "objects_for_action", actionLabel=action, all=True).rows
         assert [r["objectLabel"] for r in rows] == [
             o.object for o in kb.objects_for(action).objects
         ]
+        relevant = sparql.run(backend, "objects_for_action", actionLabel=action).rows
+        assert relevant == tuple(
+            r for r in rows if r["level"] != SEMKG_IRI + "NotRequired" or r["undecided"]
+        )
         ranked = sparql.run(
             backend, "actions_for_objects", objectLabel=[obj], closedWorld=True
         ).rows
