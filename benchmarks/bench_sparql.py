@@ -50,6 +50,7 @@ from synthetic import synthetic_counts
 
 from semkg import sparql
 from semkg.kb import KnowledgeBase
+from semkg.namespace import SEMKG_IRI
 from semkg.pairs import PairCounts
 from semkg.rdf import kb_ntriples, write_kb
 
@@ -292,17 +293,29 @@ def baseline(
     print(f"{'query':44} {'same rows':>9} {'baseline':>9} {'shipped':>9} {'ratio':>6}")
     for label, (name, params, _) in cases.items():
         old = sparql.QueryFile.load(folder / f"{name}.rq")
-        same = sparql.rows_equal(
-            sparql.run(backend, old, **params).rows,
-            sparql.run(backend, name, **params).rows,
-            rel=0.0,
-        )
-        before = _median_ms(partial(sparql.run, backend, old, **params), runs)
+        # A file from before a parameter existed runs without it (limit and
+        # offset are not query parameters): objects_for_action answered
+        # every object before ?all, so its rows are compared filtered.
+        declared = {p.name for p in old.parameters}
+        old_params = {
+            key: value for key, value in params.items() if key in declared | {"limit", "offset"}
+        }
+        old_rows = sparql.run(backend, old, **old_params).rows
+        shipped = {p.name for p in sparql.find_query(name).parameters}
+        if "all" in shipped - declared and not params.get("all"):
+            old_rows = tuple(r for r in old_rows if _relevant_row(r))
+        same = sparql.rows_equal(old_rows, sparql.run(backend, name, **params).rows, rel=0.0)
+        before = _median_ms(partial(sparql.run, backend, old, **old_params), runs)
         now = _median_ms(partial(sparql.run, backend, name, **params), runs)
         measured[label]["baseline"] = before
         print(
             f"{label:44} {'yes' if same else 'NO':>9} {before:9.2f} {now:9.2f} {now / before:6.2f}"
         )
+
+
+def _relevant_row(row: dict[str, Any]) -> bool:
+    """A row of objects_for_action that its default answer keeps."""
+    return row.get("level") != SEMKG_IRI + "NotRequired" or bool(row.get("undecided"))
 
 
 def query_cases(kb: KnowledgeBase, objects: int, *, page: bool = False) -> dict[str, Case]:
