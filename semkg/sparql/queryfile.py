@@ -28,6 +28,7 @@ SELECT ?s WHERE { VALUES ?name { "say \\"}\\" # hi" } ?s <http://example.org/lab
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -167,9 +168,11 @@ _SKIP = re.compile(
 )
 
 
-def _structure(text: str) -> list[tuple[int, str]]:
+@functools.lru_cache(maxsize=64)
+def _structure(text: str) -> tuple[tuple[int, str], ...]:
     """Offsets of braces and of the words VALUES / WHERE, outside strings,
-    IRIs and comments, with ``?var`` tokens."""
+    IRIs and comments, with ``?var`` tokens (kept for the last texts: a named
+    query is bound from the same few texts again and again)."""
     tokens: list[tuple[int, str]] = []
     position = 0
     word = re.compile(r"[{}]|\b(?:VALUES|WHERE)\b|[?$][A-Za-z_][A-Za-z0-9_]*", re.IGNORECASE)
@@ -181,7 +184,7 @@ def _structure(text: str) -> list[tuple[int, str]]:
         if not skip:
             break
         position = skip.end()
-    return tokens
+    return tuple(tokens)
 
 
 @dataclass(frozen=True)
@@ -318,15 +321,15 @@ class QueryFile:
         text = self.text
         for p in self.parameters:
             if p.type == "boolean" and bound.get(p.name) == ["false"]:
-                text = _switched_part(p.name).sub("", text)
+                text = _without_switched_part(text, p.name)
         return _bind_values(text, bound, self.name)
 
-    @property
+    @functools.cached_property
     def has_sparse_parts(self) -> bool:
         """True when the file marks parts that only a sparse KB file needs."""
         return _SPARSE_PART.search(self.text) is not None
 
-    @property
+    @functools.cached_property
     def has_unindexed_parts(self) -> bool:
         """True when the file marks parts that only a KB file without
         ``semkg:relevantFor`` (written before semkg wrote it) needs."""
@@ -346,10 +349,11 @@ _SPARSE_PART = re.compile(
 )
 
 
-def _switched_part(name: str) -> re.Pattern[str]:
-    """The lines from ``# if ?name begin`` to ``# if ?name end``."""
+@functools.lru_cache(maxsize=64)
+def _without_switched_part(text: str, name: str) -> str:
+    """*text* without its lines from ``# if ?name begin`` to ``# if ?name end``."""
     begin, end = (rf"^[ \t]*# if \?{re.escape(name)} {word}\b[^\n]*" for word in ("begin", "end"))
-    return re.compile(rf"{begin}\n.*?{end}(?:\n|$)", re.MULTILINE | re.DOTALL)
+    return re.sub(rf"{begin}\n.*?{end}(?:\n|$)", "", text, flags=re.MULTILINE | re.DOTALL)
 
 
 #: A part only a KB file without ``semkg:relevantFor`` needs: from
@@ -538,6 +542,17 @@ def find_query(name_or_path: str | os.PathLike[str]) -> QueryFile:
             return QueryFile.load(shipped)
         raise QueryError(f"{candidate}: no such query file")
     shipped = queries_dir() / f"{text.replace('-', '_')}.rq"
-    if shipped.is_file():
-        return QueryFile.load(shipped)
+    try:
+        stat = shipped.stat()
+    except OSError:
+        stat = None
+    if stat is not None and shipped.is_file():
+        return _shipped(str(shipped), stat.st_mtime_ns, stat.st_size)
     raise QueryError(f"unknown query {text!r}; shipped queries: {', '.join(list_queries())}")
+
+
+@functools.lru_cache(maxsize=32)
+def _shipped(path: str, mtime_ns: int, size: int) -> QueryFile:
+    """A shipped query file, parsed once per version of it on disk (its time
+    and size are part of the key): a named query answers robots in a loop."""
+    return QueryFile.load(Path(path))
