@@ -51,7 +51,7 @@ from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import ParameterError
 from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
 from semkg.involvement_types import fit_type_model, sum_types
-from semkg.kb import KnowledgeBase, RestoredState
+from semkg.kb import KnowledgeBase, RestoredState, refit_pair_prior
 from semkg.partitioned import counts_of
 from semkg.recognition import (
     ActionScorer,
@@ -823,17 +823,15 @@ class _FoldPriors:
         episodes: NDArray[np.int64],
         start: HierarchicalPrior | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """Each pair's prior as the fold KB fits it to other counts: the very
-        fit of ``KnowledgeBase._fold_prior``."""
-        if self.flat is not None:
-            base_alpha = np.full(involved.shape, self.flat.alpha)
-            base_beta = np.full(involved.shape, self.flat.beta)
-        else:
-            # Calibration needs the fold's prior, not its last digits: a looser stop.
-            begin = start if start is not None else self.near
-            fold = fit_hierarchical_prior(involved, episodes, start=begin, tolerance=1e-8)
-            base_alpha, base_beta = fold.alpha(), fold.beta()
-        return base_alpha + self.pseudo_alpha, base_beta + self.pseudo_beta
+        """Each pair's prior as the fold KB fits it to other counts (the same
+        function as ``KnowledgeBase._fold_prior``)."""
+        return refit_pair_prior(
+            self.flat,
+            start if start is not None else self.near,
+            (self.pseudo_alpha, self.pseudo_beta),
+            involved,
+            episodes,
+        )
 
 
 class FoldFitter:

@@ -137,6 +137,38 @@ _TypeInputs = tuple[
 ]
 
 
+def refit_pair_prior(
+    flat: Prior | None,
+    start: HierarchicalPrior | None,
+    pseudo: tuple[NDArray[np.float64], NDArray[np.float64]],
+    involved: NDArray[np.int64],
+    episodes: NDArray[np.int64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Each pair's prior Beta(alpha, beta) fitted to other counts, plus the
+    pseudo-counts: the flat prior as it is, or the hierarchical prior's
+    search from *start* (what the calibration's cross-validation folds fit).
+
+    Parameters
+    ----------
+    flat
+        The flat prior, or ``None`` for the hierarchical prior.
+    start
+        Where the hierarchical search starts (a nearby fit).
+    pseudo
+        The pairs' pseudo-counts (alpha, beta), added to the prior.
+    involved, episodes
+        The ``(actions, objects)`` counts the prior is fitted to.
+    """
+    if flat is not None:
+        base_alpha = np.full(involved.shape, flat.alpha)
+        base_beta = np.full(involved.shape, flat.beta)
+    else:
+        # Calibration needs the fold's prior, not its last digits: a looser stop.
+        fold = fit_hierarchical_prior(involved, episodes, start=start, tolerance=1e-8)
+        base_alpha, base_beta = fold.alpha(), fold.beta()
+    return base_alpha + pseudo[0], base_beta + pseudo[1]
+
+
 @dataclass(frozen=True)
 class RestoredState:
     """Learned state a stored KB carries beyond its counts (see :mod:`semkg.rdf`):
@@ -922,16 +954,13 @@ class KnowledgeBase:
         """Each pair's prior as this KB would fit it to other counts (the
         calibration's cross-validation folds); the hierarchical prior's
         search starts from *start* (default: this KB's prior)."""
-        flat = self.flat_prior
-        if flat is not None:
-            base_alpha = np.full(involved.shape, flat.alpha)
-            base_beta = np.full(involved.shape, flat.beta)
-        else:
-            # Calibration needs the fold's prior, not its last digits: a looser stop.
-            begin = start if start is not None else self.hierarchical_prior_
-            fold = fit_hierarchical_prior(involved, episodes, start=begin, tolerance=1e-8)
-            base_alpha, base_beta = fold.alpha(), fold.beta()
-        return base_alpha + self.pseudo_alpha_, base_beta + self.pseudo_beta_
+        return refit_pair_prior(
+            self.flat_prior,
+            start if start is not None else self.hierarchical_prior_,
+            (self.pseudo_alpha_, self.pseudo_beta_),
+            involved,
+            episodes,
+        )
 
     @property
     def criterion_posteriors_(self) -> dict[str, BetaPosterior]:
