@@ -713,8 +713,13 @@ def _can_fork() -> bool:
 
 def default_jobs() -> int:
     """The processes :func:`cross_validate` fits folds in by default: the
-    processor cores this process may use (1 where it cannot fork workers)."""
-    if not _can_fork():
+    processor cores this process may use (1 where it cannot fork workers, and
+    in a process running other threads, such as a notebook kernel: a forked
+    child could wait forever on a lock one of them held; ``jobs=N`` asks for
+    the workers all the same)."""
+    import threading
+
+    if not _can_fork() or threading.active_count() > 1:
         return 1
     try:
         cores = len(os.sched_getaffinity(0))

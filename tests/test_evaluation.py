@@ -387,3 +387,19 @@ def test_jobs_must_be_a_positive_whole_number() -> None:
     for jobs in (0, -1, 1.5, True):
         with pytest.raises(ParameterError, match="jobs"):
             cross_validate(KnowledgeBase(), thesis_episodes(), jobs=jobs)  # type: ignore[arg-type]
+
+
+def test_default_jobs_is_one_while_another_thread_runs() -> None:
+    # A forked worker could wait forever on a lock another thread held.
+    import threading
+
+    from semkg.evaluation import default_jobs
+
+    release = threading.Event()
+    waiting = threading.Thread(target=release.wait, daemon=True)
+    waiting.start()
+    try:
+        assert default_jobs() == 1
+    finally:
+        release.set()
+        waiting.join()

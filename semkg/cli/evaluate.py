@@ -18,7 +18,7 @@ from semkg.cli._common import (
 from semkg.datasets import load_dataset
 from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
-from semkg.evaluation import GROUPINGS, SPLIT_COLUMNS, cross_validate
+from semkg.evaluation import GROUPINGS, SPLIT_COLUMNS, cross_validate, default_jobs
 from semkg.kb import KnowledgeBase
 from semkg.recognition import ACTION_PRIORS
 
@@ -123,6 +123,9 @@ def run(args: argparse.Namespace) -> int:
             "evaluate needs per-episode data; a count table has no episodes to hold out"
         )
     template = KnowledgeBase(rule=args.rule, prior=args.prior, action_prior=args.action_prior)
+    # Decided before the progress bar starts its drawing thread, which the
+    # forked workers never touch (the bar is drawn in this process only).
+    jobs = args.jobs if args.jobs is not None else default_jobs()
     with progress_bar(
         "cross-validation folds", enabled=args.format != OutputFormat.JSON.value
     ) as bar:
@@ -135,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
             split=args.split,
             bins=args.bins,
             progress=bar,
-            jobs=args.jobs,
+            jobs=jobs,
         )
     fmt = OutputFormat(args.format)
     payload = result.to_dict()
