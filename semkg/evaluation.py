@@ -53,6 +53,7 @@ from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
 from semkg.involvement_types import fit_type_model, sum_types
 from semkg.kb import KnowledgeBase, RestoredState, refit_pair_prior
 from semkg.partitioned import counts_of
+from semkg.priors import Prior
 from semkg.recognition import (
     ActionScorer,
     FoldPrior,
@@ -815,7 +816,7 @@ class _FoldPriors:
     hierarchical prior, action prior and type concentration (where the
     calibration folds' type models start)."""
 
-    flat: Any
+    flat: Prior | None
     pseudo_alpha: FloatArray
     pseudo_beta: FloatArray
     near: HierarchicalPrior | None
