@@ -100,6 +100,11 @@ AUTO_SPARSE_DENSITY = 0.25
 DENSE_VIEW_PAIRS = 2_000_000
 
 # The (A, O) attributes a sparse KB computes on first access (see __getattr__).
+#: The PairValues fields an answer of objects_for holds, in ObjectColumns' order.
+_ANSWER_COLUMNS = (
+    "labels", "confidence", "mean", "lower", "upper", "episodes", "involved", "undecided",
+)  # fmt: skip
+
 #: A dense KB's attributes computed on first access (see ``_complete_dense``).
 _DEFERRED_DENSE = frozenset({"lower_", "upper_", "episodes_needed_"})
 
@@ -1141,30 +1146,9 @@ class KnowledgeBase:
             chosen = complete_pairs(
                 values.take(page), self._fitted_decision[1], episodes_needed=False
             )
-            gathered = [
-                chosen.labels,
-                chosen.confidence,
-                chosen.mean,
-                chosen.lower,
-                chosen.upper,
-                chosen.episodes,
-                chosen.involved,
-                chosen.undecided,
-            ]
+            gathered = [getattr(chosen, name) for name in _ANSWER_COLUMNS]
         else:  # only the columns of the answer, not every field of the pairs
-            gathered = [
-                column[page]
-                for column in (
-                    values.labels,
-                    values.confidence,
-                    values.mean,
-                    values.lower,
-                    values.upper,
-                    values.episodes,
-                    values.involved,
-                    values.undecided,
-                )
-            ]
+            gathered = [getattr(values, name)[page] for name in _ANSWER_COLUMNS]
         labels, confidence, mean, lower, upper, episodes, involved, undecided = (
             column.tolist() for column in gathered
         )
