@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from semkg.episodes import CRITERIA, CountTable, EpisodeSet
 from semkg.errors import ParameterError
 from semkg.hierarchy import HierarchicalPrior, fit_hierarchical_prior
-from semkg.involvement_types import fit_type_model, sum_types
+from semkg.involvement_types import fit_type_model
 from semkg.kb import KnowledgeBase, RestoredState, refit_pair_prior
 from semkg.partitioned import counts_of
 from semkg.priors import Prior
@@ -1055,7 +1055,7 @@ class FoldFitter:
             action_episodes=stats.total_per_action(),
             size_counts=stats.total_sizes(),
         )
-        counts = _counts_of(stats, (episodes.actions, episodes.objects))
+        counts = counts_of(stats, (episodes.actions, episodes.objects))
         if kb.flat_prior is None:
             # Started from the fit on all episodes, a fold's prior reaches the
             # maximum (to the fit's tolerance) in fewer steps.
@@ -1080,22 +1080,6 @@ class FoldFitter:
             state = replace(state, temperatures=temperatures_from_scores([held]))
         kb._fit_restored(counts, state)
         return kb
-
-
-def _counts_of(stats: FoldStatistics, names: tuple[tuple[str, ...], tuple[str, ...]]) -> CountTable:
-    """``counts_of(stats, names)``: the same counts, each a sum of type
-    columns added in turn (whole numbers: the same sums, sooner)."""
-    types = stats.total_types()
-    involved = sum_types(types, range(1, 8))
-    return CountTable(
-        actions=names[0],
-        objects=names[1],
-        episodes=involved + types[..., 0],
-        in_hand=sum_types(types, (4, 5, 6, 7)),
-        moved=sum_types(types, (2, 3, 6, 7)),
-        state_changed=sum_types(types, (1, 3, 5, 7)),
-        involved=involved,
-    )
 
 
 def _ratio(a: float, b: float) -> float:

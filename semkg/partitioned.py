@@ -52,7 +52,7 @@ from semkg._counts import pool_counts
 from semkg._extras import raise_missing
 from semkg.episodes import CountTable, EpisodeSet
 from semkg.errors import EpisodeFormatError, ParameterError
-from semkg.involvement_types import fit_type_model
+from semkg.involvement_types import fit_type_model, sum_types
 from semkg.kb import KnowledgeBase, RestoredState
 from semkg.pairs import PairCounts
 from semkg.recognition import (
@@ -155,18 +155,19 @@ def counts_of(
 
     The involvement type index is ``4 in_hand + 2 moved + state_changed``,
     so every count is a sum over types: ``episodes`` over all eight,
-    ``involved`` over types 1-7, each criterion over the types with its bit.
+    ``involved`` over types 1-7, each criterion over the types with its bit
+    (whole numbers, added column by column: the same sums, sooner).
     """
     types = stats.total_types()
-    bit = np.arange(8)
+    involved = sum_types(types, range(1, 8))
     return CountTable(
         actions=names[0],
         objects=names[1],
-        episodes=types.sum(axis=-1),
-        in_hand=types[..., (bit & 4) > 0].sum(axis=-1),
-        moved=types[..., (bit & 2) > 0].sum(axis=-1),
-        state_changed=types[..., (bit & 1) > 0].sum(axis=-1),
-        involved=types[..., 1:].sum(axis=-1),
+        episodes=involved + types[..., 0],
+        in_hand=sum_types(types, (4, 5, 6, 7)),
+        moved=sum_types(types, (2, 3, 6, 7)),
+        state_changed=sum_types(types, (1, 3, 5, 7)),
+        involved=involved,
         sources=sources,
         unmeasured=unmeasured,
     )
