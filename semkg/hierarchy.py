@@ -80,6 +80,13 @@ _KAPPA_SUM_TERMS = 4096
 # stay in the processor's cache: at 10^7 pairs, whole-array steps wait on memory.
 _BLOCK = 1 << 15
 
+# Newton's method from a given start: at most this many steps (each one
+# evaluation of the likelihood and its Hessian) before L-BFGS takes over, and
+# only while the Hessian's dense block of action x object effects is small.
+_NEWTON_STEPS = 12
+_NEWTON_HALVINGS = 4
+_NEWTON_CELLS = 1 << 22
+
 # The start shrinks each empirical effect by pairs / (pairs + 1 / (this x
 # the penalty's precision)): 4 pairs at the default effect scale.
 _START_SHRINKAGE = 1.0
@@ -239,6 +246,7 @@ def _side_terms(
     d_u: FloatArray,
     d_v: FloatArray,
     work: _Work,
+    first: FloatArray | None = None,
 ) -> tuple[float, float]:
     r"""One side's part of the log likelihood and of its gradient.
 
@@ -247,7 +255,9 @@ def _side_terms(
     :math:`D = \psi(x + m) - \psi(x)` (its part of the derivative along
     ``log kappa``), and adds each pair's ``+-kappa mu (1 - mu) D`` (along
     its logit) into ``d_u`` and ``d_v``. The pairs go in blocks that stay
-    in the processor's cache through every step.
+    in the processor's cache through every step. When *first* is given,
+    each pair's ``D`` is written into it (in the side's order), for the
+    Hessian of :meth:`_Likelihood.newton_step`.
     """
     value = x_deriv = 0.0
     large = side.large.size
@@ -305,12 +315,53 @@ def _side_terms(
             np.divide(d, p, out=d)
             value += float(np.log(p, out=p).sum())
         x_deriv += float(x @ deriv)
+        if first is not None:
+            first[start:stop] = deriv
         deriv *= weight
         if not side.is_a:
             np.negative(deriv, out=deriv)
         np.add.at(d_u, rows, deriv)
         np.add.at(d_v, cols, deriv)
     return value, x_deriv
+
+
+def _trigamma(z: FloatArray) -> FloatArray:
+    """psi'(z) for ``z > 0``, to about 10 significant digits (for Newton's
+    Hessian, which needs no more): the recurrence up to ``z >= 8``, then
+    the asymptotic series."""
+    z = np.asarray(z, np.float64)
+    total = np.zeros(z.shape)
+    small = z < 8.0
+    if np.any(small):
+        low = z[small]
+        near = np.zeros(low.shape)
+        for i in range(8):
+            near += 1.0 / (low + i) ** 2
+        total[small] = near
+        z = np.where(small, z + 8.0, z)
+    r = 1.0 / z
+    r2 = r * r
+    total += r + 0.5 * r2 + r * r2 * (1.0 / 6.0 - r2 * (1.0 / 30.0 - r2 * (1.0 / 42.0 - r2 / 30.0)))
+    return total
+
+
+def _side_second(side: _Side, x: FloatArray) -> FloatArray:
+    """Each of the side's pairs' psi'(x + m) - psi'(x), the derivative of its
+    ``D`` (see :func:`_side_terms`): a sum of ``-1 / (x + i)^2`` for a whole
+    ``m`` up to :data:`_PRODUCT_TERMS`, trigamma functions above."""
+    second = np.empty(side.size)
+    large = side.large.size
+    if large:
+        head = x[:large]
+        second[:large] = _trigamma(head + side.large) - _trigamma(head)
+    if large < side.size:
+        tail = x[large:]
+        acc = 1.0 / (tail * tail)
+        for i, end in enumerate(side.ends, start=1):
+            shifted = tail[: end - large] + float(i)
+            acc[: end - large] += 1.0 / (shifted * shifted)
+        np.negative(acc, out=second[large:])
+    return second
 
 
 class _Likelihood:
@@ -356,6 +407,8 @@ class _Likelihood:
         self.n_other_times = times.astype(np.float64)
         self.n_steps = np.arange(int(self.n_summed.max()) if self.n_summed.size else 0, dtype=float)
         self.size = n.size
+        # Each side's pairs as cells of the (A, O) table, for Newton's Hessian.
+        self._cells = tuple(side.rows * shape[1] + side.cols for side in self.sides)
         self._work = _Work(min(_BLOCK, max(side.size for side in self.sides)))
 
     def _kappa_terms(self, kappa: float) -> tuple[float, float]:
@@ -377,8 +430,119 @@ class _Likelihood:
             )
         return value, derivative
 
-    def __call__(self, x: FloatArray) -> tuple[float, FloatArray]:
-        """The penalised log likelihood at ``x`` and its gradient."""
+    def _kappa_curvature(self, kappa: float) -> float:
+        """Sum over pairs of psi'(n + kappa) - psi'(kappa) (the second
+        derivative of :meth:`_kappa_terms`' first sum)."""
+        total = 0.0
+        if self.n_summed.size:
+            squares = np.cumsum(1.0 / (kappa + self.n_steps) ** 2)
+            total -= float(self.n_summed_times @ squares[self.n_summed - 1])
+        if self.n_other.size:
+            total += float(
+                self.n_other_times @ (_trigamma(self.n_other + kappa) - _trigamma(np.array(kappa)))
+            )
+        return total
+
+    def newton_step(
+        self, x: FloatArray, grad: FloatArray, firsts: tuple[FloatArray, FloatArray]
+    ) -> tuple[FloatArray, float] | None:
+        """Newton's step towards the maximum from ``x`` and its decrement.
+
+        *grad* and *firsts* are what :meth:`__call__` gave at ``x``. The
+        Hessian is exact but for the trigamma function's last digits
+        (:func:`_trigamma`); its ``(A, O)`` block between action and object
+        effects is dense, the objects' own block diagonal, so the step
+        solves a system of the actions only (a Schur complement). Returns
+        ``(step, grad @ step)``, or ``None`` where the Hessian is not
+        negative definite (far from a maximum).
+        """
+        n_actions, n_objects = self.shape
+        c, log_kappa = float(x[0]), float(x[-1])
+        u, v = x[1 : 1 + n_actions], x[1 + n_actions : -1]
+        kappa = float(np.exp(log_kappa))
+        # Second derivatives of -loglik along (eta per pair, log kappa), summed
+        # per (action, object) cell: the action and object sums are its margins.
+        cells = n_actions * n_objects
+        eta_eta_cells = np.zeros(cells)
+        eta_kappa_cells = np.zeros(cells)
+        h_kk = 0.0
+        with np.errstate(over="ignore"):
+            for side, first, flat in zip(self.sides, firsts, self._cells, strict=True):
+                # mu = 1 / (1 + exp(-eta)), in place, as the likelihood computes it.
+                mu = np.take(u, side.rows)
+                mu += np.take(v, side.cols)
+                mu += c
+                np.negative(mu, out=mu)
+                np.exp(mu, out=mu)
+                mu += 1.0
+                np.divide(1.0, mu, out=mu)
+                np.clip(mu, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=mu)
+                other = 1.0 - mu
+                weight = kappa * mu * other
+                own = kappa * (mu if side.is_a else other)
+                second = _side_second(side, own)
+                # d x / d eta = +-w, d^2 x / d eta^2 = +-w (1 - 2 mu); d x / d log kappa = x.
+                curve = first * (other - mu)
+                eta_kappa = second * own
+                eta_kappa += first
+                h_kk -= float(eta_kappa @ own)
+                eta_kappa *= weight
+                if side.is_a:
+                    eta_eta = second * weight
+                    eta_eta += curve
+                else:
+                    eta_eta = second * weight
+                    eta_eta -= curve
+                    np.negative(eta_kappa, out=eta_kappa)
+                eta_eta *= weight
+                eta_eta_cells -= np.bincount(flat, eta_eta, cells)
+                eta_kappa_cells -= np.bincount(flat, eta_kappa, cells)
+        h_uv = eta_eta_cells.reshape(n_actions, n_objects)
+        h_uu, h_vv = h_uv.sum(axis=1), h_uv.sum(axis=0)
+        kappa_cells = eta_kappa_cells.reshape(n_actions, n_objects)
+        h_uk, h_vk = kappa_cells.sum(axis=1), kappa_cells.sum(axis=0)
+        _, kappa_derivative = self._kappa_terms(kappa)
+        h_kk += kappa * kappa_derivative + kappa * kappa * self._kappa_curvature(kappa)
+        # The negative Hessian N over (c, u, log kappa | v), N_vv diagonal.
+        r = n_actions + 2
+        n_rr = np.zeros((r, r))
+        n_rr[0, 0] = h_uu.sum()
+        n_rr[0, 1:-1] = n_rr[1:-1, 0] = h_uu
+        n_rr[0, -1] = n_rr[-1, 0] = h_uk.sum()
+        n_rr[1:-1, -1] = n_rr[-1, 1:-1] = h_uk
+        n_rr[-1, -1] = h_kk
+        n_rr[np.arange(1, r - 1), np.arange(1, r - 1)] += h_uu + self.inv_var
+        n_rv = np.empty((r, n_objects))
+        n_rv[0] = h_vv
+        n_rv[1:-1] = h_uv
+        n_rv[-1] = h_vk
+        n_vv = h_vv + self.inv_var
+        if not np.all(n_vv > 0):
+            return None
+        g_r = np.concatenate([[grad[0]], grad[1 : 1 + n_actions], [grad[-1]]])
+        g_v = grad[1 + n_actions : -1]
+        scaled = n_rv / n_vv
+        schur = n_rr - scaled @ n_rv.T
+        from scipy import linalg  # only when fitting: keeps it off the query path
+
+        try:
+            factor = linalg.cho_factor(schur, check_finite=False)
+        except linalg.LinAlgError:
+            return None
+        step_r = linalg.cho_solve(factor, g_r - scaled @ g_v, check_finite=False)
+        step_v = (g_v - n_rv.T @ step_r) / n_vv
+        step = np.empty_like(x)
+        step[0] = step_r[0]
+        step[1 : 1 + n_actions] = step_r[1:-1]
+        step[1 + n_actions : -1] = step_v
+        step[-1] = step_r[-1]
+        return step, float(grad @ step)
+
+    def __call__(
+        self, x: FloatArray, firsts: tuple[FloatArray, FloatArray] | None = None
+    ) -> tuple[float, FloatArray]:
+        """The penalised log likelihood at ``x`` and its gradient (and, into
+        *firsts*, each side's per-pair ``D``, see :func:`_side_terms`)."""
         n_actions, n_objects = self.shape
         c, log_kappa = float(x[0]), float(x[-1])
         u, v = x[1 : 1 + n_actions], x[1 + n_actions : -1]
@@ -388,8 +552,11 @@ class _Likelihood:
         value = d_log_kappa = 0.0
         # exp(-eta) overflows to inf for a far-off trial point: mu is then 0, as it should.
         with np.errstate(over="ignore"):
-            for side in self.sides:
-                side_value, side_log_kappa = _side_terms(side, c, u, v, kappa, d_u, d_v, self._work)
+            for i, side in enumerate(self.sides):
+                first = None if firsts is None else firsts[i]
+                side_value, side_log_kappa = _side_terms(
+                    side, c, u, v, kappa, d_u, d_v, self._work, first
+                )
                 value += side_value
                 d_log_kappa += side_log_kappa
         kappa_value, kappa_derivative = self._kappa_terms(kappa)
@@ -556,6 +723,15 @@ def fit_hierarchical_prior_pairs(
         x0 = _empirical_start(rows, cols, k, n, shape, inv_var)
     x0 = _centred(x0, n_actions)
     x0[-1] = np.clip(x0[-1], *_LOG_KAPPA_BOUNDS)
+    if start is not None and n_actions * n_objects <= _NEWTON_CELLS:
+        # A start near the maximum (a fit on similar counts): Newton's method
+        # gets there in a few steps, where L-BFGS spends most of its own
+        # learning the curvature that the Hessian gives.
+        with threadpool_limits(limits=1, user_api="blas"):  # small systems: see below
+            found, converged = _newton(likelihood, x0, tolerance)
+        if converged:
+            return _prior_of(_centred(found, n_actions), n_actions)
+        x0 = _centred(found, n_actions)  # as far as it rose
     scale = _search_scale(rows, cols, n, x0, shape, inv_var)
     effects = slice(1, 1 + n_actions), slice(1 + n_actions, -1)
 
@@ -591,13 +767,58 @@ def fit_hierarchical_prior_pairs(
             bounds=bounds,
             options={"maxiter": 1000, "ftol": tolerance, "gtol": 1e-7, "maxcor": 20},
         )
-    x = to_parameters(np.asarray(result.x, np.float64))
+    return _prior_of(to_parameters(np.asarray(result.x, np.float64)), n_actions)
+
+
+def _prior_of(x: FloatArray, n_actions: int) -> HierarchicalPrior:
+    """The prior of the parameters ``x = (c, u, v, log kappa)``."""
     return HierarchicalPrior(
         float(x[0]),
         x[1 : 1 + n_actions].copy(),
         x[1 + n_actions : -1].copy(),
-        float(np.exp(np.clip(x[-1], low, high))),
+        float(np.exp(np.clip(x[-1], *_LOG_KAPPA_BOUNDS))),
     )
+
+
+def _newton(likelihood: _Likelihood, x0: FloatArray, tolerance: float) -> tuple[FloatArray, bool]:
+    """The maximum of *likelihood* by Newton's method from ``x0``, and True;
+    or, where it does not get there surely (a Hessian that is not negative
+    definite, a step that does not rise even halved, too many steps, a
+    concentration out of bounds), the highest point it reached, and False:
+    L-BFGS then searches on from there.
+
+    The search stops once the step's predicted rise per pair is below
+    *tolerance* (relative to the objective, as L-BFGS's stopping rule reads
+    it) and takes that last step: near the maximum the rise left after a
+    step is about the square of the step's own, so the result lies far
+    closer to the maximum than *tolerance* asks.
+    """
+    size = float(likelihood.size)
+    firsts = (np.empty(likelihood.sides[0].size), np.empty(likelihood.sides[1].size))
+    x = np.array(x0, np.float64)
+    value, grad = likelihood(x, firsts)
+    low, high = _LOG_KAPPA_BOUNDS
+    for _ in range(_NEWTON_STEPS):
+        found = likelihood.newton_step(x, grad, firsts)
+        if found is None:
+            return x, False
+        step, rise = found
+        if not np.isfinite(rise) or rise < 0.0:
+            return x, False
+        if 0.5 * rise / size <= tolerance * max(abs(value) / size, 1.0):
+            last = x + step
+            return (last, True) if low <= last[-1] <= high else (x, False)
+        # Far from the maximum a whole step may overshoot: halve it until it rises.
+        for _ in range(_NEWTON_HALVINGS + 1):
+            trial = x + step
+            trial_value, trial_grad = likelihood(trial, firsts)
+            if trial_value > value:
+                break
+            step *= 0.5
+        else:
+            return x, False
+        x, value, grad = trial, trial_value, trial_grad
+    return x, False
 
 
 def _centred(x: FloatArray, n_actions: int) -> FloatArray:

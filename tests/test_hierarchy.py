@@ -299,3 +299,100 @@ def test_far_off_means_neither_warn_nor_break_the_likelihood() -> None:
         expected, expected_grad = reference(x, pairs)
     assert value == pytest.approx(expected, rel=1e-10)
     np.testing.assert_allclose(grad, expected_grad, rtol=1e-10, atol=1e-6)
+
+
+def test_trigamma_matches_scipy() -> None:
+    """The Hessian's trigamma function, small and large arguments, to 1e-9."""
+    z = np.concatenate([np.geomspace(1e-3, 8.0, 200), np.geomspace(8.0, 1e6, 200)])
+    np.testing.assert_allclose(hierarchy._trigamma(z), special.polygamma(1, z), rtol=1e-9)
+
+
+def hessian_at(x: FloatArray, pairs: Pairs, h: float = 1e-5) -> FloatArray:
+    """The Hessian of the reference objective, by central differences of its gradient."""
+    hessian = np.empty((x.size, x.size))
+    for i in range(x.size):
+        up, down = x.copy(), x.copy()
+        up[i] += h
+        down[i] -= h
+        hessian[:, i] = (reference(up, pairs)[1] - reference(down, pairs)[1]) / (2 * h)
+    return np.asarray(0.5 * (hessian + hessian.T), np.float64)
+
+
+@pytest.mark.parametrize("rate", [0.1, 0.6])
+def test_newton_step_solves_the_finite_difference_hessian(rate: float) -> None:
+    """The step is the solution of (minus) the Hessian against the gradient,
+    the Hessian taken by central differences of the reference gradient: the
+    Schur complement, the per-cell sums and each side's second derivatives
+    (finite sums, trigamma functions, fractional counts) are checked at once.
+    Where the Hessian is not negative definite, there is no step."""
+    rng = np.random.default_rng(int(rate * 10))
+    rows, cols, k, n, shape = random_pairs(rng, 6, 9, 40, rate=rate, large=0.3)
+    n[:3] += 0.5  # a few fractional counts: the special functions' side of both
+    pairs = (rows, cols, k, n, shape)
+    fast = likelihood(pairs)
+    # Near the maximum, where the Hessian is negative definite.
+    fitted = parameters(fit_hierarchical_prior_pairs(rows, cols, k, n, shape))
+    x = fitted + rng.normal(0.0, 0.05, fitted.size)
+    firsts = (np.empty(fast.sides[0].size), np.empty(fast.sides[1].size))
+    _, grad = fast(x, firsts)
+    found = fast.newton_step(x, grad, firsts)
+    hessian = hessian_at(x, pairs)
+    assert np.all(np.linalg.eigvalsh(-hessian) > 0)
+    assert found is not None
+    step, rise = found
+    expected = np.linalg.solve(-hessian, grad)
+    np.testing.assert_allclose(step, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
+    assert rise == pytest.approx(float(grad @ expected), rel=1e-5)
+    far = random_point(rng, shape, 12.0)
+    _, grad = fast(far, firsts)
+    eigen = np.linalg.eigvalsh(-hessian_at(far, pairs))
+    assert (fast.newton_step(far, grad, firsts) is None) == bool(np.any(eigen <= 0))
+
+
+@pytest.mark.parametrize("tolerance", [1e-8, 1e-11])
+def test_newton_from_a_nearby_start_lands_within_the_tolerance(tolerance: float) -> None:
+    """From a fit on other counts (as cross-validation starts), Newton's
+    method reaches the maximum that L-BFGS reaches, at least as high: its
+    objective is within the tolerance of L-BFGS run to the limits of double
+    precision, and so are the hyper-parameters, far closer than the stop."""
+    rng = np.random.default_rng(9)
+    n = rng.integers(1, 60, (12, 20))
+    n[rng.random(n.shape) < 0.2] = 0
+    n[:2, :3] = rng.integers(100, 5000, (2, 3))  # counts beyond the finite sums
+    k = rng.binomial(n, special.expit(rng.normal(-1.5, 1.5, n.shape)))
+    thinned = n - rng.binomial(n, 0.05)
+    start = fit_hierarchical_prior(np.minimum(k, thinned), thinned)
+    newton = fit_hierarchical_prior(k, n, start=start, tolerance=tolerance)
+    rows, cols = np.nonzero(n)
+    pairs = (rows, cols, k[rows, cols].astype(float), n[rows, cols].astype(float), n.shape)
+    expected = reference_fit(pairs)
+    best, _ = reference(expected, pairs)
+    reached, grad = reference(parameters(newton), pairs)
+    assert reached >= best - tolerance * abs(best)
+    np.testing.assert_allclose(parameters(newton), expected, rtol=0, atol=1e-6)
+    assert np.max(np.abs(grad)) / rows.size < 1e-7
+    # Newton's method did the work: no L-BFGS search after it.
+    calls = []
+    original = hierarchy._Likelihood.__call__
+
+    def counted(self: _Likelihood, *args: object) -> tuple[float, FloatArray]:
+        calls.append(1)
+        return original(self, *args)  # type: ignore[arg-type]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(hierarchy._Likelihood, "__call__", counted)
+        again = fit_hierarchical_prior(k, n, start=start, tolerance=tolerance)
+    assert again.equals(newton)
+    assert len(calls) <= hierarchy._NEWTON_STEPS
+
+
+def test_newton_gives_way_to_lbfgs_far_from_the_maximum() -> None:
+    """A start far off (where the Hessian is not negative definite or steps
+    overshoot) still ends at the maximum: L-BFGS searches on."""
+    rng = np.random.default_rng(10)
+    n = rng.integers(1, 30, (8, 12))
+    k = rng.binomial(n, special.expit(rng.normal(-1, 1.5, n.shape)))
+    cold = fit_hierarchical_prior(k, n, tolerance=1e-13)
+    far = HierarchicalPrior(4.0, rng.normal(0, 6, 8), rng.normal(0, 6, 12), 5000.0)
+    warm = fit_hierarchical_prior(k, n, start=far, tolerance=1e-13)
+    np.testing.assert_allclose(parameters(warm), parameters(cold), atol=1e-5)
