@@ -973,13 +973,16 @@ def _pooled(arrays: list[NDArray[Any]]) -> NDArray[Any]:
 
 def temperatures_from_scores(scores: Sequence[HeldOutScores]) -> Temperatures:
     """The four temperatures minimising the held-out log loss of the pooled *scores*."""
-    best = {
-        kind: _best_temperature(
-            _pooled([s.totals[kind] for s in scores]),
-            _pooled([s.counts[kind] for s in scores]),
+    best: dict[tuple[bool, bool], float] = {}
+    for typed, closed in QUERY_KINDS:
+        # Each search starts from a kind already chosen, which is often near:
+        # closed world from open world, with types from by names.
+        start = best[(False, closed)] if typed else best.get((False, False), 1.0)
+        best[(typed, closed)] = _best_temperature(
+            _pooled([s.totals[(typed, closed)] for s in scores]),
+            _pooled([s.counts[(typed, closed)] for s in scores]),
+            start,
         )
-        for kind in QUERY_KINDS
-    }
     return Temperatures(
         names_open=best[(False, False)],
         names_closed=best[(False, True)],
@@ -1011,15 +1014,30 @@ def fit_temperatures(
     return temperatures_from_scores([held_out_scores(episodes, fold, scorers)])
 
 
-#: Columns of a score row hashed into its sort key (see :func:`_merged_rows`).
+#: Columns of a score row hashed into its sort key (see :func:`_row_groups`).
 _KEY_COLUMNS = 16
 
+# The multipliers of the row hash (odd, so no column's bits are lost).
+_KEY_MULTIPLIERS = np.random.default_rng(0x5E3C6).integers(
+    0, 2**63, size=_KEY_COLUMNS, dtype=np.uint64
+) * np.uint64(2) + np.uint64(1)
 
-def _merged_rows(
-    total: FloatArray, counts: NDArray[np.int64]
-) -> tuple[FloatArray, NDArray[np.int64]]:
+# Newton's method on the temperature takes its last step when that moves
+# 1 / T by less than this, relatively: its error then shrinks about as the
+# square of the step (to 1e-11 or so), far below the 1e-5 in log T that a
+# search of the loss alone stopped at. At most this many steps.
+_TEMPERATURE_STEP = 1e-6
+_TEMPERATURE_STEPS = 60
+
+# A score of -inf (an action without training episodes) as a finite number
+# whose exp() is 0 at every temperature: 0 times it is 0, not nan.
+_FAR_BELOW = -1e300
+
+
+def _row_groups(total: FloatArray) -> tuple[IntArray, IntArray]:
     """The distinct rows of *total* in an order that depends on their values
-    only, and the summed *counts* of each.
+    only: one row index of each (``first``), and the group of every row
+    (``group``, into ``first``).
 
     Rows are ordered by an integer hash of their bits (exact arithmetic, so
     equal rows get equal keys wherever they are); should two different rows
@@ -1029,27 +1047,25 @@ def _merged_rows(
     # A few columns make the key: different rows differ in nearly every column,
     # and rows whose keys tie are compared whole below.
     columns = np.unique(np.linspace(0, bits.shape[1] - 1, _KEY_COLUMNS).astype(np.intp))
-    rng = np.random.default_rng(0x5E3C6)
-    multipliers = rng.integers(0, 2**63, size=columns.size, dtype=np.uint64) * 2 + 1
     part = bits[:, columns]
     with np.errstate(over="ignore"):
-        key = ((part ^ (part >> np.uint64(29))) * multipliers).sum(axis=1, dtype=np.uint64)
+        key = ((part ^ (part >> np.uint64(29))) * _KEY_MULTIPLIERS[: columns.size]).sum(
+            axis=1, dtype=np.uint64
+        )
     order = np.argsort(key, kind="stable")
     key = key[order]
     tied = np.flatnonzero(key[1:] == key[:-1])
     # Only the rows whose keys tie are compared (most keys are distinct).
     if not np.array_equal(bits[order[tied]], bits[order[tied + 1]]):
-        rows, inverse = np.unique(total, axis=0, return_inverse=True)
-        pooled = np.zeros(rows.shape, np.int64)
-        np.add.at(pooled, inverse.ravel(), counts)
-        return rows, pooled
-    if tied.size == 0:
-        return total[order], counts[order]
-    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
-    return total[order[starts]], np.add.reduceat(counts[order], starts, axis=0)
+        _, first, group = np.unique(total, axis=0, return_index=True, return_inverse=True)
+        return first.astype(np.intp), group.astype(np.intp).ravel()
+    starts = np.concatenate([[True], key[1:] != key[:-1]])
+    group = np.empty(key.size, np.intp)
+    group[order] = np.cumsum(starts) - 1
+    return order[starts], group
 
 
-def _best_temperature(total: FloatArray, counts: NDArray[np.int64]) -> float:
+def _best_temperature(total: FloatArray, counts: NDArray[np.int64], start: float = 1.0) -> float:
     """The temperature minimising the mean negative log probability of the truth.
 
     Parameters
@@ -1058,40 +1074,85 @@ def _best_temperature(total: FloatArray, counts: NDArray[np.int64]) -> float:
         ``(R, A)`` untempered log scores of the held-out observations.
     counts
         ``(R, A)`` held-out episodes of each true action per row.
+    start
+        Where the search starts (a temperature near the answer saves steps).
 
     Equal rows are merged and put in a fixed order first, so that the same
     episodes given in another order or split otherwise (``partial_fit``,
-    partitions) give exactly the same temperature.
+    partitions) give exactly the same temperature: every sum over rows runs
+    over the distinct rows in that order, and a merged row's episodes are
+    whole numbers, summed exactly.
+
+    Notes
+    -----
+    With ``s = 1 / T`` the loss is ``sum_r w_r logsumexp(s L_r) - s t``,
+    convex in ``s``: its derivative is the rows' mean score under the
+    tempered posterior (less ``t``), its second derivative their variance.
+    Newton's method on ``s``, kept within a bracket that every step's
+    derivative narrows, reaches the minimum in a few steps.
     """
     if total.shape[0] == 0 or not counts.any():
         return 1.0
-    rows, pooled = _merged_rows(total, counts)
-    weight = pooled.sum(axis=1)
-    keep = weight > 0
-    if not keep.all():
-        rows, pooled, weight = rows[keep], pooled[keep], weight[keep]
-    weight = weight.astype(np.float64)
-
+    first, group = _row_groups(total)
+    weight = np.bincount(group, counts.sum(axis=1), first.size)
     # Actions without training episodes have a -inf prior: probability 0 at
     # any temperature (exp(-inf) = 0). Shifting each row by its maximum
     # leaves the posterior unchanged and keeps exp() in range.
-    shifted = rows - rows.max(axis=1, keepdims=True)
-    true = pooled > 0
-    # Sum over episodes of the true action's score (row-major: a fixed order).
-    true_sum = float(shifted[true] @ pooled[true].astype(np.float64))
-    episodes = float(weight.sum())
+    shifted = total - total.max(axis=1, keepdims=True)
+    # Each distinct row's true scores times their episodes, summed action by
+    # action; a repeated row's episodes are summed first (whole numbers: exact
+    # in any order), so a row's sum is the same however its episodes come.
+    row, action = np.nonzero(counts)
+    true_rows = np.bincount(row, shifted[row, action] * counts[row, action], total.shape[0])
+    true_sums = true_rows[first]
+    repeated = np.flatnonzero(np.bincount(group, minlength=first.size) > 1)
+    if repeated.size:
+        where = np.full(first.size, -1, np.intp)
+        where[repeated] = np.arange(repeated.size)
+        members = np.flatnonzero(where[group] >= 0)
+        merged = np.zeros((repeated.size, counts.shape[1]), np.int64)
+        np.add.at(merged, where[group[members]], counts[members])
+        row, action = np.nonzero(merged)
+        scores = shifted[first[repeated][row], action] * merged[row, action]
+        true_sums[repeated] = np.bincount(row, scores, repeated.size)
+    keep = np.flatnonzero(weight > 0)
+    weight = weight[keep]
+    rows = first[keep]
+    true_sum = float(true_sums[keep].sum())
+    np.maximum(shifted, _FAR_BELOW, out=shifted)
     work = np.empty_like(shifted)
 
-    def loss(log_t: float) -> float:
-        # The loss at T is a function of L / T: L is shifted once, scaled per T.
-        scale = 1.0 / np.exp(log_t)
+    def slopes(scale: float) -> tuple[float, float]:
+        """The loss's first and second derivatives along 1 / T, times the episodes."""
         np.multiply(shifted, scale, out=work)
         np.exp(work, out=work)
-        return float((weight @ np.log(work.sum(axis=1)) - true_sum * scale) / episodes)
+        z = work.sum(axis=1)[rows]
+        np.multiply(work, shifted, out=work)
+        mean = work.sum(axis=1)[rows] / z
+        np.multiply(work, shifted, out=work)
+        square = work.sum(axis=1)[rows] / z
+        return float(weight @ mean) - true_sum, float(weight @ (square - mean * mean))
 
-    from scipy import optimize  # only when fitting: keeps it off the query path
-
-    result = optimize.minimize_scalar(
-        loss, bounds=_LOG_TEMPERATURE_BOUNDS, method="bounded", options={"xatol": 1e-5}
-    )
-    return float(np.exp(result.x))
+    low, high = np.exp(-_LOG_TEMPERATURE_BOUNDS[1]), np.exp(-_LOG_TEMPERATURE_BOUNDS[0])
+    bracket = [low, high]
+    scale = float(np.clip(1.0 / start, low, high))
+    for _ in range(_TEMPERATURE_STEPS):
+        slope, curvature = slopes(scale)
+        if slope > 0.0:
+            bracket[1] = scale
+        else:
+            bracket[0] = scale
+        step = -slope / curvature if curvature > 0.0 else np.nan
+        if abs(step) <= _TEMPERATURE_STEP * scale:
+            return float(1.0 / min(max(scale + step, low), high))
+        after = scale + step
+        if not bracket[0] < after < bracket[1]:
+            # Beyond a bound of the search, the minimum may be that bound;
+            # elsewhere the bracket's middle.
+            if after >= bracket[1] == high and slopes(high)[0] <= 0.0:
+                return float(np.exp(_LOG_TEMPERATURE_BOUNDS[0]))
+            if after <= bracket[0] == low and slopes(low)[0] >= 0.0:
+                return float(np.exp(_LOG_TEMPERATURE_BOUNDS[1]))
+            after = 0.5 * (bracket[0] + bracket[1])
+        scale = after
+    return float(1.0 / scale)

@@ -316,6 +316,53 @@ def test_the_temperature_of_merged_rows_is_that_of_every_episode() -> None:
     assert _best_temperature(total[:0], counts[:0]) == 1.0
 
 
+def _minimised_temperature(total: np.ndarray, counts: np.ndarray) -> float:
+    """The temperature by a bounded search of the loss itself, as far as it goes."""
+    from scipy import optimize
+
+    weight = counts.sum(axis=1).astype(np.float64)
+    shifted = total - total.max(axis=1, keepdims=True)
+    true = counts > 0
+    true_sum = float(shifted[true] @ counts[true].astype(np.float64))
+
+    def loss(log_t: float) -> float:
+        tempered = np.exp(shifted / np.exp(log_t)).sum(axis=1)
+        return float(weight @ np.log(tempered) - true_sum / np.exp(log_t))
+
+    bounds = (np.log(0.25), np.log(20.0))
+    result = optimize.minimize_scalar(
+        loss, bounds=bounds, method="bounded", options={"xatol": 1e-10}
+    )
+    return float(np.exp(result.x))
+
+
+@pytest.mark.parametrize(
+    ("sharpness", "agreement"), [(2.0, 0.6), (0.3, 0.95), (0.5, 0.3), (6.0, 1.0), (3.0, 0.0)]
+)
+def test_newton_temperature_is_the_minimum_of_the_loss(sharpness: float, agreement: float) -> None:
+    """Newton's method on 1 / T lands where a search of the loss does (to
+    its precision, 1e-7), inside the bounds or at one of them, from any
+    start; a start near the answer gives it to 1e-9."""
+    from semkg.recognition import _best_temperature
+
+    rng = np.random.default_rng(int(sharpness * 10 + agreement * 100))
+    total = rng.normal(scale=sharpness, size=(300, 8))
+    total[:, 7] = -np.inf
+    best = total[:, :7].argmax(axis=1)
+    truth = np.where(rng.random(300) < agreement, best, rng.integers(0, 7, size=300))
+    counts = np.zeros(total.shape, np.int64)
+    np.add.at(counts, (np.arange(300), truth), rng.integers(1, 4, size=300))
+    expected = _minimised_temperature(total, counts)
+    found = _best_temperature(total, counts)
+    if 0.26 < expected < 19.0:
+        assert found == pytest.approx(expected, rel=1e-7)
+    else:
+        assert min(abs(found - 0.25), abs(found - 20.0)) < 1e-12
+        assert found == pytest.approx(expected, rel=1e-4)
+    for start in (0.25, 3.0, 20.0):
+        assert _best_temperature(total, counts, start) == pytest.approx(found, rel=1e-9)
+
+
 def test_statistics_without_held_out_episodes_equal_the_difference() -> None:
     from semkg.recognition import FoldStatistics
 
