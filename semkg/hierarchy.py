@@ -523,13 +523,11 @@ class _Likelihood:
         g_v = grad[1 + n_actions : -1]
         scaled = n_rv / n_vv
         schur = n_rr - scaled @ n_rv.T
-        from scipy import linalg  # only when fitting: keeps it off the query path
-
         try:
-            factor = linalg.cho_factor(schur, check_finite=False)
-        except linalg.LinAlgError:
+            np.linalg.cholesky(schur)  # only to know it is positive definite
+        except np.linalg.LinAlgError:
             return None
-        step_r = linalg.cho_solve(factor, g_r - scaled @ g_v, check_finite=False)
+        step_r = np.linalg.solve(schur, g_r - scaled @ g_v)
         step_v = (g_v - n_rv.T @ step_r) / n_vv
         step = np.empty_like(x)
         step[0] = step_r[0]
@@ -664,14 +662,18 @@ def fit_hierarchical_prior_pairs(
 
     Notes
     -----
-    Each step of the search costs one pass over the pairs: a count of up to
-    16 episodes enters as a finite sum of logarithms (the same number as
+    The search is Newton's method with the exact Hessian (up to ``A x O``
+    cells of 4 million): a step solves a system of the actions only, as
+    each object effect's own curvature is a number (a Schur complement);
+    from the empirical start it takes 6-8 steps, from a fit on similar
+    counts 3-4, and it stops far closer to the maximum than *tolerance*.
+    Where it cannot go on (a Hessian that is not negative definite, far
+    from the maximum), L-BFGS searches on, moving each effect in units of
+    its own curvature and keeping the effects centred, where the maximum
+    has them. Each evaluation costs one pass over the pairs: a count of up
+    to 16 episodes enters as a finite sum of logarithms (the same number as
     the Beta functions give, to rounding), larger ones through gammaln and
-    digamma, and the concentration's terms once per distinct ``n``. The
-    search moves each effect in units of its own curvature (an action with
-    few pairs is as easy to place as a common one) and keeps the effects
-    centred, where the maximum has them; 30-50 steps suffice from the
-    empirical start, fewer from ``start``.
+    digamma, and the concentration's terms once per distinct ``n``.
     """
     n_actions, n_objects = int(shape[0]), int(shape[1])
     rows = np.asarray(action).ravel()
@@ -723,9 +725,9 @@ def fit_hierarchical_prior_pairs(
         x0 = _empirical_start(rows, cols, k, n, shape, inv_var)
     x0 = _centred(x0, n_actions)
     x0[-1] = np.clip(x0[-1], *_LOG_KAPPA_BOUNDS)
-    if start is not None and n_actions * n_objects <= _NEWTON_CELLS:
-        # A start near the maximum (a fit on similar counts): Newton's method
-        # gets there in a few steps, where L-BFGS spends most of its own
+    if n_actions * n_objects <= _NEWTON_CELLS:
+        # Newton's method gets there in a few steps (from a fit on similar
+        # counts, three or four), where L-BFGS spends most of its own
         # learning the curvature that the Hessian gives.
         with threadpool_limits(limits=1, user_api="blas"):  # small systems: see below
             found, converged = _newton(likelihood, x0, tolerance)

@@ -68,6 +68,9 @@ _FLAG_NAMES = ("in_hand", "moved", "state_changed")
 # The concentration's search bounds; a fit from a start returns a bound exactly.
 _LOG_GAMMA_BOUNDS = (np.log(1e-2), np.log(1e4))
 
+# Where Newton's method on the concentration starts without a fit to similar counts.
+_COLD_START = 1.0
+
 
 def type_code(flags: tuple[bool, bool, bool]) -> str:
     """The three-digit code of (in hand, moved, state changed) flags."""
@@ -215,10 +218,11 @@ def fit_type_model(
         Episodes per pair and involvement type.
     start
         A concentration fitted to similar counts (a cross-validation fold
-        of them): Newton's method on ``log gamma`` from there reaches the
-        maximum in a few steps, to about 1e-10 (the default search stops
-        within 1e-6 of it in ``log gamma``); a maximum at a bound of the
-        search is that bound (1e-2 or 1e4) exactly.
+        of them), where Newton's method on ``log gamma`` starts (default:
+        1): it reaches the maximum in a few steps, to about 1e-10; a
+        maximum at a bound of the search is that bound (1e-2 or 1e4)
+        exactly. Where Newton's method cannot decide, a bounded search of
+        the likelihood does (to within 1e-6 in ``log gamma``).
     """
     whole = np.issubdtype(np.asarray(type_counts).dtype, np.integer)
     counts = np.array(type_counts, np.float64)
@@ -236,10 +240,11 @@ def fit_type_model(
     # only the types shown are computed, the sums are the same numbers.
     shown = n > 0
     n_shown, m_shown = n[shown], m[shown]
-    if start is not None:
-        gamma = _newton_concentration(k, n_shown, m_shown, float(start))
-        if gamma is not None:
-            return TypeModel(base, gamma)
+    # Newton's method first, from the start given or from 1; where it cannot
+    # decide, the bounded search of the likelihood itself.
+    gamma = _newton_concentration(k, n_shown, m_shown, _COLD_START if start is None else start)
+    if gamma is not None:
+        return TypeModel(base, gamma)
     terms = np.zeros(n.shape)
 
     def negative_loglik(log_gamma: float) -> float:

@@ -422,19 +422,31 @@ def _type_loglik(type_counts: np.ndarray, base: np.ndarray, gamma: float) -> flo
     )
 
 
-@pytest.mark.parametrize("start", [0.05, 1.0, 300.0])
-def test_type_model_started_near_reaches_the_searched_maximum(start: float) -> None:
+def _searched_concentration(type_counts: np.ndarray, base: np.ndarray) -> float:
+    """The concentration by a bounded search of :func:`_type_loglik` itself."""
+    from scipy import optimize
+
+    result = optimize.minimize_scalar(
+        lambda log_g: -_type_loglik(type_counts, base, float(np.exp(log_g))),
+        bounds=(np.log(1e-2), np.log(1e4)),
+        method="bounded",
+        options={"xatol": 1e-9},
+    )
+    return float(np.exp(result.x))
+
+
+@pytest.mark.parametrize("start", [None, 0.05, 1.0, 300.0])
+def test_type_model_started_near_reaches_the_searched_maximum(start: float | None) -> None:
     episodes = thesis_episodes()
     types = episodes.type_counts()
-    searched = fit_type_model(types)
     started = fit_type_model(types, start=start)
-    np.testing.assert_array_equal(started.base, searched.base)
-    # Both are the maximum: the bounded search to 1e-6 in log gamma, Newton closer.
-    assert np.log(started.concentration) == pytest.approx(np.log(searched.concentration), abs=2e-6)
+    searched = _searched_concentration(types, started.base)
+    # Both are the maximum: Newton's method to about 1e-10, the search to its precision.
+    assert np.log(started.concentration) == pytest.approx(np.log(searched), abs=1e-7)
     grid = np.exp(
         np.linspace(np.log(started.concentration) - 1e-3, np.log(started.concentration) + 1e-3, 9)
     )
-    values = [_type_loglik(types, searched.base, g) for g in grid]
+    values = [_type_loglik(types, started.base, g) for g in grid]
     assert int(np.argmax(values)) == 4  # the middle of the grid: a maximum
 
 
@@ -447,12 +459,23 @@ def test_type_model_at_a_bound_is_the_bound() -> None:
         for o in range(7):
             types[a, o, 1 + (a * 7 + o) % 7] = rng.integers(3, 9)
     types[..., 0] = 2
-    searched = fit_type_model(types)
+    cold = fit_type_model(types)
     started = fit_type_model(types, start=1.0)
-    assert searched.concentration == pytest.approx(1e-2, rel=1e-5)
-    assert started.concentration == 1e-2
-    base = searched.base
+    assert _searched_concentration(types, cold.base) == pytest.approx(1e-2, rel=1e-5)
+    assert started.concentration == cold.concentration == 1e-2
+    base = cold.base
     assert _type_loglik(types, base, 1e-2) > _type_loglik(types, base, 1.1e-2)
+
+
+def test_type_model_without_newton_searches_the_bounds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where Newton's method cannot decide, the bounded search finds the maximum."""
+    from semkg import involvement_types
+
+    types = thesis_episodes().type_counts()
+    newton = fit_type_model(types)
+    monkeypatch.setattr(involvement_types, "_newton_concentration", lambda *args: None)
+    searched = fit_type_model(types)
+    assert np.log(searched.concentration) == pytest.approx(np.log(newton.concentration), abs=2e-6)
 
 
 def test_fold_statistics_are_each_folds_own_counts() -> None:
