@@ -41,11 +41,12 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import special
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController, threadpool_limits
 
 __all__ = [
     "EFFECT_SCALE",
@@ -85,6 +86,8 @@ _BLOCK = 1 << 15
 # only while the Hessian's dense block of action x object effects is small.
 _NEWTON_STEPS = 12
 _NEWTON_HALVINGS = 4
+# The multiples of the Hessian's diagonal a damped step adds, in turn.
+_NEWTON_DAMPING = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
 _NEWTON_CELLS = 1 << 22
 
 # The start shrinks each empirical effect by pairs / (pairs + 1 / (this x
@@ -445,7 +448,7 @@ class _Likelihood:
 
     def newton_step(
         self, x: FloatArray, grad: FloatArray, firsts: tuple[FloatArray, FloatArray]
-    ) -> tuple[FloatArray, float] | None:
+    ) -> tuple[FloatArray, float, bool] | None:
         """Newton's step towards the maximum from ``x`` and its decrement.
 
         *grad* and *firsts* are what :meth:`__call__` gave at ``x``. The
@@ -453,8 +456,10 @@ class _Likelihood:
         (:func:`_trigamma`); its ``(A, O)`` block between action and object
         effects is dense, the objects' own block diagonal, so the step
         solves a system of the actions only (a Schur complement). Returns
-        ``(step, grad @ step)``, or ``None`` where the Hessian is not
-        negative definite (far from a maximum).
+        ``(step, grad @ step, damped)``: where the Hessian is not negative
+        definite (far from a maximum), *damped* and the step of the Hessian
+        with a multiple of its diagonal's size added (Levenberg-Marquardt);
+        ``None`` where even the largest of those is not.
         """
         n_actions, n_objects = self.shape
         c, log_kappa = float(x[0]), float(x[-1])
@@ -517,24 +522,33 @@ class _Likelihood:
         n_rv[1:-1] = h_uv
         n_rv[-1] = h_vk
         n_vv = h_vv + self.inv_var
-        if not np.all(n_vv > 0):
-            return None
         g_r = np.concatenate([[grad[0]], grad[1 : 1 + n_actions], [grad[-1]]])
         g_v = grad[1 + n_actions : -1]
-        scaled = n_rv / n_vv
-        schur = n_rr - scaled @ n_rv.T
-        try:
-            np.linalg.cholesky(schur)  # only to know it is positive definite
-        except np.linalg.LinAlgError:
-            return None
-        step_r = np.linalg.solve(schur, g_r - scaled @ g_v)
-        step_v = (g_v - n_rv.T @ step_r) / n_vv
-        step = np.empty_like(x)
-        step[0] = step_r[0]
-        step[1 : 1 + n_actions] = step_r[1:-1]
-        step[1 + n_actions : -1] = step_v
-        step[-1] = step_r[-1]
-        return step, float(grad @ step)
+        diagonal = np.arange(r)
+        # Where N is not positive definite (far from the maximum), a
+        # Levenberg-Marquardt step: N with its diagonal's size added, more
+        # and more, until it is.
+        size_r, size_v = np.abs(n_rr[diagonal, diagonal]) + 1.0, np.abs(n_vv) + self.inv_var
+        for damping in (0.0, *_NEWTON_DAMPING):
+            damped_vv = n_vv + damping * size_v
+            if not np.all(damped_vv > 0):
+                continue
+            scaled = n_rv / damped_vv
+            schur = n_rr - scaled @ n_rv.T
+            schur[diagonal, diagonal] += damping * size_r
+            try:
+                np.linalg.cholesky(schur)  # only to know it is positive definite
+            except np.linalg.LinAlgError:
+                continue
+            step_r = np.linalg.solve(schur, g_r - scaled @ g_v)
+            step_v = (g_v - n_rv.T @ step_r) / damped_vv
+            step = np.empty_like(x)
+            step[0] = step_r[0]
+            step[1 : 1 + n_actions] = step_r[1:-1]
+            step[1 + n_actions : -1] = step_v
+            step[-1] = step_r[-1]
+            return step, float(grad @ step), damping > 0.0
+        return None
 
     def __call__(
         self, x: FloatArray, firsts: tuple[FloatArray, FloatArray] | None = None
@@ -729,7 +743,7 @@ def fit_hierarchical_prior_pairs(
         # Newton's method gets there in a few steps (from a fit on similar
         # counts, three or four), where L-BFGS spends most of its own
         # learning the curvature that the Hessian gives.
-        with threadpool_limits(limits=1, user_api="blas"):  # small systems: see below
+        with _numpy_blas().limit(limits=1, user_api="blas"):  # small systems: see below
             found, converged = _newton(likelihood, x0, tolerance)
         if converged:
             return _prior_of(_centred(found, n_actions), n_actions)
@@ -772,6 +786,14 @@ def fit_hierarchical_prior_pairs(
     return _prior_of(to_parameters(np.asarray(result.x, np.float64)), n_actions)
 
 
+@cache
+def _numpy_blas() -> ThreadpoolController:
+    """The thread pools of the numerical libraries loaded with numpy, found
+    once (finding them costs more than a small fit's linear algebra); Newton's
+    steps use numpy's BLAS only."""
+    return ThreadpoolController()
+
+
 def _prior_of(x: FloatArray, n_actions: int) -> HierarchicalPrior:
     """The prior of the parameters ``x = (c, u, v, log kappa)``."""
     return HierarchicalPrior(
@@ -784,10 +806,10 @@ def _prior_of(x: FloatArray, n_actions: int) -> HierarchicalPrior:
 
 def _newton(likelihood: _Likelihood, x0: FloatArray, tolerance: float) -> tuple[FloatArray, bool]:
     """The maximum of *likelihood* by Newton's method from ``x0``, and True;
-    or, where it does not get there surely (a Hessian that is not negative
-    definite, a step that does not rise even halved, too many steps, a
-    concentration out of bounds), the highest point it reached, and False:
-    L-BFGS then searches on from there.
+    or, where it does not get there surely (a step that does not rise even
+    halved, too many steps, a concentration out of bounds), the highest
+    point it reached, and False: L-BFGS then searches on from there. Far
+    from the maximum the steps are damped (see :meth:`_Likelihood.newton_step`).
 
     The search stops once the step's predicted rise per pair is below
     *tolerance* (relative to the objective, as L-BFGS's stopping rule reads
@@ -804,10 +826,10 @@ def _newton(likelihood: _Likelihood, x0: FloatArray, tolerance: float) -> tuple[
         found = likelihood.newton_step(x, grad, firsts)
         if found is None:
             return x, False
-        step, rise = found
+        step, rise, damped = found
         if not np.isfinite(rise) or rise < 0.0:
             return x, False
-        if 0.5 * rise / size <= tolerance * max(abs(value) / size, 1.0):
+        if not damped and 0.5 * rise / size <= tolerance * max(abs(value) / size, 1.0):
             last = x + step
             return (last, True) if low <= last[-1] <= high else (x, False)
         # Far from the maximum a whole step may overshoot: halve it until it rises.

@@ -702,18 +702,22 @@ def type_cells(
     state_changed``), episode by episode, and where each episode's cells
     start (one more entry: the end)."""
     n_actions, n_objects = len(episodes.actions), len(episodes.objects)
-    flags = np.ascontiguousarray(episodes.flags).view(np.uint8)
+    flags = np.ascontiguousarray(episodes.flags).view(np.uint8).reshape(-1, 3)
     present = episodes.present
-    # The cell of every (episode, object) at once, then those of the present
-    # objects: whole-array steps, no per-entry division.
-    base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * (n_objects * 8)
-    fits = CALIBRATION_FOLDS * n_actions * n_objects * 8 < 2**31
-    kind = np.int32 if fits else np.int64
-    cell = base.astype(kind)[:, None] + (np.arange(n_objects, dtype=kind) * 8)[None, :]
-    cell += (flags[..., 0] << 2) | (flags[..., 1] << 1) | flags[..., 2]
+    per_episode = present.sum(axis=1)
     starts = np.zeros(len(episodes) + 1, np.intp)
-    np.cumsum(present.sum(axis=1), out=starts[1:])
-    return np.asarray(cell[present], np.int64), starts
+    np.cumsum(per_episode, out=starts[1:])
+    # Only the present objects' cells: their flat positions episode * O + object
+    # in order, each episode's part of the cell repeated over its objects.
+    flat = np.flatnonzero(present)
+    width = n_objects * 8
+    base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * width
+    base -= np.arange(len(episodes), dtype=np.int64) * width
+    cell = np.repeat(base, per_episode)
+    cell += flat * 8
+    mine = flags[flat]
+    cell += (mine[:, 0] << 2) | (mine[:, 1] << 1) | mine[:, 2]
+    return cell, starts
 
 
 def _widen(sizes: NDArray[np.int64], width: int) -> NDArray[np.int64]:

@@ -324,7 +324,7 @@ def test_newton_step_solves_the_finite_difference_hessian(rate: float) -> None:
     the Hessian taken by central differences of the reference gradient: the
     Schur complement, the per-cell sums and each side's second derivatives
     (finite sums, trigamma functions, fractional counts) are checked at once.
-    Where the Hessian is not negative definite, there is no step."""
+    Where the Hessian is not negative definite, the step is damped."""
     rng = np.random.default_rng(int(rate * 10))
     rows, cols, k, n, shape = random_pairs(rng, 6, 9, 40, rate=rate, large=0.3)
     n[:3] += 0.5  # a few fractional counts: the special functions' side of both
@@ -339,14 +339,20 @@ def test_newton_step_solves_the_finite_difference_hessian(rate: float) -> None:
     hessian = hessian_at(x, pairs)
     assert np.all(np.linalg.eigvalsh(-hessian) > 0)
     assert found is not None
-    step, rise = found
+    step, rise, damped = found
+    assert not damped
     expected = np.linalg.solve(-hessian, grad)
     np.testing.assert_allclose(step, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
     assert rise == pytest.approx(float(grad @ expected), rel=1e-5)
+    # Far off, where it is not: a damped step, still uphill.
     far = random_point(rng, shape, 12.0)
     _, grad = fast(far, firsts)
-    eigen = np.linalg.eigvalsh(-hessian_at(far, pairs))
-    assert (fast.newton_step(far, grad, firsts) is None) == bool(np.any(eigen <= 0))
+    assert np.any(np.linalg.eigvalsh(-hessian_at(far, pairs)) <= 0)
+    found = fast.newton_step(far, grad, firsts)
+    if found is not None:
+        step, rise, damped = found
+        assert damped and rise > 0
+        assert fast(far + 1e-6 * step)[0] > fast(far)[0]
 
 
 @pytest.mark.parametrize("tolerance", [1e-8, 1e-11])
