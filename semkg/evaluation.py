@@ -60,11 +60,11 @@ from semkg.recognition import (
     FoldStatistics,
     ObservationIndex,
     Temperatures,
-    _ranges,
     calibration_groups,
     choose_calibration_key,
     fold_scorers,
     held_out_scores,
+    index_ranges,
     observation_indexes,
     temperatures_from_scores,
     type_cells,
@@ -1026,7 +1026,7 @@ class FoldFitter:
         """The :func:`~semkg.recognition.type_cells` of the episodes where *test* is True."""
         cells, starts = self._cells[key]
         held = np.flatnonzero(test)
-        return cells[_ranges(starts[held], starts[held + 1] - starts[held])]
+        return cells[index_ranges(starts[held], starts[held + 1] - starts[held])]
 
     def fit(self, test: NDArray[np.bool_]) -> KnowledgeBase:
         """The KB fitted on the episodes where *test* is False."""

@@ -87,6 +87,7 @@ __all__ = [
     "action_log_prior",
     "fit_size_model",
     "fit_temperatures",
+    "index_ranges",
     "involvement_probability",
     "involvement_tables",
     "normalise_log_scores",
@@ -844,7 +845,7 @@ class ObservationIndex:
         rows = keys.view(np.dtype((np.void, keys.shape[1] * 8))).ravel()
         _, first, codes = np.unique(rows, return_index=True, return_inverse=True)
         lengths = sizes[first]
-        take = _ranges(starts[first], lengths)
+        take = index_ranges(starts[first], lengths)
         distinct = Observations(
             first.size,
             np.repeat(np.arange(first.size, dtype=np.intp), lengths),
@@ -858,7 +859,7 @@ class ObservationIndex:
     def select(self, codes: IntArray) -> Observations:
         """The observations of the given codes, in that order."""
         lengths = self._starts[codes + 1] - self._starts[codes]
-        take = _ranges(self._starts[codes], lengths)
+        take = index_ranges(self._starts[codes], lengths)
         return Observations(
             int(codes.size),
             np.repeat(np.arange(codes.size, dtype=np.intp), lengths),
@@ -867,8 +868,18 @@ class ObservationIndex:
         )
 
 
-def _ranges(starts: IntArray, lengths: IntArray) -> IntArray:
-    """The positions ``starts[i] .. starts[i] + lengths[i] - 1`` of every ``i``, in order."""
+def index_ranges(starts: IntArray, lengths: IntArray) -> IntArray:
+    """The positions ``starts[i] .. starts[i] + lengths[i] - 1`` of every ``i``, in order.
+
+    The rows of ragged data stored one after the other (each episode's
+    entries, say), without a Python loop over them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> index_ranges(np.array([5, 0, 9]), np.array([2, 0, 3])).tolist()
+    [5, 6, 9, 10, 11]
+    """
     nonempty = lengths > 0
     begin, length = starts[nonempty], lengths[nonempty]
     if begin.size == 0:

@@ -529,3 +529,16 @@ def test_sum_types_is_the_reduction_over_the_chosen_types() -> None:
     before = counts.copy()
     sum_types(counts, (0, 1))
     assert np.array_equal(counts, before)
+
+
+def test_index_ranges_are_the_ranges_one_after_the_other() -> None:
+    from semkg.recognition import index_ranges
+
+    rng = np.random.default_rng(11)
+    starts = rng.integers(0, 100, 40)
+    lengths = rng.integers(0, 5, 40)
+    lengths[[0, 7, 39]] = 0  # empty ranges first, inside and last
+    expected = np.concatenate([np.arange(s, s + n) for s, n in zip(starts, lengths, strict=True)])
+    np.testing.assert_array_equal(index_ranges(starts, lengths), expected)
+    assert index_ranges(starts[:0], lengths[:0]).size == 0
+    assert index_ranges(starts[:1], lengths[:1]).size == 0
