@@ -244,12 +244,40 @@ def action_log_prior(per_action: NDArray[np.integer] | FloatArray, kind: str) ->
 
 def poisson_binomial_log(probability: FloatArray, upto: int) -> FloatArray:
     """``(A, upto + 1)`` log probability that exactly ``m`` objects are involved,
-    each independently with its ``(A, O)`` *probability* (log-space recursion)."""
+    each independently with its ``(A, O)`` *probability*.
+
+    The recursion over objects runs on the probabilities themselves (sums
+    and products of positive numbers: no cancellation, three cheap steps an
+    object); where a probability would come near the bottom of the floating
+    point range, it runs on their logarithms instead.
+    """
+    n_actions = probability.shape[0]
+    # One contiguous (A, 1) column per object: the loop runs once per object.
+    p = np.ascontiguousarray(probability.T)[:, :, None]
+    q = np.ascontiguousarray((1.0 - probability).T)[:, :, None]
+    dist = np.zeros((n_actions, upto + 1))
+    dist[:, 0] = 1.0
+    step = np.empty((n_actions, upto))
+    for j in range(probability.shape[1]):
+        np.multiply(dist[:, :-1], p[j], out=step)
+        dist *= q[j]
+        dist[:, 1:] += step
+    if dist.min(initial=1.0) > _SMALLEST_LINEAR:
+        return np.asarray(np.log(dist), np.float64)
+    return _poisson_binomial_log_space(probability, upto)
+
+
+# Below this a probability of the linear recursion may have lost digits to
+# the floating point range (or underflowed to 0): the log-space one decides.
+_SMALLEST_LINEAR = 1e-250
+
+
+def _poisson_binomial_log_space(probability: FloatArray, upto: int) -> FloatArray:
+    """:func:`poisson_binomial_log` by the recursion on log probabilities."""
     n_actions = probability.shape[0]
     log_dist = np.full((n_actions, upto + 1), -np.inf)
     log_dist[:, 0] = 0.0
     with np.errstate(divide="ignore"):
-        # One contiguous (A, 1) column per object: the loop runs once per object.
         log_p = np.ascontiguousarray(np.log(probability).T)[:, :, None]
         log_q = np.ascontiguousarray(np.log1p(-probability).T)[:, :, None]
     stay = np.empty_like(log_dist)

@@ -542,3 +542,29 @@ def test_index_ranges_are_the_ranges_one_after_the_other() -> None:
     np.testing.assert_array_equal(index_ranges(starts, lengths), expected)
     assert index_ranges(starts[:0], lengths[:0]).size == 0
     assert index_ranges(starts[:1], lengths[:1]).size == 0
+
+
+def test_poisson_binomial_is_the_distribution_of_the_count() -> None:
+    """Against every subset of five objects; on the probabilities or, where
+    they would underflow (2,000 likely objects), on their logarithms."""
+    from itertools import product
+
+    from semkg.recognition import _poisson_binomial_log_space, poisson_binomial_log
+
+    rng = np.random.default_rng(12)
+    p = rng.uniform(0.0, 1.0, (3, 5))
+    p[0, 0], p[1, :] = 1e-9, 0.999999
+    expected = np.zeros((3, 6))
+    for involved in product([False, True], repeat=5):
+        chosen = np.array(involved)
+        expected[:, chosen.sum()] += np.prod(np.where(chosen, p, 1.0 - p), axis=1)
+    with np.errstate(divide="ignore"):
+        expected_log = np.log(expected[:, :4])
+    np.testing.assert_allclose(poisson_binomial_log(p, 3), expected_log, rtol=1e-12)
+    np.testing.assert_allclose(_poisson_binomial_log_space(p, 3), expected_log, rtol=1e-12)
+    many = np.full((2, 2000), 0.5)
+    many[1] = 0.9
+    found = poisson_binomial_log(many, 2)
+    assert np.all(np.isfinite(found))
+    assert found[0, 0] == pytest.approx(2000 * np.log(0.5), rel=1e-12)
+    assert found[1, 1] == pytest.approx(np.log(2000 * 0.9) + 1999 * np.log(0.1), rel=1e-12)
