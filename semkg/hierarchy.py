@@ -412,6 +412,8 @@ class _Likelihood:
         self.size = n.size
         # Each side's pairs as cells of the (A, O) table, for Newton's Hessian.
         self._cells = tuple(side.rows * shape[1] + side.cols for side in self.sides)
+        # The last undamped Newton system (see chord_step).
+        self._system: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
         self._work = _Work(min(_BLOCK, max(side.size for side in self.sides)))
 
     def _kappa_terms(self, kappa: float) -> tuple[float, float]:
@@ -522,8 +524,6 @@ class _Likelihood:
         n_rv[1:-1] = h_uv
         n_rv[-1] = h_vk
         n_vv = h_vv + self.inv_var
-        g_r = np.concatenate([[grad[0]], grad[1 : 1 + n_actions], [grad[-1]]])
-        g_v = grad[1 + n_actions : -1]
         diagonal = np.arange(r)
         # Where N is not positive definite (far from the maximum), a
         # Levenberg-Marquardt step: N with its diagonal's size added, more
@@ -540,15 +540,38 @@ class _Likelihood:
                 np.linalg.cholesky(schur)  # only to know it is positive definite
             except np.linalg.LinAlgError:
                 continue
-            step_r = np.linalg.solve(schur, g_r - scaled @ g_v)
-            step_v = (g_v - n_rv.T @ step_r) / damped_vv
-            step = np.empty_like(x)
-            step[0] = step_r[0]
-            step[1 : 1 + n_actions] = step_r[1:-1]
-            step[1 + n_actions : -1] = step_v
-            step[-1] = step_r[-1]
+            system = (schur, scaled, n_rv, damped_vv)
+            self._system = system if damping == 0.0 else None
+            step = self._solve(system, grad)
             return step, float(grad @ step), damping > 0.0
+        self._system = None
         return None
+
+    def _solve(
+        self, system: tuple[FloatArray, FloatArray, FloatArray, FloatArray], grad: FloatArray
+    ) -> FloatArray:
+        """The step ``N^-1 grad`` of a system :meth:`newton_step` made."""
+        schur, scaled, n_rv, n_vv = system
+        n_actions = self.shape[0]
+        g_r = np.concatenate([[grad[0]], grad[1 : 1 + n_actions], [grad[-1]]])
+        g_v = grad[1 + n_actions : -1]
+        step_r = np.linalg.solve(schur, g_r - scaled @ g_v)
+        step = np.empty_like(grad)
+        step[0] = step_r[0]
+        step[1 : 1 + n_actions] = step_r[1:-1]
+        step[1 + n_actions : -1] = (g_v - n_rv.T @ step_r) / n_vv
+        step[-1] = step_r[-1]
+        return step
+
+    def chord_step(self, grad: FloatArray) -> tuple[FloatArray, float] | None:
+        """The step and its rise with the Hessian of the last undamped
+        :meth:`newton_step` (a chord step), for *grad* at a point near that
+        step's; ``None`` without one. Near the maximum the Hessian changes
+        little from step to step: the last step costs a solve, not a Hessian."""
+        if self._system is None:
+            return None
+        step = self._solve(self._system, grad)
+        return step, float(grad @ step)
 
     def __call__(
         self, x: FloatArray, firsts: tuple[FloatArray, FloatArray] | None = None
@@ -815,33 +838,47 @@ def _newton(likelihood: _Likelihood, x0: FloatArray, tolerance: float) -> tuple[
     *tolerance* (relative to the objective, as L-BFGS's stopping rule reads
     it) and takes that last step: near the maximum the rise left after a
     step is about the square of the step's own, so the result lies far
-    closer to the maximum than *tolerance* asks.
+    closer to the maximum than *tolerance* asks. That last step is first
+    tried with the previous step's Hessian (:meth:`_Likelihood.chord_step`),
+    which near the maximum predicts the same rise to a few digits.
     """
     size = float(likelihood.size)
     firsts = (np.empty(likelihood.sides[0].size), np.empty(likelihood.sides[1].size))
     x = np.array(x0, np.float64)
     value, grad = likelihood(x, firsts)
     low, high = _LOG_KAPPA_BOUNDS
+    stop = tolerance * max(abs(value) / size, 1.0)
+    full_step = False
     for _ in range(_NEWTON_STEPS):
+        if full_step:
+            # Near the maximum, the last Hessian gives the last step as well.
+            chord = likelihood.chord_step(grad)
+            if chord is not None and 0.0 <= 0.5 * chord[1] / size <= stop:
+                last = x + chord[0]
+                if low <= last[-1] <= high:
+                    return last, True
         found = likelihood.newton_step(x, grad, firsts)
         if found is None:
             return x, False
         step, rise, damped = found
         if not np.isfinite(rise) or rise < 0.0:
             return x, False
-        if not damped and 0.5 * rise / size <= tolerance * max(abs(value) / size, 1.0):
+        if not damped and 0.5 * rise / size <= stop:
             last = x + step
             return (last, True) if low <= last[-1] <= high else (x, False)
         # Far from the maximum a whole step may overshoot: halve it until it rises.
+        full_step = not damped
         for _ in range(_NEWTON_HALVINGS + 1):
             trial = x + step
             trial_value, trial_grad = likelihood(trial, firsts)
             if trial_value > value:
                 break
             step *= 0.5
+            full_step = False
         else:
             return x, False
         x, value, grad = trial, trial_value, trial_grad
+        stop = tolerance * max(abs(value) / size, 1.0)
     return x, False
 
 
