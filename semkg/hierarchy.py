@@ -770,7 +770,6 @@ def fit_hierarchical_prior_pairs(
             found, converged = _newton(likelihood, x0, tolerance)
         if converged:
             return _prior_of(_centred(found, n_actions), n_actions)
-        x0 = _centred(found, n_actions)  # as far as it rose
     scale = _search_scale(rows, cols, n, x0, shape, inv_var)
     effects = slice(1, 1 + n_actions), slice(1 + n_actions, -1)
 
@@ -830,9 +829,10 @@ def _prior_of(x: FloatArray, n_actions: int) -> HierarchicalPrior:
 def _newton(likelihood: _Likelihood, x0: FloatArray, tolerance: float) -> tuple[FloatArray, bool]:
     """The maximum of *likelihood* by Newton's method from ``x0``, and True;
     or, where it does not get there surely (a step that does not rise even
-    halved, too many steps, a concentration out of bounds), the highest
-    point it reached, and False: L-BFGS then searches on from there. Far
-    from the maximum the steps are damped (see :meth:`_Likelihood.newton_step`).
+    halved, too many steps, a step towards a concentration out of bounds),
+    the highest point it reached, and False: L-BFGS then searches from the
+    start as it would have. Far from the maximum the steps are damped (see
+    :meth:`_Likelihood.newton_step`).
 
     The search stops once the step's predicted rise per pair is below
     *tolerance* (relative to the objective, as L-BFGS's stopping rule reads
@@ -870,6 +870,10 @@ def _newton(likelihood: _Likelihood, x0: FloatArray, tolerance: float) -> tuple[
         full_step = not damped
         for _ in range(_NEWTON_HALVINGS + 1):
             trial = x + step
+            if not low <= trial[-1] <= high:
+                # Towards a concentration out of bounds (the likelihood's flat
+                # binomial or spiked limit): L-BFGS searches within them.
+                return x, False
             trial_value, trial_grad = likelihood(trial, firsts)
             if trial_value > value:
                 break

@@ -402,3 +402,29 @@ def test_newton_gives_way_to_lbfgs_far_from_the_maximum() -> None:
     far = HierarchicalPrior(4.0, rng.normal(0, 6, 8), rng.normal(0, 6, 12), 5000.0)
     warm = fit_hierarchical_prior(k, n, start=far, tolerance=1e-13)
     np.testing.assert_allclose(parameters(warm), parameters(cold), atol=1e-5)
+
+
+def test_newton_heading_out_of_the_concentration_bounds_leaves_it_to_lbfgs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Three pairs, one action: from the empirical start Newton's steps head
+    for an unbounded concentration (the flat binomial limit, lower than the
+    maximum inside); the search is then L-BFGS's from that start, exactly."""
+    from .crafted import setup_artifact_study
+
+    counts = setup_artifact_study().counts()
+    k, n = counts.involved, counts.episodes
+    attempts: list[bool] = []
+    original = hierarchy._newton
+
+    def watched(*args: object) -> tuple[FloatArray, bool]:
+        found = original(*args)  # type: ignore[arg-type]
+        attempts.append(found[1])
+        return found
+
+    monkeypatch.setattr(hierarchy, "_newton", watched)
+    fitted = fit_hierarchical_prior(k, n)
+    assert attempts == [False]
+    monkeypatch.setattr(hierarchy, "_NEWTON_CELLS", 0)
+    assert fitted.equals(fit_hierarchical_prior(k, n))
+    assert 1.0 < fitted.concentration < 100.0
