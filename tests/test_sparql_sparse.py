@@ -25,7 +25,7 @@ from semkg.kb import KnowledgeBase
 from semkg.namespace import SEMKG_IRI
 from semkg.pairs import PairCounts
 from semkg.rdf import write_kb
-from semkg.sparql.queryfile import page, without_unindexed_parts
+from semkg.sparql.queryfile import for_engine, page, without_unindexed_parts
 
 ENGINES = ("rdflib", "oxigraph")
 LEVELS = {
@@ -433,7 +433,8 @@ def test_a_store_without_the_functions_answers_a_dense_file_only() -> None:
             sparql.run(case.dense_backends["oxigraph"], name, **values).rows
         ), name
         # On a sparse file they stay, and such a store refuses them.
-        assert sparql.fit_to_kb(query, text, plain_sparse) == without_unindexed_parts(text)
+        kept = for_engine(without_unindexed_parts(text), oxigraph=True)
+        assert sparql.fit_to_kb(query, text, plain_sparse) == kept
         if query.has_sparse_parts:
             with pytest.raises((QueryError, RuntimeError), match="custom function"):
                 sparql.run(plain_sparse, name, **values)

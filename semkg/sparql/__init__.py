@@ -209,12 +209,15 @@ def fit_to_kb(query: QueryFile, text: str, backend: Backend) -> str:
     store, with or without semkg's extension functions. Its ``# unindexed
     begin`` ... ``# unindexed end`` parts answer a KB file without
     ``semkg:relevantFor`` (written before semkg stated it); they are left out
-    on any other. Either way the rows are those of the whole file: one
+    on any other. Of its ``# oxigraph`` and ``# not oxigraph`` parts it keeps
+    those for the backend's engine. Either way the rows are those of the whole file: one
     ``ASK`` per kind of part tells whether it can find anything (two small
     queries rather than one that asks both: rdflib parses them faster).
     """
-    from semkg.sparql.queryfile import without_sparse_parts, without_unindexed_parts
+    from semkg.sparql.queryfile import for_engine, without_sparse_parts, without_unindexed_parts
 
+    if query.has_engine_parts:
+        text = for_engine(text, oxigraph=backend.name == "oxigraph")
     if query.has_sparse_parts and not backend.select(_ASK_SPARSE).boolean:
         text = without_sparse_parts(text)
     if query.has_unindexed_parts and backend.select(_ASK_INDEXED).boolean:

@@ -47,6 +47,7 @@ __all__ = [
     "find_query",
     "format_term",
     "list_queries",
+    "for_engine",
     "page",
     "without_sparse_parts",
     "without_unindexed_parts",
@@ -330,6 +331,12 @@ class QueryFile:
         return _SPARSE_PART.search(self.text) is not None
 
     @functools.cached_property
+    def has_engine_parts(self) -> bool:
+        """True when the file marks parts for Oxigraph or for other engines
+        (see :func:`for_engine`)."""
+        return _ENGINE_PART.search(self.text) is not None
+
+    @functools.cached_property
     def has_unindexed_parts(self) -> bool:
         """True when the file marks parts that only a KB file without
         ``semkg:relevantFor`` (written before semkg wrote it) needs."""
@@ -374,6 +381,45 @@ def without_unindexed_parts(text: str) -> str:
     rows and spares the engine the part.
     """
     return _UNINDEXED_PART.sub("", text)
+
+
+#: A part of a query file for one kind of engine: ``# oxigraph begin`` ...
+#: ``# oxigraph end``, or ``# not oxigraph begin`` ... ``# not oxigraph end``.
+_ENGINE_PART = re.compile(
+    r"^[ \t]*# ((?:not )?)oxigraph begin\b[^\n]*\n.*?^[ \t]*# \1oxigraph end\b[^\n]*(?:\n|$)",
+    re.MULTILINE | re.DOTALL,
+)
+
+
+def for_engine(text: str, *, oxigraph: bool) -> str:
+    """*text* with only the engine parts for Oxigraph (*oxigraph*) or for
+    any other engine.
+
+    The two parts of a pair read the same values two ways, and the whole
+    file (both kept) gives the same rows: Oxigraph answers faster from one
+    scan of a property joined on its subject than from a lookup per subject
+    (its in-memory store walks all of a subject's triples for a lookup),
+    while rdflib joins two sub-``SELECT``s pair by pair and answers faster
+    by lookups.
+
+    Examples
+    --------
+    >>> text = ("SELECT * WHERE {\\n  # oxigraph begin\\n  { SELECT ?s ?o WHERE { ?s ?p ?o } }\\n"
+    ...         "  # oxigraph end\\n  # not oxigraph begin\\n  ?s ?p ?o .\\n"
+    ...         "  # not oxigraph end\\n}")
+    >>> print(for_engine(text, oxigraph=False))
+    SELECT * WHERE {
+      # not oxigraph begin
+      ?s ?p ?o .
+      # not oxigraph end
+    }
+    """
+
+    def keep(part: re.Match[str]) -> str:
+        for_oxigraph = not part.group(1)
+        return part.group(0) if for_oxigraph == oxigraph else ""
+
+    return _ENGINE_PART.sub(keep, text)
 
 
 def without_sparse_parts(text: str) -> str:
