@@ -14,7 +14,9 @@ Builds a synthetic KB from a random :class:`semkg.CountTable`, then prints
   action's involvement nodes (the lower bound of any answer about them), then
   the same scan with 1..10 properties read per node, the cost of each, the
   relevant-first filter, and the scan of the relevant nodes through
-  ``semkg:relevantFor`` (the lower bound of the default answer);
+  ``semkg:relevantFor`` (the lower bound of the default answer); and what one
+  lookup costs by the size of its subject (an action class, an involvement
+  node) against one scan of the property joined on the subject;
 - the goals of each query, the value now and its ratio to the lower bounds
   (the bare scan, and the Python API on the KB's numpy arrays);
 - with ``--baseline DIR`` (the ``.rq`` files of another version, e.g. from
@@ -151,6 +153,49 @@ def shape_study(store: pyoxigraph.Store, action: str, runs: int) -> dict[str, fl
     return bound
 
 
+def lookup_study(store: pyoxigraph.Store, runs: int) -> None:
+    """Print what one lookup costs by the size of its subject, and a scan.
+
+    Oxigraph's in-memory store walks every triple of a subject for a lookup
+    of one of its properties, so the cost grows with the subject: an action
+    class (its OWL restrictions among its triples) costs more than an
+    involvement node. One scan of the property joined on the subject does
+    not depend on it; ``actions_for_objects`` reads the actions that way on
+    Oxigraph.
+    """
+    backend = sparql.OxigraphBackend(store)
+
+    def subjects(pattern: str) -> str:
+        rows = backend.select(f"{_PREFIXES}SELECT ?s WHERE {{ {pattern} }} LIMIT 200").rows
+        return " ".join(f"<{row['s']}>" for row in rows)
+
+    actions = subjects("?s rdfs:subClassOf semkg:Action")
+    nodes = subjects('?object rdfs:label "object 20"@en . ?s semkg:object ?object')
+    cases = {
+        "200 action classes: logActionPrior, lookup": (
+            actions,
+            "?s semkg:logActionPrior ?o",
+        ),
+        "200 action classes: logActionPrior, scan": (
+            actions,
+            "{ SELECT ?s ?o WHERE { ?s semkg:logActionPrior ?o } }",
+        ),
+        "200 involvement nodes: action, lookup": (nodes, "?s semkg:action ?o"),
+    }
+    print(f"\nlookups on Oxigraph by the size of the subject, median of {runs} (ms):")
+    print(f"{'read':44} {'triples/subject':>15} {'evaluate':>9} {'per row (us)':>13}")
+    for name, (values, pattern) in cases.items():
+        first = values.split(" ", 1)[0]
+        size = backend.select(f"SELECT (COUNT(*) AS ?n) WHERE {{ {first} ?p ?v }}").rows[0]["n"]
+        alone = _median_ms(
+            _evaluate(store, f"{_PREFIXES}SELECT * WHERE {{ VALUES ?s {{ {values} }} }}"), runs
+        )
+        query = f"{_PREFIXES}SELECT * WHERE {{ VALUES ?s {{ {values} }} {pattern} }}"
+        evaluate = _median_ms(_evaluate(store, query), runs)
+        per_row = (evaluate - alone) * 1e3 / len(values.split(" "))
+        print(f"{name:44} {size:15} {evaluate:9.2f} {per_row:13.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", type=int, default=1000)
@@ -248,6 +293,7 @@ def main() -> None:
         baseline(args.baseline, backends["oxigraph"], cases, measured, args.runs)
 
     bound = shape_study(oxigraph, "action 7", args.runs)
+    lookup_study(oxigraph, args.runs)
 
     print("\nnow versus goal (Oxigraph, median ms; lower bounds: the bare scan of the")
     print(
