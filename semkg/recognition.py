@@ -364,7 +364,7 @@ class DenseColumns:
         self._type_probability = type_probability
         self._log_type: FloatArray | None = None
         self._by_object: tuple[FloatArray, FloatArray] | None = None
-        self._type_by_object: FloatArray | None = None
+        self._type_by_object: tuple[FloatArray, FloatArray] | None = None
         self.n_actions = int(involvement.shape[0])
         self.total_not_involved = self.log_not_involved_table.sum(axis=1)
 
@@ -384,22 +384,23 @@ class DenseColumns:
         ``-1``) or the log probability of its type, less ``log (1 - p)`` in
         the closed world; the numbers of :meth:`log_involved` and its kin,
         gathered as rows of the transposed tables (contiguous reads)."""
+        # The closed world's tables have log (1 - p) subtracted once, not per
+        # entry (the same numbers: the same subtraction of the same terms).
         if self._by_object is None:
-            self._by_object = (
-                np.ascontiguousarray(self.log_involved_table.T),
-                np.ascontiguousarray(self.log_not_involved_table.T),
-            )
-        involved, not_involved = self._by_object
+            involved = np.ascontiguousarray(self.log_involved_table.T)
+            not_involved = np.ascontiguousarray(self.log_not_involved_table.T)
+            self._by_object = (involved, involved - not_involved)
+        involved = self._by_object[1 if closed_world else 0]
         terms = involved[obj]
         typed = kind >= 0
         if typed.any():
             if self._type_by_object is None:
-                flat = self.log_type_table.reshape(self.n_actions, -1)
-                self._type_by_object = np.ascontiguousarray(flat.T)
-            typed_terms = self._type_by_object[obj * 8 + np.maximum(kind, 0)]
+                flat = np.ascontiguousarray(self.log_type_table.reshape(self.n_actions, -1).T)
+                not_involved = np.ascontiguousarray(self.log_not_involved_table.T)
+                self._type_by_object = (flat, flat - np.repeat(not_involved, 8, axis=0))
+            by_type = self._type_by_object[1 if closed_world else 0]
+            typed_terms = by_type[obj * 8 + np.maximum(kind, 0)]
             terms = np.where(typed[:, None], typed_terms, terms)
-        if closed_world:
-            terms = terms - not_involved[obj]
         return np.asarray(terms, np.float64)
 
     def log_involved(self, obj: IntArray) -> FloatArray:
