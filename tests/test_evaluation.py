@@ -12,6 +12,7 @@ from semkg.episodes import EpisodeSet
 from semkg.errors import ParameterError
 from semkg.evaluation import (
     POSTERIOR_METHODS,
+    Evaluation,
     Method,
     action_calibration,
     calibration,
@@ -26,11 +27,11 @@ from .crafted import substitutes_study
 
 
 @pytest.fixture(scope="module")
-def thesis_result():
+def thesis_result() -> Evaluation:
     return cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
 
 
-def test_thesis_leave_one_participant_out(thesis_result) -> None:
+def test_thesis_leave_one_participant_out(thesis_result: Evaluation) -> None:
     r = thesis_result
     assert (r.episodes, r.actions, r.objects, r.folds) == (150, 5, 11, 10)
     closed_world = r.action(Method.NAMES_CLOSED)
@@ -74,6 +75,7 @@ def test_cross_validation_is_actions_for(typed: bool, closed: bool) -> None:
     hits = []
     for e in range(len(held)):
         involved = np.flatnonzero(held.involved[e])
+        observed: dict[str, str] | list[str]
         if typed:
             observed = {
                 held.objects[j]: "".join("1" if f else "0" for f in held.flags[e, j])
@@ -101,7 +103,13 @@ def test_cross_validation_is_actions_for(typed: bool, closed: bool) -> None:
     )
 
 
-def _train_fold_hits(template, episodes, train, typed: bool, closed: bool) -> float:
+def _train_fold_hits(
+    template: KnowledgeBase,
+    episodes: EpisodeSet,
+    train: np.ndarray,
+    typed: bool,
+    closed: bool,
+) -> float:
     """Top-1 hits on the other fold (the 'train' group held out), by actions_for."""
     kb = KnowledgeBase(**template.get_params()).fit(episodes.select(~train))
     held = episodes.select(train)
@@ -196,7 +204,7 @@ def _flattened(value: object) -> list[float]:
     ],
 )
 def test_fold_kbs_from_counts_made_once_equal_a_fit_per_fold(
-    params: dict[str, object], groups: str
+    params: dict[str, Any], groups: str
 ) -> None:
     from semkg.evaluation import FoldFitter
 
@@ -280,7 +288,7 @@ def _prior_objective(kb: KnowledgeBase, episodes: EpisodeSet) -> float:
 
 
 def test_cross_validate_equals_the_reference_fit_per_fold(
-    monkeypatch: pytest.MonkeyPatch, thesis_result
+    monkeypatch: pytest.MonkeyPatch, thesis_result: Evaluation
 ) -> None:
     from semkg import evaluation
 
@@ -403,3 +411,23 @@ def test_default_jobs_is_one_while_another_thread_runs() -> None:
     finally:
         release.set()
         waiting.join()
+
+
+def test_newton_fits_give_the_figures_of_lbfgs_fits(
+    monkeypatch: pytest.MonkeyPatch, thesis_result: Evaluation
+) -> None:
+    """The cross-validation with every hierarchical prior searched by L-BFGS
+    alone (the plain search, stopped at the same tolerances) gives the same
+    figures to the tolerances' reach: Newton's method changes how the
+    maxima are found, not which."""
+    from semkg import hierarchy
+
+    monkeypatch.setattr(hierarchy, "_NEWTON_CELLS", 0)
+    plain = cross_validate(KnowledgeBase(), thesis_episodes(), groups="participant")
+    for fast, slow in zip(thesis_result.action_scores, plain.action_scores, strict=True):
+        assert (fast.top1, fast.top3) == (slow.top1, slow.top3)
+        for name in ("log_loss", "brier", "ece"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert (np.isnan(a) and np.isnan(b)) or a == pytest.approx(b, rel=1e-4, abs=1e-5)
+    assert thesis_result.required == plain.required
+    assert thesis_result.brier == pytest.approx(plain.brier, rel=1e-6)

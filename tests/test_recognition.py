@@ -32,7 +32,7 @@ def test_hierarchical_prior_maximises_the_marginal_likelihood() -> None:
     def objective(c: float, u: np.ndarray, v: np.ndarray, kappa: float) -> float:
         mu = special.expit(c + u[:, None] + v[None, :])
         a, b = kappa * mu, kappa * (1 - mu)
-        value = stats.betabinom.logpmf(k, n, a, b).sum()
+        value = float(np.sum(stats.betabinom.logpmf(k, n, a, b)))
         return float(value - (u @ u + v @ v) / (2 * 2.0**2))
 
     best = objective(
@@ -65,7 +65,9 @@ def test_hierarchical_prior_maximises_the_marginal_likelihood() -> None:
         )
 
 
-def test_fig_4_7_under_both_priors(fig4_6_table: Path, fig4_7_labels: dict) -> None:
+def test_fig_4_7_under_both_priors(
+    fig4_6_table: Path, fig4_7_labels: dict[tuple[str, str], str]
+) -> None:
     for prior in ("uniform", "hierarchical"):
         kb = KnowledgeBase(rule="thesis", prior=prior).fit(fig4_6_table)
         got = {(a, o): kb.label(a, o).value for a in kb.actions for o in kb.objects}
@@ -78,7 +80,7 @@ def fig4_6_table() -> Path:
 
 
 @pytest.fixture
-def fig4_7_labels() -> dict:
+def fig4_7_labels() -> dict[tuple[str, str], str]:
     with (DATA / "fig4_7_labels.csv").open(newline="", encoding="utf-8") as handle:
         rows = list(csv.DictReader(handle))
     return {(r["action"], r["object"]): r["label"] for r in rows}
@@ -128,6 +130,7 @@ def test_typed_queries_survive_a_round_trip(tmp_path: Path) -> None:
     assert back.equals(kb)
     np.testing.assert_array_equal(back.type_counts_, kb.type_counts_)
     assert back.temperatures_ == kb.temperatures_
+    assert back.hierarchical_prior_ is not None and kb.hierarchical_prior_ is not None
     assert back.hierarchical_prior_.equals(kb.hierarchical_prior_)
     for closed in (False, True):
         query = {"knife": "110", "apple": "001"}
