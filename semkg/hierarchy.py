@@ -89,6 +89,10 @@ _NEWTON_HALVINGS = 4
 # The multiples of the Hessian's diagonal a damped step adds, in turn.
 _NEWTON_DAMPING = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
 _NEWTON_CELLS = 1 << 22
+# A step's Schur complement costs about A^2 x O multiplications: beyond this
+# many, L-BFGS's passes over the pairs are cheaper (measured on synthetic
+# tables: even at 2.5e8, slower from 4e8 on; 1.7x slower at 4,000 x 1,000).
+_NEWTON_WORK = 1 << 27
 
 # The start shrinks each empirical effect by pairs / (pairs + 1 / (this x
 # the penalty's precision)): 4 pairs at the default effect scale.
@@ -700,7 +704,9 @@ def fit_hierarchical_prior_pairs(
     Notes
     -----
     The search is Newton's method with the exact Hessian (up to ``A x O``
-    cells of 4 million): a step solves a system of the actions only, as
+    cells of 4 million and ``A^2 x O`` of 1.3e8, e.g. 365 actions x 1,000
+    objects; beyond, the dense solve costs more than L-BFGS's passes over
+    the pairs): a step solves a system of the actions only, as
     each object effect's own curvature is a number (a Schur complement);
     from the empirical start it takes 6-8 steps, from a fit on similar
     counts 3-4, and it stops far closer to the maximum than *tolerance*.
@@ -762,7 +768,7 @@ def fit_hierarchical_prior_pairs(
         x0 = _empirical_start(rows, cols, k, n, shape, inv_var)
     x0 = _centred(x0, n_actions)
     x0[-1] = np.clip(x0[-1], *_LOG_KAPPA_BOUNDS)
-    if n_actions * n_objects <= _NEWTON_CELLS:
+    if n_actions * n_objects <= _NEWTON_CELLS and n_actions**2 * n_objects <= _NEWTON_WORK:
         # Newton's method gets there in a few steps (from a fit on similar
         # counts, three or four), where L-BFGS spends most of its own
         # learning the curvature that the Hessian gives.

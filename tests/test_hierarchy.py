@@ -428,3 +428,26 @@ def test_newton_heading_out_of_the_concentration_bounds_leaves_it_to_lbfgs(
     monkeypatch.setattr(hierarchy, "_NEWTON_CELLS", 0)
     assert fitted.equals(fit_hierarchical_prior(k, n))
     assert 1.0 < fitted.concentration < 100.0
+
+
+def test_many_actions_leave_the_search_to_lbfgs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Newton's dense solve grows as actions^2 x objects: past its budget the
+    fit is L-BFGS's alone, and it finds the same maximum."""
+    rng = np.random.default_rng(11)
+    n = rng.integers(1, 30, (12, 9))
+    k = rng.binomial(n, special.expit(rng.normal(-1, 1.5, n.shape)))
+    calls: list[bool] = []
+    original = hierarchy._newton
+
+    def watched(*args: object) -> tuple[FloatArray, bool]:
+        found = original(*args)  # type: ignore[arg-type]
+        calls.append(found[1])
+        return found
+
+    monkeypatch.setattr(hierarchy, "_newton", watched)
+    by_newton = fit_hierarchical_prior(k, n, tolerance=1e-13)
+    assert calls == [True]
+    monkeypatch.setattr(hierarchy, "_NEWTON_WORK", 12**2 * 9 - 1)
+    by_lbfgs = fit_hierarchical_prior(k, n, tolerance=1e-13)
+    assert calls == [True]  # not called again
+    np.testing.assert_allclose(parameters(by_lbfgs), parameters(by_newton), atol=1e-5)
