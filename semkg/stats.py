@@ -244,7 +244,10 @@ def _unique_pairs(
     When both parameters are small multiples of 1/2 above a common offset
     (integer counts plus a uniform or Jeffreys prior: the usual case), the
     pairs are keyed into a dense table in O(N); otherwise ``np.unique``
-    sorts them.
+    sorts them, unless half the ``alpha`` values are distinct already (a
+    hierarchical prior gives each pair its own): sorting the pairs would
+    then cost more than the evaluations it saves, so each pair stands for
+    itself.
     """
     if alpha.size == 0:
         return alpha, beta, np.zeros(0, np.intp)
@@ -266,6 +269,8 @@ def _unique_pairs(
         ua = a0 + (distinct // int(span_b)) / 2.0
         ub = b0 + (distinct % int(span_b)) / 2.0
         return ua.astype(np.float64), ub.astype(np.float64), inverse
+    if 2 * np.unique(alpha).size > alpha.size:
+        return alpha, beta, np.arange(alpha.size, dtype=np.intp)
     stacked = np.stack([alpha, beta], axis=1)
     pairs, inverse = np.unique(stacked, axis=0, return_inverse=True)
     return pairs[:, 0].copy(), pairs[:, 1].copy(), inverse.ravel().astype(np.intp)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import stats
+from scipy import special, stats
 
 from semkg.errors import ParameterError
 from semkg.stats import (
@@ -59,10 +59,26 @@ def test_unique_pairs_dense_and_sorted_paths_agree() -> None:
     np.testing.assert_array_equal(ua[inv], a)
     np.testing.assert_array_equal(ub[inv], b)
     assert len(ua) == 3
-    irregular = a + np.array([0.0, 0.0, 0.0, 0.1234, 0.0])
-    ua, ub, inv = _unique_pairs(irregular, b)
+    irregular = np.tile(a + np.array([0.0, 0.0, 0.0, 0.1234, 0.0]), 3)
+    ua, ub, inv = _unique_pairs(irregular, np.tile(b, 3))
     np.testing.assert_array_equal(ua[inv], irregular)
     assert len(ua) == 3
+
+
+def test_mostly_distinct_pairs_stand_for_themselves() -> None:
+    # A hierarchical prior gives every pair its own parameters: no sorting,
+    # each pair evaluated once, the same numbers as element by element.
+    rng = np.random.default_rng(3)
+    a, b = rng.gamma(2.0, 1.0, 400), rng.gamma(5.0, 1.0, 400)
+    a[:100] = a[100:200]  # a quarter repeat: still more than half distinct
+    b[:100] = b[100:200]
+    ua, ub, inv = _unique_pairs(a, b)
+    assert len(ua) == 400
+    np.testing.assert_array_equal(ua[inv], a)
+    np.testing.assert_array_equal(ub[inv], b)
+    post = BetaPosterior(a, b)
+    np.testing.assert_array_equal(post.ppf(0.025), special.betaincinv(a, b, 0.025))
+    np.testing.assert_array_equal(post.sf(0.9), special.betainc(b, a, 1.0 - 0.9))
 
 
 def test_region_masses_sum_to_one_and_match_scipy() -> None:
