@@ -250,3 +250,21 @@ def test_unmeasured_criteria_column(tmp_path: Path) -> None:
     )
     with pytest.raises(EpisodeFormatError, match=r"bad.csv:2: column 'unmeasured'.*'grip'"):
         load_episodes(bad)
+
+
+def test_involved_is_any_criterion_per_episode_and_object() -> None:
+    rng = np.random.default_rng(7)
+    flags = rng.random((40, 6, 3)) < 0.2
+    episodes = EpisodeSet(
+        tuple(f"e{i}" for i in range(40)),
+        ("cut", "write"),
+        tuple("opqrst"),
+        rng.integers(0, 2, 40),
+        ("",) * 40,
+        ("",) * 40,
+        np.ones((40, 6), bool),
+        flags,
+    )
+    expected = [[bool(flags[e, o].any()) for o in range(6)] for e in range(40)]
+    assert episodes.involved.dtype == bool
+    assert episodes.involved.tolist() == expected
