@@ -337,3 +337,35 @@ def test_an_index_with_a_wrong_offset_falls_back_to_the_text(
     spy = _Spy(monkeypatch)
     assert read_kb(path, trust=True).equals(kb)
     assert spy.calls == 1
+
+
+def test_a_copy_with_a_known_digest_uses_the_originals_index_unhashed(
+    written: tuple[KnowledgeBase, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from semkg._digest import copy_with_digest
+    from semkg.rdf import _nodeindex
+    from semkg.rdf._reader import read_copy
+
+    kb, path = written
+    private = tmp_path / "private"
+    private.mkdir()
+    copy = private / "kb.nt"
+    digest = copy_with_digest(path, copy)  # no index beside the copy
+    hashed: list[Path] = []
+
+    def counted(file: Path) -> str:
+        hashed.append(file)
+        return file_digest(file)
+
+    monkeypatch.setattr(_nodeindex, "file_digest", counted)
+    spy = _Spy(monkeypatch)
+    assert read_copy(copy, path, digest, trust=True).equals(kb)
+    assert spy.calls == 0 and hashed == []
+    # The original's index speaks for other bytes than the copy's: the text is read.
+    text = copy.read_bytes()
+    at = text.rindex(b'"1"^^')
+    copy.write_bytes(text[:at] + b'"2"^^' + text[at + 5 :])
+    assert not read_copy(copy, path, file_digest(copy), trust=True).equals(kb)
+    assert spy.calls == 1
+    # A checked read never takes an index: it reads the text.
+    assert read_copy(path, path, digest).equals(kb) and spy.calls > 1

@@ -18,6 +18,7 @@ import urllib.error
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -610,6 +611,41 @@ def test_store_cache_serves_the_same_bytes_and_never_an_edited_kb(tmp_path: Path
     assert not checked.reused and checked.store_dir != trusted.store_dir
     (checked.store_dir.parent / "meta.json").unlink()
     assert not load_snapshot(path, cache=StoreCache(tmp_path / "other")).reused
+
+
+def test_a_trusted_load_takes_the_node_index_of_the_served_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--trust reads the private copy with the index beside the user's file:
+    no node is parsed from the text, and the copy is not hashed twice."""
+    import semkg.rdf._reader as reader
+    from semkg import _digest
+    from semkg.rdf import _blocks, _nodeindex
+    from semkg.serve._store_cache import StoreCache
+
+    from .test_rdf_sparse import sparse_episodes
+
+    kb = KnowledgeBase(layout="sparse").fit(sparse_episodes())
+    path = write_kb(kb, tmp_path / "kb.nt")
+    assert _nodeindex.index_path(path).is_file()
+    parsed: list[Path] = []
+    hashed: list[Path] = []
+    real_blocks, real_digest = _blocks.read_blocks, _digest.file_digest
+
+    def blocks(file: Path, *args: Any, **kwargs: Any) -> Any:
+        parsed.append(file)
+        return real_blocks(file, *args, **kwargs)
+
+    def digest(file: Path) -> str:
+        hashed.append(file)
+        return real_digest(file)
+
+    monkeypatch.setattr(reader, "read_blocks", blocks)
+    monkeypatch.setattr(_nodeindex, "file_digest", digest)
+    snapshot = load_snapshot(path, cache=StoreCache(tmp_path / "cache"), trust=True)
+    assert snapshot.kb is not None and snapshot.kb.equals(kb)
+    assert parsed == [] and hashed == []
+    snapshot.discard()
 
 
 def test_store_cache_keeps_few_entries(tmp_path: Path) -> None:

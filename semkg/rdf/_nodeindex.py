@@ -113,11 +113,19 @@ def remove_node_index(file: Path) -> None:
         logger.warning("%s: an old node index cannot be removed (%s)", path, err.strerror)
 
 
-def read_node_index(file: Path) -> tuple[NodeTable, int] | None:
+def read_node_index(
+    file: Path, *, index: Path | None = None, digest: str | None = None
+) -> tuple[NodeTable, int] | None:
     """The stored nodes of *file* and the byte offset where they begin, from
     its node index; None when there is no index, or it does not describe
-    the file's current bytes, or it is unreadable or inconsistent."""
-    path = index_path(file)
+    the file's current bytes, or it is unreadable or inconsistent.
+
+    *index* is where the index is, when not beside *file* (the file is a
+    copy of the one it was written for), and *digest* the file's content
+    digest when the caller has it already (computed while copying): then
+    the file is not read again to hash it.
+    """
+    path = index_path(file) if index is None else index
     if not path.is_file():
         return None
     try:
@@ -127,7 +135,7 @@ def read_node_index(file: Path) -> tuple[NodeTable, int] | None:
             if not isinstance(meta, dict) or meta.get("version") != _VERSION:
                 _ignored(path, "another layout")
                 return None
-            if not _describes(file, meta):
+            if not _describes(file, meta, digest):
                 _ignored(path, f"{file.name} changed since it was written")
                 return None
             table = _table({name: stored[name] for name in stored.files}, meta)
@@ -141,10 +149,10 @@ def _ignored(path: Path, why: str) -> None:
     logger.info("%s: node index not used (%s); the file is read as text", path, why)
 
 
-def _describes(file: Path, meta: dict[str, Any]) -> bool:
+def _describes(file: Path, meta: dict[str, Any], digest: str | None = None) -> bool:
     """True when the file's bytes are those the index was written for: the
     same file, untouched (same inode, device, size and modification time),
-    or else the same bytes (content digest)."""
+    or else the same bytes (content digest: *digest*, or else hashed now)."""
     info = file.stat()
     if info.st_size != meta["file_size"]:
         return False
@@ -153,7 +161,9 @@ def _describes(file: Path, meta: dict[str, Any]) -> bool:
         meta["file_device"],
         meta["file_mtime_ns"],
     )
-    return same_file or bool(file_digest(file) == meta["file_digest"])
+    if same_file:
+        return True
+    return bool((file_digest(file) if digest is None else digest) == meta["file_digest"])
 
 
 def _table(arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> NodeTable:

@@ -34,7 +34,7 @@ from semkg.kb import KnowledgeBase, RestoredState
 from semkg.namespace import SEMKG
 from semkg.pairs import PairCounts
 from semkg.rdf._blocks import COUNT_ORDER, NodeTable, read_blocks
-from semkg.rdf._nodeindex import read_node_index
+from semkg.rdf._nodeindex import index_path, read_node_index
 from semkg.rdf._shape import parse_size_counts, parse_type_counts, remember_build_time
 from semkg.rdf._writer import written_as
 from semkg.recognition import Temperatures
@@ -241,11 +241,20 @@ def _index_blocks(file: Path) -> _TripleIndex | None:
     return index
 
 
-def _index_node_index(file: Path) -> _TripleIndex | None:
+#: The original a file was copied from and the content digest of the copy.
+_CopyOf = tuple[Path, str]
+
+
+def _index_node_index(file: Path, copy_of: _CopyOf | None = None) -> _TripleIndex | None:
     """The index of a sparse semkg N-Triples file whose node index
     (:mod:`semkg.rdf._nodeindex`) still describes it: the file's first part
-    parsed, its nodes taken from the node index. None without a usable one."""
-    found = read_node_index(file)
+    parsed, its nodes taken from the node index (that of the original, for
+    *copy_of*). None without a usable one."""
+    if copy_of is None:
+        found = read_node_index(file)
+    else:
+        original, digest = copy_of
+        found = read_node_index(file, index=index_path(original), digest=digest)
     if found is None:
         return None
     nodes, head_bytes = found
@@ -689,6 +698,23 @@ def read_kb(
     return _read(path, format, trust=trust, recorded_totals=trust, node_index=trust)
 
 
+def read_copy(
+    copy: Path, original: Path, digest: str, *, format: str | None = None, trust: bool = False
+) -> KnowledgeBase:
+    """:func:`read_kb` of *copy*, a copy of *original* whose content digest
+    is *digest* (computed while copying): a trusted read takes the nodes from
+    the original's node index when it was written for those bytes, without
+    hashing the copy again. Errors name the copy."""
+    return _read(
+        copy,
+        format,
+        trust=trust,
+        recorded_totals=trust,
+        node_index=trust,
+        copy_of=(original, digest),
+    )
+
+
 def read_kb_to_check(path: str | os.PathLike[str], *, format: str | None = None) -> KnowledgeBase:
     """The KB a file's counts and parameters give, unchecked and with every
     derived number recomputed (none taken from the file), for a check to
@@ -703,6 +729,7 @@ def _read(
     trust: bool,
     recorded_totals: bool,
     node_index: bool,
+    copy_of: _CopyOf | None = None,
 ) -> KnowledgeBase:
     file, fmt = rdf_file(path, format)
     if fmt not in OXIGRAPH_FORMATS:
@@ -716,7 +743,8 @@ def _read(
     index = None
     if trust and fmt == "nt":
         try:
-            index = (_index_node_index(file) if node_index else None) or _index_blocks(file)
+            by_index = _index_node_index(file, copy_of) if node_index else None
+            index = by_index or _index_blocks(file)
         except (SyntaxError, ValueError, OSError):
             index = None  # the general parser says where
     try:

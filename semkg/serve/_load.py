@@ -27,7 +27,8 @@ import pyoxigraph
 
 from semkg.errors import RDFFormatError
 from semkg.kb import KnowledgeBase
-from semkg.rdf import RDF_FORMATS, guess_format, oxigraph_format, read_kb
+from semkg.rdf import RDF_FORMATS, guess_format, oxigraph_format
+from semkg.rdf._reader import read_copy
 from semkg.serve._store_cache import CachedStore, StoreCache, copy_with_digest, file_digest
 
 __all__ = ["Snapshot", "load_dataset", "load_snapshot"]
@@ -133,7 +134,7 @@ def load_snapshot(
         copy = work / f"kb{source.suffix}"
         stamp, digest = _copy(source, copy)
         try:
-            kb = read_kb(copy, format=fmt, trust=trust)
+            kb = read_copy(copy, source, digest, format=fmt, trust=trust)
         except RDFFormatError as err:  # name the user's file, not the private copy
             message = str(err).replace(str(copy), str(source))
             if "no semkg KB found" in message:
