@@ -278,11 +278,7 @@ def _side_terms(
         np.take(u, rows, out=mu)
         mu += np.take(v, cols, out=x)
         mu += c
-        np.negative(mu, out=mu)
-        np.exp(mu, out=mu)
-        mu += 1.0
-        np.divide(1.0, mu, out=mu)
-        np.clip(mu, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=mu)
+        _clipped_expit(mu)
         # x = kappa mu (a) or kappa (1 - mu) (b); weight = kappa mu (1 - mu).
         np.subtract(1.0, mu, out=weight)
         if side.is_a:
@@ -330,6 +326,16 @@ def _side_terms(
         np.add.at(d_u, rows, deriv)
         np.add.at(d_v, cols, deriv)
     return value, x_deriv
+
+
+def _clipped_expit(eta: FloatArray) -> None:
+    """``mu = 1 / (1 + exp(-eta))`` in place, kept inside the clip the
+    likelihood and its Hessian both use (no temporary array)."""
+    np.negative(eta, out=eta)
+    np.exp(eta, out=eta)
+    eta += 1.0
+    np.divide(1.0, eta, out=eta)
+    np.clip(eta, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=eta)
 
 
 def _trigamma(z: FloatArray) -> FloatArray:
@@ -483,11 +489,7 @@ class _Likelihood:
                 mu = np.take(u, side.rows)
                 mu += np.take(v, side.cols)
                 mu += c
-                np.negative(mu, out=mu)
-                np.exp(mu, out=mu)
-                mu += 1.0
-                np.divide(1.0, mu, out=mu)
-                np.clip(mu, _MEAN_CLIP, 1.0 - _MEAN_CLIP, out=mu)
+                _clipped_expit(mu)
                 other = 1.0 - mu
                 weight = kappa * mu * other
                 own = kappa * (mu if side.is_a else other)

@@ -404,6 +404,20 @@ def test_newton_gives_way_to_lbfgs_far_from_the_maximum() -> None:
     np.testing.assert_allclose(parameters(warm), parameters(cold), atol=1e-5)
 
 
+def _watch_newton(monkeypatch: pytest.MonkeyPatch) -> list[bool]:
+    """Whether each call of Newton's method got there, in order."""
+    calls: list[bool] = []
+    original = hierarchy._newton
+
+    def watched(*args: object) -> tuple[FloatArray, bool]:
+        found = original(*args)  # type: ignore[arg-type]
+        calls.append(found[1])
+        return found
+
+    monkeypatch.setattr(hierarchy, "_newton", watched)
+    return calls
+
+
 def test_newton_heading_out_of_the_concentration_bounds_leaves_it_to_lbfgs(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -414,15 +428,7 @@ def test_newton_heading_out_of_the_concentration_bounds_leaves_it_to_lbfgs(
 
     counts = setup_artifact_study().counts()
     k, n = counts.involved, counts.episodes
-    attempts: list[bool] = []
-    original = hierarchy._newton
-
-    def watched(*args: object) -> tuple[FloatArray, bool]:
-        found = original(*args)  # type: ignore[arg-type]
-        attempts.append(found[1])
-        return found
-
-    monkeypatch.setattr(hierarchy, "_newton", watched)
+    attempts = _watch_newton(monkeypatch)
     fitted = fit_hierarchical_prior(k, n)
     assert attempts == [False]
     monkeypatch.setattr(hierarchy, "_NEWTON_CELLS", 0)
@@ -436,15 +442,7 @@ def test_many_actions_leave_the_search_to_lbfgs(monkeypatch: pytest.MonkeyPatch)
     rng = np.random.default_rng(11)
     n = rng.integers(1, 30, (12, 9))
     k = rng.binomial(n, special.expit(rng.normal(-1, 1.5, n.shape)))
-    calls: list[bool] = []
-    original = hierarchy._newton
-
-    def watched(*args: object) -> tuple[FloatArray, bool]:
-        found = original(*args)  # type: ignore[arg-type]
-        calls.append(found[1])
-        return found
-
-    monkeypatch.setattr(hierarchy, "_newton", watched)
+    calls = _watch_newton(monkeypatch)
     by_newton = fit_hierarchical_prior(k, n, tolerance=1e-13)
     assert calls == [True]
     monkeypatch.setattr(hierarchy, "_NEWTON_WORK", 12**2 * 9 - 1)
