@@ -64,16 +64,22 @@ def build_episodes(records: Iterable[Record], *, source: str) -> EpisodeSet:
         for obj in row.flags:
             objects.setdefault(obj, len(objects))
     n_e, n_o = len(rows), len(objects)
-    used = np.zeros((len(universes), n_o), dtype=bool)
-    flags = np.zeros((n_e, n_o, 3), dtype=bool)
-    universe_of = np.empty(n_e, dtype=np.intp)
+    universe_of = np.fromiter((universes[row.universe] for row in rows), np.intp, n_e)
+    # Every used (episode, object) cell at once: a per-cell numpy write costs
+    # a microsecond, about a third of reading a large file.
+    episode_of: list[int] = []
+    object_of: list[int] = []
+    used_flags: list[tuple[bool, bool, bool]] = []
     for e, row in enumerate(rows):
-        u = universes[row.universe]
-        universe_of[e] = u
         for obj, f in row.flags.items():
-            j = objects[obj]
-            used[u, j] = True
-            flags[e, j] = f
+            episode_of.append(e)
+            object_of.append(objects[obj])
+            used_flags.append(f)
+    cells = np.array(episode_of, np.intp), np.array(object_of, np.intp)
+    flags = np.zeros((n_e, n_o, 3), dtype=bool)
+    flags[cells] = np.array(used_flags, bool).reshape(-1, 3)
+    used = np.zeros((len(universes), n_o), dtype=bool)
+    used[universe_of[cells[0]], cells[1]] = True
     return EpisodeSet(
         episode_ids=tuple(r.episode for r in rows),
         actions=tuple(actions),

@@ -140,33 +140,47 @@ def _records(
     flags: tuple[bool, bool, bool],
 ) -> Iterator[Record]:
     with file.open(newline="", encoding="utf-8") as handle:
-        reader = csv.DictReader(handle)
-        header = list(reader.fieldnames or [])
+        # Rows as lists, columns by position: a dict per row (csv.DictReader)
+        # costs a third of reading a large file.
+        reader = csv.reader(handle)
+        header = next(reader, [])
         compact = all(c in header for c in _COMPACT)
         if not compact and not all(c in header for c in _OFFICIAL):
             raise EpisodeFormatError(
                 f"{file}:1: not an EPIC segments file; needs {','.join(_COMPACT)} "
                 f"or {','.join(_OFFICIAL)}"
             )
-        id_col = next((c for c in ("narration_id", "uid") if c in header), None)
+        # A repeated column name means its last column, as with csv.DictReader.
+        column = {name: i for i, name in enumerate(header)}
+        id_col = next((column[c] for c in ("narration_id", "uid") if c in column), None)
+        split_col = column.get("split")
+        participant_col, video_col = column["participant_id"], column["video_id"]
         nouns = verbs = None
-        if not compact:
+        if compact:
+            verb_col, nouns_col = column["verb_class_key"], column["noun_keys"]
+        else:
+            verb_col, nouns_col = column["verb_class"], column["all_noun_classes"]
             nouns = _class_keys(_find(file.parent, _NOUN_FILES, noun_classes))
             verbs = _class_keys(_find(file.parent, _VERB_FILES, verb_classes))
-        for line_no, row in enumerate(reader, start=2):
-            participant, video = row["participant_id"], row["video_id"]
+        # Blank rows are skipped and rows numbered as csv.DictReader does.
+        for line_no, row in enumerate((r for r in reader if r), start=2):
+            if len(row) < len(header):
+                # A short row's missing trailing fields read as empty.
+                row = row + [""] * (len(header) - len(row))
+            participant, video = row[participant_col], row[video_col]
             if nouns is None or verbs is None:
-                verb = row["verb_class_key"]
-                keys = [k for k in row["noun_keys"].split(";") if k]
+                verb = row[verb_col]
+                keys = [k for k in row[nouns_col].split(";") if k]
             else:
                 try:
-                    verb = verbs[int(row["verb_class"])]
-                    keys = [nouns[i] for i in _ids(file, line_no, row["all_noun_classes"])]
+                    verb = verbs[int(row[verb_col])]
+                    keys = [nouns[i] for i in _ids(file, line_no, row[nouns_col])]
                 except (KeyError, ValueError) as err:
                     raise EpisodeFormatError(f"{file}:{line_no}: unknown class id ({err})") from err
             if not verb:
                 raise EpisodeFormatError(f"{file}:{line_no}: empty verb class")
             used = {k: flags for k in keys if k != _NOTHING}
             key = {"participant": participant, "video": video, "all": ""}[universe]
-            episode = row[id_col] if id_col else f"{file.name}:{line_no}"
-            yield Record(episode, verb, participant, video, key, used, row.get("split") or "")
+            episode = row[id_col] if id_col is not None else f"{file.name}:{line_no}"
+            split = row[split_col] if split_col is not None else ""
+            yield Record(episode, verb, participant, video, key, used, split)
