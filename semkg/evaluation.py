@@ -312,7 +312,7 @@ def calibration(
     (0.01, 0.1, [2, 2])
     """
     p = np.asarray(predicted, np.float64)
-    y = np.asarray(observed, bool).astype(np.float64)
+    y = np.asarray(observed, bool)
     if p.size == 0:
         return float("nan"), float("nan"), ()
     return _binned_calibration(p, y, _bin_of(p, bins), bins)
@@ -327,16 +327,30 @@ def _bin_of(p: FloatArray, bins: int) -> NDArray[np.integer[Any]]:
 
 
 def _binned_calibration(
-    p: FloatArray, y: FloatArray, which: NDArray[np.integer[Any]], bins: int
+    p: FloatArray,
+    y: NDArray[np.bool_],
+    which: NDArray[np.integer[Any]],
+    bins: int,
+    *,
+    owned: bool = False,
 ) -> tuple[float, float, tuple[ReliabilityBin, ...]]:
-    """:func:`calibration` of forecasts whose bins (:func:`_bin_of`) are known."""
+    """:func:`calibration` of forecasts whose bins (:func:`_bin_of`) are known.
+
+    With *owned*, *p* is a scratch copy the caller gives up: the squared
+    errors are computed in it, so that millions of forecasts (the object
+    reliability of a whole cross-validation) need no temporary array.
+    """
     if p.size == 0:
         return float("nan"), float("nan"), ()
-    brier = float(np.mean((p - y) ** 2))
     edges = np.linspace(0.0, 1.0, bins + 1)
     count = np.bincount(which, minlength=bins)
     sum_p = np.bincount(which, weights=p, minlength=bins)
-    sum_y = np.bincount(which, weights=y, minlength=bins)
+    # The outcomes' sum per bin is a count of True (the same number exactly).
+    sum_y = np.bincount(which[y], minlength=bins).astype(np.float64)
+    errors = p if owned else p.copy()
+    np.subtract(errors, y, out=errors)
+    np.multiply(errors, errors, out=errors)
+    brier = float(errors.mean())
     table = []
     ece = 0.0
     for b in range(bins):
@@ -438,7 +452,7 @@ def _action_figures(
     :func:`action_calibration`)."""
     log_loss = float(-np.log(np.maximum(rows.correct, 1e-15)).mean())
     brier = float(rows.brier.mean())
-    _, ece, table = _binned_calibration(rows.top, rows.hit.astype(np.float64), rows.which, bins)
+    _, ece, table = _binned_calibration(rows.top, rows.hit, rows.which, bins)
     return log_loss, brier, ece, table
 
 
@@ -574,12 +588,13 @@ def cross_validate(
     if progress is not None:
         progress(len(test_folds), len(test_folds))
     evaluated = np.isin(fold, test_folds) & scored
-    predicted = np.concatenate(probabilities)
+    # A fresh concatenation: the calibration may work in it.
     brier, ece, table = _binned_calibration(
-        predicted,
-        np.concatenate(outcomes).astype(np.float64),
+        np.concatenate(probabilities),
+        np.concatenate(outcomes),
         np.concatenate(object_bins),
         bins,
+        owned=True,
     )
     action_scores = []
     for method in Method:
