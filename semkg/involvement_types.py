@@ -179,32 +179,72 @@ def _smoothed(pooled: FloatArray, overall: FloatArray) -> FloatArray:
     return smoothed
 
 
-def base_distribution(type_counts: NDArray[np.integer] | FloatArray) -> FloatArray:
-    """``(A, O, 8)`` base distribution ``m_ao``: the mean of the action's and
-    the object's pooled type distributions, each smoothed towards the KB's."""
-    whole = np.issubdtype(np.asarray(type_counts).dtype, np.integer)
-    counts = np.array(type_counts, np.float64)
-    counts[..., 0] = 0.0
-    return _base_distribution(counts, whole=whole)
+@dataclass(frozen=True, eq=False)
+class _BaseFactors:
+    """The base distribution ``m_ao`` as its two halves: ``(m_a + m_o) / 2``.
+
+    Each pair's numbers are computed from the halves where they are needed
+    (the same sum and halving of the same two numbers: the same values
+    wherever they are made), so a fit that reads few pairs never makes the
+    ``(A, O, 8)`` table.
+
+    Attributes
+    ----------
+    by_action, by_object
+        ``(A, 8)`` and ``(O, 8)`` smoothed pooled type distributions.
+    """
+
+    by_action: FloatArray
+    by_object: FloatArray
+
+    def full(self) -> FloatArray:
+        """``(A, O, 8)`` the whole base distribution."""
+        out = np.add(self.by_action[:, None, :], self.by_object[None])
+        out *= 0.5
+        return np.asarray(out, np.float64)
+
+    def pairs(self, rows: NDArray[np.intp], cols: NDArray[np.intp]) -> FloatArray:
+        """``(len(rows), 8)`` the base distribution of the pairs ``(rows[i], cols[i])``."""
+        out = np.add(self.by_action[rows], self.by_object[cols])
+        out *= 0.5
+        return np.asarray(out, np.float64)
+
+    def columns(self, obj: NDArray[np.intp], kind: NDArray[np.intp]) -> FloatArray:
+        """``(A, len(obj))`` base probability of type ``kind[i]`` for object ``obj[i]``."""
+        out = np.add(self.by_action[:, kind], self.by_object[obj, kind])
+        out *= 0.5
+        return np.asarray(out, np.float64)
 
 
-def _base_distribution(counts: FloatArray, *, whole: bool) -> FloatArray:
-    """:func:`base_distribution` of float counts whose type 0 is zero already;
-    *whole*: they are whole numbers (then summed in whichever order is fastest:
-    whole numbers sum exactly, to the same numbers)."""
-    if whole:
-        by_action = np.ones(counts.shape[1]) @ counts
-        by_object = counts.sum(axis=0)
+def _base_factors(type_counts: NDArray[np.integer] | FloatArray) -> _BaseFactors:
+    """The :class:`_BaseFactors` of :func:`base_distribution`.
+
+    Whole counts are pooled as integers (exact in any order, so the same
+    numbers as pooling them as floats) without a float copy of the table.
+    """
+    if np.issubdtype(np.asarray(type_counts).dtype, np.integer):
+        whole = np.asarray(type_counts, np.int64)
+        # einsum sums over the objects several times faster than sum(axis=1).
+        by_action = np.einsum("aot->at", whole).astype(np.float64)
+        by_object = whole.sum(axis=0).astype(np.float64)
+        by_action[:, 0] = 0.0
+        by_object[:, 0] = 0.0
         total = by_object.sum(axis=0)
     else:
+        counts = np.array(type_counts, np.float64)
+        counts[..., 0] = 0.0
         by_action = counts.sum(axis=1)
         by_object = counts.sum(axis=0)
         total = counts.sum(axis=(0, 1))
     overall = (total + 1.0) / (total.sum() + 7.0)
     overall[0] = 0.0
-    out = np.add(_smoothed(by_action, overall)[:, None, :], _smoothed(by_object, overall)[None])
-    out *= 0.5
-    return np.asarray(out, np.float64)
+    return _BaseFactors(_smoothed(by_action, overall), _smoothed(by_object, overall))
+
+
+def base_distribution(type_counts: NDArray[np.integer] | FloatArray) -> FloatArray:
+    """``(A, O, 8)`` base distribution ``m_ao``: the mean of the action's and
+    the object's pooled type distributions, each smoothed towards the KB's."""
+    return _base_factors(type_counts).full()
 
 
 def fit_type_model(
@@ -224,18 +264,39 @@ def fit_type_model(
         exactly. Where Newton's method cannot decide, a bounded search of
         the likelihood does (to within 1e-6 in ``log gamma``).
     """
-    whole = np.issubdtype(np.asarray(type_counts).dtype, np.integer)
-    counts = np.array(type_counts, np.float64)
-    counts[..., 0] = 0.0
-    base = _base_distribution(counts, whole=whole)
-    # Whole counts: the columns added in turn give the reduction's numbers, sooner.
-    involved = sum_types(counts, range(1, 8)) if whole else counts.sum(axis=-1)
-    rows, cols = np.nonzero(involved > 0)
+    factors, gamma = _fit_type_factors(type_counts, start=start)
+    return TypeModel(factors.full(), gamma)
+
+
+def _fit_type_factors(
+    type_counts: NDArray[np.integer] | FloatArray,
+    *,
+    start: float | None = None,
+    involved: NDArray[np.integer] | None = None,
+) -> tuple[_BaseFactors, float]:
+    """:func:`fit_type_model` as the base distribution's halves and the
+    concentration (the base of the pairs with involved episodes only is made).
+
+    *involved* is ``sum_types(type_counts, range(1, 8))`` of whole counts,
+    when already made.
+    """
+    factors = _base_factors(type_counts)
+    counts: NDArray[Any]
+    total: NDArray[Any]
+    if np.issubdtype(np.asarray(type_counts).dtype, np.integer):
+        # Whole counts: summed as integers, the float reduction's numbers.
+        counts = np.asarray(type_counts)
+        total = sum_types(counts, range(1, 8)) if involved is None else involved
+    else:
+        counts = np.array(type_counts, np.float64)
+        counts[..., 0] = 0.0
+        total = counts.sum(axis=-1)
+    rows, cols = np.nonzero(total > 0)
     if rows.size == 0:
-        return TypeModel(base, 1.0)
-    n = counts[rows, cols, 1:]
-    m = base[rows, cols, 1:]
-    k = involved[rows, cols]
+        return factors, 1.0
+    n = counts[rows, cols, 1:].astype(np.float64)
+    m = factors.pairs(rows, cols)[:, 1:]
+    k = total[rows, cols].astype(np.float64)
     # A type a pair never showed adds gammaln(g m) - gammaln(g m), exactly 0:
     # only the types shown are computed, the sums are the same numbers.
     shown = n > 0
@@ -244,7 +305,7 @@ def fit_type_model(
     # decide, the bounded search of the likelihood itself.
     gamma = _newton_concentration(k, n_shown, m_shown, _COLD_START if start is None else start)
     if gamma is not None:
-        return TypeModel(base, gamma)
+        return factors, gamma
     terms = np.zeros(n.shape)
 
     def negative_loglik(log_gamma: float) -> float:
@@ -259,7 +320,7 @@ def fit_type_model(
     result = optimize.minimize_scalar(
         negative_loglik, bounds=_LOG_GAMMA_BOUNDS, method="bounded", options={"xatol": 1e-6}
     )
-    return TypeModel(base, float(np.exp(result.x)))
+    return factors, float(np.exp(result.x))
 
 
 def _newton_concentration(
@@ -358,3 +419,45 @@ def type_probabilities(
     result = involvement[..., None] * split
     result[..., 0] = 1.0 - involvement
     return np.asarray(result, np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class _TypeTable:
+    """:func:`type_probabilities` of a fitted type model, computed whole or a
+    few columns at a time.
+
+    A column is the same arithmetic on the same numbers as the whole
+    table's (every step is elementwise), so a scorer that reads the types
+    of few objects reads the numbers of the whole table without making it.
+
+    Attributes
+    ----------
+    involvement, involved, type_counts
+        As :func:`type_probabilities` takes them.
+    factors, concentration
+        The type model: its base distribution's halves and ``gamma``.
+    """
+
+    involvement: FloatArray
+    involved: NDArray[np.integer]
+    type_counts: NDArray[np.integer]
+    factors: _BaseFactors
+    concentration: float
+
+    def __call__(self) -> FloatArray:
+        """``(A, O, 8)`` the whole table."""
+        model = TypeModel(self.factors.full(), self.concentration)
+        return type_probabilities(self.involvement, self.involved, self.type_counts, model)
+
+    def columns(self, flat: NDArray[np.intp]) -> FloatArray:
+        """``(A, len(flat))`` the table's columns ``flat = 8 object + type``
+        (of its ``(A, O * 8)`` view)."""
+        obj, kind = np.divmod(np.asarray(flat, np.intp), 8)
+        none = kind == 0
+        counts = self.type_counts[:, obj, kind].astype(np.float64)
+        counts[:, none] = 0.0
+        gamma = self.concentration
+        split = (counts + gamma * self.factors.columns(obj, kind)) / (self.involved[:, obj] + gamma)
+        result = self.involvement[:, obj] * split
+        result[:, none] = 1.0 - self.involvement[:, obj[none]]
+        return np.asarray(result, np.float64)

@@ -73,7 +73,13 @@ from numpy.typing import NDArray
 from scipy import special
 
 from semkg.episodes import EpisodeSet
-from semkg.involvement_types import TypeModel, fit_type_model, sum_types, type_probabilities
+from semkg.involvement_types import (
+    TypeModel,
+    _fit_type_factors,
+    _TypeTable,
+    sum_types,
+    type_probabilities,
+)
 
 __all__ = [
     "ACTION_PRIORS",
@@ -391,8 +397,22 @@ class DenseColumns:
             not_involved = np.ascontiguousarray(self.log_not_involved_table.T)
             self._by_object = (involved, involved - not_involved)
         involved = self._by_object[1 if closed_world else 0]
-        terms = involved[obj]
         typed = kind >= 0
+        source = self._type_probability
+        if self._log_type is None and isinstance(source, _TypeTable) and typed.any():
+            # A fitted type model without its table yet: the columns of the
+            # types asked only (a calibration fold's scorer reads few).
+            wanted, where = np.unique(obj[typed] * 8 + kind[typed], return_inverse=True)
+            with np.errstate(divide="ignore"):
+                rows = np.ascontiguousarray(np.log(source.columns(wanted)).T)
+            if closed_world:
+                rows = rows - self.log_not_involved_table[:, wanted // 8].T
+            if typed.all():
+                return np.asarray(rows[where.ravel()], np.float64)
+            mixed = involved[obj]
+            mixed[typed] = rows[where.ravel()]
+            return np.asarray(mixed, np.float64)
+        terms = involved[obj]
         if typed.any():
             if self._type_by_object is None:
                 flat = np.ascontiguousarray(self.log_type_table.reshape(self.n_actions, -1).T)
@@ -785,7 +805,7 @@ def fold_scorers(
     total_sizes = stats.total_sizes()
     total_per_action = stats.total_per_action()
     chosen = list(stats.folds if folds is None else folds)
-    fitted: list[tuple[FloatArray, FloatArray, NDArray[np.int64], NDArray[np.int64]]] = []
+    fitted: list[tuple[FloatArray, _TypeTable, NDArray[np.int64], NDArray[np.int64]]] = []
     for f in chosen:
         types = total_types - stats.type_counts[f]
         k = sum_types(types, range(1, 8))
@@ -795,10 +815,10 @@ def fold_scorers(
         prior_of = fold_prior[f] if isinstance(fold_prior, Mapping) else fold_prior
         prior_alpha, prior_beta = prior_of(k, n)
         rate = (prior_alpha + k) / (prior_alpha + prior_beta + n)
-        marginal, probability = involvement_tables(
-            rate, n, k, per_action, types, fit_type_model(types, start=type_start)
-        )
-        fitted.append((marginal, probability, per_action, sizes))
+        # involvement_tables' numbers, the type table made only where a query reads it.
+        marginal = involvement_probability(rate, n, per_action)
+        factors, gamma = _fit_type_factors(types, start=type_start, involved=k)
+        fitted.append((marginal, _TypeTable(marginal, k, types, factors, gamma), per_action, sizes))
     if not fitted:
         return {}
     # The folds' size distributions in one recursion over the objects (each

@@ -571,3 +571,34 @@ def test_poisson_binomial_is_the_distribution_of_the_count() -> None:
     assert np.all(np.isfinite(found))
     assert found[0, 0] == pytest.approx(2000 * np.log(0.5), rel=1e-12)
     assert found[1, 1] == pytest.approx(np.log(2000 * 0.9) + 1999 * np.log(0.1), rel=1e-12)
+
+
+@pytest.mark.parametrize("share_typed", [0.0, 0.5, 1.0])
+def test_scorer_reading_type_columns_equals_the_whole_table(share_typed: float) -> None:
+    """A fold scorer's type terms, computed for the types asked only, are the
+    whole table's numbers (names only, mixed, and all typed)."""
+    from semkg.involvement_types import _fit_type_factors, _TypeTable, type_probabilities
+    from semkg.recognition import DenseColumns
+
+    rng = np.random.default_rng(11)
+    types = thesis_episodes().type_counts()
+    involved = types[..., 1:].sum(axis=-1)
+    involvement = rng.uniform(0.0, 0.95, involved.shape)
+    involvement[0, :2] = 0.0  # log 0 = -inf terms stay -inf
+    factors, gamma = _fit_type_factors(types)
+    lazy = _TypeTable(involvement, involved, types, factors, gamma)
+    whole = type_probabilities(involvement, involved, types, fit_type_model(types))
+    entries = 60
+    obj = rng.integers(0, types.shape[1], entries).astype(np.intp)
+    kind = rng.integers(0, 8, entries).astype(np.intp)
+    kind[rng.random(entries) >= share_typed] = -1
+    for closed in (False, True):
+        expected = DenseColumns(involvement, whole).entry_terms(obj, kind, closed_world=closed)
+        found = DenseColumns(involvement, lazy).entry_terms(obj, kind, closed_world=closed)
+        np.testing.assert_array_equal(found, expected)
+    # Once the whole table is made, the scorer reads it.
+    columns = DenseColumns(involvement, lazy)
+    with np.errstate(divide="ignore"):
+        np.testing.assert_array_equal(columns.log_type_table, np.log(whole))
+    found = columns.entry_terms(obj, kind, closed_world=True)
+    np.testing.assert_array_equal(found, expected)
