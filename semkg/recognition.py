@@ -759,14 +759,21 @@ def type_cells(
     np.cumsum(per_episode, out=starts[1:])
     # Only the present objects' cells: their flat positions episode * O + object
     # in order, each episode's part of the cell repeated over its objects.
-    flat = np.flatnonzero(present)
+    flat = np.flatnonzero(present).astype(np.int64, copy=False)
+    # take() gathers the three-byte rows several times faster than flags[flat].
+    mine = np.take(flags, flat, axis=0)
     width = n_objects * 8
     base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * width
     base -= np.arange(len(episodes), dtype=np.int64) * width
-    cell = np.repeat(base, per_episode)
-    cell += flat * 8
-    mine = flags[flat]
-    cell += (mine[:, 0] << 2) | (mine[:, 1] << 1) | mine[:, 2]
+    # The positions become the cells in place (whole numbers: any order of the
+    # sums gives the same cells), sparing two arrays of one number per cell.
+    cell = flat
+    cell <<= 3
+    cell += np.repeat(base, per_episode)
+    code = mine[:, 0] << 2
+    code |= mine[:, 1] << 1
+    code |= mine[:, 2]
+    cell += code
     return cell, starts
 
 
