@@ -371,6 +371,8 @@ class DenseColumns:
         self._log_type: FloatArray | None = None
         self._by_object: tuple[FloatArray, FloatArray] | None = None
         self._type_by_object: tuple[FloatArray, FloatArray] | None = None
+        # The log type rows last computed without the whole table, and of which types.
+        self._asked: tuple[IntArray, FloatArray] | None = None
         self.n_actions = int(involvement.shape[0])
         self.total_not_involved = self.log_not_involved_table.sum(axis=1)
 
@@ -403,8 +405,13 @@ class DenseColumns:
             # A fitted type model without its table yet: the columns of the
             # types asked only (a calibration fold's scorer reads few).
             wanted, where = np.unique(obj[typed] * 8 + kind[typed], return_inverse=True)
-            with np.errstate(divide="ignore"):
-                rows = np.ascontiguousarray(np.log(source.columns(wanted)).T)
+            asked = self._asked
+            if asked is not None and np.array_equal(asked[0], wanted):
+                rows = asked[1]  # the other world's query of the same batch
+            else:
+                with np.errstate(divide="ignore"):
+                    rows = np.ascontiguousarray(np.log(source.columns(wanted)).T)
+                self._asked = (wanted, rows)
             if closed_world:
                 rows = rows - self.log_not_involved_table[:, wanted // 8].T
             if typed.all():
@@ -504,12 +511,13 @@ class ActionScorer:
             if closed_world:
                 terms = terms - columns.log_not_involved(batch.obj)
             by_entry = np.ascontiguousarray(terms.T)
-        loglik = np.asarray(batch.summing @ by_entry, np.float64).reshape(batch.count, n_actions)
+        loglik = _entry_sums(batch, by_entry)
         if closed_world:
-            loglik = loglik + columns.total_not_involved[None, :]
+            # In place: the same sums as loglik + ..., without a new table each.
+            loglik += columns.total_not_involved[None, :]
             if self.sizes is not None:
                 sizes = np.bincount(batch.row, minlength=batch.count).astype(np.intp)
-                loglik = loglik + self.sizes.of(sizes)
+                loglik += self.sizes.of(sizes)
         return loglik
 
     def log_score(self, batch: Observations, *, closed_world: bool) -> FloatArray:
@@ -525,6 +533,44 @@ class ActionScorer:
     def log_posterior(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` normalised log posterior over actions."""
         return normalise_log_scores(self.log_score(batch, closed_world=closed_world))
+
+
+#: Observations with more entries than this are summed by the sparse matrix
+#: product (one vectorised pass per entry position is cheaper for few).
+_POSITIONAL_WIDTH = 16
+
+
+def _entry_sums(batch: Observations, by_entry: FloatArray) -> FloatArray:
+    """``(count, A)`` each observation's sum of its entries' rows of *by_entry*.
+
+    The numbers of ``batch.summing @ by_entry``: every row is summed from
+    0 in entry order, one addition per entry. For observations of few
+    entries it adds the first entry of every observation, then the
+    second, and so on (a vectorised pass each), without the sparse matrix.
+    """
+    count, entries = batch.count, batch.row.size
+    out = np.zeros((count, by_entry.shape[1]))
+    if entries == 0:
+        return out
+    row = batch.row
+    sizes = np.bincount(row, minlength=count)
+    if int(sizes.max()) > _POSITIONAL_WIDTH:
+        return np.asarray(batch.summing @ by_entry, np.float64).reshape(count, -1)
+    starts = np.zeros(count + 1, np.intp)
+    np.cumsum(sizes, out=starts[1:])
+    if bool(np.all(row[1:] >= row[:-1])):
+        order = np.arange(entries)
+    else:
+        order = np.argsort(row, kind="stable")  # each row's entries, in entry order
+    # Entry order[i] is entry i - starts[r] of its row r.
+    position = np.arange(entries) - starts[row[order]]
+    for p in range(int(sizes.max())):
+        at = order[position == p]
+        if at.size == count:
+            out += by_entry[at]  # every row has a p-th entry: rows in order
+        else:
+            out[row[at]] += by_entry[at]  # each row at most once per position
+    return out
 
 
 def normalise_log_scores(log_score: FloatArray) -> FloatArray:
