@@ -497,8 +497,7 @@ class ActionScorer:
     def log_likelihood(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` log-likelihood of every observation (untempered)."""
         columns = self.columns
-        n_actions = columns.n_actions
-        # One (entries, A) table of each entry's log term, then a sparse sum per row.
+        # One (entries, A) table of each entry's log term, then a sum per row.
         if isinstance(columns, DenseColumns):
             by_entry = columns.entry_terms(batch.obj, batch.kind, closed_world=closed_world)
         else:
