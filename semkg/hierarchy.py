@@ -254,6 +254,7 @@ def _side_terms(
     d_v: FloatArray,
     work: _Work,
     first: FloatArray | None = None,
+    means: FloatArray | None = None,
 ) -> tuple[float, float]:
     r"""One side's part of the log likelihood and of its gradient.
 
@@ -264,7 +265,8 @@ def _side_terms(
     its logit) into ``d_u`` and ``d_v``. The pairs go in blocks that stay
     in the processor's cache through every step. When *first* is given,
     each pair's ``D`` is written into it (in the side's order), for the
-    Hessian of :meth:`_Likelihood.newton_step`.
+    Hessian of :meth:`_Likelihood.newton_step`, and into *means* each
+    pair's ``mu``, which that Hessian reads too.
     """
     value = x_deriv = 0.0
     large = side.large.size
@@ -279,6 +281,8 @@ def _side_terms(
         mu += np.take(v, cols, out=x)
         mu += c
         _clipped_expit(mu)
+        if means is not None:
+            means[start:stop] = mu
         # x = kappa mu (a) or kappa (1 - mu) (b); weight = kappa mu (1 - mu).
         np.subtract(1.0, mu, out=weight)
         if side.is_a:
@@ -343,18 +347,24 @@ def _trigamma(z: FloatArray) -> FloatArray:
     Hessian, which needs no more): the recurrence up to ``z >= 8``, then
     the asymptotic series."""
     z = np.asarray(z, np.float64)
-    total = np.zeros(z.shape)
     small = z < 8.0
+    near = None
     if np.any(small):
-        low = z[small]
-        near = np.zeros(low.shape)
+        # The recurrence's terms for every z, then picked: whole-array passes
+        # cost less than gathering the small arguments and scattering back.
+        near = np.zeros(z.shape)
+        term = np.empty(z.shape)
         for i in range(8):
-            near += 1.0 / (low + i) ** 2
-        total[small] = near
+            np.add(z, float(i), out=term)
+            np.multiply(term, term, out=term)
+            np.divide(1.0, term, out=term)
+            near += term
         z = np.where(small, z + 8.0, z)
     r = 1.0 / z
     r2 = r * r
-    total += r + 0.5 * r2 + r * r2 * (1.0 / 6.0 - r2 * (1.0 / 30.0 - r2 * (1.0 / 42.0 - r2 / 30.0)))
+    total = r + 0.5 * r2 + r * r2 * (1.0 / 6.0 - r2 * (1.0 / 30.0 - r2 * (1.0 / 42.0 - r2 / 30.0)))
+    if near is not None:
+        total = np.where(small, near + total, total)
     return total
 
 
@@ -425,10 +435,17 @@ class _Likelihood:
         # The last undamped Newton system (see chord_step).
         self._system: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
         self._work = _Work(min(_BLOCK, max(side.size for side in self.sides)))
+        # Each side's mu at the point of the last evaluation that gave the
+        # firsts (see __call__), where Newton's Hessian is taken next.
+        self._means = tuple(np.empty(side.size) for side in self.sides)
+        self._kappa_last: tuple[float, tuple[float, float]] | None = None
 
     def _kappa_terms(self, kappa: float) -> tuple[float, float]:
         """Sum over pairs of log Gamma(n + kappa) - log Gamma(kappa) and of
-        its derivative psi(n + kappa) - psi(kappa)."""
+        its derivative psi(n + kappa) - psi(kappa) (kept for the last kappa:
+        Newton's Hessian is taken where the likelihood was just evaluated)."""
+        if self._kappa_last is not None and self._kappa_last[0] == kappa:
+            return self._kappa_last[1]
         value = derivative = 0.0
         if self.n_summed.size:
             shifted = kappa + self.n_steps
@@ -443,6 +460,7 @@ class _Likelihood:
             derivative += float(
                 self.n_other_times @ (special.digamma(shifted) - special.digamma(kappa))
             )
+        self._kappa_last = (kappa, (value, derivative))
         return value, derivative
 
     def _kappa_curvature(self, kappa: float) -> float:
@@ -463,7 +481,8 @@ class _Likelihood:
     ) -> tuple[FloatArray, float, bool] | None:
         """Newton's step towards the maximum from ``x`` and its decrement.
 
-        *grad* and *firsts* are what :meth:`__call__` gave at ``x``. The
+        *grad* and *firsts* are what :meth:`__call__` gave at ``x``, its
+        last call with *firsts* (which also kept each pair's ``mu``). The
         Hessian is exact but for the trigamma function's last digits
         (:func:`_trigamma`); its ``(A, O)`` block between action and object
         effects is dense, the objects' own block diagonal, so the step
@@ -474,9 +493,7 @@ class _Likelihood:
         ``None`` where even the largest of those is not.
         """
         n_actions, n_objects = self.shape
-        c, log_kappa = float(x[0]), float(x[-1])
-        u, v = x[1 : 1 + n_actions], x[1 + n_actions : -1]
-        kappa = float(np.exp(log_kappa))
+        kappa = float(np.exp(float(x[-1])))
         # Second derivatives of -loglik along (eta per pair, log kappa), summed
         # per (action, object) cell: the action and object sums are its margins.
         cells = n_actions * n_objects
@@ -484,12 +501,10 @@ class _Likelihood:
         eta_kappa_cells = np.zeros(cells)
         h_kk = 0.0
         with np.errstate(over="ignore"):
-            for side, first, flat in zip(self.sides, firsts, self._cells, strict=True):
-                # mu = 1 / (1 + exp(-eta)), in place, as the likelihood computes it.
-                mu = np.take(u, side.rows)
-                mu += np.take(v, side.cols)
-                mu += c
-                _clipped_expit(mu)
+            for side, first, flat, mu in zip(
+                self.sides, firsts, self._cells, self._means, strict=True
+            ):
+                # mu as the evaluation at x computed it (kept, not recomputed).
                 other = 1.0 - mu
                 weight = kappa * mu * other
                 own = kappa * (mu if side.is_a else other)
@@ -594,9 +609,11 @@ class _Likelihood:
         # exp(-eta) overflows to inf for a far-off trial point: mu is then 0, as it should.
         with np.errstate(over="ignore"):
             for i, side in enumerate(self.sides):
-                first = None if firsts is None else firsts[i]
+                first = means = None
+                if firsts is not None:
+                    first, means = firsts[i], self._means[i]
                 side_value, side_log_kappa = _side_terms(
-                    side, c, u, v, kappa, d_u, d_v, self._work, first
+                    side, c, u, v, kappa, d_u, d_v, self._work, first, means
                 )
                 value += side_value
                 d_log_kappa += side_log_kappa
