@@ -1048,8 +1048,12 @@ def held_out_scores(
         for typed in (False, True):
             observations = index[typed]
             scored = candidates & (observations.sizes > 0)
-            which, inverse = np.unique(observations.codes[scored], return_inverse=True)
-            cells = inverse.ravel() * n_actions + truth_all[scored]
+            codes = observations.codes[scored]
+            # np.unique(codes, return_inverse=True) by a count per code (no sort).
+            seen = np.bincount(codes, minlength=observations.distinct.count) > 0
+            which = np.flatnonzero(seen)
+            inverse = (np.cumsum(seen) - 1)[codes]
+            cells = inverse * n_actions + truth_all[scored]
             counts = np.bincount(cells, minlength=which.size * n_actions)
             counts = counts.astype(np.int64).reshape(which.size, n_actions)
             plan[typed].append((scorer, which, counts))
@@ -1090,14 +1094,23 @@ def _pooled(arrays: list[NDArray[Any]]) -> NDArray[Any]:
 def temperatures_from_scores(scores: Sequence[HeldOutScores]) -> Temperatures:
     """The four temperatures minimising the held-out log loss of the pooled *scores*."""
     best: dict[tuple[bool, bool], float] = {}
+    # Both worlds of a query kind usually hold the same counts: pooled and
+    # their nonzero cells found once.
+    shared: dict[bool, tuple[list[NDArray[np.int64]], NDArray[np.int64], _Cells]] = {}
     for typed, closed in QUERY_KINDS:
         # Each search starts from a kind already chosen, which is often near:
         # closed world from open world, with types from by names.
         start = best[(False, closed)] if typed else best.get((False, False), 1.0)
+        parts = [s.counts[(typed, closed)] for s in scores]
+        before = shared.get(typed)
+        if before is not None and all(a is b for a, b in zip(before[0], parts, strict=True)):
+            counts, cells = before[1], before[2]
+        else:
+            counts = _pooled(parts)
+            cells = _nonzero_cells(counts)
+            shared[typed] = (parts, counts, cells)
         best[(typed, closed)] = _best_temperature(
-            _pooled([s.totals[(typed, closed)] for s in scores]),
-            _pooled([s.counts[(typed, closed)] for s in scores]),
-            start,
+            _pooled([s.totals[(typed, closed)] for s in scores]), counts, start, cells=cells
         )
     return Temperatures(
         names_open=best[(False, False)],
@@ -1181,7 +1194,23 @@ def _row_groups(total: FloatArray) -> tuple[IntArray, IntArray]:
     return order[starts], group
 
 
-def _best_temperature(total: FloatArray, counts: NDArray[np.int64], start: float = 1.0) -> float:
+#: The ``(row, column)`` indices of the nonzero entries of a table, row by row.
+_Cells = tuple[IntArray, IntArray]
+
+
+def _nonzero_cells(counts: NDArray[np.int64]) -> _Cells:
+    """``np.nonzero(counts)`` of a 2-D table (the same indices, sooner)."""
+    row, column = np.divmod(np.flatnonzero(counts), max(counts.shape[1], 1))
+    return row.astype(np.intp), column.astype(np.intp)
+
+
+def _best_temperature(
+    total: FloatArray,
+    counts: NDArray[np.int64],
+    start: float = 1.0,
+    *,
+    cells: _Cells | None = None,
+) -> float:
     """The temperature minimising the mean negative log probability of the truth.
 
     Parameters
@@ -1192,6 +1221,8 @@ def _best_temperature(total: FloatArray, counts: NDArray[np.int64], start: float
         ``(R, A)`` held-out episodes of each true action per row.
     start
         Where the search starts (a temperature near the answer saves steps).
+    cells
+        :func:`_nonzero_cells` of *counts*, when already found.
 
     Equal rows are merged and put in a fixed order first, so that the same
     episodes given in another order or split otherwise (``partial_fit``,
@@ -1218,7 +1249,7 @@ def _best_temperature(total: FloatArray, counts: NDArray[np.int64], start: float
     # Each distinct row's true scores times their episodes, summed action by
     # action; a repeated row's episodes are summed first (whole numbers: exact
     # in any order), so a row's sum is the same however its episodes come.
-    row, action = np.nonzero(counts)
+    row, action = _nonzero_cells(counts) if cells is None else cells
     true_rows = np.bincount(row, shifted[row, action] * counts[row, action], total.shape[0])
     true_sums = true_rows[first]
     repeated = np.flatnonzero(np.bincount(group, minlength=first.size) > 1)

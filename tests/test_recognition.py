@@ -628,3 +628,32 @@ def test_entry_sums_are_the_sparse_products_numbers(seed: int) -> None:
         assert found.shape == (count, 5)
         assert np.array_equal(np.signbit(found), np.signbit(expected))
         np.testing.assert_array_equal(found, expected)
+
+
+def test_temperatures_of_shared_counts_equal_those_of_copies() -> None:
+    """Both worlds' counts found once when shared: the same temperatures as
+    each kind's own copy, and the nonzero cells are np.nonzero's."""
+    from semkg.recognition import (
+        QUERY_KINDS,
+        FoldStatistics,
+        HeldOutScores,
+        _nonzero_cells,
+        fold_scorers,
+        held_out_scores,
+        temperatures_from_scores,
+    )
+
+    episodes = thesis_episodes()
+    fold = calibration_groups(episodes)
+    scorers = fold_scorers(FoldStatistics.of(episodes, fold), _flat_fold_prior, "episodes")
+    held = held_out_scores(episodes, fold, scorers)
+    assert held.counts[(True, False)] is held.counts[(True, True)]
+    copies = HeldOutScores(
+        totals=held.totals, counts={kind: held.counts[kind].copy() for kind in QUERY_KINDS}
+    )
+    assert temperatures_from_scores([held]) == temperatures_from_scores([copies])
+    assert temperatures_from_scores([held, held]) == temperatures_from_scores([copies, held])
+    for counts in (held.counts[(False, False)], np.zeros((3, 0), np.int64), np.eye(4, 6)):
+        found = _nonzero_cells(np.asarray(counts))
+        for got, expected in zip(found, np.nonzero(counts), strict=True):
+            assert got.tolist() == expected.tolist()
