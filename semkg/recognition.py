@@ -258,18 +258,21 @@ def poisson_binomial_log(probability: FloatArray, upto: int) -> FloatArray:
     point range, it runs on their logarithms instead.
     """
     n_actions = probability.shape[0]
-    # One contiguous (A, 1) column per object: the loop runs once per object.
-    p = np.ascontiguousarray(probability.T)[:, :, None]
-    q = np.ascontiguousarray((1.0 - probability).T)[:, :, None]
-    dist = np.zeros((n_actions, upto + 1))
-    dist[:, 0] = 1.0
-    step = np.empty((n_actions, upto))
+    # One contiguous row of the actions per object, and the distribution
+    # stored count by count: every step of the loop (once per object) runs
+    # over contiguous memory (the same products and sums as action by action).
+    p = np.ascontiguousarray(probability.T)
+    q = np.ascontiguousarray((1.0 - probability).T)
+    dist = np.zeros((upto + 1, n_actions))
+    dist[0] = 1.0
+    step = np.empty((upto, n_actions))
+    fewer, more = dist[:-1], dist[1:]
     for j in range(probability.shape[1]):
-        np.multiply(dist[:, :-1], p[j], out=step)
+        np.multiply(fewer, p[j], out=step)
         dist *= q[j]
-        dist[:, 1:] += step
+        more += step
     if dist.min(initial=1.0) > _SMALLEST_LINEAR:
-        return np.asarray(np.log(dist), np.float64)
+        return np.asarray(np.log(np.ascontiguousarray(dist.T)), np.float64)
     return _poisson_binomial_log_space(probability, upto)
 
 

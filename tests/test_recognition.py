@@ -657,3 +657,24 @@ def test_temperatures_of_shared_counts_equal_those_of_copies() -> None:
         found = _nonzero_cells(np.asarray(counts))
         for got, expected in zip(found, np.nonzero(counts), strict=True):
             assert got.tolist() == expected.tolist()
+
+
+def test_poisson_binomial_is_the_scalar_recursions_numbers() -> None:
+    """The vectorised recursion gives, exactly, the numbers of the recursion
+    written out with Python floats, action by action and object by object."""
+    from semkg.recognition import poisson_binomial_log
+
+    rng = np.random.default_rng(8)
+    probability = rng.uniform(0.0, 1.0, (7, 23)) ** 3
+    upto = 5
+    expected = np.zeros((7, upto + 1))
+    for a in range(7):
+        dist = [1.0] + [0.0] * upto
+        for p in probability[a].tolist():
+            for m in range(upto, 0, -1):
+                dist[m] = dist[m] * (1.0 - p) + dist[m - 1] * p
+            dist[0] = dist[0] * (1.0 - p)
+        expected[a] = np.log(dist)
+    found = poisson_binomial_log(probability, upto)
+    np.testing.assert_array_equal(found, expected)
+    assert found.flags.c_contiguous
