@@ -792,6 +792,10 @@ class FoldStatistics:
         return np.asarray(self.per_action.sum(axis=0), np.int64)
 
 
+#: Objects (present or not) of the episodes :func:`type_cells` handles at a time.
+_CELL_BLOCK = 1 << 18
+
+
 def type_cells(
     episodes: EpisodeSet, fold: NDArray[np.intp]
 ) -> tuple[NDArray[np.int64], NDArray[np.intp]]:
@@ -805,23 +809,29 @@ def type_cells(
     per_episode = present.sum(axis=1)
     starts = np.zeros(len(episodes) + 1, np.intp)
     np.cumsum(per_episode, out=starts[1:])
-    # Only the present objects' cells: their flat positions episode * O + object
-    # in order, each episode's part of the cell repeated over its objects.
-    flat = np.flatnonzero(present).astype(np.int64, copy=False)
-    # take() gathers the three-byte rows several times faster than flags[flat].
-    mine = np.take(flags, flat, axis=0)
     width = n_objects * 8
+    # Each episode's part of the cell: its fold and action, less its own
+    # position's (the objects' positions episode * O + object are added below).
     base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * width
     base -= np.arange(len(episodes), dtype=np.int64) * width
-    # The positions become the cells in place (whole numbers: any order of the
-    # sums gives the same cells), sparing two arrays of one number per cell.
-    cell = flat
-    cell <<= 3
-    cell += np.repeat(base, per_episode)
-    code = mine[:, 0] << 2
-    code |= mine[:, 1] << 1
-    code |= mine[:, 2]
-    cell += code
+    cell = np.empty(int(starts[-1]), np.int64)
+    # A block of episodes at a time: the temporaries stay small and are
+    # reused, instead of several arrays of one number per cell (millions).
+    block = max(1, _CELL_BLOCK // max(n_objects, 1))
+    for begin in range(0, len(episodes), block):
+        end = min(begin + block, len(episodes))
+        out = cell[starts[begin] : starts[end]]
+        # The present objects' positions within the block, then their cells in
+        # place (whole numbers: any order of the sums gives the same cells).
+        flat = np.flatnonzero(present[begin:end])
+        # take() gathers the three-byte rows several times faster than indexing.
+        mine = np.take(flags[begin * n_objects : end * n_objects], flat, axis=0)
+        np.left_shift(flat, 3, out=out)
+        out += np.repeat(base[begin:end] + begin * width, per_episode[begin:end])
+        code = mine[:, 0] << 2
+        code |= mine[:, 1] << 1
+        code |= mine[:, 2]
+        out += code
     return cell, starts
 
 

@@ -678,3 +678,28 @@ def test_poisson_binomial_is_the_scalar_recursions_numbers() -> None:
     found = poisson_binomial_log(probability, upto)
     np.testing.assert_array_equal(found, expected)
     assert found.flags.c_contiguous
+
+
+@pytest.mark.parametrize("block", [1, 40, 1 << 18])
+def test_type_cells_are_each_present_objects_cell(
+    block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The cells made a block of episodes at a time are those written out."""
+    from semkg import recognition
+
+    monkeypatch.setattr(recognition, "_CELL_BLOCK", block)
+    episodes = thesis_episodes()
+    fold = calibration_groups(episodes)
+    cells, starts = recognition.type_cells(episodes, fold)
+    n_actions, n_objects = len(episodes.actions), len(episodes.objects)
+    expected, where = [], [0]
+    for e in range(len(episodes)):
+        for o in np.flatnonzero(episodes.present[e]).tolist():
+            in_hand, moved, changed = (int(f) for f in episodes.flags[e, o])
+            kind = 4 * in_hand + 2 * moved + changed
+            action = int(episodes.action_index[e])
+            expected.append(((int(fold[e]) * n_actions + action) * n_objects + o) * 8 + kind)
+        where.append(len(expected))
+    assert cells.dtype == np.int64
+    assert cells.tolist() == expected
+    assert starts.tolist() == where
