@@ -500,7 +500,7 @@ class ActionScorer:
     def log_likelihood(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` log-likelihood of every observation (untempered)."""
         columns = self.columns
-        # One (entries, A) table of each entry's log term, then a sum per row.
+        # One (entries, A) table of each entry's log term, then a sparse sum per row.
         if isinstance(columns, DenseColumns):
             by_entry = columns.entry_terms(batch.obj, batch.kind, closed_world=closed_world)
         else:
@@ -513,7 +513,8 @@ class ActionScorer:
             if closed_world:
                 terms = terms - columns.log_not_involved(batch.obj)
             by_entry = np.ascontiguousarray(terms.T)
-        loglik = _entry_sums(batch, by_entry)
+        n_actions = columns.n_actions
+        loglik = np.asarray(batch.summing @ by_entry, np.float64).reshape(batch.count, n_actions)
         if closed_world:
             # In place: the same sums as loglik + ..., without a new table each.
             loglik += columns.total_not_involved[None, :]
@@ -535,44 +536,6 @@ class ActionScorer:
     def log_posterior(self, batch: Observations, *, closed_world: bool) -> FloatArray:
         """``(N, A)`` normalised log posterior over actions."""
         return normalise_log_scores(self.log_score(batch, closed_world=closed_world))
-
-
-#: Observations with more entries than this are summed by the sparse matrix
-#: product (one vectorised pass per entry position is cheaper for few).
-_POSITIONAL_WIDTH = 16
-
-
-def _entry_sums(batch: Observations, by_entry: FloatArray) -> FloatArray:
-    """``(count, A)`` each observation's sum of its entries' rows of *by_entry*.
-
-    The numbers of ``batch.summing @ by_entry``: every row is summed from
-    0 in entry order, one addition per entry. For observations of few
-    entries it adds the first entry of every observation, then the
-    second, and so on (a vectorised pass each), without the sparse matrix.
-    """
-    count, entries = batch.count, batch.row.size
-    out = np.zeros((count, by_entry.shape[1]))
-    if entries == 0:
-        return out
-    row = batch.row
-    sizes = np.bincount(row, minlength=count)
-    if int(sizes.max()) > _POSITIONAL_WIDTH:
-        return np.asarray(batch.summing @ by_entry, np.float64).reshape(count, -1)
-    starts = np.zeros(count + 1, np.intp)
-    np.cumsum(sizes, out=starts[1:])
-    if bool(np.all(row[1:] >= row[:-1])):
-        order = np.arange(entries)
-    else:
-        order = np.argsort(row, kind="stable")  # each row's entries, in entry order
-    # Entry order[i] is entry i - starts[r] of its row r.
-    position = np.arange(entries) - starts[row[order]]
-    for p in range(int(sizes.max())):
-        at = order[position == p]
-        if at.size == count:
-            out += by_entry[at]  # every row has a p-th entry: rows in order
-        else:
-            out[row[at]] += by_entry[at]  # each row at most once per position
-    return out
 
 
 def normalise_log_scores(log_score: FloatArray) -> FloatArray:
@@ -694,12 +657,13 @@ class FoldStatistics:
         size = CALIBRATION_FOLDS * n_actions * n_objects * 8
         if cells is None:
             cells = type_cells(episodes, fold)[0]
-        types = np.bincount(cells, minlength=size).astype(np.int64)
+        # bincount counts in intp: int64 already on 64-bit platforms, no copy.
+        types = np.bincount(cells, minlength=size).astype(np.int64, copy=False)
         by_action = fold * n_actions + episodes.action_index
         size_cells = by_action * (upto + 1) + sizes
         size_counts = np.bincount(
             size_cells, minlength=CALIBRATION_FOLDS * n_actions * (upto + 1)
-        ).astype(np.int64)
+        ).astype(np.int64, copy=False)
         per_action = np.bincount(by_action, minlength=CALIBRATION_FOLDS * n_actions)
         return cls(
             types.reshape(CALIBRATION_FOLDS, n_actions, n_objects, 8),

@@ -604,32 +604,6 @@ def test_scorer_reading_type_columns_equals_the_whole_table(share_typed: float) 
     np.testing.assert_array_equal(found, expected)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_entry_sums_are_the_sparse_products_numbers(seed: int) -> None:
-    """Summing by entry position gives the sparse matrix product's numbers,
-    rows in order or not, with empty rows, infinities and wide rows."""
-    from semkg.recognition import Observations, _entry_sums
-
-    rng = np.random.default_rng(seed)
-    count = 40
-    for width in (1, 4, 30):
-        sizes = rng.integers(0, width + 1, count)
-        row = np.repeat(np.arange(count), sizes).astype(np.intp)
-        if seed:
-            row = row[rng.permutation(row.size)]  # entries of a row not together
-        entries = row.size
-        obj = rng.integers(0, 9, entries).astype(np.intp)
-        batch = Observations(count, row, obj, -np.ones(entries, np.intp))
-        terms = rng.normal(0.0, 1e3, (entries, 5)) * 10.0 ** rng.integers(-8, 8, (entries, 5))
-        terms[rng.random((entries, 5)) < 0.05] = -np.inf
-        terms[rng.random((entries, 5)) < 0.05] = -0.0
-        expected = np.asarray(batch.summing @ terms)
-        found = _entry_sums(batch, terms)
-        assert found.shape == (count, 5)
-        assert np.array_equal(np.signbit(found), np.signbit(expected))
-        np.testing.assert_array_equal(found, expected)
-
-
 def test_temperatures_of_shared_counts_equal_those_of_copies() -> None:
     """Both worlds' counts found once when shared: the same temperatures as
     each kind's own copy, and the nonzero cells are np.nonzero's."""
