@@ -317,11 +317,13 @@ class SizeModel:
     def of(self, sizes: IntArray) -> FloatArray:
         """``(N, A)`` correction for observations with *sizes* involved objects."""
         upto = self.correction.shape[1] - 1
-        inside = np.minimum(sizes, upto)
-        return np.asarray(
-            np.where((sizes <= upto)[:, None], self.correction[:, inside].T, self.beyond[None, :]),
-            np.float64,
-        )
+        # One row per size, the sizes beyond in the last: a single gather.
+        return np.asarray(self._by_size[np.where(sizes <= upto, sizes, upto + 1)], np.float64)
+
+    @cached_property
+    def _by_size(self) -> FloatArray:
+        """``(M + 2, A)`` the correction of each size ``0..M``, then ``beyond``."""
+        return np.ascontiguousarray(np.vstack([self.correction.T, self.beyond[None, :]]))
 
 
 def fit_size_model(
@@ -1017,7 +1019,7 @@ def held_out_scores(
     truth_all = episodes.action_index.astype(np.intp)
     # First which rows each fold scores, then every score written in place
     # (the rows of all folds, one after the other, without a copy).
-    plan: dict[bool, list[tuple[ActionScorer, IntArray, NDArray[np.int64]]]] = {
+    plan: dict[bool, list[tuple[ActionScorer, IntArray, IntArray]]] = {
         typed: [] for typed in (False, True)
     }
     for f, scorer in scorers.items():
@@ -1030,15 +1032,20 @@ def held_out_scores(
             seen = np.bincount(codes, minlength=observations.distinct.count) > 0
             which = np.flatnonzero(seen)
             inverse = (np.cumsum(seen) - 1)[codes]
-            cells = inverse * n_actions + truth_all[scored]
-            counts = np.bincount(cells, minlength=which.size * n_actions)
-            counts = counts.astype(np.int64).reshape(which.size, n_actions)
-            plan[typed].append((scorer, which, counts))
+            # Each episode's (row, true action) cell of this fold's table.
+            plan[typed].append((scorer, which, inverse * n_actions + truth_all[scored]))
     totals: dict[tuple[bool, bool], FloatArray] = {}
     pooled: dict[tuple[bool, bool], NDArray[np.int64]] = {}
     for typed, parts in plan.items():
         rows = sum(which.size for _, which, _ in parts)
-        counts_of_kind = _stack([counts for *_, counts in parts], (0, n_actions), np.int64)
+        # The folds' tables one after the other: their cells shifted by the rows
+        # before them, counted at once (the same counts as table by table).
+        shift = np.cumsum([0] + [which.size * n_actions for _, which, _ in parts])[:-1]
+        cells = _stack(
+            [cells + int(by) for (_, _, cells), by in zip(parts, shift, strict=True)], (0,), np.intp
+        )
+        counts_of_kind = np.bincount(cells, minlength=rows * n_actions)
+        counts_of_kind = counts_of_kind.astype(np.int64, copy=False).reshape(rows, n_actions)
         for closed in (False, True):
             totals[(typed, closed)] = np.empty((rows, n_actions))
             pooled[(typed, closed)] = counts_of_kind

@@ -677,3 +677,16 @@ def test_type_cells_are_each_present_objects_cell(
     assert cells.dtype == np.int64
     assert cells.tolist() == expected
     assert starts.tolist() == where
+
+
+def test_size_correction_of_each_observation_is_its_sizes_row() -> None:
+    from semkg.recognition import SizeModel
+
+    rng = np.random.default_rng(3)
+    model = SizeModel(rng.normal(size=(4, 3)), rng.normal(size=4))
+    sizes = np.array([0, 2, 1, 3, 7, 2, 0], np.intp)
+    found = model.of(sizes)
+    for r, size in enumerate(sizes.tolist()):
+        expected = model.correction[:, size] if size <= 2 else model.beyond
+        assert found[r].tolist() == expected.tolist()
+    assert model.of(np.zeros(0, np.intp)).shape == (0, 4)
