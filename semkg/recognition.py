@@ -63,7 +63,7 @@ Without per-episode data ``T = 1``.
 from __future__ import annotations
 
 import zlib
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, Protocol
@@ -658,9 +658,14 @@ class FoldStatistics:
         upto = int(sizes.max()) if len(episodes) else 0
         size = CALIBRATION_FOLDS * n_actions * n_objects * 8
         if cells is None:
-            cells = type_cells(episodes, fold)[0]
-        # bincount counts in intp: int64 already on 64-bit platforms, no copy.
-        types = np.bincount(cells, minlength=size).astype(np.int64, copy=False)
+            # Counted a block of episodes at a time: the cells of all episodes
+            # (one number per present object) are never held at once.
+            types = np.zeros(size, np.int64)
+            for *_, block in _cell_blocks(episodes, fold):
+                np.add.at(types, block, 1)
+        else:
+            # bincount counts in intp: int64 already on 64-bit platforms, no copy.
+            types = np.bincount(cells, minlength=size).astype(np.int64, copy=False)
         by_action = fold * n_actions + episodes.action_index
         size_cells = by_action * (upto + 1) + sizes
         size_counts = np.bincount(
@@ -769,36 +774,45 @@ def type_cells(
     (its fold, action, object and involvement type ``4 in_hand + 2 moved +
     state_changed``), episode by episode, and where each episode's cells
     start (one more entry: the end)."""
+    starts = np.zeros(len(episodes) + 1, np.intp)
+    np.cumsum(episodes.present.sum(axis=1), out=starts[1:])
+    cell = np.empty(int(starts[-1]), np.int64)
+    for begin, end, block in _cell_blocks(episodes, fold):
+        cell[starts[begin] : starts[end]] = block
+    return cell, starts
+
+
+def _cell_blocks(
+    episodes: EpisodeSet, fold: NDArray[np.intp]
+) -> Iterator[tuple[int, int, NDArray[np.int64]]]:
+    """:func:`type_cells` a block of episodes at a time (``begin`` to ``end - 1``,
+    about :data:`_CELL_BLOCK` objects): the temporaries stay small and are
+    reused, instead of several arrays of one number per cell (millions on
+    EPIC-KITCHENS)."""
     n_actions, n_objects = len(episodes.actions), len(episodes.objects)
     flags = np.ascontiguousarray(episodes.flags).view(np.uint8).reshape(-1, 3)
     present = episodes.present
-    per_episode = present.sum(axis=1)
-    starts = np.zeros(len(episodes) + 1, np.intp)
-    np.cumsum(per_episode, out=starts[1:])
     width = n_objects * 8
     # Each episode's part of the cell: its fold and action, less its own
     # position's (the objects' positions episode * O + object are added below).
     base = (np.asarray(fold, np.int64) * n_actions + episodes.action_index) * width
     base -= np.arange(len(episodes), dtype=np.int64) * width
-    cell = np.empty(int(starts[-1]), np.int64)
-    # A block of episodes at a time: the temporaries stay small and are
-    # reused, instead of several arrays of one number per cell (millions).
     block = max(1, _CELL_BLOCK // max(n_objects, 1))
     for begin in range(0, len(episodes), block):
         end = min(begin + block, len(episodes))
-        out = cell[starts[begin] : starts[end]]
+        part = present[begin:end]
         # The present objects' positions within the block, then their cells in
         # place (whole numbers: any order of the sums gives the same cells).
-        flat = np.flatnonzero(present[begin:end])
+        cell = np.flatnonzero(part).astype(np.int64, copy=False)
         # take() gathers the three-byte rows several times faster than indexing.
-        mine = np.take(flags[begin * n_objects : end * n_objects], flat, axis=0)
-        np.left_shift(flat, 3, out=out)
-        out += np.repeat(base[begin:end] + begin * width, per_episode[begin:end])
+        mine = np.take(flags[begin * n_objects : end * n_objects], cell, axis=0)
+        cell <<= 3
+        cell += np.repeat(base[begin:end] + begin * width, part.sum(axis=1))
         code = mine[:, 0] << 2
         code |= mine[:, 1] << 1
         code |= mine[:, 2]
-        out += code
-    return cell, starts
+        cell += code
+        yield begin, end, cell
 
 
 def _widen(sizes: NDArray[np.int64], width: int) -> NDArray[np.int64]:

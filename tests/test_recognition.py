@@ -677,6 +677,11 @@ def test_type_cells_are_each_present_objects_cell(
     assert cells.dtype == np.int64
     assert cells.tolist() == expected
     assert starts.tolist() == where
+    # Counted from the cells or a block at a time without them: the same counts.
+    given = recognition.FoldStatistics.of(episodes, fold, cells=cells)
+    counted = recognition.FoldStatistics.of(episodes, fold)
+    assert np.array_equal(given.type_counts, counted.type_counts)
+    assert given.type_counts.sum() == len(expected)
 
 
 def test_size_correction_of_each_observation_is_its_sizes_row() -> None:
