@@ -375,8 +375,7 @@ class DenseColumns:
         self._type_probability = type_probability
         self._log_type: FloatArray | None = None
         self._by_object: tuple[FloatArray, FloatArray] | None = None
-        self._type_by_object: tuple[FloatArray, FloatArray] | None = None
-        # The log type rows last computed without the whole table, and of which types.
+        # The log type rows last computed, and of which columns.
         self._asked: tuple[IntArray, FloatArray] | None = None
         self.n_actions = int(involvement.shape[0])
         self.total_not_involved = self.log_not_involved_table.sum(axis=1)
@@ -405,35 +404,41 @@ class DenseColumns:
             self._by_object = (involved, involved - not_involved)
         involved = self._by_object[1 if closed_world else 0]
         typed = kind >= 0
-        source = self._type_probability
-        if self._log_type is None and isinstance(source, _TypeTable) and typed.any():
-            # A fitted type model without its table yet: the columns of the
-            # types asked only (a calibration fold's scorer reads few).
-            wanted, where = np.unique(obj[typed] * 8 + kind[typed], return_inverse=True)
-            asked = self._asked
-            if asked is not None and np.array_equal(asked[0], wanted):
-                rows = asked[1]  # the other world's query of the same batch
-            else:
-                with np.errstate(divide="ignore"):
-                    rows = np.ascontiguousarray(np.log(source.columns(wanted)).T)
-                self._asked = (wanted, rows)
-            if closed_world:
-                rows = rows - self.log_not_involved_table[:, wanted // 8].T
-            if typed.all():
-                return np.asarray(rows[where.ravel()], np.float64)
-            mixed = involved[obj]
-            mixed[typed] = rows[where.ravel()]
-            return np.asarray(mixed, np.float64)
+        if not typed.any():
+            return np.asarray(involved[obj], np.float64)
+        # Each distinct type asked once (a batch asks few of the eight per pair).
+        wanted, where = np.unique(obj[typed] * 8 + kind[typed], return_inverse=True)
+        rows = self._type_rows(wanted)
+        if closed_world:
+            rows = rows - self.log_not_involved_table[:, wanted // 8].T
+        if typed.all():
+            return np.asarray(rows[where.ravel()], np.float64)
         terms = involved[obj]
-        if typed.any():
-            if self._type_by_object is None:
-                flat = np.ascontiguousarray(self.log_type_table.reshape(self.n_actions, -1).T)
-                not_involved = np.ascontiguousarray(self.log_not_involved_table.T)
-                self._type_by_object = (flat, flat - np.repeat(not_involved, 8, axis=0))
-            by_type = self._type_by_object[1 if closed_world else 0]
-            typed_terms = by_type[obj * 8 + np.maximum(kind, 0)]
-            terms = np.where(typed[:, None], typed_terms, terms)
+        terms[typed] = rows[where.ravel()]
         return np.asarray(terms, np.float64)
+
+    def _type_rows(self, wanted: IntArray) -> FloatArray:
+        """``(len(wanted), A)`` log type probabilities of the columns *wanted*
+        (``8 object + type``): of the log table once made, else of the type
+        probabilities, only those columns computed where a fitted type model
+        can (the same numbers: every step is elementwise)."""
+        asked = self._asked
+        if asked is not None and np.array_equal(asked[0], wanted):
+            return asked[1]  # the other world's query of the same batch
+        if self._log_type is not None:
+            rows = np.ascontiguousarray(self._log_type.reshape(self.n_actions, -1)[:, wanted].T)
+        else:
+            source = self._type_probability
+            if isinstance(source, _TypeTable):
+                columns = source.columns(wanted)
+            else:
+                if callable(source):
+                    source = self._type_probability = source()  # made once, kept
+                columns = source.reshape(self.n_actions, -1)[:, wanted]
+            with np.errstate(divide="ignore"):
+                rows = np.ascontiguousarray(np.log(columns).T)
+        self._asked = (wanted, rows)
+        return rows
 
     def log_involved(self, obj: IntArray) -> FloatArray:
         """``(A, len(obj))`` ``log p`` of the given objects."""

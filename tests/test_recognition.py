@@ -593,9 +593,16 @@ def test_scorer_reading_type_columns_equals_the_whole_table(share_typed: float) 
     kind = rng.integers(0, 8, entries).astype(np.intp)
     kind[rng.random(entries) >= share_typed] = -1
     for closed in (False, True):
-        expected = DenseColumns(involvement, whole).entry_terms(obj, kind, closed_world=closed)
-        found = DenseColumns(involvement, lazy).entry_terms(obj, kind, closed_world=closed)
-        np.testing.assert_array_equal(found, expected)
+        # Entry by entry, from the tables themselves.
+        rows = []
+        with np.errstate(divide="ignore"):
+            for o, t in zip(obj.tolist(), kind.tolist(), strict=True):
+                term = np.log(involvement[:, o]) if t < 0 else np.log(whole[:, o, t])
+                rows.append(term - np.log1p(-involvement[:, o]) if closed else term)
+        expected = np.array(rows).reshape(entries, -1)
+        for source in (whole, lambda: whole, lazy):
+            found = DenseColumns(involvement, source).entry_terms(obj, kind, closed_world=closed)
+            np.testing.assert_array_equal(found, expected)
     # Once the whole table is made, the scorer reads it.
     columns = DenseColumns(involvement, lazy)
     with np.errstate(divide="ignore"):
