@@ -930,7 +930,11 @@ class ObservationIndex:
     @classmethod
     def of(cls, episodes: EpisodeSet, *, with_types: bool) -> ObservationIndex:
         """The distinct observations of *episodes* and which one each episode made."""
-        batch = Observations.from_episodes(episodes, with_types=with_types)
+        return cls._of_batch(Observations.from_episodes(episodes, with_types=with_types))
+
+    @classmethod
+    def _of_batch(cls, batch: Observations) -> ObservationIndex:
+        """The distinct observations of the observations in *batch*."""
         n = batch.count
         sizes = np.bincount(batch.row, minlength=n).astype(np.intp)
         starts = np.zeros(n + 1, np.intp)
@@ -994,7 +998,11 @@ def index_ranges(starts: IntArray, lengths: IntArray) -> IntArray:
 
 def observation_indexes(episodes: EpisodeSet) -> dict[bool, ObservationIndex]:
     """The :class:`ObservationIndex` of *episodes* by names (False) and with types (True)."""
-    return {typed: ObservationIndex.of(episodes, with_types=typed) for typed in (False, True)}
+    # The involved objects found once (a pass over every episode's objects):
+    # by names they are the same entries without their types.
+    typed = Observations.from_episodes(episodes, with_types=True)
+    names = Observations(typed.count, typed.row, typed.obj, -np.ones_like(typed.kind))
+    return {False: ObservationIndex._of_batch(names), True: ObservationIndex._of_batch(typed)}
 
 
 @dataclass(frozen=True, eq=False)

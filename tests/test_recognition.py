@@ -702,3 +702,20 @@ def test_size_correction_of_each_observation_is_its_sizes_row() -> None:
         expected = model.correction[:, size] if size <= 2 else model.beyond
         assert found[r].tolist() == expected.tolist()
     assert model.of(np.zeros(0, np.intp)).shape == (0, 4)
+
+
+def test_observation_indexes_are_each_kinds_own_index() -> None:
+    from semkg.recognition import ObservationIndex, observation_indexes
+
+    episodes = thesis_episodes()
+    both = observation_indexes(episodes)
+    for typed in (False, True):
+        alone = ObservationIndex.of(episodes, with_types=typed)
+        mine = both[typed]
+        for name in ("codes", "sizes", "_starts"):
+            assert np.array_equal(getattr(mine, name), getattr(alone, name))
+        for name in ("row", "obj", "kind"):
+            assert np.array_equal(getattr(mine.distinct, name), getattr(alone.distinct, name))
+        assert mine.distinct.count == alone.distinct.count
+    assert (both[False].distinct.kind == -1).all()
+    assert (both[True].distinct.kind >= 0).all()
