@@ -65,7 +65,7 @@ from __future__ import annotations
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Any, Protocol
 
 import numpy as np
@@ -1174,6 +1174,14 @@ _TEMPERATURE_STEPS = 60
 _FAR_BELOW = -1e300
 
 
+@lru_cache(maxsize=16)
+def _key_columns(width: int) -> IntArray:
+    """The columns of a row of *width* that make its key (read-only)."""
+    columns = np.unique(np.linspace(0, width - 1, _KEY_COLUMNS).astype(np.intp))
+    columns.flags.writeable = False
+    return columns
+
+
 def _row_groups(total: FloatArray) -> tuple[IntArray, IntArray]:
     """The distinct rows of *total* in an order that depends on their values
     only: one row index of each (``first``), and the group of every row
@@ -1186,7 +1194,7 @@ def _row_groups(total: FloatArray) -> tuple[IntArray, IntArray]:
     bits = np.ascontiguousarray(total, np.float64).view(np.uint64)
     # A few columns make the key: different rows differ in nearly every column,
     # and rows whose keys tie are compared whole below.
-    columns = np.unique(np.linspace(0, bits.shape[1] - 1, _KEY_COLUMNS).astype(np.intp))
+    columns = _key_columns(bits.shape[1])
     part = bits[:, columns]
     with np.errstate(over="ignore"):
         key = ((part ^ (part >> np.uint64(29))) * _KEY_MULTIPLIERS[: columns.size]).sum(
@@ -1249,10 +1257,16 @@ def _best_temperature(
     Newton's method on ``s``, kept within a bracket that every step's
     derivative narrows, reaches the minimum in a few steps.
     """
-    if total.shape[0] == 0 or not counts.any():
+    if total.shape[0] == 0:
         return 1.0
+    row, action = _nonzero_cells(counts) if cells is None else cells
+    if row.size == 0:
+        return 1.0
+    episodes = counts[row, action]
     first, group = _row_groups(total)
-    weight = np.bincount(group, counts.sum(axis=1), first.size)
+    # Each row's episodes from its nonzero counts (whole numbers: the sums of
+    # counts.sum(axis=1), without another pass over the table).
+    weight = np.bincount(group, np.bincount(row, episodes, total.shape[0]), first.size)
     # Actions without training episodes have a -inf prior: probability 0 at
     # any temperature (exp(-inf) = 0). Shifting each row by its maximum
     # leaves the posterior unchanged and keeps exp() in range.
@@ -1260,8 +1274,7 @@ def _best_temperature(
     # Each distinct row's true scores times their episodes, summed action by
     # action; a repeated row's episodes are summed first (whole numbers: exact
     # in any order), so a row's sum is the same however its episodes come.
-    row, action = _nonzero_cells(counts) if cells is None else cells
-    true_rows = np.bincount(row, shifted[row, action] * counts[row, action], total.shape[0])
+    true_rows = np.bincount(row, shifted[row, action] * episodes, total.shape[0])
     true_sums = true_rows[first]
     repeated = np.flatnonzero(np.bincount(group, minlength=first.size) > 1)
     if repeated.size:
