@@ -401,21 +401,26 @@ def type_probabilities(
         ``(A, O, 3)`` criterion counts, for the independence split.
     """
     if type_counts is not None and model is not None:
-        counts = np.asarray(type_counts, np.float64).copy()
-        counts[..., 0] = 0.0
+        # In place on a fresh copy: the numbers of (counts + gamma base) / (k + gamma)
+        # times p, with two (A, O, 8) temporaries fewer.
+        result = np.array(type_counts, np.float64)
+        result[..., 0] = 0.0
         gamma = model.concentration
-        split = (counts + gamma * model.base) / (involved[..., None] + gamma)
-    else:
-        if criteria is None:
-            raise ParameterError("type probabilities need type counts or criterion counts")
-        rates = (np.asarray(criteria, np.float64) + 0.5) / (involved[..., None] + 1.0)
-        bits = np.array([[(t >> (2 - c)) & 1 for c in range(3)] for t in range(8)], bool)
-        split = np.ones(involvement.shape + (8,))
-        for c in range(3):
-            r = rates[..., c : c + 1]
-            split = split * np.where(bits[:, c], r, 1.0 - r)
-        split[..., 0] = 0.0
-        split = split / split.sum(axis=-1, keepdims=True)
+        result += gamma * model.base
+        result /= involved[..., None] + gamma
+        result *= involvement[..., None]
+        result[..., 0] = 1.0 - involvement
+        return result
+    if criteria is None:
+        raise ParameterError("type probabilities need type counts or criterion counts")
+    rates = (np.asarray(criteria, np.float64) + 0.5) / (involved[..., None] + 1.0)
+    bits = np.array([[(t >> (2 - c)) & 1 for c in range(3)] for t in range(8)], bool)
+    split = np.ones(involvement.shape + (8,))
+    for c in range(3):
+        r = rates[..., c : c + 1]
+        split = split * np.where(bits[:, c], r, 1.0 - r)
+    split[..., 0] = 0.0
+    split = split / split.sum(axis=-1, keepdims=True)
     result = involvement[..., None] * split
     result[..., 0] = 1.0 - involvement
     return np.asarray(result, np.float64)

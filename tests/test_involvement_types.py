@@ -83,3 +83,23 @@ def test_type_table_columns_are_the_whole_tables_columns(seed: int) -> None:
     wanted[:3] = [0, 8, 17]
     assert np.array_equal(table.columns(wanted), flat[:, wanted])
     assert table.columns(np.zeros(0, np.intp)).shape == (counts.shape[0], 0)
+
+
+def test_type_probabilities_are_the_formula_pair_by_pair() -> None:
+    counts = _random_counts(4)
+    rng = np.random.default_rng(4)
+    involved = sum_types(counts, range(1, 8))
+    involvement = rng.uniform(0.01, 0.99, involved.shape)
+    model = fit_type_model(counts)
+    found = type_probabilities(involvement, involved, counts, model)
+    gamma = model.concentration
+    for a in range(counts.shape[0]):
+        for o in range(counts.shape[1]):
+            p = involvement[a, o]
+            assert found[a, o, 0] == 1.0 - p
+            for t in range(1, 8):
+                split = (float(counts[a, o, t]) + gamma * model.base[a, o, t]) / (
+                    involved[a, o] + gamma
+                )
+                assert found[a, o, t] == p * split
+    np.testing.assert_allclose(found.sum(axis=-1), 1.0)
