@@ -343,8 +343,12 @@ def _binned_calibration(
     if p.size == 0:
         return float("nan"), float("nan"), ()
     edges = np.linspace(0.0, 1.0, bins + 1)
-    count = np.bincount(which, minlength=bins)
-    sum_p = np.bincount(which, weights=p, minlength=bins)
+    # In-place sums in the forecasts' order (bincount's numbers): bincount
+    # would first copy the byte-sized bins into a machine-word array.
+    count = np.zeros(bins, np.int64)
+    np.add.at(count, which, 1)
+    sum_p = np.zeros(bins)
+    np.add.at(sum_p, which, p)
     # The outcomes' sum per bin is a count of True (the same number exactly).
     sum_y = np.bincount(which[y], minlength=bins).astype(np.float64)
     errors = p if owned else p.copy()
