@@ -64,10 +64,8 @@ from semkg.recognition import (
     choose_calibration_key,
     fold_scorers,
     held_out_scores,
-    index_ranges,
     observation_indexes,
     temperatures_from_scores,
-    type_cells,
 )
 from semkg.stats import DecisionRule, Label, decide, thesis_decision
 
@@ -891,7 +889,6 @@ class FoldFitter:
         self.params = params
         self.episodes = episodes
         self._totals: dict[str, tuple[NDArray[np.intp], FoldStatistics]] = {}
-        self._cells: dict[str, tuple[NDArray[np.int64], NDArray[np.intp]]] = {}
         self._index: dict[bool, ObservationIndex] | None = None
         self._prior: HierarchicalPrior | None = None
         self._types: float | None = None
@@ -1035,17 +1032,10 @@ class FoldFitter:
     def _total(self, key: str) -> tuple[NDArray[np.intp], FoldStatistics]:
         if key not in self._totals:
             fold = calibration_groups(self.episodes, key)
-            # Every fold subtracts its held-out episodes' cells: made once.
-            self._cells[key] = type_cells(self.episodes, fold)
-            stats = FoldStatistics.of(self.episodes, fold, cells=self._cells[key][0])
-            self._totals[key] = (fold, stats)
+            # Counted a block of episodes at a time; each fold makes the cells
+            # of its own few held-out episodes (no table of every episode's).
+            self._totals[key] = (fold, FoldStatistics.of(self.episodes, fold))
         return self._totals[key]
-
-    def _held_out_cells(self, key: str, test: NDArray[np.bool_]) -> NDArray[np.int64]:
-        """The :func:`~semkg.recognition.type_cells` of the episodes where *test* is True."""
-        cells, starts = self._cells[key]
-        held = np.flatnonzero(test)
-        return cells[index_ranges(starts[held], starts[held + 1] - starts[held])]
 
     def fit(self, test: NDArray[np.bool_]) -> KnowledgeBase:
         """The KB fitted on the episodes where *test* is False."""
@@ -1059,7 +1049,6 @@ class FoldFitter:
         stats = total.without(
             episodes.select(~train),
             inner[~train],
-            cells=self._held_out_cells(key, ~train),
             sizes=self._observations()[False].sizes[~train],
         )
         kb = KnowledgeBase(**self.params)
