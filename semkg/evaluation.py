@@ -287,13 +287,22 @@ def top_k_credit(scores: FloatArray, truth: NDArray[np.intp], k: int) -> FloatAr
     >>> top_k_credit(scores, np.array([1, 0]), 1).tolist()
     [0.0, 0.3333333333333333]
     """
+    return _top_k_credits(scores, truth, (k,))[:, 0]
+
+
+def _top_k_credits(scores: FloatArray, truth: NDArray[np.intp], ks: tuple[int, ...]) -> FloatArray:
+    """``(rows, len(ks))``: :func:`top_k_credit` for each *k*, the scores
+    above and tied with the truth's counted once for all of them."""
     rows = np.arange(len(truth))
     safe = np.maximum(truth, 0)
     mine = scores[rows, safe][:, None]
     greater = (scores > mine).sum(axis=1)
-    tied = (scores == mine).sum(axis=1)
-    credit = np.clip((k - greater) / np.maximum(tied, 1), 0.0, 1.0)
-    return np.where(truth >= 0, credit, 0.0)
+    tied = np.maximum((scores == mine).sum(axis=1), 1)
+    credits = np.empty((len(truth), len(ks)))
+    for column, k in enumerate(ks):
+        credit = np.clip((k - greater) / tied, 0.0, 1.0)
+        credits[:, column] = np.where(truth >= 0, credit, 0.0)
+    return credits
 
 
 def calibration(
@@ -690,10 +699,7 @@ def _fold_outcome(
     credits = {}
     for method, score in scores.items():
         score = np.where(trained[None, :], score, -np.inf)
-        credit = np.empty((len(truth), 2))
-        credit[:, 0] = top_k_credit(score, truth, 1)
-        credit[:, 1] = top_k_credit(score, truth, 3)
-        credits[method] = credit
+        credits[method] = _top_k_credits(score, truth, (1, 3))
     known = truth >= 0
     action_rows = truth[known]
     present = episodes.present[rows[known]]
