@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -20,6 +21,9 @@ from semkg.rdf import read_kb, write_kb
 from semkg.recognition import action_log_prior, calibration_groups
 
 from .conftest import DATA
+
+if TYPE_CHECKING:
+    from semkg.recognition import ActionScorer, HeldOutScores
 
 
 def test_hierarchical_prior_maximises_the_marginal_likelihood() -> None:
@@ -238,20 +242,23 @@ def _flat_fold_prior(k: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.ones(k.shape), np.ones(k.shape)
 
 
-def test_each_distinct_observation_scored_once_equals_scoring_every_episode() -> None:
-    from collections import Counter
-
-    from semkg.recognition import (
-        FoldStatistics,
-        Observations,
-        fold_scorers,
-        held_out_scores,
-    )
+def _thesis_held_out() -> tuple[EpisodeSet, np.ndarray, dict[int, ActionScorer], HeldOutScores]:
+    """The thesis episodes, their calibration folds, the folds' scorers
+    (flat prior) and the held-out scores those give."""
+    from semkg.recognition import FoldStatistics, fold_scorers, held_out_scores
 
     episodes = thesis_episodes()
     fold = calibration_groups(episodes)
     scorers = fold_scorers(FoldStatistics.of(episodes, fold), _flat_fold_prior, "episodes")
-    held = held_out_scores(episodes, fold, scorers)
+    return episodes, fold, scorers, held_out_scores(episodes, fold, scorers)
+
+
+def test_each_distinct_observation_scored_once_equals_scoring_every_episode() -> None:
+    from collections import Counter
+
+    from semkg.recognition import Observations
+
+    episodes, fold, scorers, held = _thesis_held_out()
     truth = episodes.action_index
     for typed in (False, True):
         for closed in (False, True):
@@ -616,18 +623,12 @@ def test_temperatures_of_shared_counts_equal_those_of_copies() -> None:
     each kind's own copy, and the nonzero cells are np.nonzero's."""
     from semkg.recognition import (
         QUERY_KINDS,
-        FoldStatistics,
         HeldOutScores,
         _nonzero_cells,
-        fold_scorers,
-        held_out_scores,
         temperatures_from_scores,
     )
 
-    episodes = thesis_episodes()
-    fold = calibration_groups(episodes)
-    scorers = fold_scorers(FoldStatistics.of(episodes, fold), _flat_fold_prior, "episodes")
-    held = held_out_scores(episodes, fold, scorers)
+    held = _thesis_held_out()[3]
     assert held.counts[(True, False)] is held.counts[(True, True)]
     copies = HeldOutScores(
         totals=held.totals, counts={kind: held.counts[kind].copy() for kind in QUERY_KINDS}
