@@ -4,7 +4,10 @@ Runs the command as a user does, in a fresh interpreter (its folds in as many
 processes as the machine has cores, or ``--jobs``), and prints its wall time,
 its CPU time (user + system of the command and its worker processes, from the
 children's resource usage), the cores' worth it used and the load average,
-against the goal of 3 s of wall time. With ``--profile``, it then runs the same
+against the goal of 3 s of wall time. The command runs with its bytecode
+cached, as an installed package has it: an untimed first run writes it under a
+temporary ``PYTHONPYCACHEPREFIX`` (``--no-cache``: the environment's settings,
+one run). With ``--profile``, it then runs the same
 cross-validation in this process, one fold after the other, under cProfile and
 prints the functions that took the most time, cumulatively.
 
@@ -21,18 +24,23 @@ import pstats
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from commands import command_env
+
 GOAL_SECONDS = 3.0
 
 
-def timed(command: list[str]) -> tuple[float, float]:
+def timed(command: list[str], env: dict[str, str]) -> tuple[float, float]:
     """Wall and CPU seconds of *command* (its output discarded)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
+    )
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -64,6 +72,9 @@ def main() -> None:
     parser.add_argument(
         "--jobs", type=int, default=None, help="semkg evaluate --jobs (default: its default)"
     )
+    parser.add_argument(
+        "--no-cache", action="store_true", help="no bytecode cache of the benchmark's own"
+    )
     args = parser.parse_args()
     segments = args.data / "epic100" / "segments.csv"
     if not segments.is_file():
@@ -72,11 +83,16 @@ def main() -> None:
     command = [sys.executable, "-m", "semkg", "evaluate", str(segments)]
     if args.jobs is not None:
         command += ["--jobs", str(args.jobs)]
-    wall, cpu = timed(command)
+    with tempfile.TemporaryDirectory() as cache:
+        env = command_env(None if args.no_cache else Path(cache))
+        if not args.no_cache:
+            timed(command, env)  # writes the bytecode an installed package has
+        wall, cpu = timed(command, env)
     print(
         f"# {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after"
+        f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after, "
+        + ("the environment's bytecode settings" if args.no_cache else "bytecode cached")
     )
     name = "semkg evaluate segments.csv" + (f" --jobs {args.jobs}" if args.jobs else "")
     print(f"{'command':<40} {'wall s':>7} {'CPU s':>7} {'cores':>5} {'goal s':>7}")

@@ -25,17 +25,9 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from commands import command_env
+
 COUNTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "fig4_6_counts.csv"
-
-
-def command_env(cache: Path | None) -> dict[str, str]:
-    """The timed commands' environment: bytecode written to and read from
-    *cache* (``None``: this process's environment as it is)."""
-    env = dict(os.environ)
-    if cache is not None:
-        env.pop("PYTHONDONTWRITEBYTECODE", None)
-        env["PYTHONPYCACHEPREFIX"] = str(cache)
-    return env
 
 
 def wall_times(command: list[str], repeat: int, env: dict[str, str]) -> list[float]:
