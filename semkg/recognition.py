@@ -651,26 +651,17 @@ class FoldStatistics:
         cls,
         episodes: EpisodeSet,
         fold: NDArray[np.intp],
-        *,
-        cells: NDArray[np.int64] | None = None,
     ) -> FoldStatistics:
-        """The statistics of *episodes* split by *fold* (one fold id per episode).
-
-        *cells* are the episodes' :func:`type_cells`, when already made.
-        """
+        """The statistics of *episodes* split by *fold* (one fold id per episode)."""
         n_actions, n_objects = len(episodes.actions), len(episodes.objects)
         sizes = episodes.involved.sum(axis=1)
         upto = int(sizes.max()) if len(episodes) else 0
         size = CALIBRATION_FOLDS * n_actions * n_objects * 8
-        if cells is None:
-            # Counted a block of episodes at a time: the cells of all episodes
-            # (one number per present object) are never held at once.
-            types = np.zeros(size, np.int64)
-            for *_, block in _cell_blocks(episodes, fold):
-                np.add.at(types, block, 1)
-        else:
-            # bincount counts in intp: int64 already on 64-bit platforms, no copy.
-            types = np.bincount(cells, minlength=size).astype(np.int64, copy=False)
+        # Counted a block of episodes at a time: the cells of all episodes
+        # (one number per present object) are never held at once.
+        types = np.zeros(size, np.int64)
+        for *_, block in _cell_blocks(episodes, fold):
+            np.add.at(types, block, 1)
         by_action = fold * n_actions + episodes.action_index
         size_cells = by_action * (upto + 1) + sizes
         size_counts = np.bincount(
@@ -688,23 +679,19 @@ class FoldStatistics:
         episodes: EpisodeSet,
         fold: NDArray[np.intp],
         *,
-        cells: NDArray[np.int64] | None = None,
         sizes: NDArray[np.intp] | None = None,
     ) -> FoldStatistics:
         """These statistics without those of *episodes*, a subset of them split by *fold*.
 
         The same numbers as ``self - FoldStatistics.of(episodes, fold)``,
         made by subtracting the cells the episodes touch from a copy (a
-        cross-validation fold holds out few episodes of many). *cells* are
-        the episodes' :func:`type_cells` and *sizes* their numbers of
-        involved objects, when already known.
+        cross-validation fold holds out few episodes of many). *sizes* are
+        the episodes' numbers of involved objects, when already known.
         """
         n_actions = len(episodes.actions)
         actions = episodes.action_index.astype(np.intp)
         types = self.type_counts.copy()
-        if cells is None:
-            cells = type_cells(episodes, fold)[0]
-        np.subtract.at(types.reshape(-1), cells, 1)
+        np.subtract.at(types.reshape(-1), type_cells(episodes, fold)[0], 1)
         width = self.size_counts.shape[2]
         if sizes is None:
             sizes = episodes.involved.sum(axis=1).astype(np.intp)

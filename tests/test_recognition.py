@@ -685,11 +685,12 @@ def test_type_cells_are_each_present_objects_cell(
     assert cells.dtype == np.int64
     assert cells.tolist() == expected
     assert starts.tolist() == where
-    # Counted from the cells or a block at a time without them: the same counts.
-    given = recognition.FoldStatistics.of(episodes, fold, cells=cells)
+    # Counted a block of episodes at a time: the counts of these cells.
+    size = recognition.CALIBRATION_FOLDS * n_actions * n_objects * 8
+    given = np.bincount(cells, minlength=size)
     counted = recognition.FoldStatistics.of(episodes, fold)
-    assert np.array_equal(given.type_counts, counted.type_counts)
-    assert given.type_counts.sum() == len(expected)
+    assert np.array_equal(given, counted.type_counts.reshape(-1))
+    assert counted.type_counts.sum() == len(expected)
 
 
 def test_size_correction_of_each_observation_is_its_sizes_row() -> None:
